@@ -263,7 +263,7 @@ class DBN(TemporalModel):
                 self._templates.append(tmpl)
             self._cache.clear()
             span = max((self._span(t) for t in self._templates), default=0)
-            self.unroll(span + 2)
+            self._graph(span + 2, {})
         except GraphError:
             self._vars, self._templates = saved_vars, saved_templates
             self._cache.clear()
@@ -345,12 +345,15 @@ class DBN(TemporalModel):
             return var
         return f"{var}[{t}]" if member is None else f"{var}[{t},{member}]"
 
-    def _graph(self, T: int, bindings: Mapping[str, int]) -> ChainGraph:
-        if T in self._cache:
-            return self._cache[T]
+    def unroll(self, T: int, **bindings: int) -> ChainGraph:
         for v in self._pending_roles:
             if v not in self._vars:
                 raise ModelSpecError(f"a role is given for {v!r}, which no edge or declaration uses")
+        return super().unroll(T, **bindings)
+
+    def _graph(self, T: int, bindings: Mapping[str, int]) -> ChainGraph:
+        if T in self._cache:
+            return self._cache[T]
         nodes: dict[str, dict[str, Any]] = {}
         for var in self._vars.values():
             for t in range(T) if var.timed else [None]:

@@ -1,0 +1,9 @@
+"""The model zoo: the thesis's graphical models and the Markov properties their derivations use."""
+
+from models.zoo.derivations import DERIVATION_CLAIMS, DerivationClaim, DerivationRow, decompositions, verify
+from models.zoo.thesis import READINGS, THESIS_MODELS, ModelSpec, thesis_model
+
+__all__ = [
+    "READINGS", "THESIS_MODELS", "ModelSpec", "thesis_model",
+    "DERIVATION_CLAIMS", "DerivationClaim", "DerivationRow", "verify", "decompositions",
+]
