@@ -71,7 +71,8 @@ def cluster(
 def decompose_link(g: ChainGraph, link: int, plate: str = "l") -> ChainGraph:
     """The model of one link (Figs. 5.2 and 7.2b), from an unrolled DBN.
 
-    Keeps every node of link ``link`` and every edge touching one; each line to a
+    Keeps every node of link ``link``, every node on no plate (shared inputs such as ``o[t]``)
+    and every edge touching a node of the link or joining two shared nodes; each line to a
     neighbouring link ``j`` becomes the arrow ``x^i -> x^j`` (the inter-link likelihood
     ``p(x^j | x^i)`` of (5.9)), and the neighbour's observations of that node (children with
     role ``observed``, e.g. ``q^j``) are kept with their arrows, as (5.8)-(5.9) and (7.8)-(7.9)
@@ -87,18 +88,21 @@ def decompose_link(g: ChainGraph, link: int, plate: str = "l") -> ChainGraph:
             f"no node of link {link} on plate {plate!r} (members: {members or 'none'})"
         )
     own_set = set(own)
+    shared = {n for n in g.nodes if g.attributes(n).get("plate") is None}
     keep: dict[str, None] = dict.fromkeys(own)
+    keep.update(dict.fromkeys(n for n in g.nodes if n in shared))
+    own_or_shared = own_set | shared
     directed: dict[tuple[str, str], None] = {}
     undirected: dict[tuple[str, str], None] = {}
     for a, b in g.directed_edges:
-        if a in own_set or b in own_set:
+        if a in own_set or b in own_set or (a in shared and b in shared):
             keep.setdefault(a)
             keep.setdefault(b)
             directed[(a, b)] = None
     neighbour_ends: list[str] = []
     for a, b in g.undirected_edges:
-        if a in own_set and b in own_set:
-            undirected[(a, b)] = None
+        if a in own_or_shared and b in own_or_shared:
+            undirected[(a, b)] = None  # inside the link, or between the link and shared nodes
         elif a in own_set or b in own_set:
             mine, other = (a, b) if a in own_set else (b, a)
             keep.setdefault(other)
