@@ -6,7 +6,6 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.installed
-export MPLBACKEND ?= Agg
 export JUPYTER_PLATFORM_DIRS ?= 1
 
 .PHONY: demo test verify bench lint clean

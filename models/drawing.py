@@ -16,6 +16,7 @@ from models.chain_graph import ChainGraph
 __all__ = ["draw_chain_graph", "layout"]
 
 _SHAPES = {"hidden": "o", "observed": "s", "input": "D"}
+_OFFSETS = {"hidden": 0.0, "observed": 0.3, "input": -0.3}  # within a slice's column
 _COLOURS = {"hidden": "#9ecae1", "observed": "#a1d99b", "input": "#fcae91"}
 
 
@@ -26,16 +27,20 @@ def layout(g: ChainGraph) -> dict[str, tuple[float, float]]:
     if attrs and all(a.get("time", None) is not None or "variable" in a for a in attrs.values()) and any(
         a.get("time") is not None for a in attrs.values()
     ):
-        rows: dict[tuple, int] = {}
+        variables: dict[str, int] = {}
         for n in g.nodes:
-            a = attrs[n]
-            rows.setdefault((a.get("variable", n), a.get("member")), len(rows))
+            variables.setdefault(attrs[n].get("variable", n), len(variables))
+        keys = sorted(
+            {(m if (m := attrs[n].get("member")) is not None else 0, variables[attrs[n].get("variable", n)]) for n in g.nodes}
+        )
+        row = {k: i for i, k in enumerate(keys)}  # plate members as row bands, variables inside
         pos = {}
         for n in g.nodes:
             a = attrs[n]
             t = a.get("time")
-            x = float(t) if t is not None else -1.0
-            pos[n] = (x, -float(rows[(a.get("variable", n), a.get("member"))]))
+            x = (float(t) if t is not None else -1.0) + _OFFSETS.get(a.get("role", "hidden"), 0.0)
+            m = a.get("member")
+            pos[n] = (x, -float(row[(m if m is not None else 0, variables[a.get("variable", n)])]))
         return pos
     level: dict[str, int] = {}
     for comp in g.chain_components():
