@@ -1,0 +1,340 @@
+"""The MuJoCo snake simulation: the embedded default :class:`~robots.protocol.Robot`.
+
+>>> sim = SnakeSim("jaw-i", "open", seed=0)
+>>> obs = sim.reset(seed=0)
+>>> obs.joint_angles.shape, obs.link_poses.shape, sim.control_period
+((6,), (7, 3), 0.01)
+>>> sim.command(np.zeros(6)); sim.advance(); round(sim.observe().time, 3)
+0.01
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from robots.errors import RobotError, SceneError
+from robots.protocol import DetectedObject, Observation
+from robots.sim.mjcf import actuator_name, joint_name, link_body, scene_xml
+from robots.sim.presets import RobotPreset, make_robot
+from robots.sim.scenes import Scene, load_scene
+
+__all__ = ["SensorConfig", "Trajectory", "SnakeSim"]
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Sensor imperfections and extras (SI units).
+
+    ``delay_steps`` control steps of latency; ``dropout`` the probability that a step's
+    reading is lost (the previous one is held and ``Observation.dropped`` is set);
+    ``sensing_radius`` the distance from a link's centre to an object's edge within which the
+    object is detected; ``images`` any of ``"camera"`` and ``"lidar"`` (128x128x3, Section 2.1).
+    """
+
+    joint_noise: float = 0.0  # rad
+    position_noise: float = 0.0  # m
+    yaw_noise: float = 0.0  # rad
+    torque_noise: float = 0.0  # N m
+    delay_steps: int = 0
+    dropout: float = 0.0
+    sensing_radius: float = 0.5  # m
+    target_always_visible: bool = True  # the target's attraction is global (Section 3.2.1)
+    images: tuple[str, ...] = ()
+    image_size: int = 128
+    lidar_rays: int = 360
+    lidar_range: float = 3.0  # m
+
+    def __post_init__(self) -> None:
+        for name in ("joint_noise", "position_noise", "yaw_noise", "torque_noise", "sensing_radius", "lidar_range"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"SensorConfig.{name} must be a non-negative number, got {v!r}")
+        if not (isinstance(self.delay_steps, int) and self.delay_steps >= 0):
+            raise ValueError(f"SensorConfig.delay_steps must be a non-negative integer, got {self.delay_steps!r}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"SensorConfig.dropout must be in [0, 1), got {self.dropout!r}")
+        unknown = set(self.images) - {"camera", "lidar"}
+        if unknown:
+            raise ValueError(f"SensorConfig.images: unknown image {', '.join(sorted(unknown))}; use camera, lidar")
+
+
+@dataclass
+class Trajectory:
+    """Ground truth recorded at every control step (for metrics and plots)."""
+
+    time: list[float] = field(default_factory=list)
+    link_xy: list[np.ndarray] = field(default_factory=list)  # (n_links, 2)
+    head_yaw: list[float] = field(default_factory=list)
+    joint_angles: list[np.ndarray] = field(default_factory=list)
+    joint_velocities: list[np.ndarray] = field(default_factory=list)
+    joint_torques: list[np.ndarray] = field(default_factory=list)
+    commands: list[np.ndarray] = field(default_factory=list)
+    contacts: list[frozenset[str]] = field(default_factory=list)  # obstacles and walls touching the robot
+    target_xy: list[np.ndarray] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The recorded series as arrays (contacts as a boolean matrix over ``contact_names``)."""
+        names = sorted(set().union(*self.contacts)) if self.contacts else []
+        contact = np.array([[n in c for n in names] for c in self.contacts], dtype=bool).reshape(len(self.contacts), len(names))
+        return {
+            "time": np.asarray(self.time), "link_xy": np.asarray(self.link_xy), "head_yaw": np.asarray(self.head_yaw),
+            "joint_angles": np.asarray(self.joint_angles), "joint_velocities": np.asarray(self.joint_velocities),
+            "joint_torques": np.asarray(self.joint_torques), "commands": np.asarray(self.commands),
+            "target_xy": np.asarray(self.target_xy), "contact": contact, "contact_names": np.asarray(names, dtype=str),
+        }
+
+
+class SnakeSim:
+    """A planar snake robot in a MuJoCo scene, driven by joint-angle commands every control period."""
+
+    def __init__(
+        self,
+        robot: str | RobotPreset = "acm-r5",
+        scene: str | Path | Scene = "open",
+        seed: int | None = None,
+        sensors: SensorConfig | None = None,
+        **robot_overrides: float,
+    ) -> None:
+        self.robot = make_robot(robot, **robot_overrides)
+        self._scene_spec = scene
+        self.sensors = sensors or SensorConfig()
+        self._seed = seed
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self._renderer = None
+        self.clamped_commands = 0
+        self.reset(seed)
+
+    # ----------------------------------------------------------------- protocol
+    @property
+    def n_joints(self) -> int:
+        return self.robot.n_joints
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        lim = self.robot.joint_limit
+        return np.tile([-lim, lim], (self.n_joints, 1))
+
+    @property
+    def control_period(self) -> float:
+        return self.robot.control_period
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, seed: int | None = None) -> Observation:
+        """Rebuild the scene (randomised by ``seed``) and put the robot at its start pose."""
+        if seed is None:
+            seed = self._seed
+        self._seed = seed
+        spec = self._scene_spec
+        self.scene = spec if isinstance(spec, Scene) else load_scene(spec, seed=seed)
+        self._check_fits(self.scene)
+        xml = scene_xml(self.robot, self.scene)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(xml)
+        except ValueError as err:  # pragma: no cover - the generator is tested; this guards edits
+            raise SceneError(f"MuJoCo rejected the model of {self.robot.name} in {self.scene.name}: {err}") from None
+        self.data = mujoco.MjData(self.model)
+        self._index()
+        mujoco.mj_forward(self.model, self.data)
+        overlap = self._touching()
+        if overlap:
+            raise SceneError(
+                f"scene {self.scene.name}: the {self.robot.name} start pose overlaps {', '.join(sorted(overlap))}"
+            )
+        self.rng = np.random.default_rng(seed)
+        self.trajectory = Trajectory()
+        self._pending: deque[Observation] = deque()
+        self._last: Observation | None = None
+        self._command = np.zeros(self.n_joints)
+        self.clamped_commands = 0
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        self._record()
+        return self.observe()
+
+    def command(self, joint_angles: np.ndarray) -> None:
+        """Set the joint-angle targets (rad), clamped to the joint limits; NaN is refused."""
+        q = np.asarray(joint_angles, dtype=float)
+        if q.shape != (self.n_joints,):
+            raise ValueError(f"command needs {self.n_joints} joint angles, got shape {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError(f"command contains non-finite joint angles at joints {np.flatnonzero(~np.isfinite(q)) + 1}")
+        lim = self.robot.joint_limit
+        clipped = np.clip(q, -lim, lim)
+        if np.any(clipped != q):
+            self.clamped_commands += 1
+        self._command = clipped
+        self.data.ctrl[self._act] = clipped
+
+    def advance(self) -> None:
+        """One control period of physics (several substeps)."""
+        m, d = self.model, self.data
+        tx, ty = self.scene.target.position_at(d.time + self.control_period)
+        d.mocap_pos[self._target_mocap, :2] = (tx, ty)
+        mujoco.mj_step(m, d, nstep=self.robot.substeps)
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            raise RobotError(f"the simulation of {self.robot.name} in {self.scene.name} became unstable at t={d.time:.3f} s")
+        self._record()
+
+    def observe(self) -> Observation:
+        """The sensors' reading for the latest step (with the configured noise, delay, drop-outs)."""
+        truth = self._measure()
+        self._pending.append(truth)
+        while len(self._pending) > self.sensors.delay_steps + 1:
+            self._pending.popleft()
+        obs = self._pending[0]
+        if self._last is not None and self.sensors.dropout > 0 and self.rng.random() < self.sensors.dropout:
+            return replace(self._last, dropped=True)
+        self._last = obs
+        return obs
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> SnakeSim:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ----------------------------------------------------------------- internals
+    def _check_fits(self, scene: Scene) -> None:
+        x, y, h = scene.start
+        length = self.robot.n_links * self.robot.link_length
+        tail = (x - length * math.cos(h), y - length * math.sin(h))
+        aw, ah = scene.arena
+        if abs(tail[0]) > aw / 2 or abs(tail[1]) > ah / 2:
+            raise SceneError(
+                f"scene {scene.name}: the {self.robot.name} ({length:.2f} m long) does not fit behind its start pose; "
+                f"its tail would be at ({tail[0]:.2f}, {tail[1]:.2f}), outside the {aw} x {ah} m arena"
+            )
+
+    def _index(self) -> None:
+        m = self.model
+        n = self.robot.n_links
+        self._links = np.array([m.body(link_body(i)).id for i in range(n)])
+        self._centres = np.array([m.site(f"{link_body(i)}_centre").id for i in range(n)])
+        self._act = np.array([m.actuator(actuator_name(i)).id for i in range(1, n)])
+        self._qpos = np.array([m.sensor(f"{joint_name(i)}_pos").adr[0] for i in range(1, n)])
+        self._qvel = np.array([m.sensor(f"{joint_name(i)}_vel").adr[0] for i in range(1, n)])
+        self._tau = np.array([m.sensor(f"{actuator_name(i)}_torque").adr[0] for i in range(1, n)])
+        self._target_mocap = m.body_mocapid[m.body("target").id]
+        robot_geoms = {m.geom(f"{link_body(i)}_geom").id for i in range(n)}
+        self._robot_geom = np.zeros(m.ngeom, dtype=bool)
+        self._robot_geom[list(robot_geoms)] = True
+        self._object_index = np.full(m.ngeom, -1, dtype=int)  # geom id -> index into _geom_object_names
+        self._geom_object_names: list[str] = []
+        for g in range(m.ngeom):
+            name = m.geom(g).name
+            if name.startswith(("obstacle:", "wall:")):
+                self._object_index[g] = len(self._geom_object_names)
+                self._geom_object_names.append(name)
+        obstacles = self.scene.obstacles
+        self._poses_time = -1.0
+        self._object_names = ["target", *(o.name for o in obstacles)]
+        self._object_radius = np.array([self.scene.target.radius, *(o.radius for o in obstacles)])
+        self._object_movable = [False, *(o.movable for o in obstacles)]
+        self._object_xy = np.array([self.scene.target.position, *(o.position for o in obstacles)], dtype=float)
+        self._movable_rows = np.array([k + 1 for k, o in enumerate(obstacles) if o.movable], dtype=int)
+        self._movable_bodies = np.array([m.body(f"obstacle:{o.name}").id for o in obstacles if o.movable], dtype=int)
+
+    def _touching(self) -> frozenset[str]:
+        """The obstacles and walls in contact with the robot now."""
+        d = self.data
+        if d.ncon == 0:
+            return frozenset()
+        pairs = d.contact.geom[: d.ncon]
+        a, b = pairs[:, 0], pairs[:, 1]
+        idx = self._object_index
+        hits = np.concatenate([idx[b[self._robot_geom[a]]], idx[a[self._robot_geom[b]]]])
+        hits = hits[hits >= 0]
+        if hits.size == 0:
+            return frozenset()
+        return frozenset(self._geom_object_names[i] for i in np.unique(hits))
+
+    def _link_poses(self) -> np.ndarray:
+        """(n_links, 3) ground-truth link-centre poses, computed once per step."""
+        d = self.data
+        if self._poses_time == d.time:
+            return self._poses.copy()
+        poses = np.empty((self.robot.n_links, 3))
+        poses[:, :2] = d.site_xpos[self._centres, :2]
+        mats = d.xmat[self._links]
+        poses[:, 2] = np.arctan2(mats[:, 3], mats[:, 0])
+        self._poses, self._poses_time = poses, float(d.time)
+        return poses.copy()
+
+    def _record(self) -> None:
+        d = self.data
+        poses = self._link_poses()
+        sensed = d.sensordata
+        tr = self.trajectory
+        tr.time.append(float(d.time))
+        tr.link_xy.append(poses[:, :2])
+        tr.head_yaw.append(float(poses[0, 2]))
+        tr.joint_angles.append(sensed[self._qpos])  # fancy indexing copies
+        tr.joint_velocities.append(sensed[self._qvel])
+        tr.joint_torques.append(sensed[self._tau])
+        tr.commands.append(self._command)  # replaced, never mutated, by command()
+        tr.contacts.append(self._touching())
+        tr.target_xy.append(d.mocap_pos[self._target_mocap, :2].copy())
+
+    def object_positions(self) -> np.ndarray:
+        """(K+1, 2) positions of the target (row 0) and the obstacles, as they are now (m)."""
+        d = self.data
+        pos = self._object_xy
+        pos[0] = d.mocap_pos[self._target_mocap, :2]
+        if self._movable_rows.size:
+            pos[self._movable_rows] = d.xpos[self._movable_bodies, :2]
+        return pos.copy()
+
+    def _measure(self) -> Observation:
+        d, s = self.data, self.sensors
+        poses = self._link_poses()
+        q = d.sensordata[self._qpos].copy()
+        tau = d.sensordata[self._tau].copy()
+        rng = self.rng
+        if s.joint_noise:
+            q = q + rng.normal(0, s.joint_noise, q.shape)
+        if s.torque_noise:
+            tau = tau + rng.normal(0, s.torque_noise, tau.shape)
+        if s.position_noise:
+            poses[:, :2] += rng.normal(0, s.position_noise, (len(poses), 2))
+        if s.yaw_noise:
+            poses[:, 2] += rng.normal(0, s.yaw_noise, len(poses))
+        objects = []
+        xy = self.object_positions()
+        centres = poses[:, :2]
+        diff = centres[:, None, :] - xy[None, :, :]
+        near = np.sqrt((diff * diff).sum(axis=2)) - self._object_radius[None, :] <= s.sensing_radius  # [links, K+1]
+        seen = near.any(axis=0)
+        seen[0] |= s.target_always_visible
+        for k in np.flatnonzero(seen):
+            objects.append(DetectedObject(
+                "target" if k == 0 else "obstacle", xy[k], float(self._object_radius[k]), self._object_names[k],
+                tuple(near[:, k].nonzero()[0].tolist()), self._object_movable[k],
+            ))
+        images = {}
+        if s.images:
+            from robots.sim.rendering import camera_image, lidar_image
+
+            if "camera" in s.images:
+                images["camera"] = camera_image(self)
+            if "lidar" in s.images:
+                images["lidar"] = lidar_image(self)
+        return Observation(float(d.time), q, tau, poses, tuple(objects), images)
+
+    def __repr__(self) -> str:
+        return f"SnakeSim({self.robot.name!r}, scene={self.scene.name!r}, seed={self._seed}, t={self.time:.2f} s)"
