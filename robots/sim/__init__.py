@@ -12,5 +12,8 @@ if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
 from robots.sim.presets import PRESETS, RobotPreset, make_robot  # noqa: E402
 from robots.sim.scenes import Scene, load_scene, scene_names  # noqa: E402
 from robots.sim.simulation import SensorConfig, SnakeSim, Trajectory  # noqa: E402
+from robots.sim.env import ENV_ID, SnakeNavEnv, register  # noqa: E402
 
-__all__ = ["PRESETS", "RobotPreset", "make_robot", "Scene", "load_scene", "scene_names", "SensorConfig", "SnakeSim", "Trajectory"]
+register()
+
+__all__ = ["PRESETS", "RobotPreset", "make_robot", "Scene", "load_scene", "scene_names", "SensorConfig", "SnakeSim", "Trajectory", "ENV_ID", "SnakeNavEnv"]

@@ -115,7 +115,7 @@ def _floor_and_light(world: ET.Element, half: tuple[float, float]) -> None:
 def _assets(root: ET.Element) -> None:
     asset = ET.SubElement(root, "asset")
     ET.SubElement(asset, "texture", {"name": "grid", "type": "2d", "builtin": "checker", "width": "256", "height": "256",
-                                     "rgb1": "0.82 0.82 0.8", "rgb2": "0.74 0.74 0.72"})
+                                     "rgb1": "0.62 0.62 0.6", "rgb2": "0.52 0.52 0.5"})
     ET.SubElement(asset, "material", {"name": "grid", "texture": "grid", "texrepeat": "10 10", "reflectance": "0"})
 
 

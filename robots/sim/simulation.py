@@ -198,6 +198,15 @@ class SnakeSim:
         self._last = obs
         return obs
 
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo's warning counters that are non-zero (e.g. ``mjWARN_BADQACC``)."""
+        out = {}
+        for i in range(int(mujoco.mjtWarning.mjNWARNING)):
+            n = int(self.data.warning[i].number)
+            if n:
+                out[mujoco.mjtWarning(i).name] = n
+        return out
+
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()

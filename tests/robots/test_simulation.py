@@ -1,0 +1,139 @@
+"""The simulation against physical expectations: the serpenoid gait moves the robot forward,
+an offset steers it, lateral slip is small; every scene steps cleanly; seeds repeat."""
+
+import numpy as np
+import pytest
+
+from robots import Robot
+from robots.errors import SceneError
+from robots.gaits import serpenoid
+from robots.sim import PRESETS, SensorConfig, SnakeSim, load_scene, scene_names
+from robots.sim.metrics import lateral_slip_ratio
+
+
+def run_gait(robot, scene="open", seconds=6.0, offset=0.0, amplitude=0.6, seed=0, **kw):
+    sim = SnakeSim(robot, scene, seed=seed, **kw)
+    for _ in range(round(seconds / sim.control_period)):
+        sim.command(serpenoid(sim.time, amplitude, offset, sim.n_joints))
+        sim.advance()
+    return sim
+
+
+def body_heading(xy):
+    axis = xy[:, 0] - xy[:, -1]
+    return np.unwrap(np.arctan2(axis[:, 1], axis[:, 0]))
+
+
+@pytest.mark.parametrize("robot", sorted(PRESETS))
+def test_serpenoid_moves_forward_with_small_lateral_slip(robot):
+    sim = run_gait(robot)
+    a = sim.trajectory.arrays()
+    xy = a["link_xy"]
+    heading = sim.scene.start[2]
+    disp = xy[-1].mean(axis=0) - xy[0].mean(axis=0)
+    forward = disp @ np.array([np.cos(heading), np.sin(heading)])
+    body = sim.robot.n_links * sim.robot.link_length
+    assert forward > 0.5 * body, f"{robot} moved {forward:.2f} m forward in 6 s"
+    assert lateral_slip_ratio(xy, a["time"]) < 0.3
+
+
+@pytest.mark.parametrize("robot", sorted(PRESETS))
+def test_offset_steers_clockwise_when_positive(robot):
+    straight = body_heading(run_gait(robot, seconds=4.0).trajectory.arrays()["link_xy"])
+    right = body_heading(run_gait(robot, seconds=4.0, offset=0.1).trajectory.arrays()["link_xy"])
+    left = body_heading(run_gait(robot, seconds=4.0, offset=-0.1).trajectory.arrays()["link_xy"])
+    turn = lambda h: h[-100:].mean() - h[:100].mean()  # noqa: E731
+    assert turn(right) < -0.3 < 0.3 < turn(left)
+    assert abs(turn(straight)) < 0.3
+
+
+@pytest.mark.parametrize("robot", sorted(PRESETS))
+@pytest.mark.parametrize("scene", scene_names())
+def test_every_scene_steps_five_seconds_without_warnings(robot, scene):
+    sim = run_gait(robot, scene, seconds=5.0, seed=1)
+    assert sim.warnings() == {}
+    assert np.all(np.isfinite(sim.data.qpos))
+
+
+def test_same_seed_same_trajectory():
+    a = run_gait("jaw-i", "random", seconds=2.0, seed=5).trajectory.arrays()["link_xy"]
+    b = run_gait("jaw-i", "random", seconds=2.0, seed=5).trajectory.arrays()["link_xy"]
+    c = run_gait("jaw-i", "random", seconds=2.0, seed=6).trajectory.arrays()["link_xy"]
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_robot_protocol_and_commands():
+    sim = SnakeSim("jaw-i", "open", seed=0)
+    assert isinstance(sim, Robot)
+    assert sim.joint_limits.shape == (6, 2) and sim.control_period == 0.01
+    with pytest.raises(ValueError, match="non-finite"):
+        sim.command(np.array([0, 0, np.nan, 0, 0, 0]))
+    with pytest.raises(ValueError, match="needs 6 joint angles"):
+        sim.command(np.zeros(5))
+    sim.command(np.full(6, 10.0))
+    assert sim.clamped_commands == 1
+    np.testing.assert_allclose(sim.data.ctrl, np.pi)
+
+
+def test_a_robot_that_does_not_fit_is_named():
+    with pytest.raises(SceneError, match="does not fit behind its start pose"):
+        SnakeSim("acm-r5", "open", seed=0, n_joints=16)
+
+
+def test_target_moves_on_schedule(tmp_path):
+    import json
+
+    path = tmp_path / "moving.json"
+    path.write_text(json.dumps({"arena": [4, 4], "start": {"position": [0, 0]},
+                                "target": {"position": [1, 1], "shifts": [{"time": 0.05, "position": [-1, 1.5]}]}}))
+    sim = SnakeSim("jaw-i", path, seed=0)
+    for _ in range(6):
+        sim.advance()
+    (target,) = sim.observe().targets
+    np.testing.assert_allclose(target.position, [-1, 1.5])
+
+
+def test_detections_name_the_links_near_each_object():
+    sim = SnakeSim("acm-r5", "train-1", seed=0, sensors=SensorConfig(sensing_radius=0.3))
+    obs = sim.observe()
+    (target,) = obs.targets
+    assert target.near_links == ()  # far, but the target is always visible
+    head = obs.link_poses[0, :2]
+    scene = load_scene("train-1", seed=0)
+    (o,) = scene.obstacles
+    expected = np.linalg.norm(obs.link_poses[:, :2] - o.position, axis=1) - o.radius <= 0.3
+    found = {d.name: d.near_links for d in obs.obstacles}
+    assert found.get("obstacle", ()) == tuple(np.flatnonzero(expected))
+    assert np.linalg.norm(head - o.position) > 0
+
+
+def test_sensor_noise_delay_and_dropout():
+    clean = SnakeSim("jaw-i", "open", seed=0)
+    noisy = SnakeSim("jaw-i", "open", seed=0, sensors=SensorConfig(joint_noise=0.05, position_noise=0.01))
+    for sim in (clean, noisy):
+        for _ in range(20):
+            sim.command(serpenoid(sim.time, 0.5, 0, 6))
+            sim.advance()
+    d = noisy.observe().joint_angles - clean.observe().joint_angles
+    assert 0.01 < np.std(d) < 0.15
+
+    delayed = SnakeSim("jaw-i", "open", seed=0, sensors=SensorConfig(delay_steps=3))
+    times = []
+    for _ in range(6):
+        delayed.advance()
+        times.append(delayed.observe().time)
+    np.testing.assert_allclose(times[3:], [0.01, 0.02, 0.03], atol=1e-9)
+
+    lossy = SnakeSim("jaw-i", "open", seed=0, sensors=SensorConfig(dropout=0.5))
+    flags = []
+    for _ in range(200):
+        lossy.advance()
+        obs = lossy.observe()
+        flags.append(obs.dropped)
+        assert np.all(np.isfinite(obs.joint_angles))
+    assert 0.3 < np.mean(flags) < 0.7
+    with pytest.raises(ValueError, match="dropout"):
+        SensorConfig(dropout=1.5)
+    with pytest.raises(ValueError, match="unknown image"):
+        SensorConfig(images=("sonar",))
