@@ -17,7 +17,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/pgm-snake verify --markdown runs/demo/derivations.md
+	$(VENV)/bin/pgm-snake verify --failing --markdown runs/demo/derivations.md
+	$(VENV)/bin/pgm-snake simulate --robot acm-r5 --scene peg-array --seconds 20 --seed 0 --out runs/demo/peg-array
 
 test: $(STAMP)
 	$(PY) -m pytest
@@ -27,6 +28,7 @@ verify: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/separation.py
+	$(PY) bench/sim.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

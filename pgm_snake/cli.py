@@ -2,15 +2,19 @@
 
 ``pgm-snake verify`` prints the table of the thesis's Markov properties (and writes it as
 Markdown with ``--markdown``); ``pgm-snake check MODEL CLAIM`` checks one claim on a thesis
-model; ``pgm-snake models`` lists the models.
+model; ``pgm-snake models`` lists the models; ``pgm-snake simulate`` runs the open-loop
+serpenoid gait in the MuJoCo simulation and writes a run folder with metrics and plots.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from models.errors import GraphError
 from models.zoo import READINGS, THESIS_MODELS, decompositions, thesis_model, verify
@@ -33,6 +37,19 @@ def _times(text: str) -> range:
     return range(a, b + 1)
 
 
+def _positive(kind):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a {kind.__name__}, got {text!r}") from None
+        if not (value > 0 and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        return value
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pgm-snake", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -52,6 +69,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--times", type=_times, default=range(1, 7), help="values of t, e.g. 1:6 (default)")
 
     sub.add_parser("models", help="list the thesis's models")
+
+    from robots.sim import PRESETS, scene_names
+
+    p = sub.add_parser("simulate", help="run the open-loop serpenoid gait in the MuJoCo simulation")
+    p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
+    p.add_argument("--scene", default="peg-array", help=f"a shipped scene ({', '.join(scene_names())}) or a JSON file")
+    p.add_argument("--seconds", type=_positive(float), default=20.0, help="simulated time (s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--amplitude", type=float, default=0.6, help="serpenoid amplitude (rad)")
+    p.add_argument("--offset", type=float, default=0.0, help="serpenoid offset (rad); positive turns clockwise")
+    p.add_argument("--omega", type=_positive(float), default=math.pi, help="temporal frequency (rad/s)")
+    p.add_argument("--out", default=None, help="run folder (default runs/<scene>-<robot>-seed<seed>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -86,11 +116,46 @@ def _cmd_models(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from pgm_snake.simulate import GaitParams, run_open_loop, write_run
+    from robots.sim import SnakeSim
+
+    sim = SnakeSim(args.robot, args.scene, seed=args.seed)
+    folder = Path(args.out or f"runs/{sim.scene.name}-{args.robot}-seed{args.seed}")
+    gait = GaitParams(args.amplitude, args.offset, args.omega)
+    config = {"controller": "serpenoid (open loop)", "robot": args.robot, "scene": sim.scene.name, "seed": args.seed,
+              "seconds": args.seconds, "gait": {"amplitude": gait.amplitude, "offset": gait.offset, "omega": gait.omega}}
+    write_run(folder, sim, None, config, complete=False)
+    t0 = time.perf_counter()
+    try:
+        metrics = run_open_loop(sim, args.seconds, gait, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        write_run(folder, sim, None, {**config, "interrupted_at": sim.time}, complete=False)
+        print(f"\ninterrupted at t = {sim.time:.2f} s; partial run written to {folder}", file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - t0
+    write_run(folder, sim, metrics, {**config, "wall_seconds": wall}, complete=True)
+    m = metrics
+    print(f"{sim.robot.name} on {sim.scene.name} (seed {args.seed}), serpenoid open loop, {m.duration:.1f} s simulated "
+          f"in {wall:.2f} s ({m.duration / max(wall, 1e-9):.0f}x real time)")
+    print(f"  success {m.success}; time to target {m.time_to_target if m.time_to_target is None else round(m.time_to_target, 2)} s; "
+          f"gait cycles {m.gait_cycles:.1f}; unexpected collisions {m.unexpected_collisions}")
+    print(f"  path {m.path_length:.2f} m, head speed {m.mean_head_speed:.2f} m/s, RMSE to reference "
+          f"{m.rmse_to_reference:.3f} m, energy {m.energy:.1f} J, peak torque {m.peak_abs_torque:.2f} N m")
+    print(f"wrote {folder}/: config.json metrics.json trajectory.npz top_view.png joints.png")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models}
+    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate}
+    from robots.errors import RobotError
+
     try:
         return commands[args.command](args)
+    except RobotError as err:
+        print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
+        return 2
     except GraphError as err:
         print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
         return 2

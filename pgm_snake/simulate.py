@@ -1,0 +1,87 @@
+"""Open-loop runs in the simulation: the serpenoid baseline (1.11), its metrics and plots.
+
+A run folder holds ``config.json``, ``metrics.json``, ``trajectory.npz``, ``top_view.png``
+and ``joints.png``; every file is written atomically, and ``config.json`` says
+``"complete": false`` until the run has finished (an interrupted run is marked partial).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from pgm_snake.files import write_bytes_atomic, write_text_atomic
+from robots.gaits import serpenoid
+from robots.sim import SnakeSim
+from robots.sim.metrics import RunMetrics, compute_metrics, reference_path
+from robots.sim.plotting import plot_top_view
+
+__all__ = ["GaitParams", "run_open_loop", "write_run"]
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    amplitude: float = 0.6  # rad
+    offset: float = 0.0  # rad
+    omega: float = math.pi  # rad/s
+    beta: float | None = None  # rad; None: -2 pi / n_joints (head first)
+
+
+def run_open_loop(sim: SnakeSim, seconds: float, gait: GaitParams = GaitParams(), progress: bool = False) -> RunMetrics:
+    """Drive ``sim`` with the serpenoid gait for ``seconds`` (stopping at the target)."""
+    steps = round(seconds / sim.control_period)
+    target_r = sim.scene.target.radius
+    for _ in tqdm(range(steps), disable=not progress, desc=f"{sim.robot.name} on {sim.scene.name}", unit="step"):
+        q = serpenoid(sim.time, gait.amplitude, gait.offset, sim.n_joints, omega=gait.omega, beta=gait.beta)
+        sim.command(q)
+        sim.advance()
+        head = sim.trajectory.link_xy[-1][0]
+        if np.hypot(*(head - sim.trajectory.target_xy[-1])) <= target_r:
+            break
+    return compute_metrics(sim.trajectory, sim.scene, omega=gait.omega)
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    return buf.getvalue()
+
+
+def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | None, config: dict, complete: bool) -> Path:
+    """Write the run folder (see the module docstring)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
+    if metrics is not None:
+        write_text_atomic(folder / "metrics.json", json.dumps(metrics.as_dict(), indent=1))
+    arrays = sim.trajectory.arrays()
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    write_bytes_atomic(folder / "trajectory.npz", buf.getvalue())
+    fig, ax = plt.subplots(figsize=(7, 7 * sim.scene.arena[1] / sim.scene.arena[0]))
+    plot_top_view(sim.trajectory, sim.scene, ax=ax, reference=reference_path(sim.scene, arrays["link_xy"][0, 0]),
+                  title=f"{config.get('controller', 'serpenoid')}: {sim.robot.name} on {sim.scene.name}")
+    write_bytes_atomic(folder / "top_view.png", _png(fig))
+    plt.close(fig)
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    t = arrays["time"]
+    for j in range(arrays["joint_angles"].shape[1]):
+        axs[0].plot(t, np.degrees(arrays["joint_angles"][:, j]), lw=0.8, label=f"joint {j + 1}")
+        axs[1].plot(t, arrays["joint_torques"][:, j], lw=0.8)
+    axs[0].set_ylabel("joint angle (deg)")
+    axs[1].set_ylabel("joint torque (N m)")
+    axs[1].set_xlabel("time (s)")
+    axs[0].legend(ncol=4, fontsize=7)
+    write_bytes_atomic(folder / "joints.png", _png(fig))
+    plt.close(fig)
+    return folder
