@@ -82,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--omega", type=_positive(float), default=math.pi, help="temporal frequency (rad/s)")
     p.add_argument("--out", default=None, help="run folder (default runs/<scene>-<robot>-seed<seed>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--video", action="store_true", help="also write video.gif from the overhead camera (needs OpenGL)")
     return parser
 
 
@@ -117,24 +118,35 @@ def _cmd_models(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from pgm_snake.simulate import GaitParams, run_open_loop, write_run
+    from pgm_snake.simulate import GaitParams, GifRecorder, run_open_loop, write_run
     from robots.sim import SnakeSim
+    from robots.sim.rendering import rendering_available
 
     sim = SnakeSim(args.robot, args.scene, seed=args.seed)
     folder = Path(args.out or f"runs/{sim.scene.name}-{args.robot}-seed{args.seed}")
     gait = GaitParams(args.amplitude, args.offset, args.omega)
     config = {"controller": "serpenoid (open loop)", "robot": args.robot, "scene": sim.scene.name, "seed": args.seed,
               "seconds": args.seconds, "gait": {"amplitude": gait.amplitude, "offset": gait.offset, "omega": gait.omega}}
+    recorder = None
+    if args.video:
+        ok, why = rendering_available()
+        if ok:
+            recorder = GifRecorder()
+        else:
+            print(f"no video: {why}", file=sys.stderr)
+            config["video"] = f"not recorded: {why}"
     write_run(folder, sim, None, config, complete=False)
     t0 = time.perf_counter()
     try:
-        metrics = run_open_loop(sim, args.seconds, gait, progress=not args.no_progress)
+        metrics = run_open_loop(sim, args.seconds, gait, progress=not args.no_progress, on_step=recorder)
     except KeyboardInterrupt:
         write_run(folder, sim, None, {**config, "interrupted_at": sim.time}, complete=False)
         print(f"\ninterrupted at t = {sim.time:.2f} s; partial run written to {folder}", file=sys.stderr)
         return 130
     wall = time.perf_counter() - t0
     write_run(folder, sim, metrics, {**config, "wall_seconds": wall}, complete=True)
+    if recorder is not None and recorder.frames:
+        print(f"wrote {recorder.save(folder / 'video.gif', sim.control_period)}")
     m = metrics
     print(f"{sim.robot.name} on {sim.scene.name} (seed {args.seed}), serpenoid open loop, {m.duration:.1f} s simulated "
           f"in {wall:.2f} s ({m.duration / max(wall, 1e-9):.0f}x real time)")

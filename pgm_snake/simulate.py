@@ -22,7 +22,7 @@ from robots.sim import SnakeSim
 from robots.sim.metrics import RunMetrics, compute_metrics, reference_path
 from robots.sim.plotting import plot_top_view
 
-__all__ = ["GaitParams", "run_open_loop", "write_run"]
+__all__ = ["GaitParams", "run_open_loop", "write_run", "GifRecorder"]
 
 
 @dataclass(frozen=True)
@@ -33,14 +33,18 @@ class GaitParams:
     beta: float | None = None  # rad; None: -2 pi / n_joints (head first)
 
 
-def run_open_loop(sim: SnakeSim, seconds: float, gait: GaitParams = GaitParams(), progress: bool = False) -> RunMetrics:
-    """Drive ``sim`` with the serpenoid gait for ``seconds`` (stopping at the target)."""
+def run_open_loop(sim: SnakeSim, seconds: float, gait: GaitParams = GaitParams(), progress: bool = False,
+                  on_step=None) -> RunMetrics:
+    """Drive ``sim`` with the serpenoid gait for ``seconds`` (stopping at the target);
+    ``on_step(sim, k)`` is called after each control step (e.g. to grab video frames)."""
     steps = round(seconds / sim.control_period)
     target_r = sim.scene.target.radius
-    for _ in tqdm(range(steps), disable=not progress, desc=f"{sim.robot.name} on {sim.scene.name}", unit="step"):
+    for k in tqdm(range(steps), disable=not progress, desc=f"{sim.robot.name} on {sim.scene.name}", unit="step"):
         q = serpenoid(sim.time, gait.amplitude, gait.offset, sim.n_joints, omega=gait.omega, beta=gait.beta)
         sim.command(q)
         sim.advance()
+        if on_step is not None:
+            on_step(sim, k)
         head = sim.trajectory.link_xy[-1][0]
         if np.hypot(*(head - sim.trajectory.target_xy[-1])) <= target_r:
             break
@@ -85,3 +89,26 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | None, config: d
     write_bytes_atomic(folder / "joints.png", _png(fig))
     plt.close(fig)
     return folder
+
+
+class GifRecorder:
+    """Frames of the overhead camera every ``every`` control steps, saved as an animated GIF."""
+
+    def __init__(self, every: int = 5):
+        self.every = every
+        self.frames: list[np.ndarray] = []
+
+    def __call__(self, sim: SnakeSim, k: int) -> None:
+        if k % self.every == 0:
+            from robots.sim.rendering import camera_image
+
+            self.frames.append(camera_image(sim))
+
+    def save(self, path: Path, control_period: float) -> Path:
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in self.frames]
+        buf = io.BytesIO()
+        images[0].save(buf, format="GIF", save_all=True, append_images=images[1:],
+                       duration=round(1000 * control_period * self.every), loop=0)
+        return write_bytes_atomic(path, buf.getvalue())

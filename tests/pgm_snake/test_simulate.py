@@ -21,7 +21,7 @@ def test_simulate_writes_a_complete_run_folder(tmp_path, capsys):
 
 
 def test_an_interrupted_run_is_written_and_marked_partial(tmp_path, monkeypatch, capsys):
-    def interrupted(sim, seconds, gait, progress=False):
+    def interrupted(sim, seconds, gait, progress=False, on_step=None):
         for _ in range(10):
             sim.advance()
         raise KeyboardInterrupt
@@ -42,3 +42,19 @@ def test_simulate_rejects_bad_input(capsys):
         main(["simulate", "--seconds", "0"])
     with pytest.raises(SystemExit):
         main(["simulate", "--robot", "acm-r6"])
+
+
+def test_video_when_a_rendering_backend_exists(tmp_path, capsys):
+    from robots.sim.rendering import rendering_available
+
+    ok, why = rendering_available()
+    out = tmp_path / "video"
+    assert main(["simulate", "--robot", "jaw-i", "--scene", "open", "--seconds", "0.3", "--out", str(out),
+                 "--no-progress", "--video"]) == 0
+    if not ok:
+        assert "no video" in capsys.readouterr().err
+        pytest.skip(why)
+    from PIL import Image
+
+    with Image.open(out / "video.gif") as gif:
+        assert gif.n_frames == 6 and gif.size == (128, 128)
