@@ -1,0 +1,133 @@
+"""Sequential importance sampling over the joint shape state (CenBC, Table 3.1).
+
+One step: draw ``X_{t+1}`` from the proposal ``f`` and weight once by the dynamics over the
+proposal (the initial weighting; the two cancel when the proposal is the dynamics); then
+``rounds`` times add the other log-factors that the model attaches to the new slice (input
+influence and measurement, (3.11)), normalise, and resample between rounds (and after the last
+when the ESS falls under ``ess_threshold * N``); predict with the weighted mean. The estimate
+(state, ESS, particles, log-weights) is taken after the last weighting, before its resampling.
+The decoupled backend (DecBC) is this filter with the MNSF as its input term.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from inference.base import Estimate, Prior, Surroundings, guard_log_weights
+from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from models.densities import RandomWalk
+
+__all__ = ["WeightTerm", "JointStateFilter"]
+
+# term(x_new [N, L, D], x_old [N, L, D], observation [L, D] | None, objects | None) -> [N]
+TermFn = Callable[[torch.Tensor, torch.Tensor, "torch.Tensor | None", "Surroundings | None"], torch.Tensor]
+
+
+@dataclass(frozen=True)
+class WeightTerm:
+    """One log-factor of the weight update, named after the factor of the graph it stands for."""
+
+    name: str
+    fn: TermFn
+    sign: float = 1.0  # -1 for the proposal, which divides
+    every_round: bool = True  # False: applied once per step (dynamics, proposal: the initial weighting)
+
+
+class JointStateFilter:
+    """A particle filter over ``[N, L, D]`` shape particles with an assembled weight update."""
+
+    def __init__(
+        self,
+        n_particles: int,
+        n_links: int,
+        terms: list[WeightTerm],
+        proposal: RandomWalk,
+        rounds: int = 3,
+        resampler: str = "systematic",
+        ess_threshold: float = 0.5,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+        state_dim: int = 2,
+        name: str = "sis",
+    ) -> None:
+        if n_particles < 1 or n_links < 1 or rounds < 1:
+            raise ValueError(f"need particles >= 1, links >= 1, rounds >= 1; got {n_particles}, {n_links}, {rounds}")
+        if not 0.0 <= ess_threshold <= 1.0:
+            raise ValueError(f"ess_threshold must be in [0, 1], got {ess_threshold}")
+        self.n, self.L, self.D = n_particles, n_links, state_dim
+        self.terms, self.proposal = list(terms), proposal
+        self.rounds, self.ess_threshold = rounds, ess_threshold
+        self.resample = get_resampler(resampler)
+        self.device, self.dtype = torch.device(device), dtype
+        self.seed = seed
+        self.name = name
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.particles: torch.Tensor | None = None
+        self.log_weights: torch.Tensor | None = None
+        self.degenerate_steps = 0
+
+    def init(self, prior: Prior) -> Estimate:
+        """Draw the initial particles from the prior; weights uniform."""
+        if prior.mean.shape != (self.L, self.D):
+            raise ValueError(f"prior must be [{self.L}, {self.D}], got {tuple(prior.mean.shape)}")
+        self.generator.manual_seed(self.seed)
+        mean = prior.mean.to(self.device, self.dtype)
+        std = prior.std.to(self.device, self.dtype)
+        noise = torch.randn((self.n, self.L, self.D), generator=self.generator, device=self.device, dtype=self.dtype)
+        self.particles = mean + std * noise
+        self.log_weights = torch.full((self.n,), -torch.log(torch.tensor(float(self.n))).item(), device=self.device, dtype=self.dtype)
+        self.degenerate_steps = 0
+        return self._estimate(self.particles, self.log_weights, False, False)
+
+    def _estimate(self, x: torch.Tensor, log_w: torch.Tensor, resampled: bool, recovered: bool, **info) -> Estimate:
+        w = torch.exp(log_w)
+        state = torch.einsum("n,nld->ld", w, x)
+        return Estimate(state, float(effective_sample_size(log_w)), x, log_w, resampled, recovered, info)
+
+    def _resample(self, log_w: torch.Tensor, *arrays: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        idx = self.resample(torch.exp(log_w), self.generator)
+        uniform = torch.full_like(log_w, -torch.log(torch.tensor(float(self.n))).item())
+        return (uniform, *(a[idx] for a in arrays))
+
+    def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None) -> Estimate:
+        """Predict ``X_{t+1}`` given the observation ``Q_t`` (``[L, D]`` or None) and the objects."""
+        if self.particles is None:
+            raise RuntimeError(f"{self.name}: call init(prior) before step()")
+        if observation is not None:
+            observation = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
+            if observation.shape != (self.L, self.D):
+                raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(observation.shape)}")
+            if not bool(torch.all(torch.isfinite(observation))):
+                observation = None  # a lost reading: weight by the other factors only
+        if objects is not None:
+            objects = objects.to(self.device, self.dtype)
+        x_old = self.particles
+        x_new = self.proposal.sample(x_old, self.generator)
+        log_w = self.log_weights
+        resampled = recovered = False
+        once = [t for t in self.terms if not t.every_round]
+        if once:
+            incr = sum(t.sign * t.fn(x_new, x_old, observation, objects) for t in once)
+            log_w, dead = guard_log_weights(log_w, log_w + incr)
+            log_w = normalise_log_weights(log_w)
+        repeated = [t for t in self.terms if t.every_round]
+        for j in range(self.rounds):
+            incr = torch.zeros_like(log_w)
+            for term in repeated:
+                incr = incr + term.sign * term.fn(x_new, x_old, observation, objects)
+            new_w, dead = guard_log_weights(log_w, log_w + incr)
+            if bool(dead):
+                recovered = True
+                self.degenerate_steps += 1
+            log_w = normalise_log_weights(new_w)
+            if j == self.rounds - 1:
+                estimate = self._estimate(x_new, log_w, resampled, recovered)
+            if j < self.rounds - 1 or float(effective_sample_size(log_w)) < self.ess_threshold * self.n:
+                log_w, x_new, x_old = self._resample(log_w, x_new, x_old)
+                resampled = True
+        self.particles, self.log_weights = x_new, log_w
+        return estimate

@@ -1,0 +1,163 @@
+"""The thesis's densities as small, named, batched functions in log space (particles first).
+
+Shape particles are ``[N, L, D]`` (``D = 2``: amplitude ``A``, offset ``gamma`` in rad); every
+function returns log-densities ``[N]`` (or ``[L, N]`` for the per-link ones). Distributions
+come from ``torch.distributions``; the unnormalised potentials of (3.13)-(3.14) are
+log-factors. Input densities are evaluated on predicted workspace geometry
+(:mod:`models.kinematics`), not on shape increments (DESIGN.md).
+
+Learned versions (the thesis's BNNs) plug in by having the same signature.
+
+>>> import torch
+>>> g = torch.Generator().manual_seed(0)
+>>> rw = RandomWalk(sigma=0.1)
+>>> x = torch.zeros(4, 3, 2)
+>>> rw.log_prob(rw.sample(x, g), x).shape
+torch.Size([4])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch.distributions import Normal
+
+__all__ = [
+    "RandomWalk",
+    "bhattacharyya_gaussian",
+    "shape_likelihood",
+    "gaussian_observation",
+    "target_attraction",
+    "obstacle_repulsion",
+    "near_obstacles",
+    "link_constraint",
+    "stimulus_propagation",
+    "object_link_stimulus",
+    "inter_link_likelihood",
+    "modulated_dynamics",
+]
+
+_MAX_EXP = 60.0  # clamp for exp(-arg): beyond it the term is 0 to double precision anyway
+
+
+@dataclass(frozen=True)
+class RandomWalk:
+    """Gaussian random-walk dynamics and proposal, (3.11) and Section 5.2.4:
+    ``x_{t+1} = x_t + N(0, sigma^2)`` per component (rad)."""
+
+    sigma: float | tuple[float, ...] = 0.05
+
+    def _scale(self, like: torch.Tensor) -> torch.Tensor:
+        return torch.as_tensor(self.sigma, dtype=like.dtype, device=like.device)
+
+    def sample(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+        return x + noise * self._scale(x)
+
+    def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, event_dims: int = 2) -> torch.Tensor:
+        """Summed over the last ``event_dims`` axes (2 for ``[N, L, D]``, 1 for per-link ``[L, N, D]``)."""
+        lp = Normal(x_old, self._scale(x_old)).log_prob(x_new)
+        return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
+
+
+def bhattacharyya_gaussian(mu1: torch.Tensor, var1: torch.Tensor, mu2: torch.Tensor, var2: torch.Tensor) -> torch.Tensor:
+    """Bhattacharyya distance between diagonal Gaussians, summed over the last axis:
+    ``(mu1-mu2)^2 / (8 v) + log(v / sqrt(var1 var2)) / 2`` with ``v = (var1 + var2) / 2``."""
+    v = 0.5 * (var1 + var2)
+    return ((mu1 - mu2) ** 2 / (8 * v) + 0.5 * torch.log(v / torch.sqrt(var1 * var2))).sum(-1)
+
+
+def shape_likelihood(x: torch.Tensor, q: torch.Tensor, sigma_m: float = 0.5, particle_var: float = 0.01,
+                     observation_var: float = 0.01) -> torch.Tensor:
+    """(3.15): ``log p(Q | X) = -d_m^2 / sigma_m^2`` with ``d_m`` the Bhattacharyya distance between
+    the predicted shape ``N(x, particle_var)`` and the observed ``N(q, observation_var)``, summed
+    over links. ``x``: ``[N, L, D]``, ``q``: ``[L, D]``. (The constant ``alpha_m`` cancels.)"""
+    v1 = torch.full_like(x, particle_var)
+    v2 = torch.full_like(q, observation_var).expand_as(x)
+    d = bhattacharyya_gaussian(x, v1, q.expand_as(x), v2).sum(-1)
+    return -(d**2) / sigma_m**2
+
+
+def gaussian_observation(x: torch.Tensor, q: torch.Tensor, sigma_o: float = 0.1, event_dims: int = 2) -> torch.Tensor:
+    """Section 5.2.3: ``q ~ N(x, sigma_o^2)`` per component, summed over the last ``event_dims``
+    axes (``[N, L, D] -> [N]`` with 2; per-link ``[L, N, D]`` with ``q`` ``[L, 1, D]`` and 1)."""
+    lp = Normal(x, sigma_o).log_prob(q.expand_as(x))
+    return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
+
+
+def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_a: float = 2.0) -> torch.Tensor:
+    """(3.13)/(5.19): ``log p(O_a | X) = -d_a^2 / sigma_a^2`` with ``d_a`` the predicted head's
+    distance to the target (m). ``link_xy``: ``[N, links, 2]`` predicted; ``target``: ``[2]`` or None
+    (no target: a flat density, zeros)."""
+    if target is None:
+        return torch.zeros(link_xy.shape[0], dtype=link_xy.dtype, device=link_xy.device)
+    d2 = ((link_xy[:, 0, :] - target) ** 2).sum(-1)
+    return -d2 / sigma_a**2
+
+
+def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:
+    """``[links, K]`` mask of the obstacles whose edge lies within ``radius`` of each link's current
+    centre (``link_xy`` ``[links, 2]``): only these enter (3.14) ("we only consider neighbouring
+    obstacles", Section 3.2.1)."""
+    if obstacles.numel() == 0:
+        return torch.zeros(link_xy.shape[0], 0, dtype=torch.bool, device=link_xy.device)
+    gap = torch.cdist(link_xy, obstacles) - radii[None, :]
+    return gap <= radius
+
+
+def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, mask: torch.Tensor,
+                       sigma_r: float = 0.15, alpha_r: float = 1.05) -> torch.Tensor:
+    """(3.14)/(5.20): ``sum over links l and near obstacles k of log(1 - exp(-d_lk^2 / sigma_r^2) / alpha_r)``
+    with ``d_lk`` the predicted link's distance to obstacle ``k``'s edge (m); ``alpha_r > 1`` keeps
+    the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
+    :func:`near_obstacles`."""
+    n = link_xy.shape[0]
+    if obstacles.numel() == 0 or not bool(mask.any()):
+        return torch.zeros(n, dtype=link_xy.dtype, device=link_xy.device)
+    li, ki = mask.nonzero(as_tuple=True)  # only the near (link, obstacle) pairs: [P]
+    diff = link_xy[:, li, :] - obstacles[ki]  # [N, P, 2]
+    d = torch.clamp(torch.sqrt((diff * diff).sum(-1)) - radii[ki], min=0.0)
+    arg = torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)
+    return torch.log1p(-torch.exp(-arg) / alpha_r).sum(-1)
+
+
+# ------------------------------------------------------------------ MNSF terms (4.15), (4.19)
+def link_constraint(v_next: torch.Tensor, v: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
+    """(4.15) "link-constraint" ``p(v^{l+1} | v^l)``: the state increments of neighbouring links are
+    Gaussian-coupled, ``v^{l+1} ~ N(v^l, sigma_c^2)``. Increments ``[N, D]`` -> ``[N]``."""
+    return Normal(v, sigma_c).log_prob(v_next).sum(-1)
+
+
+def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.Tensor, sigma_c: float = 0.1,
+                         reach: float = 0.3) -> torch.Tensor:
+    """(4.15) "stimulus-propagation" ``p(v^{l+1} | v^l, o^k)``: near the object the coupling tightens,
+    ``v^{l+1} ~ N(v^l, sigma_c^2 (1 + gap / reach) / 2)`` with ``gap`` the next link's distance to the
+    object's edge (m): the stimulus propagates along the body where the object presses."""
+    scale = sigma_c * torch.sqrt(0.5 * (1.0 + torch.clamp(gap_next, min=0.0) / reach))
+    return Normal(v, scale[:, None]).log_prob(v_next).sum(-1)
+
+
+def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float, sigma_r: float = 0.15,
+                         alpha_r: float = 1.05) -> torch.Tensor:
+    """(4.15) "object-link-stimulus" ``p(o^k | v^0)``: a kernel on the relative pose of Fig. 4.5 —
+    the (3.14) repulsion of the first link touching the object, from its predicted centre
+    ``link_xy`` ``[N, 2]``."""
+    d = torch.clamp(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, min=0.0)
+    return torch.log1p(-torch.exp(-torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)) / alpha_r)
+
+
+def inter_link_likelihood(x_j: torch.Tensor, x_i: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
+    """(5.9) inter-link likelihood ``p(x^j | x^i)``: Gaussian coupling of neighbouring links' states,
+    ``x^j ~ N(x^i, sigma_c^2)``; broadcasts over leading axes, sums the last."""
+    return Normal(x_i, sigma_c).log_prob(x_j).sum(-1)
+
+
+def modulated_dynamics(x: torch.Tensor, x_prev: torch.Tensor, action: torch.Tensor, k: tuple[float, float] = (0.5, 0.5),
+                       sigma: tuple[float, float] = (0.05, 0.05)) -> torch.Tensor:
+    """(6.7)-(6.8): ``p(x_t, a_{t-1} | x_{t-1}) = N(x_t; x_{t-1} + k * a, diag(sigma^2))`` over the
+    last axis (amplitude, offset); ``k = 0`` leaves only the coach."""
+    kk = torch.as_tensor(k, dtype=x.dtype, device=x.device)
+    ss = torch.as_tensor(sigma, dtype=x.dtype, device=x.device)
+    return Normal(x_prev + kk * action, ss).log_prob(x).sum(-1)
+

@@ -1,0 +1,82 @@
+"""A kinematic forward model from shape parameters to predicted workspace geometry.
+
+The thesis's input densities (3.13)-(3.14) write distances between objects and changes of
+shape parameters, which mix spaces; we evaluate them on predicted link positions instead
+(DESIGN.md). Assumptions of this model, all stated in SI units:
+
+- the robot follows the serpenoid curve (1.11): joint ``l`` (1-based from the head) has angle
+  ``A^l sin(omega (t + h) + l beta) + gamma^l`` at the end of the horizon ``h``;
+- over the horizon the head advances along its heading by ``speed_gain * mean(A) * h`` (lateral
+  undulation: forward speed grows with the amplitude) and turns by
+  ``-turn_gain * mean(gamma) * h`` (a positive offset turns clockwise, as measured in the
+  simulation);
+- the body is then laid out from the head by chaining rigid links of length ``link_length``
+  with the predicted joint angles (joint ``i`` turns link ``i`` relative to link ``i-1``).
+
+The gains are calibrated per robot (``pgm_snake`` does so from the simulation); the defaults
+fit the ACM-R5 preset.
+
+>>> import torch
+>>> geo = SnakeGeometry(n_joints=3, link_length=0.2, omega=0.0, beta=0.0, horizon=0.0)
+>>> xy = predict_links(torch.zeros(1, 3, 2), torch.tensor([0.0, 0.0]), 0.0, 0.0, geo)
+>>> [round(v, 3) for v in xy[0, :, 0].tolist()]
+[0.0, -0.2, -0.4, -0.6]
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+__all__ = ["SnakeGeometry", "predict_links", "predict_link_local"]
+
+
+@dataclass(frozen=True)
+class SnakeGeometry:
+    n_joints: int
+    link_length: float = 0.201  # m
+    omega: float = math.pi  # rad/s
+    beta: float | None = None  # rad; None: -2 pi / n_joints
+    speed_gain: float = 1.05  # m/s per rad of mean amplitude
+    turn_gain: float = 3.7  # rad/s per rad of mean offset
+    horizon: float = 0.5  # s
+
+    @property
+    def phase_lag(self) -> float:
+        return -2 * math.pi / self.n_joints if self.beta is None else self.beta
+
+
+def predict_links(x: torch.Tensor, head_xy: torch.Tensor, head_yaw: float, t: float, geo: SnakeGeometry) -> torch.Tensor:
+    """Predicted link-centre positions ``[N, n_joints + 1, 2]`` for shape particles ``x`` ``[N, L, 2]``
+    (``L = n_joints``; the last axis is amplitude, offset), from the current head centre and heading."""
+    amp, off = x[..., 0], x[..., 1]
+    h = geo.horizon
+    heading = head_yaw - geo.turn_gain * off.mean(dim=-1) * h  # [N]
+    mid = 0.5 * (head_yaw + heading)
+    step = geo.speed_gain * amp.mean(dim=-1) * h
+    head = head_xy + torch.stack([step * torch.cos(mid), step * torch.sin(mid)], dim=-1)  # [N, 2]
+    l = torch.arange(1, geo.n_joints + 1, dtype=x.dtype, device=x.device)
+    theta = amp * torch.sin(geo.omega * (t + h) + l * geo.phase_lag) + off  # [N, L]
+    link_heading = torch.cat([heading[:, None], heading[:, None] + torch.cumsum(theta, dim=-1)], dim=-1)  # [N, L+1]
+    half = 0.5 * geo.link_length
+    d = torch.stack([torch.cos(link_heading), torch.sin(link_heading)], dim=-1)  # [N, L+1, 2]
+    # centre_i = head - sum_{k<i} (half d_k + half d_{k+1})
+    steps = half * (d[:, :-1] + d[:, 1:])
+    back = torch.cat([torch.zeros_like(steps[:, :1]), torch.cumsum(steps, dim=1)], dim=1)
+    return head[:, None, :] - back
+
+
+def predict_link_local(x: torch.Tensor, link_xy: torch.Tensor, link_yaw: torch.Tensor, geo: SnakeGeometry,
+                       lateral_gain: float = 0.5) -> torch.Tensor:
+    """Per-link prediction for the distributed backend: link ``i`` moves along its heading by
+    ``speed_gain * A^i * h`` and to its right by ``lateral_gain * gamma^i * h`` (m), from its own
+    state only. ``x`` is ``[L, N, 2]``, ``link_xy`` ``[L, 2]``, ``link_yaw`` ``[L]``; returns ``[L, N, 2]``."""
+    h = geo.horizon
+    fwd = geo.speed_gain * x[..., 0] * h
+    side = -lateral_gain * x[..., 1] * h  # a positive offset moves the link to its right
+    c, s = torch.cos(link_yaw)[:, None], torch.sin(link_yaw)[:, None]
+    dx = fwd * c - side * s
+    dy = fwd * s + side * c
+    return link_xy[:, None, :] + torch.stack([dx, dy], dim=-1)
