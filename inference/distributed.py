@@ -1,0 +1,187 @@
+"""Distributed per-link message passing (DisBC, (5.14)-(5.17)).
+
+Every link ``i`` runs its own filter over its own ``(A, gamma)``: particles ``[L, N, D]``,
+log-weights ``[L, N]``, one random generator per link (the randomness a per-link worker
+would own). A step, batched over all links:
+
+    w^{i,n} ∝ w^{i,n}_prev  p(q^i | x^{i,n})  prod_{j in A(i)} m_{j->i}(x^{i,n})  sum_k p(o^{i,k} | x^{i,n})    (5.17)
+    m_{j->i}(x^{i,n}) = sum_{n'} w^{j,n'} p(q^j | x^{j,n'}) p(x^{j,n'} | x^{i,n})
+
+The neighbour sets ``A(i)`` come from the graph's lines between links. Messages are computed for
+all ordered neighbour pairs at once, ``[P, N, N']``, in chunks of pairs so that the temporary
+tensor stays under ``chunk_bytes``. A neighbour listed in ``failed`` sends no message: link ``i``
+carries on with its own terms, and the estimate's ``info["missing_messages"]`` reports it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import torch
+
+from inference.base import Estimate, Prior, Surroundings, guard_log_weights
+from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from models.densities import RandomWalk, gaussian_observation
+from models.kinematics import SnakeGeometry, predict_link_local
+
+__all__ = ["DistributedFilter"]
+
+
+class DistributedFilter:
+    def __init__(
+        self,
+        n_particles: int,
+        neighbours: dict[int, tuple[int, ...]],
+        proposal: RandomWalk,
+        sigma_o: float = 0.1,
+        sigma_c: float = 0.1,
+        coupling: bool = True,
+        geometry: SnakeGeometry | None = None,
+        sigma_a: float = 2.0,
+        sigma_r: float = 0.15,
+        alpha_r: float = 1.05,
+        radius: float = 0.3,
+        resampler: str = "systematic",
+        ess_threshold: float = 0.5,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+        state_dim: int = 2,
+        chunk_bytes: int = 128 * 2**20,
+        link_seeds: list[int] | None = None,
+    ) -> None:
+        self.L = len(neighbours)
+        if sorted(neighbours) != list(range(self.L)):
+            raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
+        for i, js in neighbours.items():
+            bad = [j for j in js if j == i or not 0 <= j < self.L]
+            if bad:
+                raise ValueError(f"link {i} has impossible neighbours {bad}")
+        self.n, self.D = n_particles, state_dim
+        self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
+        pairs = [(i, j) for i in range(self.L) for j in self.neighbours[i]]  # j sends to i
+        self._recv = torch.tensor([i for i, _ in pairs], dtype=torch.long, device=device)
+        self._send = torch.tensor([j for _, j in pairs], dtype=torch.long, device=device)
+        self.proposal, self.sigma_o, self.sigma_c, self.coupling = proposal, sigma_o, sigma_c, coupling
+        self.geometry = geometry
+        self.sigma_a, self.sigma_r, self.alpha_r, self.radius = sigma_a, sigma_r, alpha_r, radius
+        self.resample = get_resampler(resampler)
+        self.ess_threshold = ess_threshold
+        self.device, self.dtype = torch.device(device), dtype
+        self.seed = seed
+        self.link_seeds = list(link_seeds) if link_seeds is not None else [seed * 1009 + i for i in range(self.L)]
+        if len(self.link_seeds) != self.L:
+            raise ValueError(f"link_seeds needs {self.L} seeds, got {len(self.link_seeds)}")
+        self.generators = [torch.Generator(device=self.device) for _ in range(self.L)]
+        self.chunk_bytes = chunk_bytes
+        self.particles: torch.Tensor | None = None
+        self.log_weights: torch.Tensor | None = None
+        self.degenerate_steps = 0
+        self.peak_message_bytes = 0
+
+    def _randn(self, shape: tuple[int, ...]) -> torch.Tensor:
+        return torch.stack([torch.randn(shape, generator=g, device=self.device, dtype=self.dtype) for g in self.generators])
+
+    def init(self, prior: Prior) -> Estimate:
+        if prior.mean.shape != (self.L, self.D):
+            raise ValueError(f"prior must be [{self.L}, {self.D}], got {tuple(prior.mean.shape)}")
+        for g, s in zip(self.generators, self.link_seeds, strict=True):
+            g.manual_seed(s)
+        mean = prior.mean.to(self.device, self.dtype)[:, None, :]
+        std = prior.std.to(self.device, self.dtype)[:, None, :]
+        self.particles = mean + std * self._randn((self.n, self.D))
+        self.log_weights = torch.full((self.L, self.n), -math.log(self.n), device=self.device, dtype=self.dtype)
+        self.degenerate_steps = 0
+        return self._estimate(self.particles, self.log_weights, False, torch.zeros(self.L, dtype=torch.bool), [])
+
+    def _estimate(self, x, log_w, resampled, recovered, missing) -> Estimate:
+        w = torch.exp(log_w)
+        state = torch.einsum("ln,lnd->ld", w, x)
+        return Estimate(state, effective_sample_size(log_w), x, log_w, resampled, bool(recovered.any()),
+                        {"missing_messages": missing, "recovered_links": recovered.nonzero().flatten().tolist()})
+
+    def messages(self, x: torch.Tensor, log_w: torch.Tensor, obs_lp: torch.Tensor, failed: set[int]) -> torch.Tensor:
+        """``[L, N]``: the sum over neighbours of log m_{j->i} (5.16)-(5.17), skipping failed senders."""
+        out = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
+        if not self.coupling or self._recv.numel() == 0:
+            return out
+        keep = torch.tensor([int(j) not in failed for j in self._send.tolist()], dtype=torch.bool, device=self.device)
+        recv, send = self._recv[keep], self._send[keep]
+        if recv.numel() == 0:
+            return out
+        per_pair = self.n * self.n * x.element_size() * 3  # the [N, N'] difference and its square/log
+        chunk = max(1, self.chunk_bytes // per_pair)
+        self.peak_message_bytes = max(self.peak_message_bytes, min(chunk, recv.numel()) * per_pair)
+        inv = 1.0 / (2 * self.sigma_c**2)
+        const = -self.D * math.log(self.sigma_c * math.sqrt(2 * math.pi))
+        for s in range(0, recv.numel(), chunk):
+            r, j = recv[s : s + chunk], send[s : s + chunk]
+            xi, xj = x[r], x[j]  # [P, N, D], [P, N', D]
+            d2 = torch.cdist(xi, xj) ** 2  # [P, N, N']
+            lp = const - inv * d2 + (log_w[j] + obs_lp[j])[:, None, :]
+            out.index_add_(0, r, torch.logsumexp(lp, dim=-1))
+        return out
+
+    def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
+        """``[L, N]``: log sum over the link's objects of p(o^{i,k} | x^i) (5.17, (5.19)-(5.20))."""
+        if objects is None or self.geometry is None:
+            return torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
+        link_xy, link_yaw = objects.link_xy[1:], objects.link_yaw[1:]  # joint i drives link i+1
+        xy = predict_link_local(x_new, link_xy, link_yaw, self.geometry)  # [L, N, 2]
+        terms = []
+        if objects.target is not None:
+            terms.append(-((xy - objects.target) ** 2).sum(-1) / self.sigma_a**2)
+        if objects.obstacles.numel():
+            gap = torch.cdist(link_xy, objects.obstacles) - objects.radii  # [L, K] now
+            near = gap <= self.radius
+            if bool(near.any()):
+                d = torch.clamp(torch.cdist(xy, objects.obstacles) - objects.radii, min=0.0)  # [L, N, K]
+                rep = torch.log1p(-torch.exp(-torch.clamp(d * d / self.sigma_r**2, max=60.0)) / self.alpha_r)
+                rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
+                terms.append(torch.logsumexp(rep, dim=-1))
+        if not terms:
+            return torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
+        stacked = torch.stack(terms)  # [terms, L, N]
+        finite = torch.isfinite(stacked).any(dim=0)
+        summed = torch.logsumexp(stacked, dim=0)
+        return torch.where(finite, summed, torch.zeros_like(summed))
+
+    def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
+             failed: Iterable[int] = ()) -> Estimate:
+        """One step for every link at once; ``failed`` links send no message this step."""
+        if self.particles is None:
+            raise RuntimeError("distributed: call init(prior) before step()")
+        failed = {int(j) for j in failed}
+        if objects is not None:
+            objects = objects.to(self.device, self.dtype)
+        x_old = self.particles
+        x_new = x_old + self._randn((self.n, self.D)) * torch.as_tensor(self.proposal.sigma, dtype=self.dtype, device=self.device)
+        if observation is not None:
+            q = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
+            if q.shape != (self.L, self.D):
+                raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(q.shape)}")
+            seen = torch.isfinite(q).all(-1)  # a lost reading: that link weighs by its other terms only
+            q = torch.where(seen[:, None], q, torch.zeros_like(q))
+            obs_lp = gaussian_observation(x_new, q[:, None, :], self.sigma_o, event_dims=1)  # [L, N]
+            obs_lp = torch.where(seen[:, None], obs_lp, torch.zeros_like(obs_lp))
+        else:
+            obs_lp = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
+        prev = normalise_log_weights(self.log_weights)
+        incr = obs_lp + self.messages(x_new, prev, obs_lp, failed) + self._inputs(x_new, objects)
+        log_w, dead = guard_log_weights(prev, prev + incr, dim=-1)
+        self.degenerate_steps += int(dead.sum())
+        log_w = normalise_log_weights(log_w)
+        missing = sorted({(int(i), int(j)) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed})
+        estimate = self._estimate(x_new, log_w, False, dead, missing)
+        ess = effective_sample_size(log_w)
+        low = (ess < self.ess_threshold * self.n).nonzero().flatten().tolist()
+        if low:
+            x_new, log_w = x_new.clone(), log_w.clone()
+            for i in low:  # per-link resampling with the link's own generator
+                idx = self.resample(torch.exp(log_w[i]), self.generators[i])
+                x_new[i] = x_new[i, idx]
+                log_w[i] = -math.log(self.n)
+        self.particles, self.log_weights = x_new, log_w
+        return Estimate(estimate.state, estimate.ess, estimate.particles, estimate.log_weights, bool(low),
+                        estimate.recovered, estimate.info)
