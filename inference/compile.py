@@ -2,9 +2,14 @@
 then assemble its weight update from the factors the graph attaches to the new slice.
 
 >>> from models.zoo import thesis_model
->>> f = compile_filter(thesis_model("cenbc"), backend="sis", particles=100)
->>> f.factors
-['dynamics p(X[t+1] | X[t]) / proposal f(X[t+1] | X[t]) = 1 (the proposal is the dynamics)', 'input influence p(O[t] | X[t], X[t+1]) (3.12)-(3.14)', 'measurement p(Q[t+1] | X[t+1]) (3.15)']
+>>> from models.kinematics import SnakeGeometry
+>>> f = compile_filter(thesis_model("cenbc"), backend="sis", particles=100, geometry=SnakeGeometry(n_joints=8))
+>>> for line in f.factors: print(line)
+dynamics p(X[t+1] | X[t]) / proposal f(X[t+1] | X[t]) = 1 (the proposal is the dynamics)
+input influence p(O[t] | X[t+1], X[t]) (3.12)-(3.14)
+measurement p(Q[t+1] | X[t+1]) (3.15)
+>>> print(f.checked_claims[0])
+(3.2a)/(4.1a) p(O[t] | X[0:t+1], Q[1:t]) = p(O[t] | X[t+1], X[t])
 """
 
 from __future__ import annotations
