@@ -9,7 +9,7 @@ dynamics p(X[t+1] | X[t]) / proposal f(X[t+1] | X[t]) = 1 (the proposal is the d
 input influence p(O[t] | X[t+1], X[t]) (3.12)-(3.14)
 measurement p(Q[t+1] | X[t+1]) (3.15)
 >>> print(f.checked_claims[0])
-(3.2a)/(4.1a) p(O[t] | X[0:t+1], Q[1:t]) = p(O[t] | X[t+1], X[t])
+(3.2a)/(4.1a) p(O[t] | O[0:t-1], X[0:t+1], Q[1:t]) = p(O[t] | X[t+1], X[t])
 """
 
 from __future__ import annotations
