@@ -1,0 +1,230 @@
+"""Benchmark: per-step latency of the compiled backends, side by side in one run with Pyro's
+``SMCFilter`` and a plain vectorised numpy version of the same SIS model (same densities, same
+neighbour rule, same systematic resampling). One thread. Prints a table, writes
+``bench/results/filters.json``.
+
+Model: random-walk dynamics, the (3.15) measurement, target attraction (3.13) and obstacle
+repulsion (3.14) on predicted link positions, K=20 obstacles of which those within 0.3 m of a
+link count, J=3 rounds (Pyro's SMCFilter does its one weighting per step).
+
+    python bench/filters.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import statistics
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import pyro  # noqa: E402
+import pyro.distributions as pdist  # noqa: E402
+import torch  # noqa: E402
+from pyro.infer import SMCFilter  # noqa: E402
+
+import inference  # noqa: E402
+from inference import Prior, Surroundings  # noqa: E402
+from inference.distributed import DistributedFilter  # noqa: E402
+from models import DBN  # noqa: E402
+from models.densities import RandomWalk, near_obstacles, obstacle_repulsion, shape_likelihood, target_attraction  # noqa: E402
+from models.kinematics import SnakeGeometry, predict_links  # noqa: E402
+from pgm_snake.files import write_text_atomic  # noqa: E402
+
+torch.set_num_threads(1)
+SIGMA, SIGMA_M, SIGMA_A, SIGMA_R, ALPHA_R, RADIUS = 0.05, 0.5, 2.0, 0.15, 1.05, 0.3
+
+
+def snake_model(L: int) -> DBN:
+    dbn = DBN(plates={"l": L}, roles={"q": "observed", "o": "input"}, name=f"snake-{L}")
+    return dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]", "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+
+
+def scene(L: int, K: int = 20, seed: int = 0) -> Surroundings:
+    g = torch.Generator().manual_seed(seed)
+    xy = torch.stack([torch.tensor([-0.201 * i, 0.0]) for i in range(L + 1)])
+    along = -0.201 * L * torch.rand(K, generator=g)
+    obstacles = torch.stack([along, 0.25 * (torch.rand(K, generator=g) - 0.5)], dim=1)
+    return Surroundings(xy, torch.zeros(L + 1), 0.0, torch.tensor([3.0, 0.5]), obstacles, torch.full((K,), 0.05))
+
+
+def timed(fn, steps: int) -> tuple[float, float]:
+    fn()
+    samples = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    samples.sort()
+    return 1e3 * statistics.median(samples), 1e3 * samples[int(0.9 * (len(samples) - 1))]
+
+
+# ----------------------------------------------------------------------------- numpy peer
+class NumpySIS:
+    """The same SIS step, vectorised in numpy (float32)."""
+
+    def __init__(self, n: int, L: int, geo: SnakeGeometry, s: Surroundings, rounds: int = 3, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+        self.n, self.L, self.geo, self.rounds = n, L, geo, rounds
+        self.x = (0.3 + 0.1 * self.rng.standard_normal((n, L, 2))).astype(np.float32)
+        self.logw = np.full(n, -math.log(n), dtype=np.float32)
+        self.s = {k: (None if v is None else v.numpy()) for k, v in vars(s).items() if k != "time"}
+        mask = near_obstacles(s.link_xy, s.obstacles, s.radii, RADIUS).numpy()
+        self.li, self.ki = np.nonzero(mask)
+
+    def predict(self, x):
+        g = self.geo
+        amp, off = x[..., 0], x[..., 1]
+        heading = self.s["link_yaw"][0] - g.turn_gain * off.mean(-1) * g.horizon
+        mid = 0.5 * (self.s["link_yaw"][0] + heading)
+        step = g.speed_gain * amp.mean(-1) * g.horizon
+        head = self.s["link_xy"][0] + np.stack([step * np.cos(mid), step * np.sin(mid)], -1)
+        lidx = np.arange(1, g.n_joints + 1, dtype=np.float32)
+        theta = amp * np.sin(g.omega * g.horizon + lidx * g.phase_lag) + off
+        lh = np.concatenate([heading[:, None], heading[:, None] + np.cumsum(theta, -1)], -1)
+        d = np.stack([np.cos(lh), np.sin(lh)], -1)
+        steps = 0.5 * g.link_length * (d[:, :-1] + d[:, 1:])
+        back = np.concatenate([np.zeros_like(steps[:, :1]), np.cumsum(steps, 1)], 1)
+        return head[:, None, :] - back
+
+    def step(self, q):
+        x_new = self.x + SIGMA * self.rng.standard_normal(self.x.shape).astype(np.float32)
+        logw = self.logw
+        for j in range(self.rounds):
+            xy = self.predict(x_new)
+            lp = -((xy[:, 0] - self.s["target"]) ** 2).sum(-1) / SIGMA_A**2
+            diff = xy[:, self.li, :] - self.s["obstacles"][self.ki]
+            dd = np.maximum(np.sqrt((diff * diff).sum(-1)) - self.s["radii"][self.ki], 0)
+            lp = lp + np.log1p(-np.exp(-np.minimum(dd * dd / SIGMA_R**2, 60.0)) / ALPHA_R).sum(-1)
+            v = 0.01  # the Bhattacharyya distance of equal variances: (mu1-mu2)^2 / (8 v)
+            db = ((x_new - q) ** 2 / (8 * v)).sum((1, 2))
+            lp = lp - db**2 / SIGMA_M**2
+            logw = logw + lp
+            logw = logw - np.logaddexp.reduce(logw)
+            w = np.exp(logw)
+            if j < self.rounds - 1 or 1 / (w * w).sum() < 0.5 * self.n:
+                cdf = np.cumsum(w)
+                u = (np.arange(self.n) + self.rng.random()) / self.n
+                idx = np.minimum(np.searchsorted(cdf / cdf[-1], u, side="right"), self.n - 1)
+                x_new = x_new[idx]
+                logw = np.full(self.n, -math.log(self.n), dtype=np.float32)
+        self.x, self.logw = x_new, logw
+        return np.einsum("n,nld->ld", np.exp(logw), x_new)
+
+
+# ----------------------------------------------------------------------------- Pyro peer
+class PyroModel:
+    def __init__(self, L, geo, s):
+        self.L, self.geo, self.s = L, geo, s
+        self.mask = near_obstacles(s.link_xy, s.obstacles, s.radii, RADIUS)
+
+    def init(self, state, initial):
+        self.t = 0
+        state["x"] = pyro.sample("x_init", pdist.Normal(initial, 0.1).to_event(2))
+
+    def step(self, state, q=None):
+        self.t += 1
+        x = pyro.sample(f"x_{self.t}", pdist.Normal(state["x"], SIGMA).to_event(2))
+        state["x"] = x
+        xy = predict_links(x, self.s.link_xy[0], 0.0, 0.0, self.geo)
+        pyro.factor(f"input_{self.t}", target_attraction(xy, self.s.target, SIGMA_A)
+                    + obstacle_repulsion(xy, self.s.obstacles, self.s.radii, self.mask, SIGMA_R, ALPHA_R))
+        pyro.factor(f"measure_{self.t}", shape_likelihood(x, q, SIGMA_M))
+
+
+class PyroGuide:
+    def init(self, state, initial):
+        self.t = 0
+        pyro.sample("x_init", pdist.Normal(initial, 0.1).to_event(2))
+
+    def step(self, state, q=None):
+        self.t += 1
+        pyro.sample(f"x_{self.t}", pdist.Normal(state["x"], SIGMA).to_event(2))
+
+
+def bench_config(n: int, L: int, steps: int) -> dict:
+    geo = SnakeGeometry(n_joints=L)
+    s = scene(L)
+    q = torch.full((L, 2), 0.3)
+    prior = Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1))
+    row: dict[str, object] = {"N": n, "L": L}
+    model = snake_model(L)
+    for backend in ("sis", "decoupled"):
+        f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False)
+        f.init(prior)
+        row[backend] = timed(lambda f=f: f.step(q, s), steps)
+    dist_f = inference.compile(model, backend="distributed", particles=n, geometry=geo, check=False)
+    dist_f.init(prior)
+    row["distributed"] = timed(lambda: dist_f.step(q, s), steps)
+    npf = NumpySIS(n, L, geo, s)
+    qn = q.numpy()
+    row["numpy_sis"] = timed(lambda: npf.step(qn), steps)
+    pyro.set_rng_seed(0)
+    smc = SMCFilter(PyroModel(L, geo, s), PyroGuide(), num_particles=n, max_plate_nesting=0)
+    smc.init(initial=torch.full((L, 2), 0.3))
+    row["pyro_smc"] = timed(lambda: smc.step(q), steps)
+    return row
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps per configuration")
+    args = ap.parse_args()
+    steps = 10 if args.quick else 40
+    rows = []
+    print(f"{'N':>5} {'L':>3} | {'sis':>12} {'decoupled':>12} {'distributed':>12} {'numpy SIS':>12} {'Pyro SMC':>12} | "
+          f"pyro/sis numpy/sis   (median ms, p90 ms)")
+    for n in (100, 500, 5000):
+        for L in (8, 64):
+            r = bench_config(n, L, steps if n < 5000 else max(5, steps // 4))
+            rows.append(r)
+            cell = lambda k: f"{r[k][0]:6.2f},{r[k][1]:5.2f}"  # noqa: E731
+            print(f"{n:>5} {L:>3} | {cell('sis'):>12} {cell('decoupled'):>12} {cell('distributed'):>12} "
+                  f"{cell('numpy_sis'):>12} {cell('pyro_smc'):>12} | {r['pyro_smc'][0] / r['sis'][0]:8.2f} "
+                  f"{r['numpy_sis'][0] / r['sis'][0]:9.2f}", flush=True)
+    # distributed scaling with L at N=100 per link
+    scaling = {}
+    for L in (8, 16, 32, 64):
+        f = inference.compile(snake_model(L), backend="distributed", particles=100, geometry=SnakeGeometry(n_joints=L), check=False)
+        f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+        scaling[L] = timed(lambda f=f, L=L: f.step(torch.full((L, 2), 0.3), scene(L)), steps)[0]
+    print("distributed, N=100 per link: " + ", ".join(f"L={L}: {ms:.2f} ms" for L, ms in scaling.items())
+          + f"; cost ratio L=64/L=8 = {scaling[64] / scaling[8]:.2f} (linear would be 8)")
+    # memory of the [L, N, N'] messages at N=1000, L=64
+    L, n = 64, 1000
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    chain = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
+    big = DistributedFilter(n, chain, RandomWalk(SIGMA), seed=0)
+    big.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+    t0 = time.perf_counter()
+    big.step(torch.full((L, 2), 0.3))
+    big_ms = 1e3 * (time.perf_counter() - t0)
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(f"distributed N=1000, L=64: one step {big_ms:.0f} ms; message chunk peak {big.peak_message_bytes / 2**20:.0f} MiB "
+          f"(unchunked it would be {2 * (L - 1) * n * n * 4 * 3 / 2**30:.2f} GiB); process max RSS grew {(rss1 - rss0) / 1024:.0f} MiB")
+    r500 = next(r for r in rows if r["N"] == 500 and r["L"] == 8)
+    r5000 = next(r for r in rows if r["N"] == 5000 and r["L"] == 64)
+    goals = {
+        "sis_vs_pyro_N500_L8": r500["pyro_smc"][0] / r500["sis"][0],
+        "sis_vs_numpy_N500_L8": r500["numpy_sis"][0] / r500["sis"][0],
+        "sis_vs_pyro_N5000_L64": r5000["pyro_smc"][0] / r5000["sis"][0],
+        "distributed_L64_over_L8": scaling[64] / scaling[8],
+    }
+    print("goals: SIS >= 5x Pyro at N=500,L=8: {:.2f}x; >= 2x numpy: {:.2f}x; >= 2x Pyro at N=5000,L=64: {:.2f}x; "
+          "distributed L=64/L=8 <= 8: {:.2f}".format(*goals.values()))
+    out = {"rows": rows, "distributed_scaling_ms": scaling, "big_distributed": {"step_ms": big_ms, "peak_message_bytes": big.peak_message_bytes,
+           "max_rss_growth_mib": (rss1 - rss0) / 1024}, "goals": goals, "threads": torch.get_num_threads()}
+    print(f"wrote {write_text_atomic(Path(__file__).parent / 'results' / 'filters.json', json.dumps(out, indent=1))}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
