@@ -98,15 +98,15 @@ class NumpySIS:
     def step(self, q):
         x_new = self.x + SIGMA * self.rng.standard_normal(self.x.shape).astype(np.float32)
         logw = self.logw
+        xy = self.predict(x_new)  # factors once per step, re-indexed after resampling (as ours)
+        lp = -((xy[:, 0] - self.s["target"]) ** 2).sum(-1) / SIGMA_A**2
+        diff = xy[:, self.li, :] - self.s["obstacles"][self.ki]
+        dd = np.maximum(np.sqrt((diff * diff).sum(-1)) - self.s["radii"][self.ki], 0)
+        lp = lp + np.log1p(-np.exp(-np.minimum(dd * dd / SIGMA_R**2, 60.0)) / ALPHA_R).sum(-1)
+        v = 0.01  # the Bhattacharyya distance of equal variances: (mu1-mu2)^2 / (8 v)
+        db = ((x_new - q) ** 2 / (8 * v)).sum((1, 2))
+        lp = lp - db**2 / SIGMA_M**2
         for j in range(self.rounds):
-            xy = self.predict(x_new)
-            lp = -((xy[:, 0] - self.s["target"]) ** 2).sum(-1) / SIGMA_A**2
-            diff = xy[:, self.li, :] - self.s["obstacles"][self.ki]
-            dd = np.maximum(np.sqrt((diff * diff).sum(-1)) - self.s["radii"][self.ki], 0)
-            lp = lp + np.log1p(-np.exp(-np.minimum(dd * dd / SIGMA_R**2, 60.0)) / ALPHA_R).sum(-1)
-            v = 0.01  # the Bhattacharyya distance of equal variances: (mu1-mu2)^2 / (8 v)
-            db = ((x_new - q) ** 2 / (8 * v)).sum((1, 2))
-            lp = lp - db**2 / SIGMA_M**2
             logw = logw + lp
             logw = logw - np.logaddexp.reduce(logw)
             w = np.exp(logw)
@@ -114,7 +114,7 @@ class NumpySIS:
                 cdf = np.cumsum(w)
                 u = (np.arange(self.n) + self.rng.random()) / self.n
                 idx = np.minimum(np.searchsorted(cdf / cdf[-1], u, side="right"), self.n - 1)
-                x_new = x_new[idx]
+                x_new, lp = x_new[idx], lp[idx]
                 logw = np.full(self.n, -math.log(self.n), dtype=np.float32)
         self.x, self.logw = x_new, logw
         return np.einsum("n,nld->ld", np.exp(logw), x_new)
@@ -163,7 +163,7 @@ def bench_config(n: int, L: int, steps: int) -> dict:
         row[backend] = timed(lambda f=f: f.step(q, s), steps)
     dist_f = inference.compile(model, backend="distributed", particles=n, geometry=geo, check=False)
     dist_f.init(prior)
-    row["distributed"] = timed(lambda: dist_f.step(q, s), steps)
+    row["distributed"] = timed(lambda: dist_f.step(q, s), steps if n * L <= 500 * 64 else 2)  # O(L N^2) messages
     npf = NumpySIS(n, L, geo, s)
     qn = q.numpy()
     row["numpy_sis"] = timed(lambda: npf.step(qn), steps)

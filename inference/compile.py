@@ -24,16 +24,10 @@ from inference.distributed import DistributedFilter
 from inference.sis import JointStateFilter, WeightTerm
 from models.chain_graph import ChainGraph
 from models.dbn import DBN, TemporalModel
-from models.densities import (
-    RandomWalk,
-    gaussian_observation,
-    near_obstacles,
-    obstacle_repulsion,
-    shape_likelihood,
-    target_attraction,
-)
+from inference.terms import InputInfluence, Measurement
+from models.densities import RandomWalk
 from models.errors import GraphError
-from models.kinematics import SnakeGeometry, predict_links
+from models.kinematics import SnakeGeometry
 
 __all__ = ["CompileError", "ModelRoles", "compile_filter", "model_roles", "required_claims", "BACKENDS"]
 
@@ -258,20 +252,15 @@ def compile_filter(
             elif kind == "coupling":
                 described.append(f"{text}: inside the joint state" + (" and the MNSF link-constraint (4.15)" if backend == "decoupled" else ""))
             elif kind == "input":
-                terms.append(WeightTerm(f"target {text}", _attraction(geometry, p)))
-                if backend == "sis":
-                    terms.append(WeightTerm(f"obstacles {text}", _repulsion(geometry, p)))
+                mnsf = MNSF(geometry, p["radius"], p["sigma_c"], p["sigma_r"], p["alpha_r"]) if backend == "decoupled" else None
+                terms.append(WeightTerm(f"input {text}", InputInfluence(geometry, p["sigma_a"], p["sigma_r"], p["alpha_r"], p["radius"], mnsf)))
+                if mnsf is None:
                     described.append(f"input influence {text} (3.12)-(3.14)")
                 else:
-                    terms.append(WeightTerm(f"MNSF {text}", MNSF(geometry, p["radius"], p["sigma_c"], p["sigma_r"], p["alpha_r"])))
                     described.append(f"input influence {text}: target (3.13) and the MNSF (4.19)")
             elif kind == "observation":
-                if measurement == "bhattacharyya":
-                    terms.append(WeightTerm(f"measurement {text}", lambda xn, xo, o, s: _observed(o, xn, lambda: shape_likelihood(xn, o, p["sigma_m"]))))
-                    described.append(f"measurement {text} (3.15)")
-                else:
-                    terms.append(WeightTerm(f"measurement {text}", lambda xn, xo, o, s: _observed(o, xn, lambda: gaussian_observation(xn, o, p["sigma_o"]))))
-                    described.append(f"measurement {text} (5.2.3)")
+                terms.append(WeightTerm(f"measurement {text}", Measurement(measurement, p["sigma_m"], p["sigma_o"])))
+                described.append(f"measurement {text} ({'3.15' if measurement == 'bhattacharyya' else '5.2.3'})")
         f = JointStateFilter(particles, L, terms, proposal, rounds=rounds, resampler=resampler,
                              ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype, name=backend)
     f.factors = described  # type: ignore[attr-defined]
@@ -279,30 +268,3 @@ def compile_filter(
     f.roles = roles  # type: ignore[attr-defined]
     f.geometry = geometry  # type: ignore[attr-defined]
     return f
-
-
-def _observed(o: torch.Tensor | None, xn: torch.Tensor, fn) -> torch.Tensor:
-    if o is None:
-        return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
-    return fn()
-
-
-def _attraction(geometry: SnakeGeometry, p: dict[str, Any]):
-    def term(xn, xo, o, s):
-        if s is None:
-            return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
-        xy = predict_links(xn, s.link_xy[0], float(s.link_yaw[0]), s.time, geometry)
-        return target_attraction(xy, s.target, p["sigma_a"])
-    return term
-
-
-def _repulsion(geometry: SnakeGeometry, p: dict[str, Any]):
-    def term(xn, xo, o, s):
-        if s is None or s.obstacles.numel() == 0:
-            return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
-        mask = near_obstacles(s.link_xy, s.obstacles, s.radii, p["radius"])
-        if not bool(mask.any()):
-            return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
-        xy = predict_links(xn, s.link_xy[0], float(s.link_yaw[0]), s.time, geometry)
-        return obstacle_repulsion(xy, s.obstacles, s.radii, mask, p["sigma_r"], p["alpha_r"])
-    return term

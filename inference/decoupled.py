@@ -16,11 +16,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import networkx as nx
+import numpy as np
 import torch
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
-from models.densities import link_constraint, near_obstacles, object_link_stimulus, stimulus_propagation
+from models.densities import link_constraint, near_obstacles, stimulus_propagation
 from models.kinematics import SnakeGeometry, predict_links
 
 __all__ = ["InteractionGroup", "group_interactions", "MNSF"]
@@ -44,59 +46,97 @@ def group_interactions(near: torch.Tensor) -> list[InteractionGroup]:
     >>> [(g.objects, g.links) for g in group_interactions(near)]
     [((0,), (0,)), ((1,), (2,)), ((2, 3, 4), (3, 4, 5))]
     """
-    links, objects = near.nonzero(as_tuple=True)
-    if links.numel() == 0:
+    m = near.cpu().numpy()
+    n_links, n_obj = m.shape
+    links, objects = np.nonzero(m)
+    if links.size == 0:
         return []
-    g = nx.Graph()
-    g.add_edges_from((("l", int(a)), ("o", int(b))) for a, b in zip(links.tolist(), objects.tolist(), strict=True))
-    groups = []
-    for comp in nx.connected_components(g):
-        objs = tuple(sorted(i for kind, i in comp if kind == "o"))
-        ls = tuple(sorted(i for kind, i in comp if kind == "l"))
-        groups.append(InteractionGroup(objs, ls))
-    return sorted(groups, key=lambda gr: gr.links[0])
+    adj = coo_matrix((np.ones(links.size), (links, n_links + objects)), shape=(n_links + n_obj,) * 2)
+    _, label = connected_components(adj, directed=False)
+    used_obj = np.unique(objects)
+    groups: dict[int, tuple[list[int], list[int]]] = {}
+    for k in used_obj:
+        groups.setdefault(int(label[n_links + k]), ([], []))[0].append(int(k))
+    for l in np.unique(links):
+        groups[int(label[l])][1].append(int(l))
+    out = [InteractionGroup(tuple(o), tuple(ls)) for o, ls in groups.values()]
+    return sorted(out, key=lambda g: g.links[0])
 
 
 class MNSF:
-    """The MNSF input term (4.19) on predicted workspace geometry; a weight term's callable."""
+    """The MNSF (4.19) on predicted workspace geometry, vectorised over objects and link pairs.
+
+    Called by :class:`inference.terms.InputInfluence` with the predicted links and the
+    ``[links, K]`` mask of objects near each link; ``last_groups`` keeps the step's grouping.
+    """
 
     def __init__(self, geometry: SnakeGeometry, radius: float = 0.3, sigma_c: float = 0.1, sigma_r: float = 0.15,
                  alpha_r: float = 1.05, reach: float = 0.3):
         self.geometry, self.radius = geometry, radius
         self.sigma_c, self.sigma_r, self.alpha_r, self.reach = sigma_c, sigma_r, alpha_r, reach
         self.last_groups: list[InteractionGroup] = []
+        self._plan_for: torch.Tensor | None = None
+
+    def _plan(self, near_state: torch.Tensor):
+        """Index tensors for a mask: first link of each object, consecutive link pairs, groups."""
+        if self._plan_for is not None and self._plan_for.shape == near_state.shape and torch.equal(self._plan_for, near_state):
+            return self._cached
+        groups = group_interactions(near_state)
+        objs = [k for g in groups for k in g.objects]
+        first, pair_obj, pair_a, pair_b = [], [], [], []
+        for col, k in enumerate(objs):
+            ls = near_state[:, k].nonzero().flatten().tolist()
+            first.append(ls[0])
+            for a, b in zip(ls[:-1], ls[1:], strict=True):
+                pair_obj.append(col)
+                pair_a.append(a)
+                pair_b.append(b)
+        member = torch.zeros(len(groups), len(objs), dtype=torch.bool)
+        col = 0
+        for gi, g in enumerate(groups):
+            member[gi, col : col + len(g.objects)] = True
+            col += len(g.objects)
+        as_long = lambda v: torch.tensor(v, dtype=torch.long)  # noqa: E731
+        self._cached = (groups, as_long(objs), as_long(first), as_long(pair_obj), as_long(pair_a), as_long(pair_b), member)
+        self._plan_for = near_state.clone()
+        return self._cached
+
+    def evaluate(self, x_new: torch.Tensor, x_old: torch.Tensor, link_xy_pred: torch.Tensor, objects: Surroundings,
+                 near: torch.Tensor) -> torch.Tensor:
+        """``log MNSF`` ``[N]``; ``link_xy_pred`` ``[N, links, 2]``, ``near`` ``[links, K]``."""
+        n, L = x_new.shape[0], x_new.shape[1]
+        # state l (joint l, 1-based) drives link l; the head link (0) has no joint and counts for joint 1
+        if near.shape[0] == L + 1:
+            near_state = near[1:, :].clone()
+            near_state[0] |= near[0]
+            xy = link_xy_pred[:, 1:, :]
+        else:
+            near_state, xy = near, link_xy_pred
+        groups, objs, first, pair_obj, pair_a, pair_b, member = self._plan(near_state)
+        self.last_groups = groups
+        if not groups:
+            return torch.zeros(n, dtype=x_new.dtype, device=x_new.device)
+        dev = x_new.device
+        objs, first, member = objs.to(dev), first.to(dev), member.to(dev)
+        centres, radii = objects.obstacles[objs], objects.radii[objs]  # [K']
+        d = torch.clamp(torch.linalg.vector_norm(xy[:, first, :] - centres, dim=-1) - radii, min=0.0)  # [N, K']
+        term = torch.log1p(-torch.exp(-torch.clamp(d * d / self.sigma_r**2, max=60.0)) / self.alpha_r)
+        if pair_obj.numel():
+            pair_obj, pair_a, pair_b = pair_obj.to(dev), pair_a.to(dev), pair_b.to(dev)
+            v = x_new - x_old
+            va, vb = v[:, pair_a, :], v[:, pair_b, :]  # [N, P, D]
+            gap = torch.linalg.vector_norm(xy[:, pair_b, :] - centres[pair_obj], dim=-1) - radii[pair_obj]
+            ratio = stimulus_propagation(vb, va, gap, self.sigma_c, self.reach) - link_constraint(vb, va, self.sigma_c)
+            term = term.index_add(1, pair_obj, ratio)
+        masked = torch.where(member[None, :, :], term[:, None, :], torch.full_like(term[:, None, :], float("-inf")))
+        return torch.logsumexp(masked, dim=-1).sum(-1)  # product over groups of sums over their objects
 
     def __call__(self, x_new: torch.Tensor, x_old: torch.Tensor, observation: torch.Tensor | None,
                  objects: Surroundings | None) -> torch.Tensor:
-        n = x_new.shape[0]
-        zero = torch.zeros(n, dtype=x_new.dtype, device=x_new.device)
+        """As a stand-alone weight term: predicts the links itself."""
         if objects is None or objects.obstacles.numel() == 0:
             self.last_groups = []
-            return zero
-        near = near_obstacles(objects.link_xy, objects.obstacles, objects.radii, self.radius)  # [links, K]
-        # state l (joint l, 1-based) drives link l; the head link (0) has no joint and counts for joint 1
-        if near.shape[0] == x_new.shape[1] + 1:
-            near_state = near[1:, :].clone()
-            near_state[0] |= near[0]
-        else:
-            near_state = near
-        groups = group_interactions(near_state)
-        self.last_groups = groups
-        if not groups:
-            return zero
-        xy = predict_links(x_new, objects.link_xy[0], float(objects.link_yaw[0]), objects.time, self.geometry)[:, 1:, :]
-        v = x_new - x_old  # increments [N, L, D]
-        total = zero
-        for group in groups:
-            per_object = []
-            for k in group.objects:
-                ls = [int(l) for l in near_state[:, k].nonzero().flatten().tolist()]
-                o, r = objects.obstacles[k], float(objects.radii[k])
-                term = object_link_stimulus(xy[:, ls[0], :], o, r, self.sigma_r, self.alpha_r)
-                for a, b in zip(ls[:-1], ls[1:], strict=True):
-                    gap = torch.linalg.vector_norm(xy[:, b, :] - o, dim=-1) - r
-                    term = term + stimulus_propagation(v[:, b], v[:, a], gap, self.sigma_c, self.reach) \
-                        - link_constraint(v[:, b], v[:, a], self.sigma_c)
-                per_object.append(term)
-            total = total + torch.logsumexp(torch.stack(per_object), dim=0)
-        return total
+            return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device)
+        near = near_obstacles(objects.link_xy, objects.obstacles, objects.radii, self.radius)
+        xy = predict_links(x_new, objects.link_xy[0], float(objects.link_yaw[0]), objects.time, self.geometry)
+        return self.evaluate(x_new, x_old, xy, objects, near)

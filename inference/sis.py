@@ -115,10 +115,12 @@ class JointStateFilter:
             log_w, dead = guard_log_weights(log_w, log_w + incr)
             log_w = normalise_log_weights(log_w)
         repeated = [t for t in self.terms if t.every_round]
+        # The factors depend on the particles only, and resampling only re-indexes them, so they
+        # are evaluated once and re-indexed in later rounds (the same numbers Table 3.1 recomputes).
+        incr = torch.zeros_like(log_w)
+        for term in repeated:
+            incr = incr + term.sign * term.fn(x_new, x_old, observation, objects)
         for j in range(self.rounds):
-            incr = torch.zeros_like(log_w)
-            for term in repeated:
-                incr = incr + term.sign * term.fn(x_new, x_old, observation, objects)
             new_w, dead = guard_log_weights(log_w, log_w + incr)
             if bool(dead):
                 recovered = True
@@ -127,7 +129,7 @@ class JointStateFilter:
             if j == self.rounds - 1:
                 estimate = self._estimate(x_new, log_w, resampled, recovered)
             if j < self.rounds - 1 or float(effective_sample_size(log_w)) < self.ess_threshold * self.n:
-                log_w, x_new, x_old = self._resample(log_w, x_new, x_old)
+                log_w, x_new, x_old, incr = self._resample(log_w, x_new, x_old, incr)
                 resampled = True
         self.particles, self.log_weights = x_new, log_w
         return estimate

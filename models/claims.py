@@ -133,9 +133,9 @@ class ClaimResult:
     def __str__(self) -> str:
         where = self.describe_bindings(i.bindings for i in self.instances)
         if self.holds:
-            return f"holds" + (f" for {where}" if where else "")
+            return "holds" + (f" for {where}" if where else "")
         fail_where = self.describe_bindings(self.failing)
-        return f"fails" + (f" for {fail_where}" if fail_where else "") + f": {self.witness}"
+        return "fails" + (f" for {fail_where}" if fail_where else "") + f": {self.witness}"
 
 
 def _ranges(values: list[int]) -> str:

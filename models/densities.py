@@ -18,6 +18,7 @@ torch.Size([4])
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -36,9 +37,19 @@ __all__ = [
     "object_link_stimulus",
     "inter_link_likelihood",
     "modulated_dynamics",
+    "normal_log_prob",
 ]
 
 _MAX_EXP = 60.0  # clamp for exp(-arg): beyond it the term is 0 to double precision anyway
+_LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def normal_log_prob(value: torch.Tensor, loc: torch.Tensor, scale: float | torch.Tensor) -> torch.Tensor:
+    """``torch.distributions.Normal(loc, scale).log_prob(value)`` written out for the hot paths
+    (no argument validation, no distribution object); a test checks they agree."""
+    z = (value - loc) / scale
+    log_scale = math.log(scale) if isinstance(scale, float) else torch.log(torch.as_tensor(scale, dtype=value.dtype))
+    return -0.5 * z * z - log_scale - _LOG_SQRT_2PI
 
 
 @dataclass(frozen=True)
@@ -73,16 +84,20 @@ def shape_likelihood(x: torch.Tensor, q: torch.Tensor, sigma_m: float = 0.5, par
     """(3.15): ``log p(Q | X) = -d_m^2 / sigma_m^2`` with ``d_m`` the Bhattacharyya distance between
     the predicted shape ``N(x, particle_var)`` and the observed ``N(q, observation_var)``, summed
     over links. ``x``: ``[N, L, D]``, ``q``: ``[L, D]``. (The constant ``alpha_m`` cancels.)"""
-    v1 = torch.full_like(x, particle_var)
-    v2 = torch.full_like(q, observation_var).expand_as(x)
-    d = bhattacharyya_gaussian(x, v1, q.expand_as(x), v2).sum(-1)
+    if particle_var == observation_var:  # the log term vanishes: d = |x - q|^2 / (8 v)
+        diff = x - q
+        d = (diff * diff).sum(dim=(-2, -1)) / (8 * particle_var)
+    else:
+        v1 = torch.full_like(x, particle_var)
+        v2 = torch.full_like(q, observation_var).expand_as(x)
+        d = bhattacharyya_gaussian(x, v1, q.expand_as(x), v2).sum(-1)
     return -(d**2) / sigma_m**2
 
 
 def gaussian_observation(x: torch.Tensor, q: torch.Tensor, sigma_o: float = 0.1, event_dims: int = 2) -> torch.Tensor:
     """Section 5.2.3: ``q ~ N(x, sigma_o^2)`` per component, summed over the last ``event_dims``
     axes (``[N, L, D] -> [N]`` with 2; per-link ``[L, N, D]`` with ``q`` ``[L, 1, D]`` and 1)."""
-    lp = Normal(x, sigma_o).log_prob(q.expand_as(x))
+    lp = normal_log_prob(q, x, float(sigma_o))
     return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 
@@ -107,15 +122,16 @@ def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.
 
 
 def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, mask: torch.Tensor,
-                       sigma_r: float = 0.15, alpha_r: float = 1.05) -> torch.Tensor:
+                       sigma_r: float = 0.15, alpha_r: float = 1.05,
+                       pairs: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """(3.14)/(5.20): ``sum over links l and near obstacles k of log(1 - exp(-d_lk^2 / sigma_r^2) / alpha_r)``
     with ``d_lk`` the predicted link's distance to obstacle ``k``'s edge (m); ``alpha_r > 1`` keeps
     the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
-    :func:`near_obstacles`."""
+    :func:`near_obstacles` (or its ``nonzero`` pairs, precomputed, as ``pairs``)."""
     n = link_xy.shape[0]
-    if obstacles.numel() == 0 or not bool(mask.any()):
+    li, ki = pairs if pairs is not None else mask.nonzero(as_tuple=True)  # only the near pairs: [P]
+    if li.numel() == 0:
         return torch.zeros(n, dtype=link_xy.dtype, device=link_xy.device)
-    li, ki = mask.nonzero(as_tuple=True)  # only the near (link, obstacle) pairs: [P]
     diff = link_xy[:, li, :] - obstacles[ki]  # [N, P, 2]
     d = torch.clamp(torch.sqrt((diff * diff).sum(-1)) - radii[ki], min=0.0)
     arg = torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)
@@ -126,7 +142,7 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
 def link_constraint(v_next: torch.Tensor, v: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
     """(4.15) "link-constraint" ``p(v^{l+1} | v^l)``: the state increments of neighbouring links are
     Gaussian-coupled, ``v^{l+1} ~ N(v^l, sigma_c^2)``. Increments ``[N, D]`` -> ``[N]``."""
-    return Normal(v, sigma_c).log_prob(v_next).sum(-1)
+    return normal_log_prob(v_next, v, float(sigma_c)).sum(-1)
 
 
 def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.Tensor, sigma_c: float = 0.1,
@@ -135,7 +151,7 @@ def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.
     ``v^{l+1} ~ N(v^l, sigma_c^2 (1 + gap / reach) / 2)`` with ``gap`` the next link's distance to the
     object's edge (m): the stimulus propagates along the body where the object presses."""
     scale = sigma_c * torch.sqrt(0.5 * (1.0 + torch.clamp(gap_next, min=0.0) / reach))
-    return Normal(v, scale[:, None]).log_prob(v_next).sum(-1)
+    return normal_log_prob(v_next, v, scale.unsqueeze(-1)).sum(-1)
 
 
 def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float, sigma_r: float = 0.15,
@@ -150,7 +166,7 @@ def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: 
 def inter_link_likelihood(x_j: torch.Tensor, x_i: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
     """(5.9) inter-link likelihood ``p(x^j | x^i)``: Gaussian coupling of neighbouring links' states,
     ``x^j ~ N(x^i, sigma_c^2)``; broadcasts over leading axes, sums the last."""
-    return Normal(x_i, sigma_c).log_prob(x_j).sum(-1)
+    return normal_log_prob(x_j, x_i, float(sigma_c)).sum(-1)
 
 
 def modulated_dynamics(x: torch.Tensor, x_prev: torch.Tensor, action: torch.Tensor, k: tuple[float, float] = (0.5, 0.5),

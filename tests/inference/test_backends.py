@@ -36,7 +36,7 @@ def test_decoupled_without_interacting_objects_equals_sis_with_a_flat_input_dens
         a, b = sis.step(q, far), dec.step(q, far)
         torch.testing.assert_close(a.state, b.state)
         torch.testing.assert_close(a.log_weights, b.log_weights)
-    assert dec.terms[-2].fn.last_groups == []
+    assert dec.terms[0].fn.mnsf.last_groups == []
 
 
 def test_grouping_reproduces_section_4_2():
@@ -55,7 +55,7 @@ def test_mnsf_groups_objects_near_the_robot():
     # obstacles beside links 1 and 4-5 (state indices 0 and 3-4) and one far away
     s = surroundings(6, obstacles=[(-0.2, 0.25), (-0.9, 0.25), (-0.9, -0.3), (9.0, 9.0)], radii=[0.05, 0.05, 0.05, 0.05])
     est = dec.step(torch.full((6, 2), 0.3), s)
-    groups = dec.terms[-2].fn.last_groups
+    groups = dec.terms[0].fn.mnsf.last_groups
     assert [g.objects for g in groups] == [(0,), (1, 2)]
     assert torch.isfinite(est.state).all()
 

@@ -1,0 +1,65 @@
+"""Weight terms that the compiler assembles from a model's factors (callables for ``WeightTerm``).
+
+Each is ``term(x_new, x_old, observation, objects) -> [N]`` log-factor. The input influence
+predicts the workspace geometry once per call and evaluates the target (3.13) and obstacle
+(3.14) factors on it; the obstacles near the robot are found once per step (they depend on the
+current geometry only).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from inference.base import Surroundings
+from models.densities import gaussian_observation, near_obstacles, obstacle_repulsion, shape_likelihood, target_attraction
+from models.kinematics import SnakeGeometry, predict_links
+
+__all__ = ["InputInfluence", "Measurement"]
+
+
+class InputInfluence:
+    """(3.12): ``p(O | X_{t+1}, X_t) = p(O_a | .) p(O_r | .)``, target attraction and obstacle repulsion,
+    on links predicted by :func:`models.kinematics.predict_links`; ``mnsf`` (DecBC) replaces the
+    obstacle factor by the multi-neural-stimulus function (4.19)."""
+
+    def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
+                 mnsf=None):
+        self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
+        self.mnsf = mnsf
+        self._mask_for: Surroundings | None = None
+        self._mask: torch.Tensor | None = None
+
+    def mask(self, s: Surroundings) -> torch.Tensor:
+        if self._mask_for is not s:
+            self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
+            self._pairs = self._mask.nonzero(as_tuple=True)
+            self._mask_for = s
+        return self._mask
+
+    def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
+        if s is None:
+            return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
+        xy = predict_links(xn, s.link_xy[0], float(s.link_yaw[0]), s.time, self.geometry)
+        out = target_attraction(xy, s.target, self.sigma_a)
+        if s.obstacles.numel():
+            mask = self.mask(s)
+            if self.mnsf is not None:
+                out = out + self.mnsf.evaluate(xn, xo, xy, s, mask)
+            elif self._pairs[0].numel():
+                out = out + obstacle_repulsion(xy, s.obstacles, s.radii, mask, self.sigma_r, self.alpha_r, self._pairs)
+        return out
+
+
+class Measurement:
+    """``p(Q_t | X)``: the Bhattacharyya likelihood (3.15) or the Gaussian (5.2.3); a missing
+    observation contributes nothing."""
+
+    def __init__(self, kind: str, sigma_m: float, sigma_o: float):
+        self.kind, self.sigma_m, self.sigma_o = kind, sigma_m, sigma_o
+
+    def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
+        if q is None:
+            return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
+        if self.kind == "bhattacharyya":
+            return shape_likelihood(xn, q, self.sigma_m)
+        return gaussian_observation(xn, q, self.sigma_o)
