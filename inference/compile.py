@@ -22,9 +22,9 @@ import torch
 from inference.decoupled import MNSF
 from inference.distributed import DistributedFilter
 from inference.sis import JointStateFilter, WeightTerm
+from inference.terms import InputInfluence, Measurement
 from models.chain_graph import ChainGraph
 from models.dbn import DBN, TemporalModel
-from inference.terms import InputInfluence, Measurement
 from models.densities import RandomWalk
 from models.errors import GraphError
 from models.kinematics import SnakeGeometry
@@ -95,12 +95,17 @@ def model_roles(model: DBN) -> ModelRoles:
     return ModelRoles(state, observed[0] if observed else None, inputs, offset, vars_[state].plate)
 
 
+def _t(k: int) -> str:
+    """``t``, ``t+k`` or ``t-k``."""
+    return "t" if k == 0 else f"t{k:+d}"
+
+
 def required_claims(roles: ModelRoles, backend: Backend) -> list[tuple[str, str]]:
     """(equation, claim) pairs the backend's update relies on, written in the model's names."""
     x, q, s = roles.state, roles.observation, roles.input_offset
     out: list[tuple[str, str]] = []
-    past_o = ", ".join(f"{o}[0:t+{s - 1}]" if s else f"{o}[0:t-1]" for o in roles.inputs)
-    now_o = ", ".join(f"{o}[t+{s}]" if s else f"{o}[t]" for o in roles.inputs)
+    past_o = ", ".join(f"{o}[0:{_t(s - 1)}]" for o in roles.inputs)
+    now_o = ", ".join(f"{o}[{_t(s)}]" for o in roles.inputs)
     if backend in ("sis", "decoupled"):
         cond_o = f"{past_o}, " if past_o else ""
         if roles.inputs:
@@ -117,8 +122,8 @@ def required_claims(roles: ModelRoles, backend: Backend) -> list[tuple[str, str]
         l = roles.plate
         nb = f"{q}[{{r}},{l}], {q}[{{r}},{l}-1], {q}[{{r}},{l}+1]" if q else ""
         for o in roles.inputs:
-            s_ = f"t+{s}" if s else "t"
-            past = f"{o}[0:t+{s - 1},{l}]" if s else f"{o}[0:t-1,{l}]"
+            s_ = _t(s)
+            past = f"{o}[0:{_t(s - 1)},{l}]"
             qs = f", {nb.format(r='1:t')}" if q else ""
             out.append(("(5.2)", f"p({o}[{s_},{l}] | {past}, {x}[0:t+1,{l}]{qs}) = p({o}[{s_},{l}] | {x}[t+1,{l}], {x}[t,{l}])"))
         if q:

@@ -81,7 +81,7 @@ def test_distributed_without_coupling_equals_independent_per_link_filters():
 
 
 def test_distributed_coupling_pulls_neighbours_together_and_tolerates_a_failed_link():
-    L, N = 3, 200
+    N = 200
     chain = {0: (1,), 1: (0, 2), 2: (1,)}
     f = DistributedFilter(N, chain, RandomWalk(0.05), sigma_c=0.05, seed=1)
     f.init(Prior(torch.tensor([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]), torch.full((3, 2), 0.3)))

@@ -39,5 +39,5 @@ def queries(draw, g: ChainGraph):
     if "y" not in labels:
         i = max(i for i, lab in enumerate(labels) if lab != "x" or labels.count("x") > 1)
         labels[i] = "y"
-    x, y, z = ([n for n, lab in zip(nodes, labels) if lab == c] for c in "xyz")
+    x, y, z = ([n for n, lab in zip(nodes, labels, strict=True) if lab == c] for c in "xyz")
     return x, y, z
