@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_verify(args: argparse.Namespace) -> int:
     rows = verify(keys=args.model, readings=tuple(args.reading or READINGS))
     shown = [r for r in rows if not r.holds] if args.failing else rows
-    print(to_text(shown))
+    print(to_text(shown, of=rows))
     if args.markdown:
         path = write_text_atomic(args.markdown, to_markdown(rows, decompositions() if not args.model else ()))
         print(f"wrote {path}")

@@ -271,8 +271,8 @@ def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[Deco
     return "\n".join(lines) + "\n"
 
 
-def to_text(rows: Sequence[DerivationRow], width: int = 60) -> str:
-    """The verification table for a terminal."""
+def to_text(rows: Sequence[DerivationRow], width: int = 60, of: Sequence[DerivationRow] | None = None) -> str:
+    """The verification table for a terminal; the closing count is over ``of`` (default ``rows``)."""
 
     def cut(s: str, n: int) -> str:
         return s if len(s) <= n else s[: n - 1] + "…"
@@ -283,6 +283,7 @@ def to_text(rows: Sequence[DerivationRow], width: int = 60) -> str:
         out.append(f"{r.equation:<12} {r.model:<16} {r.reading:<10} {'yes' if r.holds else 'NO':<5}  {cut(r.claim, width)}")
         if not r.holds:
             out.append(f"{'':<47}fails at {r.fails_at}: {r.witness}")
-    n_fail = sum(not r.holds for r in rows)
-    out.append(f"\n{len(rows)} checks, {len(rows) - n_fail} hold, {n_fail} fail.")
+    every = rows if of is None else of
+    n_fail = sum(not r.holds for r in every)
+    out.append(f"\n{len(every)} checks, {len(every) - n_fail} hold, {n_fail} fail.")
     return "\n".join(out)

@@ -19,6 +19,7 @@ def test_verify_failing_only(capsys):
     assert main(["verify", "--model", "cenbc", "--reading", "derivation", "--failing"]) == 0
     out = capsys.readouterr().out
     assert "(3.2a)" not in out and "(3.10)" in out and "X[1] -> Q[1]" in out
+    assert "5 checks, 4 hold, 1 fail." in out
 
 
 def test_check_exit_codes_and_errors(capsys):
