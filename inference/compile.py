@@ -186,12 +186,14 @@ def compile_filter(
     measurement: str = "bhattacharyya",
     params: dict[str, Any] | None = None,
     check: bool = True,
+    workers: Literal["batched", "processes"] = "batched",
 ) -> JointStateFilter | DistributedFilter:
     """Build a filter for ``model`` (a DBN, or a thesis model key such as ``"cenbc"``).
 
     Refuses, with the claim and the witness path, a model whose graph breaks a property the
     backend needs. ``params`` overrides density parameters (``sigma_a``, ``sigma_r``,
-    ``alpha_r``, ``sigma_m``, ``sigma_o``, ``sigma_c``, ``radius``).
+    ``alpha_r``, ``sigma_m``, ``sigma_o``, ``sigma_c``, ``radius``). For ``distributed``,
+    ``workers="processes"`` runs one worker process per link (close it with ``.close()``).
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -233,10 +235,17 @@ def compile_filter(
         members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == x}
         neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
                                           if g.attributes(u)["variable"] == x)) for m, n in members.items()}
-        f = DistributedFilter(particles, neighbours, proposal, sigma_o=p["sigma_o"], sigma_c=p["sigma_c"],
-                              geometry=geometry if roles.inputs else None, sigma_a=p["sigma_a"], sigma_r=p["sigma_r"],
-                              alpha_r=p["alpha_r"], radius=p["radius"], resampler=resampler,
-                              ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype)
+        if workers not in ("batched", "processes"):
+            raise CompileError(f"workers must be 'batched' or 'processes', got {workers!r}")
+        common = dict(sigma_o=p["sigma_o"], sigma_c=p["sigma_c"], geometry=geometry if roles.inputs else None,
+                      sigma_a=p["sigma_a"], sigma_r=p["sigma_r"], alpha_r=p["alpha_r"], radius=p["radius"],
+                      resampler=resampler, ess_threshold=ess_threshold, dtype=dtype)
+        if workers == "processes":
+            from inference.workers import ProcessDistributedFilter
+
+            f = ProcessDistributedFilter(particles, neighbours, proposal, seed=seed, **common)
+        else:
+            f = DistributedFilter(particles, neighbours, proposal, seed=seed, device=device, **common)
         for kind, text in factors:
             described.append({
                 "dynamics": f"dynamics {text} / proposal: per link, the proposal is the dynamics",

@@ -25,7 +25,17 @@ from inference.resampling import effective_sample_size, get_resampler, normalise
 from models.densities import RandomWalk, gaussian_observation
 from models.kinematics import SnakeGeometry, predict_link_local
 
-__all__ = ["DistributedFilter"]
+__all__ = ["DistributedFilter", "message"]
+
+
+def message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float) -> torch.Tensor:
+    """``log m_{j->i}(x^{i,n}) = log sum_{n'} w^{j,n'} p(q^j | x^{j,n'}) p(x^{j,n'} | x^{i,n})`` (5.17) with the
+    Gaussian inter-link likelihood (5.9), for a batch of pairs: ``x_recv`` ``[P, N, D]``, ``x_send``
+    ``[P, N', D]``, ``send_log_w`` ``[P, N']`` (the sender's log-weight plus its observation term)."""
+    D = x_recv.shape[-1]
+    d2 = torch.cdist(x_recv, x_send) ** 2  # [P, N, N']
+    lp = -D * math.log(sigma_c * math.sqrt(2 * math.pi)) - d2 / (2 * sigma_c**2) + send_log_w[:, None, :]
+    return torch.logsumexp(lp, dim=-1)
 
 
 class DistributedFilter:
@@ -110,17 +120,12 @@ class DistributedFilter:
         recv, send = self._recv[keep], self._send[keep]
         if recv.numel() == 0:
             return out
-        per_pair = self.n * self.n * x.element_size() * 3  # the [N, N'] difference and its square/log
+        per_pair = self.n * self.n * x.element_size() * 3  # the [N, N'] distances, their log-terms, logsumexp
         chunk = max(1, self.chunk_bytes // per_pair)
         self.peak_message_bytes = max(self.peak_message_bytes, min(chunk, recv.numel()) * per_pair)
-        inv = 1.0 / (2 * self.sigma_c**2)
-        const = -self.D * math.log(self.sigma_c * math.sqrt(2 * math.pi))
         for s in range(0, recv.numel(), chunk):
             r, j = recv[s : s + chunk], send[s : s + chunk]
-            xi, xj = x[r], x[j]  # [P, N, D], [P, N', D]
-            d2 = torch.cdist(xi, xj) ** 2  # [P, N, N']
-            lp = const - inv * d2 + (log_w[j] + obs_lp[j])[:, None, :]
-            out.index_add_(0, r, torch.logsumexp(lp, dim=-1))
+            out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self.sigma_c))
         return out
 
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
@@ -150,11 +155,17 @@ class DistributedFilter:
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = ()) -> Estimate:
         """One step for every link at once; ``failed`` links send no message this step."""
+        failed = {int(j) for j in failed}
+        x_new, prev, obs_lp = self.propagate(observation)
+        missing = sorted({(int(i), int(j)) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed})
+        return self.weigh(self.messages(x_new, prev, obs_lp, failed), objects, missing)
+
+    def propagate(self, observation: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Phase 1 of a step: draw every link's new particles and weigh them by its own observation.
+        Returns (new particles [L, N, D], previous normalised log-weights [L, N], log p(q | x) [L, N]);
+        the first and the sum of the other two are what a link sends its neighbours."""
         if self.particles is None:
             raise RuntimeError("distributed: call init(prior) before step()")
-        failed = {int(j) for j in failed}
-        if objects is not None:
-            objects = objects.to(self.device, self.dtype)
         x_old = self.particles
         x_new = x_old + self._randn((self.n, self.D)) * torch.as_tensor(self.proposal.sigma, dtype=self.dtype, device=self.device)
         if observation is not None:
@@ -168,11 +179,18 @@ class DistributedFilter:
         else:
             obs_lp = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
         prev = normalise_log_weights(self.log_weights)
-        incr = obs_lp + self.messages(x_new, prev, obs_lp, failed) + self._inputs(x_new, objects)
+        self._pending = (x_new, prev, obs_lp)
+        return x_new, prev, obs_lp
+
+    def weigh(self, messages: torch.Tensor, objects: Surroundings | None, missing: list[tuple[int, int]]) -> Estimate:
+        """Phase 2: add the neighbours' messages ``[L, N]`` and the inputs, normalise, resample."""
+        x_new, prev, obs_lp = self._pending
+        if objects is not None:
+            objects = objects.to(self.device, self.dtype)
+        incr = obs_lp + messages + self._inputs(x_new, objects)
         log_w, dead = guard_log_weights(prev, prev + incr, dim=-1)
         self.degenerate_steps += int(dead.sum())
         log_w = normalise_log_weights(log_w)
-        missing = sorted({(int(i), int(j)) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed})
         estimate = self._estimate(x_new, log_w, False, dead, missing)
         ess = effective_sample_size(log_w)
         low = (ess < self.ess_threshold * self.n).nonzero().flatten().tolist()

@@ -1,0 +1,162 @@
+"""DisBC with one worker process per link (Section 5.1: "one controller for each link").
+
+Each worker owns its link's particles, weights and random generator (seeded as link ``i`` of
+:class:`~inference.distributed.DistributedFilter`, so both modes give the same numbers). A step
+has two phases: every worker propagates and weighs by its own observation, then sends its
+particles and weights to its neighbours (through the main process); every worker then computes
+the messages it receives (5.17), adds its inputs, normalises and resamples. A worker that does
+not answer within ``timeout`` seconds is treated as failed: its neighbours carry on without its
+message, the estimate reports it, and its last estimate is kept.
+
+>>> import torch
+>>> from inference.base import Prior
+>>> from models.densities import RandomWalk
+>>> with ProcessDistributedFilter(16, {0: (1,), 1: (0,)}, RandomWalk(0.05)) as f:
+...     _ = f.init(Prior(torch.zeros(2, 2), torch.full((2, 2), 0.1)))
+...     f.step(torch.zeros(2, 2)).state.shape
+torch.Size([2, 2])
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Iterable
+from typing import Any
+
+import torch
+
+from inference.base import Estimate, Prior, Surroundings
+from inference.distributed import DistributedFilter, message
+from models.densities import RandomWalk
+
+__all__ = ["ProcessDistributedFilter"]
+
+
+def _link_view(objects: Surroundings | None, i: int) -> Surroundings | None:
+    """The surroundings as link ``i``'s single-link filter sees them (its row is row 1)."""
+    if objects is None:
+        return None
+    rows = torch.tensor([0, i + 1])
+    return Surroundings(objects.link_xy[rows], objects.link_yaw[rows], objects.time, objects.target,
+                        objects.obstacles, objects.radii)
+
+
+def _worker(conn, n: int, seed: int, kwargs: dict[str, Any]) -> None:
+    torch.set_num_threads(1)
+    f = DistributedFilter(n, {0: ()}, link_seeds=[seed], **kwargs)
+    while True:
+        cmd, payload = conn.recv()
+        if cmd == "init":
+            est = f.init(payload)
+            conn.send((est.state, est.ess, est.particles, est.log_weights))
+        elif cmd == "propagate":
+            x_new, prev, obs_lp = f.propagate(payload)
+            conn.send((x_new[0], (prev + obs_lp)[0]))
+        elif cmd == "weigh":
+            neighbours, objects = payload
+            x_new = f._pending[0]
+            msg = torch.zeros(1, n, dtype=x_new.dtype)
+            for x_j, lw_j in neighbours:
+                msg = msg + message(x_new, x_j[None], lw_j[None], f.sigma_c)
+            est = f.weigh(msg, objects, [])
+            conn.send((est.state, est.ess, est.particles, est.log_weights, est.resampled, est.recovered))
+        elif cmd == "close":
+            conn.close()
+            return
+
+
+class ProcessDistributedFilter:
+    """The distributed backend run as one process per link; the same interface and numbers as
+    :class:`~inference.distributed.DistributedFilter` (CPU only)."""
+
+    def __init__(self, n_particles: int, neighbours: dict[int, tuple[int, ...]], proposal: RandomWalk, seed: int = 0,
+                 timeout: float = 30.0, **kwargs: Any) -> None:
+        self.L, self.n, self.timeout = len(neighbours), n_particles, timeout
+        if sorted(neighbours) != list(range(self.L)):
+            raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
+        self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
+        ctx = mp.get_context("spawn")
+        self._conns, self._procs = [], []
+        for i in range(self.L):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=_worker, args=(child, n_particles, seed * 1009 + i, {"proposal": proposal, **kwargs}),
+                            daemon=True, name=f"disbc-link-{i}")
+            p.start()
+            self._conns.append(parent)
+            self._procs.append(p)
+        self.dead: set[int] = set()
+        self._last: list[tuple] = []
+
+    def _ask(self, i: int, cmd: str, payload: Any) -> Any | None:
+        if i in self.dead:
+            return None
+        try:
+            self._conns[i].send((cmd, payload))
+            if self._conns[i].poll(self.timeout):
+                return self._conns[i].recv()
+        except (BrokenPipeError, EOFError, OSError):
+            pass
+        self.dead.add(i)
+        return None
+
+    def kill(self, i: int) -> None:
+        """Stop link ``i``'s worker (a fault, for tests and drills)."""
+        self._procs[i].kill()
+        self._procs[i].join(5)
+
+    def init(self, prior: Prior) -> Estimate:
+        out = [self._ask(i, "init", Prior(prior.mean[i : i + 1], prior.std[i : i + 1])) for i in range(self.L)]
+        self._last = [o for o in out]
+        return self._gather([(o[0], o[1], o[2], o[3], False, False) for o in out], [])
+
+    def _gather(self, parts: list[tuple], missing: list[tuple[int, int]]) -> Estimate:
+        state = torch.cat([p[0] for p in parts])
+        ess = torch.cat([torch.as_tensor(p[1]).reshape(1) for p in parts])
+        particles = torch.cat([p[2] for p in parts])
+        log_w = torch.cat([p[3] for p in parts])
+        return Estimate(state, ess, particles, log_w, any(p[4] for p in parts), any(p[5] for p in parts),
+                        {"missing_messages": missing, "failed_links": sorted(self.dead)})
+
+    def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
+             failed: Iterable[int] = ()) -> Estimate:
+        failed = {int(j) for j in failed}
+        sent = {}
+        for i in range(self.L):
+            q = None if observation is None else observation[i : i + 1]
+            reply = self._ask(i, "propagate", q)
+            if reply is not None:
+                sent[i] = reply
+        missing = []
+        parts = []
+        for i in range(self.L):
+            nbrs = []
+            for j in self.neighbours[i]:
+                if j in sent and j not in failed:
+                    nbrs.append(sent[j])
+                else:
+                    missing.append((i, j))
+            reply = self._ask(i, "weigh", (nbrs, _link_view(objects, i))) if i in sent else None
+            if reply is None:  # this link's worker is gone: keep its last estimate
+                last = self._last[i]
+                reply = (last[0], last[1], last[2], last[3], False, False)
+            self._last[i] = reply
+            parts.append(reply)
+        return self._gather(parts, sorted(missing))
+
+    def close(self) -> None:
+        for i, (c, p) in enumerate(zip(self._conns, self._procs, strict=True)):
+            if i not in self.dead and p.is_alive():
+                try:
+                    c.send(("close", None))
+                except (BrokenPipeError, OSError):
+                    pass
+            p.join(5)
+            if p.is_alive():
+                p.kill()
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> ProcessDistributedFilter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

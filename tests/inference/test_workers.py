@@ -1,0 +1,48 @@
+"""The one-process-per-link mode gives the numbers of the batched distributed backend, and
+survives a worker that dies."""
+
+import torch
+
+from inference import Prior, Surroundings
+from inference.distributed import DistributedFilter
+from inference.workers import ProcessDistributedFilter
+from models.densities import RandomWalk
+from models.kinematics import SnakeGeometry
+
+CHAIN = {0: (1,), 1: (0, 2), 2: (1,)}
+
+
+def scene():
+    xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(4)])
+    return Surroundings(xy, torch.zeros(4), 0.0, torch.tensor([2.0, 0.0]), torch.tensor([[-0.3, 0.15]]), torch.tensor([0.05]))
+
+
+def test_worker_processes_match_the_batched_backend_and_survive_a_dead_link():
+    kw = dict(sigma_c=0.1, geometry=SnakeGeometry(n_joints=3))
+    prior = Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1))
+    batched = DistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, **kw)
+    batched.init(prior)
+    g = torch.Generator().manual_seed(0)
+    with ProcessDistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, timeout=60, **kw) as procs:
+        procs.init(prior)
+        for _ in range(4):
+            q = 0.3 + 0.05 * torch.randn(3, 2, generator=g)
+            a, b = batched.step(q, scene()), procs.step(q, scene())
+            torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
+            torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
+        procs.kill(0)
+        est = procs.step(torch.full((3, 2), 0.3), scene())
+        assert (1, 0) in est.info["missing_messages"] and est.info["failed_links"] == [0]
+        assert torch.isfinite(est.state).all()
+
+
+def test_compile_builds_the_process_mode():
+    import inference
+    from models.zoo import thesis_model
+
+    f = inference.compile(thesis_model("disbc-full"), backend="distributed", particles=16, workers="processes")
+    try:
+        f.init(Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1)))
+        assert torch.isfinite(f.step(torch.full((3, 2), 0.3), scene()).state).all()
+    finally:
+        f.close()
