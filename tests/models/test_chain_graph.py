@@ -13,7 +13,7 @@ from models import (
     parents,
     wermuth_configurations,
 )
-from tests.models.strategies import chain_graphs
+from tests.models.conftest import chain_graphs
 
 
 def test_structure_accessors():

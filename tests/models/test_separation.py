@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from models import ChainGraph, OverlappingSetsError, UnknownNodeError, moral_graph, separated, witness
 from models.separation import anterior_set
-from tests.models.strategies import chain_graphs, queries
+from tests.models.conftest import chain_graphs, queries
 
 
 @given(st.data())

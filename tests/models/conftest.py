@@ -1,4 +1,4 @@
-"""Hypothesis strategies for random DAGs and chain graphs (used by the model tests)."""
+"""Hypothesis strategies for random DAGs and chain graphs, shared by the model tests."""
 
 from __future__ import annotations
 
