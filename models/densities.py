@@ -129,13 +129,17 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
     the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
     :func:`near_obstacles` (or its ``nonzero`` pairs, precomputed, as ``pairs``)."""
     n = link_xy.shape[0]
-    li, ki = pairs if pairs is not None else mask.nonzero(as_tuple=True)  # only the near pairs: [P]
-    if li.numel() == 0:
+    if obstacles.numel() == 0 or not bool(mask.any()):
         return torch.zeros(n, dtype=link_xy.dtype, device=link_xy.device)
-    diff = link_xy[:, li, :] - obstacles[ki]  # [N, P, 2]
-    d = torch.clamp(torch.sqrt((diff * diff).sum(-1)) - radii[ki], min=0.0)
+    if pairs is not None and pairs[0].numel() * 4 < mask.numel():  # few near pairs: gather them
+        li, ki = pairs
+        diff = link_xy[:, li, :] - obstacles[ki]  # [N, P, 2]
+        d = torch.clamp(torch.sqrt((diff * diff).sum(-1)) - radii[ki], min=0.0)
+        arg = torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)
+        return torch.log1p(-torch.exp(-arg) / alpha_r).sum(-1)
+    d = torch.clamp(torch.cdist(link_xy, obstacles.expand(n, -1, -1)) - radii, min=0.0)  # [N, links, K]
     arg = torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)
-    return torch.log1p(-torch.exp(-arg) / alpha_r).sum(-1)
+    return (torch.log1p(-torch.exp(-arg) / alpha_r) * mask).sum(dim=(-2, -1))
 
 
 # ------------------------------------------------------------------ MNSF terms (4.15), (4.19)

@@ -1,0 +1,68 @@
+import math
+
+import torch
+from torch.distributions import Normal
+
+from models.densities import (
+    RandomWalk,
+    bhattacharyya_gaussian,
+    near_obstacles,
+    normal_log_prob,
+    obstacle_repulsion,
+    shape_likelihood,
+    target_attraction,
+)
+from models.kinematics import SnakeGeometry, predict_links
+
+
+def test_normal_log_prob_equals_torch_distributions():
+    g = torch.Generator().manual_seed(0)
+    x, mu = torch.randn(10, 3, generator=g), torch.randn(10, 3, generator=g)
+    torch.testing.assert_close(normal_log_prob(x, mu, 0.3), Normal(mu, 0.3).log_prob(x))
+    scale = torch.rand(10, 1, generator=g) + 0.1
+    torch.testing.assert_close(normal_log_prob(x, mu, scale), Normal(mu, scale).log_prob(x))
+
+
+def test_bhattacharyya_closed_forms():
+    mu1, mu2 = torch.tensor([0.0]), torch.tensor([2.0])
+    v = torch.tensor([0.5])
+    assert bhattacharyya_gaussian(mu1, v, mu2, v).item() == 4 / (8 * 0.5)
+    x = torch.zeros(3, 2, 2)
+    q = torch.ones(2, 2)
+    expected = -((4 / (8 * 0.01)) ** 2) / 0.5**2
+    torch.testing.assert_close(shape_likelihood(x, q, 0.5), torch.full((3,), expected))
+    general = shape_likelihood(x, q, 0.5, particle_var=0.01, observation_var=0.01 + 1e-12)
+    torch.testing.assert_close(general, torch.full((3,), expected), rtol=1e-4, atol=1e-3)
+
+
+def test_repulsion_dense_and_gathered_paths_agree_and_only_near_obstacles_count():
+    g = torch.Generator().manual_seed(1)
+    xy = torch.randn(40, 9, 2, generator=g)
+    obstacles, radii = torch.randn(20, 2, generator=g), torch.full((20,), 0.05)
+    mask = near_obstacles(xy[0], obstacles, radii, 0.8)
+    dense = obstacle_repulsion(xy, obstacles, radii, mask)
+    gathered = obstacle_repulsion(xy, obstacles, radii, mask, pairs=mask.nonzero(as_tuple=True))
+    torch.testing.assert_close(dense, gathered, atol=1e-5, rtol=1e-5)
+    none = torch.zeros_like(mask)
+    assert torch.equal(obstacle_repulsion(xy, obstacles, radii, none), torch.zeros(40))
+    assert torch.all(dense <= 0)
+
+
+def test_attraction_prefers_the_particle_heading_to_the_target():
+    geo = SnakeGeometry(n_joints=4, link_length=0.2, horizon=1.0)
+    slow, fast = torch.zeros(1, 4, 2), torch.zeros(1, 4, 2)
+    fast[..., 0] = 0.6  # larger amplitude: the head advances further
+    x = torch.cat([slow, fast])
+    xy = predict_links(x, torch.tensor([0.0, 0.0]), 0.0, 0.0, geo)
+    lp = target_attraction(xy, torch.tensor([3.0, 0.0]), 2.0)
+    assert lp[1] > lp[0]
+    assert math.isclose(xy[1, 0, 0].item(), 0.6 * geo.speed_gain * 1.0, rel_tol=1e-6)
+    assert math.isclose(xy[0, -1, 0].item(), -0.8, abs_tol=1e-6)
+
+
+def test_random_walk_log_prob_shapes():
+    g = torch.Generator().manual_seed(0)
+    rw = RandomWalk(0.1)
+    x = torch.zeros(5, 3, 2)
+    assert rw.log_prob(rw.sample(x, g), x).shape == (5,)
+    assert rw.log_prob(x, x, event_dims=1).shape == (5, 3)
