@@ -125,6 +125,7 @@ class PyroModel:
     def __init__(self, L, geo, s):
         self.L, self.geo, self.s = L, geo, s
         self.mask = near_obstacles(s.link_xy, s.obstacles, s.radii, RADIUS)
+        self.pairs = self.mask.nonzero(as_tuple=True)  # as our InputInfluence does: the same code path
 
     def init(self, state, initial):
         self.t = 0
@@ -136,7 +137,7 @@ class PyroModel:
         state["x"] = x
         xy = predict_links(x, self.s.link_xy[0], 0.0, 0.0, self.geo)
         pyro.factor(f"input_{self.t}", target_attraction(xy, self.s.target, SIGMA_A)
-                    + obstacle_repulsion(xy, self.s.obstacles, self.s.radii, self.mask, SIGMA_R, ALPHA_R))
+                    + obstacle_repulsion(xy, self.s.obstacles, self.s.radii, self.mask, SIGMA_R, ALPHA_R, self.pairs))
         pyro.factor(f"measure_{self.t}", shape_likelihood(x, q, SIGMA_M))
 
 
