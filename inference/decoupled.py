@@ -22,8 +22,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
-from models.densities import link_constraint, near_obstacles, stimulus_propagation
-from models.kinematics import SnakeGeometry, predict_links
+from models.densities import link_constraint, stimulus_propagation
+from models.kinematics import SnakeGeometry
 
 __all__ = ["InteractionGroup", "group_interactions", "MNSF"]
 
@@ -130,13 +130,3 @@ class MNSF:
             term = term.index_add(1, pair_obj, ratio)
         masked = torch.where(member[None, :, :], term[:, None, :], torch.full_like(term[:, None, :], float("-inf")))
         return torch.logsumexp(masked, dim=-1).sum(-1)  # product over groups of sums over their objects
-
-    def __call__(self, x_new: torch.Tensor, x_old: torch.Tensor, observation: torch.Tensor | None,
-                 objects: Surroundings | None) -> torch.Tensor:
-        """As a stand-alone weight term: predicts the links itself."""
-        if objects is None or objects.obstacles.numel() == 0:
-            self.last_groups = []
-            return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device)
-        near = near_obstacles(objects.link_xy, objects.obstacles, objects.radii, self.radius)
-        xy = predict_links(x_new, objects.link_xy[0], float(objects.link_yaw[0]), objects.time, self.geometry)
-        return self.evaluate(x_new, x_old, xy, objects, near)

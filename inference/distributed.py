@@ -116,8 +116,10 @@ class DistributedFilter:
         out = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
         if not self.coupling or self._recv.numel() == 0:
             return out
-        keep = torch.tensor([int(j) not in failed for j in self._send.tolist()], dtype=torch.bool, device=self.device)
-        recv, send = self._recv[keep], self._send[keep]
+        recv, send = self._recv, self._send
+        if failed:  # the usual step has none: no per-pair Python work then
+            keep = torch.tensor([int(j) not in failed for j in send.tolist()], dtype=torch.bool, device=self.device)
+            recv, send = recv[keep], send[keep]
         if recv.numel() == 0:
             return out
         per_pair = self.n * self.n * x.element_size() * 3  # the [N, N'] distances, their log-terms, logsumexp
@@ -157,7 +159,7 @@ class DistributedFilter:
         """One step for every link at once; ``failed`` links send no message this step."""
         failed = {int(j) for j in failed}
         x_new, prev, obs_lp = self.propagate(observation)
-        missing = sorted({(int(i), int(j)) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed})
+        missing = sorted({(i, j) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed}) if failed else []
         return self.weigh(self.messages(x_new, prev, obs_lp, failed), objects, missing)
 
     def propagate(self, observation: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -24,9 +24,7 @@ def layout(g: ChainGraph) -> dict[str, tuple[float, float]]:
     """Positions: ``time`` attribute as the column, (variable, member) as the row, when the
     nodes carry them (an unrolled DBN); otherwise layers of the chain-component order."""
     attrs = {n: g.attributes(n) for n in g.nodes}
-    if attrs and all(a.get("time", None) is not None or "variable" in a for a in attrs.values()) and any(
-        a.get("time") is not None for a in attrs.values()
-    ):
+    if any(a.get("time") is not None for a in attrs.values()):
         variables: dict[str, int] = {}
         for n in g.nodes:
             variables.setdefault(attrs[n].get("variable", n), len(variables))
