@@ -23,7 +23,7 @@ import torch
 from inference.base import Estimate, Prior, Surroundings, guard_log_weights
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from models.densities import RandomWalk, gaussian_observation
-from models.kinematics import SnakeGeometry, predict_link_local
+from models.kinematics import SnakeGeometry, predict_link_local, travel_heading
 
 __all__ = ["DistributedFilter", "message"]
 
@@ -60,7 +60,11 @@ class DistributedFilter:
         state_dim: int = 2,
         chunk_bytes: int = 128 * 2**20,
         link_seeds: list[int] | None = None,
+        combine: str = "product",
     ) -> None:
+        if combine not in ("product", "sum"):
+            raise ValueError(f"combine must be 'product' or 'sum', got {combine!r}")
+        self.combine = combine
         self.L = len(neighbours)
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
@@ -131,10 +135,20 @@ class DistributedFilter:
         return out
 
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
-        """``[L, N]``: log sum over the link's objects of p(o^{i,k} | x^i) (5.17, (5.19)-(5.20))."""
+        """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
+
+        Each link predicts its own centre (:func:`models.kinematics.predict_link_local`) along the
+        body's direction of travel (which every link receives with the observation). With
+        ``combine="product"`` (the default) the target factor multiplies the repulsion of each
+        near obstacle, as (3.12)-(3.14) do; ``combine="sum"`` is (5.17) read literally, a sum over
+        the link's objects, in which an obstacle's repulsion (close to 1 away from it) swamps the
+        far smaller target attraction whenever an obstacle is near.
+        """
         if objects is None or self.geometry is None:
             return torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
-        link_xy, link_yaw = objects.link_xy[1:], objects.link_yaw[1:]  # joint i drives link i+1
+        link_xy = objects.link_xy[1:]  # joint i drives link i+1
+        heading = travel_heading(objects.link_yaw)
+        link_yaw = torch.full((self.L,), heading, dtype=self.dtype, device=self.device)
         xy = predict_link_local(x_new, link_xy, link_yaw, self.geometry)  # [L, N, 2]
         terms = []
         if objects.target is not None:
@@ -145,11 +159,16 @@ class DistributedFilter:
             if bool(near.any()):
                 d = torch.clamp(torch.cdist(xy, objects.obstacles) - objects.radii, min=0.0)  # [L, N, K]
                 rep = torch.log1p(-torch.exp(-torch.clamp(d * d / self.sigma_r**2, max=60.0)) / self.alpha_r)
-                rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
-                terms.append(torch.logsumexp(rep, dim=-1))
+                if self.combine == "product":
+                    terms.append((rep * near[:, None, :]).sum(-1))
+                else:
+                    rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
+                    terms.append(torch.logsumexp(rep, dim=-1))
         if not terms:
             return torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
         stacked = torch.stack(terms)  # [terms, L, N]
+        if self.combine == "product":
+            return stacked.sum(0)
         finite = torch.isfinite(stacked).any(dim=0)
         summed = torch.logsumexp(stacked, dim=0)
         return torch.where(finite, summed, torch.zeros_like(summed))

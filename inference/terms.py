@@ -12,7 +12,7 @@ import torch
 
 from inference.base import Surroundings
 from models.densities import gaussian_observation, near_obstacles, obstacle_repulsion, shape_likelihood, target_attraction
-from models.kinematics import SnakeGeometry, predict_links
+from models.kinematics import SnakeGeometry, predict_links, travel_heading
 
 __all__ = ["InputInfluence", "Measurement"]
 
@@ -28,6 +28,13 @@ class InputInfluence:
         self.mnsf = mnsf
         self._mask_for: Surroundings | None = None
         self._mask: torch.Tensor | None = None
+        self._heading_for: Surroundings | None = None
+
+    def heading(self, s: Surroundings) -> float:
+        """The body's direction of travel, computed once per step."""
+        if self._heading_for is not s:
+            self._heading, self._heading_for = travel_heading(s.link_yaw), s
+        return self._heading
 
     def mask(self, s: Surroundings) -> torch.Tensor:
         if self._mask_for is not s:
@@ -39,7 +46,7 @@ class InputInfluence:
     def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
         if s is None:
             return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
-        xy = predict_links(xn, s.link_xy[0], float(s.link_yaw[0]), s.time, self.geometry)
+        xy = predict_links(xn, s.link_xy[0], self.heading(s), s.time, self.geometry)
         out = target_attraction(xy, s.target, self.sigma_a)
         if s.obstacles.numel():
             mask = self.mask(s)

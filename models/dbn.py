@@ -248,6 +248,17 @@ class DBN(TemporalModel):
         self._cache.clear()
         return self
 
+    def resized(self, name: str | None = None, **sizes: int) -> DBN:
+        """A copy with other plate sizes (e.g. ``resized(l=8)`` for an 8-joint robot); the edge
+        templates are re-checked, so a template naming a member the new plate lacks is refused."""
+        unknown = set(sizes) - set(self._plates)
+        if unknown:
+            raise ModelSpecError(f"{self.name}: unknown plate {', '.join(sorted(unknown))}; plates: {', '.join(self._plates) or 'none'}")
+        out = DBN(plates={**self._plates, **sizes}, name=name or self.name)
+        for v in self._vars.values():
+            out.declare(v.name, plate=v.plate, role=v.role, static=not v.timed)
+        return out.add(*self.edges)
+
     def add(self, *edges: str) -> DBN:
         """Add edge templates such as ``"x[t] -> x[t+1]"`` or ``"x[t,l] -- x[t,l+1]"``.
 

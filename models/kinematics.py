@@ -6,12 +6,15 @@ shape parameters, which mix spaces; we evaluate them on predicted link positions
 
 - the robot follows the serpenoid curve (1.11): joint ``l`` (1-based from the head) has angle
   ``A^l sin(omega (t + h) + l beta) + gamma^l`` at the end of the horizon ``h``;
-- over the horizon the head advances along its heading by ``speed_gain * mean(A) * h`` (lateral
-  undulation: forward speed grows with the amplitude) and turns by
+- the direction of travel is the body's mean heading (the circular mean of the link yaws,
+  :func:`travel_heading`; the head's own yaw swings with the gait and is not it);
+- over the horizon the head advances along the direction of travel by ``speed_gain * mean(A) * h``
+  (lateral undulation: forward speed grows with the amplitude) while that direction turns by
   ``-turn_gain * mean(gamma) * h`` (a positive offset turns clockwise, as measured in the
   simulation);
 - the body is then laid out from the head by chaining rigid links of length ``link_length``
-  with the predicted joint angles (joint ``i`` turns link ``i`` relative to link ``i-1``).
+  with the predicted joint angles (joint ``i`` turns link ``i`` relative to link ``i-1``),
+  rotated so that the links' mean heading is the predicted direction of travel.
 
 The gains are calibrated per robot (``pgm_snake`` does so from the simulation); the defaults
 fit the ACM-R5 preset.
@@ -30,7 +33,7 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["SnakeGeometry", "predict_links", "predict_link_local"]
+__all__ = ["SnakeGeometry", "predict_links", "predict_link_local", "travel_heading"]
 
 
 @dataclass(frozen=True)
@@ -48,18 +51,25 @@ class SnakeGeometry:
         return -2 * math.pi / self.n_joints if self.beta is None else self.beta
 
 
-def predict_links(x: torch.Tensor, head_xy: torch.Tensor, head_yaw: float, t: float, geo: SnakeGeometry) -> torch.Tensor:
+def travel_heading(link_yaw: torch.Tensor) -> float:
+    """The body's direction of travel (rad): the circular mean of the link yaws ``[links]``."""
+    return float(torch.atan2(torch.sin(link_yaw).mean(), torch.cos(link_yaw).mean()))
+
+
+def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: float, geo: SnakeGeometry) -> torch.Tensor:
     """Predicted link-centre positions ``[N, n_joints + 1, 2]`` for shape particles ``x`` ``[N, L, 2]``
-    (``L = n_joints``; the last axis is amplitude, offset), from the current head centre and heading."""
+    (``L = n_joints``; the last axis is amplitude, offset), from the current head centre and the
+    direction of travel ``heading`` (rad, see :func:`travel_heading`)."""
     amp, off = x[..., 0], x[..., 1]
     h = geo.horizon
-    heading = head_yaw - geo.turn_gain * off.mean(dim=-1) * h  # [N]
-    mid = 0.5 * (head_yaw + heading)
+    new_heading = heading - geo.turn_gain * off.mean(dim=-1) * h  # [N]
+    mid = 0.5 * (heading + new_heading)
     step = geo.speed_gain * amp.mean(dim=-1) * h
     head = head_xy + torch.stack([step * torch.cos(mid), step * torch.sin(mid)], dim=-1)  # [N, 2]
     l = torch.arange(1, geo.n_joints + 1, dtype=x.dtype, device=x.device)
     theta = amp * torch.sin(geo.omega * (t + h) + l * geo.phase_lag) + off  # [N, L]
-    link_heading = torch.cat([heading[:, None], heading[:, None] + torch.cumsum(theta, dim=-1)], dim=-1)  # [N, L+1]
+    relative = torch.cat([torch.zeros_like(theta[:, :1]), torch.cumsum(theta, dim=-1)], dim=-1)  # [N, L+1]
+    link_heading = new_heading[:, None] + relative - relative.mean(dim=-1, keepdim=True)
     half = 0.5 * geo.link_length
     d = torch.stack([torch.cos(link_heading), torch.sin(link_heading)], dim=-1)  # [N, L+1, 2]
     # centre_i = head - sum_{k<i} (half d_k + half d_{k+1})

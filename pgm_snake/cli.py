@@ -3,7 +3,10 @@
 ``pgm-snake verify`` prints the table of the thesis's Markov properties (and writes it as
 Markdown with ``--markdown``); ``pgm-snake check MODEL CLAIM`` checks one claim on a thesis
 model; ``pgm-snake models`` lists the models; ``pgm-snake simulate`` runs the open-loop
-serpenoid gait in the MuJoCo simulation and writes a run folder with metrics and plots.
+serpenoid gait in the MuJoCo simulation and writes a run folder with metrics and plots;
+``pgm-snake run`` runs a controller (CenBC, DecBC, DisBC or a baseline) in closed loop;
+``pgm-snake compare`` compares controllers over seeds; ``pgm-snake reproduce NAME`` reproduces
+one of the thesis's comparisons into ``docs/results/``.
 """
 
 from __future__ import annotations
@@ -83,7 +86,83 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="run folder (default runs/<scene>-<robot>-seed<seed>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--video", action="store_true", help="also write video.gif from the overhead camera (needs OpenGL)")
+
+    from pgm_snake.controllers import CONTROLLERS, DEFAULT_PARTICLES
+
+    names = ", ".join(CONTROLLERS)
+    p = sub.add_parser("run", help="run a controller in closed loop and write a run folder",
+                       description="Run a controller (" + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()) + ").")
+    p.add_argument("--controller", type=_controller, default="decbc", help=f"one of {names} (default decbc)")
+    p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
+    p.add_argument("--scene", default="peg-array", help=f"a shipped scene ({', '.join(scene_names())}) or a JSON file")
+    p.add_argument("--particles", type=_positive(int), default=None,
+                   help="samples (default: the thesis's, " + ", ".join(f"{k} {v}" for k, v in DEFAULT_PARTICLES.items()) + ")")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit (default: the scene's)")
+    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
+                   help="override a density parameter, e.g. sigma_a=0.3 (repeatable)")
+    p.add_argument("--out", default=None, help="run folder (default runs/<controller>-<scene>-<robot>-seed<seed>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("compare", help="compare controllers over seeds: a table with 95 % confidence intervals")
+    p.add_argument("--controllers", type=_controllers, default=["bf", "pfc", "scc", "cenbc", "decbc", "disbc"],
+                   help=f"comma-separated, from {names} (default bf,pfc,scc,cenbc,decbc,disbc)")
+    p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
+    p.add_argument("--scene", default="peg-array", help=f"a shipped scene ({', '.join(scene_names())}) or a JSON file")
+    p.add_argument("--seeds", type=_positive(int), default=10, help="seeds 0..N-1 (default 10)")
+    p.add_argument("--particles", type=_positive(int), default=None, help="samples for every filter (default: the thesis's)")
+    p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit (default: the scene's)")
+    p.add_argument("--jobs", type=_positive(int), default=1, help="runs in parallel processes (default 1)")
+    p.add_argument("--out", default=None, help="folder for runs.json, summary.json, table.md (default runs/compare-<scene>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    from pgm_snake.reproduce import EXPERIMENTS
+
+    p = sub.add_parser("reproduce", help="reproduce one of the thesis's comparisons into docs/results/",
+                       description="Experiments: " + "; ".join(f"{k}: {e.title}" for k, e in EXPERIMENTS.items()))
+    p.add_argument("name", choices=sorted(EXPERIMENTS), metavar="NAME", help=", ".join(sorted(EXPERIMENTS)))
+    p.add_argument("--seeds", type=_positive(int), default=None, help="seeds per setting (default: the experiment's)")
+    p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit per run")
+    p.add_argument("--jobs", type=_positive(int), default=1, help="runs in parallel processes (default 1)")
+    p.add_argument("--out", default="docs/results", help="folder for NAME.md, NAME.json, NAME.png (default docs/results)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
+
+
+def _controller(text: str) -> str:
+    from pgm_snake.controllers import CONTROLLERS
+
+    if text not in CONTROLLERS:
+        import difflib
+
+        close = difflib.get_close_matches(text, CONTROLLERS, n=1)
+        raise argparse.ArgumentTypeError(f"unknown controller {text!r}; choose one of {', '.join(CONTROLLERS)}"
+                                         + (f" (did you mean {close[0]!r}?)" if close else ""))
+    return text
+
+
+def _controllers(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("expected a comma-separated list of controllers")
+    return [_controller(n) for n in names]
+
+
+def _param(text: str) -> tuple[str, float]:
+    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS
+
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    if name not in DEFAULT_PARAMS:
+        raise argparse.ArgumentTypeError(f"unknown density parameter {name!r}; known: {', '.join(DEFAULT_PARAMS)}")
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}: expected a number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{name}: expected a positive number, got {value!r}")
+    return name, v
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
@@ -158,9 +237,64 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_scene(scene: str) -> None:
+    from robots.sim import load_scene
+
+    load_scene(scene)  # raises SceneError naming the problem
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.experiments import RunSpec, run_in_simulation
+
+    _check_scene(args.scene)
+    particles = args.particles
+    spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param))
+    controller = make_controller(spec.controller, particles=particles, seed=args.seed, params=spec.params or None)
+    folder = Path(args.out or f"runs/{spec.label()}")
+    try:
+        m = run_in_simulation(spec, out=folder, progress=not args.no_progress, controller=controller)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; partial run written to {folder} (config.json says complete: false)", file=sys.stderr)
+        return 130
+    tt = "-" if m["time_to_target"] is None else f"{m['time_to_target']:.2f} s"
+    print(f"{args.controller} on {args.scene} with {args.robot} (seed {args.seed}): {m['duration']:.1f} s simulated in "
+          f"{m['wall_seconds']:.1f} s ({m['realtime_factor']:.1f}x real time)")
+    print(f"  success {m['success']}; time to target {tt}; gait cycles {m['gait_cycles']:.1f}; "
+          f"unexpected collisions {m['unexpected_collisions']}; path {m['path_length']:.2f} m")
+    print(f"  compute {m['compute_ms_mean']:.3f} ms/step mean, {m['compute_ms_max']:.2f} ms max; late steps {m['late']}; "
+          f"rejected commands {m['rejected']}; clamped {m['clamped']}")
+    print(f"wrote {folder}/: config.json metrics.json trajectory.npz top_view.png joints.png shape.png")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from pgm_snake.experiments import compare, format_table
+
+    _check_scene(args.scene)
+    folder = Path(args.out or f"runs/compare-{Path(args.scene).stem}")
+    _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
+                      progress=not args.no_progress)
+    print(f"{', '.join(args.controllers)} on {args.scene} with {args.robot}, {args.seeds} seeds (mean ± 95 % CI)")
+    print(format_table(rows, markdown=False))
+    print(f"wrote {folder}/: table.md summary.json runs.json")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from pgm_snake.reproduce import reproduce
+
+    paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs, progress=not args.no_progress)
+    print(Path(paths[0]).read_text())
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate}
+    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate,
+                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce}
+    from pgm_snake.controllers import ControllerError
     from robots.errors import RobotError
 
     try:
@@ -168,7 +302,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RobotError as err:
         print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
         return 2
-    except GraphError as err:
+    except (GraphError, ControllerError) as err:
         print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
         return 2
 

@@ -57,8 +57,10 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | None, config: dict, complete: bool) -> Path:
-    """Write the run folder (see the module docstring)."""
+def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, config: dict, complete: bool,
+              shapes: list[tuple[float, np.ndarray]] | None = None) -> Path:
+    """Write the run folder (see the module docstring); ``shapes`` (the controller's shape state
+    over time) adds ``shape.png`` and ``shape_time``/``shape`` arrays."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -67,8 +69,12 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | None, config: d
     folder.mkdir(parents=True, exist_ok=True)
     write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
     if metrics is not None:
-        write_text_atomic(folder / "metrics.json", json.dumps(metrics.as_dict(), indent=1))
+        payload = metrics if isinstance(metrics, dict) else metrics.as_dict()
+        write_text_atomic(folder / "metrics.json", json.dumps(payload, indent=1))
     arrays = sim.trajectory.arrays()
+    if shapes:
+        arrays["shape_time"] = np.array([t for t, _ in shapes])
+        arrays["shape"] = np.stack([s for _, s in shapes])
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     write_bytes_atomic(folder / "trajectory.npz", buf.getvalue())
@@ -88,6 +94,17 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | None, config: d
     axs[0].legend(ncol=4, fontsize=7)
     write_bytes_atomic(folder / "joints.png", _png(fig))
     plt.close(fig)
+    if shapes:
+        fig, axs = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+        for j in range(arrays["shape"].shape[1]):
+            axs[0].plot(arrays["shape_time"], arrays["shape"][:, j, 0], lw=0.8, label=f"joint {j + 1}")
+            axs[1].plot(arrays["shape_time"], arrays["shape"][:, j, 1], lw=0.8)
+        axs[0].set_ylabel("amplitude A (rad)")
+        axs[1].set_ylabel("offset gamma (rad)")
+        axs[1].set_xlabel("time (s)")
+        axs[0].legend(ncol=4, fontsize=7)
+        write_bytes_atomic(folder / "shape.png", _png(fig))
+        plt.close(fig)
     return folder
 
 

@@ -1,9 +1,10 @@
 """The model zoo: the thesis's graphical models and the Markov properties their derivations use."""
 
+from models.zoo.controllers import CONTROLLER_MODELS, controller_model
 from models.zoo.derivations import DERIVATION_CLAIMS, DerivationClaim, DerivationRow, decompositions, verify
 from models.zoo.thesis import READINGS, THESIS_MODELS, ModelSpec, thesis_model
 
 __all__ = [
-    "READINGS", "THESIS_MODELS", "ModelSpec", "thesis_model",
+    "CONTROLLER_MODELS", "controller_model", "READINGS", "THESIS_MODELS", "ModelSpec", "thesis_model",
     "DERIVATION_CLAIMS", "DerivationClaim", "DerivationRow", "verify", "decompositions",
 ]

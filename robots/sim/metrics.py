@@ -4,7 +4,8 @@ All from the ground truth a :class:`~robots.sim.simulation.Trajectory` records a
 step. Units: seconds, metres, N m, joules.
 
 - *unexpected collisions*: onsets of contact between the robot and an obstacle or wall (a
-  contact with the same object that continues is one collision);
+  contact with the same object that continues, or resumes within ``COLLISION_MERGE`` = 0.25 s,
+  is one collision);
 - *gait cycles*: elapsed time times ``omega / 2 pi`` of the gait (until the target is reached);
 - *time to target* and *success*: the first time the head is within the target's radius;
 - *path length* and *head speed* of the head link's centre;
@@ -24,7 +25,10 @@ import numpy as np
 from robots.sim.scenes import Scene
 from robots.sim.simulation import Trajectory
 
-__all__ = ["RunMetrics", "compute_metrics", "collision_onsets", "reference_path", "path_rmse"]
+#: contacts with the same object less than this apart (s) are one collision
+COLLISION_MERGE = 0.25
+
+__all__ = ["COLLISION_MERGE", "RunMetrics", "compute_metrics", "collision_onsets", "reference_path", "path_rmse"]
 
 
 @dataclass(frozen=True)
@@ -46,11 +50,21 @@ class RunMetrics:
         return asdict(self)
 
 
-def collision_onsets(contact: np.ndarray) -> int:
-    """Number of 0 -> 1 transitions, per object, in a [steps, objects] boolean contact matrix."""
+def collision_onsets(contact: np.ndarray, merge_steps: int = 0) -> int:
+    """Number of 0 -> 1 transitions, per object, in a [steps, objects] boolean contact matrix; a
+    contact that resumes within ``merge_steps`` steps of ending continues the same collision
+    (a body rubbing along a peg chatters on and off at the physics rate)."""
     if contact.size == 0:
         return 0
-    padded = np.vstack([np.zeros((1, contact.shape[1]), dtype=bool), contact])
+    c = np.asarray(contact, dtype=bool)
+    if merge_steps > 0:  # contact at t, or within merge_steps before t: close the short gaps
+        run = np.cumsum(np.vstack([np.zeros((1, c.shape[1]), dtype=int), c.astype(int)]), axis=0)
+        lo = np.maximum(np.arange(1, len(c) + 1) - 1 - merge_steps, 0)
+        recent = (run[1:] - run[lo]) > 0
+        ended_long_ago = ~recent
+        onset = c & np.vstack([np.ones((1, c.shape[1]), dtype=bool), ended_long_ago[:-1]])
+        return int(np.count_nonzero(onset))
+    padded = np.vstack([np.zeros((1, c.shape[1]), dtype=bool), c])
     return int(np.count_nonzero(padded[1:] & ~padded[:-1]))
 
 
@@ -139,7 +153,7 @@ def compute_metrics(traj: Trajectory, scene: Scene, omega: float = math.pi, refe
         success=success,
         time_to_target=t_target,
         gait_cycles=float(active * omega / (2 * math.pi)),
-        unexpected_collisions=collision_onsets(a["contact"]),
+        unexpected_collisions=collision_onsets(a["contact"], merge_steps=round(COLLISION_MERGE / float(np.median(dt))) if len(dt) else 0),
         path_length=float(steps.sum()),
         mean_head_speed=float(steps.sum() / duration) if duration > 0 else 0.0,
         mean_abs_torque=float(np.abs(tau).mean()) if tau.size else 0.0,

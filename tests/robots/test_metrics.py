@@ -13,6 +13,25 @@ def test_collision_onsets_count_transitions_per_object():
     contact = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [1, 1], [0, 0]], dtype=bool)
     assert collision_onsets(contact) == 3  # object 0: two onsets, object 1: one
     assert collision_onsets(np.zeros((0, 0), dtype=bool)) == 0
+    # object 0 resumes after a one-step gap: merged with merge_steps >= 1, not with 0
+    assert collision_onsets(contact, merge_steps=1) == 2
+    assert collision_onsets(contact, merge_steps=5) == 2
+
+
+def test_collision_merging_agrees_with_a_loop_over_gaps():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        c = rng.random((40, 3)) < 0.3
+        for gap in (0, 1, 2, 4):
+            expected = 0
+            for j in range(3):
+                last_on = None
+                for t in range(40):
+                    if c[t, j]:
+                        if last_on is None or t - last_on - 1 > gap:
+                            expected += 1
+                        last_on = t
+            assert collision_onsets(c, merge_steps=gap) == expected
 
 
 def test_path_rmse_exact_on_a_line():

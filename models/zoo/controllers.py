@@ -1,0 +1,43 @@
+"""The models the controllers compile, sized for a robot.
+
+The thesis's figures draw small examples (three links; Section 4.2's six links and five
+objects). A controller needs the same structure at the robot's size with the objects of each
+step, so:
+
+- ``cenbc``: Fig. 3.1 as drawn (a joint state ``X`` over all joints; ``O`` an input);
+- ``decbc``: Fig. 4.2a, the clustered DecBC graph, declared as a template (the links and the
+  objects of a step clustered into ``X`` and ``O``; which objects touch which links changes each
+  step, and the decoupled backend groups them at run time, Section 4.2);
+- ``disbc``: Fig. 5.1 with its plate of links resized to the robot's joints.
+
+>>> m = controller_model("disbc", n_joints=8)
+>>> m.plates
+{'l': 8}
+>>> controller_model("decbc", 8).check("O[t+1] _||_ O[0:t] | X[t+1], X[t]").holds  # (4.9)
+True
+"""
+
+from __future__ import annotations
+
+from models.dbn import DBN
+from models.errors import ModelSpecError
+from models.zoo.thesis import thesis_model
+
+__all__ = ["CONTROLLER_MODELS", "controller_model"]
+
+CONTROLLER_MODELS = ("cenbc", "decbc", "disbc")
+
+
+def controller_model(name: str, n_joints: int) -> DBN:
+    """The DBN template that controller ``name`` compiles, for a robot with ``n_joints`` joints."""
+    if name not in CONTROLLER_MODELS:
+        raise ModelSpecError(f"unknown controller model {name!r}; known: {', '.join(CONTROLLER_MODELS)}")
+    if not (isinstance(n_joints, int) and n_joints >= 2):
+        raise ModelSpecError(f"n_joints must be an integer >= 2, got {n_joints!r}")
+    if name == "cenbc":
+        return thesis_model("cenbc")  # type: ignore[return-value]
+    if name == "decbc":
+        dbn = DBN(roles={"Q": "observed", "O": "input"}, name="DecBC (Fig. 4.2a, clustered)")
+        return dbn.add("X[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t+1]", "X[t+1] -> O[t+1]")
+    base = thesis_model("disbc-full")
+    return base.resized(l=n_joints, name=f"DisBC (Fig. 5.1, {n_joints} links)")  # type: ignore[union-attr]

@@ -1,0 +1,171 @@
+"""The thesis's baselines: shape-based compliant control (SCC, (3.1)), a Bayes filter on the head
+link (BF, Section 4.3.1) and a particle-filter controller on the head with obstacle avoidance
+(PFC, Section 4.3.1, [61]). The open-loop serpenoid gait is :class:`GaitController`.
+
+BF and PFC control the head joint's shape only; the other joints follow it down the body
+(follow-the-leader: joint ``l`` takes the head's shape of ``(l - 1) |beta| / omega`` seconds ago,
+the time the gait's wave needs to travel there), "since the original BF was not designed for
+snake robots". Both use the same random-walk dynamics, observation likelihood and target
+attraction as the Bayesian controllers; PFC adds the obstacle repulsion (3.14) of the head.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from inference.base import Prior, Surroundings
+from inference.sis import JointStateFilter, WeightTerm
+from models.densities import RandomWalk, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
+from models.kinematics import SnakeGeometry, predict_links, travel_heading
+from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
+from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, surroundings_from
+from pgm_snake.controllers.shape import ShapeFitter
+from robots.protocol import Observation, Robot
+
+__all__ = ["SCCSettings", "ShapeCompliantController", "HeadFilterController", "target_bearing"]
+
+
+def target_bearing(obs: Observation) -> float | None:
+    """Angle (rad) from the body's direction of travel to the first target, in (-pi, pi]; None without one."""
+    if not obs.targets:
+        return None
+    head = obs.link_poses[0, :2]
+    dx, dy = obs.targets[0].position - head
+    heading = travel_heading(torch.as_tensor(obs.link_poses[:, 2]))
+    return math.remainder(math.atan2(dy, dx) - heading, 2 * math.pi)
+
+
+@dataclass(frozen=True)
+class SCCSettings:
+    """(3.1) ``M b'' + B b' + K (b - b0) = F``, per shape parameter (amplitude, offset); ``b0`` is the
+    nominal shape with its offset steering to the target (``heading_gain`` rad of offset per rad of
+    bearing), ``F`` the generalised external force from the joint torques."""
+
+    mass: tuple[float, float] = (1.0, 1.0)
+    damping: tuple[float, float] = (4.0, 4.0)
+    stiffness: tuple[float, float] = (4.0, 4.0)
+    torque_gain: float = 0.5  # scales N m of joint torque into the generalised force
+    heading_gain: float = 0.3
+
+
+class ShapeCompliantController(GaitController):
+    """SCC (3.1): an admittance controller on the shape parameters driven by the external joint torques.
+
+    The external torque on joint ``l`` is taken as minus the servo's reported torque (the servo
+    pushes back what the environment exerts). Projected on the shape parameters through
+    ``d theta^l / dA = sin(omega t + l beta)`` and ``d theta^l / d gamma = 1`` and averaged over the
+    joints, it gives ``F``; the admittance is integrated once per control period.
+    """
+
+    name = "scc"
+
+    def __init__(self, settings: SCCSettings | None = None, gait: GaitSettings | None = None):
+        super().__init__(gait)
+        self.settings = settings or SCCSettings()
+
+    def reset(self, robot: Robot, observation: Observation) -> None:
+        super().reset(robot, observation)
+        self.velocity = np.zeros(2)
+        self.deviation = np.zeros(2)
+
+    def update(self, observation: Observation) -> None:
+        s = self.settings
+        tau = np.asarray(observation.joint_torques, dtype=float)
+        if not np.all(np.isfinite(tau)):
+            tau = np.zeros(self.n_joints)
+        beta = self.gait.beta if self.gait.beta is not None else -2 * math.pi / self.n_joints
+        phase = self.gait.omega * observation.time + np.arange(1, self.n_joints + 1) * beta
+        external = -tau * s.torque_gain
+        force = np.array([np.mean(external * np.sin(phase)), np.mean(external)])
+        m, b, k = (np.asarray(v, dtype=float) for v in (s.mass, s.damping, s.stiffness))
+        dt = self.control_period
+        accel = (force - b * self.velocity - k * self.deviation) / m
+        self.velocity = self.velocity + dt * accel
+        self.deviation = self.deviation + dt * self.velocity
+        bearing = target_bearing(observation)
+        nominal_offset = 0.0 if bearing is None else -s.heading_gain * bearing  # a positive offset turns clockwise
+        shape = np.empty((self.n_joints, 2))
+        shape[:, 0] = self.gait.amplitude + self.deviation[0]
+        shape[:, 1] = nominal_offset + self.deviation[1]
+        self.shape = shape
+
+
+class HeadFilterController(GaitController):
+    """BF (``avoid_obstacles=False``) or PFC (``True``): a particle filter over the head joint's
+    shape ``[N, 1, 2]``, the other joints following it."""
+
+    def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
+                 dynamics_sigma: tuple[float, float] = (0.02, 0.04), params: dict[str, Any] | None = None,
+                 gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0):
+        super().__init__(gait)
+        if not (isinstance(particles, int) and particles >= 1):
+            raise ControllerError(f"particles must be a positive integer, got {particles!r}")
+        self.name = name
+        self.particles, self.avoid, self.update_period = particles, avoid_obstacles, update_period
+        self.dynamics_sigma, self.seed, self.horizon = dynamics_sigma, seed, horizon
+        unknown = set(params or {}) - set(DEFAULT_PARAMS)
+        if unknown:
+            raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
+        self.params = {**DEFAULT_PARAMS, **(params or {})}
+
+    def _head_input(self, x: torch.Tensor, _old: torch.Tensor, _q, s: Surroundings | None) -> torch.Tensor:
+        if s is None:
+            return torch.zeros(x.shape[0])
+        full = x.expand(-1, self.n_joints, -1)  # the followers take the head's shape
+        xy = predict_links(full, s.link_xy[0], travel_heading(s.link_yaw), s.time, self.geometry)
+        out = target_attraction(xy, s.target, self.params["sigma_a"])
+        if self.avoid and s.obstacles.numel():
+            head = xy[:, :1]
+            mask = near_obstacles(s.link_xy[:1], s.obstacles, s.radii, self.params["radius"])
+            out = out + obstacle_repulsion(head, s.obstacles, s.radii, mask, self.params["sigma_r"], self.params["alpha_r"])
+        return out
+
+    def _measurement(self, x: torch.Tensor, _old, q: torch.Tensor | None, _s) -> torch.Tensor:
+        if q is None:
+            return torch.zeros(x.shape[0])
+        return gaussian_observation(x, q, self.params["sigma_o"])
+
+    def reset(self, robot: Robot, observation: Observation) -> None:
+        super().reset(robot, observation)
+        link = getattr(getattr(robot, "robot", None), "link_length", 0.201)
+        self.geometry = SnakeGeometry(n_joints=robot.n_joints, link_length=float(link), omega=self.gait.omega,
+                                      beta=self.gait.beta, horizon=self.horizon)
+        terms = [WeightTerm("input p(O | x_head)", self._head_input), WeightTerm("measurement p(q_head | x_head)", self._measurement)]
+        self.filter = JointStateFilter(self.particles, 1, terms, RandomWalk(tuple(self.dynamics_sigma)), rounds=3, seed=self.seed,
+                                       name=self.name)
+        self.filter.init(Prior(torch.tensor([[self.gait.amplitude, 0.0]]), torch.tensor([[0.05, 0.05]])))
+        self.fitter = ShapeFitter(robot.n_joints, omega=self.gait.omega)
+        self.fitter.add(observation.time, observation.joint_angles)
+        self.lag = abs(self.geometry.phase_lag) / self.gait.omega
+        horizon = self.lag * robot.n_joints + 1.0
+        self.head_history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(2, int(horizon / self.update_period) + 2))
+        self.head_history.append((observation.time, self.shape[0].copy()))
+        self._next_update = observation.time
+        self.updates = 0
+        self.last_estimate = None
+
+    def _head_at(self, t: float) -> np.ndarray:
+        for time_, shape in reversed(self.head_history):
+            if time_ <= t + 1e-9:
+                return shape
+        return self.head_history[0][1]
+
+    def update(self, observation: Observation) -> None:
+        self.fitter.add(observation.time, observation.joint_angles)
+        if observation.time + 1e-9 < self._next_update:
+            return
+        self._next_update += self.update_period
+        q = self.fitter.shape()
+        q_head = None if q is None else torch.as_tensor(q[:1], dtype=torch.float32)
+        est = self.filter.step(q_head, surroundings_from(observation))
+        self.last_estimate = est
+        self.updates += 1
+        self.head_history.append((observation.time, est.state[0].numpy().astype(float)))
+        t = observation.time
+        self.shape = np.stack([self._head_at(t - l * self.lag) for l in range(self.n_joints)])

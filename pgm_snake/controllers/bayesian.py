@@ -1,0 +1,155 @@
+"""The Bayesian controllers: CenBC (ch. 3), DecBC (ch. 4), DisBC (ch. 5), each a compiled filter
+driving the serpenoid gait.
+
+Every ``update_period`` seconds the controller turns the observation into the filter's inputs
+(the observed shape ``Q_t`` fitted from recent joint angles, :mod:`pgm_snake.controllers.shape`,
+and the surroundings ``O_t``: target, obstacles, the current link poses), steps the filter, and
+takes its prediction of ``X_{t+1}`` (amplitude, offset per joint) as the gait's shape. Between
+updates the gait runs with the last shape. The shape parameters change on the time scale of a
+gait period (2 s at the default omega), so updating at 10 Hz (``update_period``) loses little
+that the 10 ms control step would catch, and leaves the control step its time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from inference import compile_filter
+from inference.base import Prior, Surroundings
+from models.densities import RandomWalk
+from models.kinematics import SnakeGeometry
+from models.zoo import controller_model
+from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
+from pgm_snake.controllers.shape import ShapeFitter
+from robots.protocol import Observation, Robot
+
+__all__ = ["CONTROLLER_PARAMS", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
+
+# controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
+BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
+
+
+#: density parameters the controllers use unless told otherwise (see inference.compile_filter):
+#: target attraction sigma_a (m), Gaussian observation sigma_o (rad), obstacle repulsion
+#: sigma_r (m) and alpha_r, the radius (m) within which an obstacle counts as near a link,
+#: and the couplings sigma_c (rad) of the MNSF (4.15) and of DisBC's inter-link likelihood (5.9).
+#: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller.
+DEFAULT_PARAMS: dict[str, float] = {"sigma_a": 0.2, "sigma_o": 0.3, "sigma_r": 0.15, "alpha_r": 1.001, "radius": 0.5,
+                                    "sigma_c": 0.1, "sigma_m": 0.5}
+
+#: per-controller changes to DEFAULT_PARAMS: in DisBC every link is attracted to the target on
+#: its own (L factors where CenBC and DecBC have one), so its attraction is wider
+CONTROLLER_PARAMS: dict[str, dict[str, float]] = {"disbc": {"sigma_a": 0.5}}
+
+
+@dataclass(frozen=True)
+class BayesianSettings:
+    """The filter's size and densities; ``params`` overrides the density parameters of
+    :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...)."""
+
+    particles: int = 300
+    rounds: int = 3
+    update_period: float = 0.1  # s
+    dynamics_sigma: tuple[float, float] = (0.02, 0.04)  # random walk per step (rad): amplitude, offset
+    prior_std: tuple[float, float] = (0.05, 0.05)
+    measurement: str = "gaussian"
+    params: dict[str, Any] = field(default_factory=dict)
+    horizon: float = 1.0  # s: how far ahead the kinematic model predicts the links
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.particles, int) and self.particles >= 1):
+            raise ControllerError(f"particles must be a positive integer, got {self.particles!r}")
+        unknown = set(self.params) - set(DEFAULT_PARAMS)
+        if unknown:
+            raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
+        if not (self.update_period > 0 and math.isfinite(self.update_period)):
+            raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
+
+
+def surroundings_from(obs: Observation) -> Surroundings:
+    """The filter's view of an observation: link poses, the gait clock, the first target, the obstacles."""
+    poses = torch.as_tensor(obs.link_poses, dtype=torch.float32)
+    targets = obs.targets
+    obstacles = obs.obstacles
+    return Surroundings(
+        link_xy=poses[:, :2], link_yaw=poses[:, 2], time=float(obs.time),
+        target=torch.as_tensor(targets[0].position, dtype=torch.float32) if targets else None,
+        obstacles=torch.as_tensor(np.array([o.position for o in obstacles]).reshape(-1, 2), dtype=torch.float32),
+        radii=torch.as_tensor([o.radius for o in obstacles], dtype=torch.float32),
+    )
+
+
+class BayesianController(GaitController):
+    """A compiled filter (``backend`` over thesis model ``model``) steering the serpenoid gait."""
+
+    def __init__(self, name: str, settings: BayesianSettings | None = None, gait: GaitSettings | None = None,
+                 geometry: SnakeGeometry | None = None, device: str = "cpu"):
+        if name not in BAYESIAN:
+            raise ControllerError(f"unknown Bayesian controller {name!r}; choose one of {', '.join(BAYESIAN)}")
+        super().__init__(gait)
+        self.name = name
+        self.backend = BAYESIAN[name]
+        self.settings = settings or BayesianSettings()
+        self._geometry = geometry
+        self.device = device
+        self.filter = None
+        self.estimates: list[tuple[float, torch.Tensor, torch.Tensor]] = []  # (time, particles, log-weights), kept when record=True
+        self.record = False
+
+    def density_params(self) -> dict[str, float]:
+        """The density parameters this controller compiles with (defaults, then the user's)."""
+        return {**DEFAULT_PARAMS, **CONTROLLER_PARAMS.get(self.name, {}), **self.settings.params}
+
+    def geometry_for(self, robot: Robot) -> SnakeGeometry:
+        if self._geometry is not None:
+            if self._geometry.n_joints != robot.n_joints:
+                raise ControllerError(f"geometry has {self._geometry.n_joints} joints, the robot {robot.n_joints}")
+            return self._geometry
+        link = getattr(getattr(robot, "robot", None), "link_length", 0.201)
+        return SnakeGeometry(n_joints=robot.n_joints, link_length=float(link), omega=self.gait.omega,
+                             beta=self.gait.beta, horizon=self.settings.horizon)
+
+    def reset(self, robot: Robot, observation: Observation) -> None:
+        super().reset(robot, observation)
+        s = self.settings
+        geometry = self.geometry_for(robot)
+        if self.filter is None or getattr(self.filter, "geometry", None) != geometry:
+            self.close()
+            model = controller_model(self.name, robot.n_joints)
+            self.filter = compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
+                                         seed=s.seed, geometry=geometry, dynamics=RandomWalk(tuple(s.dynamics_sigma)),
+                                         measurement=s.measurement, params=self.density_params(), device=self.device)
+        L = robot.n_joints
+        prior = Prior(torch.as_tensor(self.shape, dtype=torch.float32),
+                      torch.as_tensor(np.tile(s.prior_std, (L, 1)), dtype=torch.float32))
+        self.filter.init(prior)
+        self.fitter = ShapeFitter(L, omega=self.gait.omega)
+        self.fitter.add(observation.time, observation.joint_angles)
+        self._next_update = observation.time
+        self.estimates = []
+        self.last_estimate = None
+        self.updates = 0
+
+    def update(self, observation: Observation) -> None:
+        self.fitter.add(observation.time, observation.joint_angles)
+        if observation.time + 1e-9 < self._next_update:
+            return
+        self._next_update += self.settings.update_period
+        q = self.fitter.shape()
+        est = self.filter.step(None if q is None else torch.as_tensor(q, dtype=torch.float32), surroundings_from(observation))
+        self.last_estimate = est
+        self.updates += 1
+        if self.record:
+            self.estimates.append((observation.time, est.particles.detach().cpu().clone(), est.log_weights.detach().cpu().clone()))
+        self.shape = est.state.detach().cpu().numpy().astype(float)
+
+    def close(self) -> None:
+        f, self.filter = self.filter, None
+        if f is not None and hasattr(f, "close"):
+            f.close()

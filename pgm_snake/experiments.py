@@ -1,0 +1,237 @@
+"""Closed-loop runs in the simulation and comparisons between controllers over seeds.
+
+:func:`run_in_simulation` runs one controller on one scene and seed, and writes a run folder
+(``config.json`` marked complete only at the end, ``metrics.json``, ``trajectory.npz``,
+``top_view.png``, ``joints.png``, ``shape.png``), each file atomically; an interrupted run
+leaves a valid folder marked partial. :func:`compare` runs several controllers over seeds and
+summarises each metric with its mean and a 95 % confidence interval (Student's t).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pgm_snake.controllers import CONTROLLERS, make_controller
+from pgm_snake.files import write_text_atomic
+from pgm_snake.loop import LoopStats, run_loop
+
+__all__ = ["RunSpec", "run_in_simulation", "compare", "summarise", "format_table", "METRICS"]
+
+#: the columns of a comparison: (key in a run's metrics, heading, format)
+METRICS: tuple[tuple[str, str, str], ...] = (
+    ("success", "success", "{:.0%}"),
+    ("gait_cycles", "cycles", "{:.1f}"),
+    ("unexpected_collisions", "collisions", "{:.1f}"),
+    ("time_to_target", "time to target (s)", "{:.1f}"),
+    ("path_length", "path (m)", "{:.2f}"),
+    ("rmse_to_reference", "RMSE (m)", "{:.3f}"),
+    ("compute_ms_mean", "compute (ms/step)", "{:.3f}"),
+    ("realtime_factor", "x real time", "{:.1f}"),
+)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run: a controller on a scene with a robot and a seed; ``seconds`` defaults to
+    the scene's duration, ``particles`` to the thesis's sample size for the controller."""
+
+    controller: str
+    scene: str = "peg-array"
+    robot: str = "acm-r5"
+    seed: int = 0
+    seconds: float | None = None
+    particles: int | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def label(self) -> str:
+        n = f"-n{self.particles}" if self.particles else ""
+        return f"{self.controller}{n}-{self.scene}-{self.robot}-seed{self.seed}"
+
+
+def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
+    out: dict[str, Any] = {"controller": spec.controller, "description": CONTROLLERS[spec.controller], **asdict(spec),
+                           "seconds": seconds}
+    for attr in ("particles",):
+        if hasattr(controller, attr):
+            out[attr] = getattr(controller, attr)
+    settings = getattr(controller, "settings", None)
+    if settings is not None:
+        out["settings"] = {k: v for k, v in asdict(settings).items() if k != "params"}
+        out["particles"] = getattr(settings, "particles", out.get("particles"))
+    if hasattr(controller, "density_params"):
+        out["params"] = controller.density_params()
+    elif hasattr(controller, "params"):
+        out["params"] = dict(controller.params)
+    filt = getattr(controller, "filter", None)
+    if filt is not None and hasattr(filt, "factors"):
+        out["weight_update"] = list(filt.factors)
+        out["checked_claims"] = list(filt.checked_claims)
+    return out
+
+
+def run_in_simulation(spec: RunSpec, out: str | Path | None = None, progress: bool = False, sensors=None,
+                      controller=None, on_step=None) -> dict[str, Any]:
+    """Run ``spec`` and return its metrics (the simulation's, the loop's and the controller's);
+    with ``out``, write the run folder there. ``controller`` may be given ready-made."""
+    import torch
+
+    from pgm_snake.simulate import write_run
+    from robots.sim import SnakeSim
+    from robots.sim.metrics import compute_metrics
+
+    torch.set_num_threads(1)
+    sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=sensors)
+    seconds = float(spec.seconds or sim.scene.duration)
+    if controller is None:
+        controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
+                                     **spec.settings)
+    folder = Path(out) if out is not None else None
+    stats = LoopStats()
+    config: dict[str, Any] = {}
+    try:
+        try:
+            run_loop(sim, controller, seconds, reset_seed=spec.seed, progress=progress, stats=stats, on_step=on_step)
+        except KeyboardInterrupt:
+            if folder is not None:
+                config = _config(spec, controller, seconds)
+                metrics = _metrics(sim, stats, controller, compute_metrics)
+                write_run(folder, sim, metrics, {**config, "interrupted_at": sim.time}, complete=False, shapes=controller.history)
+            raise
+        config = _config(spec, controller, seconds)
+        metrics = _metrics(sim, stats, controller, compute_metrics)
+        if folder is not None:
+            write_run(folder, sim, metrics, config, complete=True, shapes=controller.history)
+        metrics["label"] = spec.label()
+        return metrics
+    finally:
+        controller.close()
+        sim.close()
+
+
+def _metrics(sim, stats: LoopStats, controller, compute_metrics) -> dict[str, Any]:
+    m = compute_metrics(sim.trajectory, sim.scene, omega=controller.gait.omega).as_dict()
+    m.update(stats.summary())
+    m["filter_updates"] = getattr(controller, "updates", 0)
+    filt = getattr(controller, "filter", None)
+    m["degenerate_steps"] = int(getattr(filt, "degenerate_steps", 0)) if filt is not None else 0
+    return m
+
+
+def _run_quiet(spec: RunSpec) -> dict[str, Any]:
+    return run_in_simulation(spec)
+
+
+def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True) -> list[dict[str, Any]]:
+    """Run specs (in ``jobs`` processes when > 1), in order."""
+    from tqdm import tqdm
+
+    if jobs <= 1:
+        return [run_in_simulation(s) for s in tqdm(specs, disable=not progress, desc="runs", unit="run")]
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        return list(tqdm(pool.map(_run_quiet, specs), total=len(specs), disable=not progress, desc="runs", unit="run"))
+
+
+def _ci(values: Iterable[float | None]) -> tuple[float, float, int]:
+    """(mean, half-width of the 95 % interval, n) over the values that are not None."""
+    from scipy import stats
+
+    v = np.array([float(x) for x in values if x is not None], dtype=float)
+    if v.size == 0:
+        return math.nan, math.nan, 0
+    if v.size == 1:
+        return float(v[0]), math.nan, 1
+    half = float(stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
+    return float(v.mean()), half, int(v.size)
+
+
+def _wilson(values: Iterable[bool | None]) -> tuple[float, float, int]:
+    """(rate, half-width of the 95 % Wilson interval around its centre, n) for a success rate."""
+    v = [bool(x) for x in values if x is not None]
+    n = len(v)
+    if n == 0:
+        return math.nan, math.nan, 0
+    p, z = sum(v) / n, 1.959964
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return p, half, n
+
+
+def summarise(runs: Sequence[dict[str, Any]], by: str = "controller") -> list[dict[str, Any]]:
+    """Per group (``by``: a key of the runs), the mean, 95 % half-width and count of every metric
+    in :data:`METRICS` (Student's t; the success rate takes a Wilson interval); ``time_to_target``
+    is averaged over the successful runs only."""
+    groups: dict[Any, list[dict[str, Any]]] = {}
+    for r in runs:
+        groups.setdefault(r[by], []).append(r)
+    rows = []
+    for key, rs in groups.items():
+        row: dict[str, Any] = {by: key, "runs": len(rs)}
+        for m, _, _ in METRICS:
+            mean, half, n = (_wilson if m == "success" else _ci)(r.get(m) for r in rs)
+            row[m] = {"mean": mean, "ci95": half, "n": n}
+        rows.append(row)
+    return rows
+
+
+def format_table(rows: Sequence[dict[str, Any]], by: str = "controller", markdown: bool = True) -> str:
+    """A table of :func:`summarise` rows: ``mean +- half-width`` (95 %)."""
+    heads = [by, "runs", *(h for _, h, _ in METRICS)]
+    lines = []
+    for row in rows:
+        cells = [str(row[by]), str(row["runs"])]
+        for m, _, fmt in METRICS:
+            c = row[m]
+            if c["n"] == 0:
+                cells.append("-")
+                continue
+            text = fmt.format(c["mean"])
+            if c["n"] > 1 and not math.isnan(c["ci95"]):
+                text += " ± " + fmt.format(c["ci95"]).rstrip("%") + ("%" if fmt.endswith("%}") else "")
+            cells.append(text)
+        lines.append(cells)
+    if markdown:
+        out = ["| " + " | ".join(heads) + " |", "|" + "|".join("---" for _ in heads) + "|"]
+        out += ["| " + " | ".join(c) + " |" for c in lines]
+        return "\n".join(out)
+    widths = [max(len(h), *(len(c[i]) for c in lines)) for i, h in enumerate(heads)]
+    fmt_line = lambda cs: "  ".join(c.rjust(w) for c, w in zip(cs, widths, strict=True))  # noqa: E731
+    return "\n".join([fmt_line(heads), *(fmt_line(c) for c in lines)])
+
+
+def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 10, robot: str = "acm-r5",
+            particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
+            progress: bool = True) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
+    ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there."""
+    for c in controllers:
+        make_controller(c, particles=particles if c not in ("serpenoid", "scc") else None)  # fail early on bad names
+    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None)
+             for c in controllers for seed in range(seeds)]
+    runs = run_many(specs, jobs=jobs, progress=progress)
+    for spec, r in zip(specs, runs, strict=True):
+        r["controller"] = spec.controller
+        r["seed"] = spec.seed
+    rows = summarise(runs)
+    if out is not None:
+        folder = Path(out)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(folder / "runs.json", json.dumps(runs, indent=1))
+        write_text_atomic(folder / "summary.json", json.dumps(rows, indent=1))
+        header = f"{', '.join(controllers)} on {scene} with {robot}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
+        write_text_atomic(folder / "table.md", header + format_table(rows) + "\n")
+    return runs, rows
+
+
+def default_jobs() -> int:
+    return max(1, min(4, (os.cpu_count() or 1)))
