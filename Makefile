@@ -8,7 +8,7 @@ PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.installed
 export JUPYTER_PLATFORM_DIRS ?= 1
 
-.PHONY: demo test verify bench lint clean
+.PHONY: demo test verify bench reproduce lint clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -18,7 +18,8 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/pgm-snake verify --failing --markdown runs/demo/derivations.md
-	$(VENV)/bin/pgm-snake simulate --robot acm-r5 --scene peg-array --seconds 20 --seed 0 --out runs/demo/peg-array
+	$(VENV)/bin/pgm-snake run --controller decbc --robot acm-r5 --scene peg-array --particles 300 --seed 0 --out runs/demo/decbc-peg-array
+	@echo "plots and metrics: runs/demo/decbc-peg-array/ (top_view.png, joints.png, shape.png, metrics.json)"
 
 test: $(STAMP)
 	$(PY) -m pytest
@@ -29,6 +30,11 @@ verify: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/separation.py
 	$(PY) bench/sim.py
+	$(PY) bench/filters.py
+	$(PY) bench/controllers.py
+
+reproduce: $(STAMP)
+	for e in table-4.2 table-5.1 fig-3.4 fig-8.2; do $(VENV)/bin/pgm-snake reproduce $$e --jobs 2 || exit 1; done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -24,13 +24,18 @@ class ControllerError(ValueError):
 
 @dataclass(frozen=True)
 class GaitSettings:
-    """The serpenoid gait's constants and the range the shape state is kept in (rad, rad/s)."""
+    """The serpenoid gait's constants and the range the shape state is kept in (rad, rad/s).
+
+    The amplitude is capped at the nominal gait's: the target attraction (3.13) rewards speed,
+    and a wider swing hits more pegs (measured on peg-array, 5 seeds: with a cap of 0.9 rad
+    CenBC and DecBC averaged 10 and 11 collisions, with 0.6 rad 3.6 and 3.8, and reached the
+    target sooner). The filters still lower it near obstacles and steer with the offsets."""
 
     amplitude: float = 0.6  # the initial amplitude A (rad)
     omega: float = math.pi  # temporal frequency (rad/s)
     beta: float | None = None  # phase lag (rad); None: -2 pi / n_joints (head first)
     min_amplitude: float = 0.2
-    max_amplitude: float = 0.9
+    max_amplitude: float = 0.6  # the nominal gait's: see the class docstring
     max_offset: float = 0.5
 
     def __post_init__(self) -> None:
@@ -43,16 +48,18 @@ class GaitSettings:
 
 
 def clamp_shape(shape: np.ndarray, gait: GaitSettings, joint_limits: np.ndarray) -> np.ndarray:
-    """Keep amplitude in ``[min_amplitude, max_amplitude]``, offset within ``+-max_offset`` and
-    ``|A| + |gamma|`` inside each joint's range; non-finite entries fall back to (A0, 0)."""
+    """Keep amplitude in ``[min_amplitude, max_amplitude]``, the offset within ``+-max_offset`` and
+    the joint's range, and ``|A| + |gamma|`` inside the range (the amplitude gives way); non-finite
+    entries fall back to (A0, 0)."""
     s = np.array(shape, dtype=float, copy=True)
     bad = ~np.isfinite(s)
     if bad.any():
         s[:, 0] = np.where(bad[:, 0], gait.amplitude, s[:, 0])
         s[:, 1] = np.where(bad[:, 1], 0.0, s[:, 1])
-    s[:, 0] = np.clip(s[:, 0], gait.min_amplitude, gait.max_amplitude)
-    s[:, 1] = np.clip(s[:, 1], -gait.max_offset, gait.max_offset)
     reach = np.minimum(-joint_limits[:, 0], joint_limits[:, 1])
+    s[:, 0] = np.clip(s[:, 0], gait.min_amplitude, gait.max_amplitude)
+    bound = np.minimum(gait.max_offset, reach)
+    s[:, 1] = np.clip(s[:, 1], -bound, bound)
     over = s[:, 0] + np.abs(s[:, 1]) - reach
     s[:, 0] = np.where(over > 0, np.maximum(s[:, 0] - over, 0.0), s[:, 0])
     return s

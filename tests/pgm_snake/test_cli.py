@@ -45,3 +45,69 @@ def test_bad_arguments_are_rejected(capsys):
 def test_models_lists_every_model(capsys):
     assert main(["models"]) == 0
     assert "disbc-link" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("command", ["verify", "check", "models", "simulate", "run", "compare", "reproduce"])
+def test_every_command_has_help(command, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    assert "usage: pgm-snake " + command in capsys.readouterr().out
+
+
+def test_run_writes_a_complete_folder_and_prints_a_summary(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--controller", "decbc", "--scene", "open", "--particles", "50", "--seconds", "2",
+                 "--param", "sigma_a=0.3", "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "decbc on open" in text and "rejected commands 0" in text
+    config = json.loads((out / "config.json").read_text())
+    assert config["complete"] is True and config["particles"] == 50 and config["params"]["sigma_a"] == 0.3
+    assert any("(4.9)" in c for c in config["checked_claims"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["steps"] == 200 and metrics["rejected"] == 0
+    assert {"top_view.png", "joints.png", "shape.png", "trajectory.npz"} <= {p.name for p in out.iterdir()}
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "--controller", "decbx"], "did you mean 'decbc'"),
+    (["run", "--particles", "0"], "positive"),
+    (["run", "--seconds", "nan"], "positive"),
+    (["run", "--robot", "asimo"], "invalid choice"),
+    (["run", "--param", "sigma_z=1"], "unknown density parameter"),
+    (["run", "--param", "sigma_a=-1"], "positive"),
+    (["compare", "--controllers", "bf,,xyz"], "unknown controller 'xyz'"),
+    (["reproduce", "table-9.9"], "invalid choice"),
+])
+def test_run_and_compare_reject_bad_arguments(argv, message, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert message in capsys.readouterr().err
+
+
+def test_unknown_scene_and_controller_errors_are_one_line(capsys):
+    assert main(["run", "--scene", "moon", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown scene 'moon'" in err and "Traceback" not in err
+    assert main(["run", "--controller", "serpenoid", "--particles", "5", "--no-progress"]) == 2
+    assert "no particles" in capsys.readouterr().err
+
+
+def test_compare_prints_and_saves_a_table(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "serpenoid,cenbc", "--scene", "open", "--seeds", "2", "--seconds", "2",
+                 "--particles", "30", "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "serpenoid" in text and "cenbc" in text and "collisions" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["controller"] for r in summary] == ["serpenoid", "cenbc"] and summary[0]["runs"] == 2
+    assert (out / "table.md").read_text().count("|") > 20
+
+
+def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
+    assert main(["reproduce", "table-5.1", "--seeds", "1", "--seconds", "1", "--out", str(tmp_path), "--no-progress"]) == 0
+    md = (tmp_path / "table-5.1.md").read_text()
+    assert "| disbc-90 | 1 |" in md and "17.11" in md  # ours beside the thesis's
+    data = json.loads((tmp_path / "table-5.1.json").read_text())
+    assert data["seeds"] == 1 and len(data["runs"]) == 3
+    assert (tmp_path / "table-5.1.png").stat().st_size > 1000

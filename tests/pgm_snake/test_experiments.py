@@ -1,0 +1,28 @@
+"""Summaries: the confidence intervals against their textbook formulas."""
+
+import math
+
+import pytest
+from scipy import stats
+
+from pgm_snake.experiments import format_table, summarise
+
+
+def test_means_and_intervals_match_students_t_and_wilson():
+    runs = [{"controller": "a", "success": s, "gait_cycles": c, "unexpected_collisions": 1, "time_to_target": t,
+             "path_length": 1.0, "rmse_to_reference": None, "compute_ms_mean": 0.1, "realtime_factor": 10.0}
+            for s, c, t in [(True, 3.0, 5.0), (True, 5.0, 7.0), (False, 10.0, None), (True, 6.0, 6.0)]]
+    (row,) = summarise(runs)
+    c = row["gait_cycles"]
+    v = [3.0, 5.0, 10.0, 6.0]
+    mean = sum(v) / 4
+    sd = math.sqrt(sum((x - mean) ** 2 for x in v) / 3)
+    assert c["mean"] == pytest.approx(mean) and c["ci95"] == pytest.approx(stats.t.ppf(0.975, 3) * sd / 2)
+    assert row["time_to_target"]["n"] == 3 and row["time_to_target"]["mean"] == pytest.approx(6.0)
+    assert row["rmse_to_reference"]["n"] == 0
+    p, n, z = 0.75, 4, 1.959964
+    wilson = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    assert row["success"]["mean"] == 0.75 and row["success"]["ci95"] == pytest.approx(wilson)
+    assert row["unexpected_collisions"]["ci95"] == 0.0
+    table = format_table([row])
+    assert "| a | 4 | 75% ± " in table and "| - |" in table
