@@ -8,7 +8,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from pgm_snake.controllers import (
-    ControllerError, GaitSettings, ShapeFitter, clamp_shape, make_controller, surroundings_from,
+    ControllerError,
+    GaitSettings,
+    ShapeFitter,
+    clamp_shape,
+    make_controller,
+    surroundings_from,
 )
 from pgm_snake.controllers.baselines import target_bearing
 from pgm_snake.experiments import RunSpec, run_in_simulation
