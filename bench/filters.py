@@ -83,13 +83,16 @@ class NumpySIS:
     def predict(self, x):
         g = self.geo
         amp, off = x[..., 0], x[..., 1]
-        heading = self.s["link_yaw"][0] - g.turn_gain * off.mean(-1) * g.horizon
-        mid = 0.5 * (self.s["link_yaw"][0] + heading)
+        yaw = self.s["link_yaw"]
+        travel = np.arctan2(np.sin(yaw).mean(), np.cos(yaw).mean())  # the body's direction of travel
+        heading = travel - g.turn_gain * off.mean(-1) * g.horizon
+        mid = 0.5 * (travel + heading)
         step = g.speed_gain * amp.mean(-1) * g.horizon
         head = self.s["link_xy"][0] + np.stack([step * np.cos(mid), step * np.sin(mid)], -1)
         lidx = np.arange(1, g.n_joints + 1, dtype=np.float32)
         theta = amp * np.sin(g.omega * g.horizon + lidx * g.phase_lag) + off
-        lh = np.concatenate([heading[:, None], heading[:, None] + np.cumsum(theta, -1)], -1)
+        rel = np.concatenate([np.zeros_like(theta[:, :1]), np.cumsum(theta, -1)], -1)
+        lh = heading[:, None] + rel - rel.mean(-1, keepdims=True)
         d = np.stack([np.cos(lh), np.sin(lh)], -1)
         steps = 0.5 * g.link_length * (d[:, :-1] + d[:, 1:])
         back = np.concatenate([np.zeros_like(steps[:, :1]), np.cumsum(steps, 1)], 1)
