@@ -83,29 +83,31 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, co
                   title=f"{config.get('controller', 'serpenoid')}: {sim.robot.name} on {sim.scene.name}")
     write_bytes_atomic(folder / "top_view.png", _png(fig))
     plt.close(fig)
-    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
     t = arrays["time"]
-    for j in range(arrays["joint_angles"].shape[1]):
-        axs[0].plot(t, np.degrees(arrays["joint_angles"][:, j]), lw=0.8, label=f"joint {j + 1}")
-        axs[1].plot(t, arrays["joint_torques"][:, j], lw=0.8)
-    axs[0].set_ylabel("joint angle (deg)")
-    axs[1].set_ylabel("joint torque (N m)")
+    _write_two_panels(folder / "joints.png", t, np.degrees(arrays["joint_angles"]), arrays["joint_torques"],
+                      "joint angle (deg)", "joint torque (N m)")
+    if shapes:
+        _write_two_panels(folder / "shape.png", arrays["shape_time"], arrays["shape"][:, :, 0], arrays["shape"][:, :, 1],
+                          "amplitude A (rad)", "offset gamma (rad)")
+    return folder
+
+
+def _write_two_panels(path: Path, t: np.ndarray, top: np.ndarray, bottom: np.ndarray, top_label: str,
+                      bottom_label: str) -> Path:
+    """Two stacked panels of per-joint series ``[steps, joints]`` against time, saved as PNG."""
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for j in range(top.shape[1]):
+        axs[0].plot(t, top[:, j], lw=0.8, label=f"joint {j + 1}")
+        axs[1].plot(t, bottom[:, j], lw=0.8)
+    axs[0].set_ylabel(top_label)
+    axs[1].set_ylabel(bottom_label)
     axs[1].set_xlabel("time (s)")
     axs[0].legend(ncol=4, fontsize=7)
-    write_bytes_atomic(folder / "joints.png", _png(fig))
+    out = write_bytes_atomic(path, _png(fig))
     plt.close(fig)
-    if shapes:
-        fig, axs = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
-        for j in range(arrays["shape"].shape[1]):
-            axs[0].plot(arrays["shape_time"], arrays["shape"][:, j, 0], lw=0.8, label=f"joint {j + 1}")
-            axs[1].plot(arrays["shape_time"], arrays["shape"][:, j, 1], lw=0.8)
-        axs[0].set_ylabel("amplitude A (rad)")
-        axs[1].set_ylabel("offset gamma (rad)")
-        axs[1].set_xlabel("time (s)")
-        axs[0].legend(ncol=4, fontsize=7)
-        write_bytes_atomic(folder / "shape.png", _png(fig))
-        plt.close(fig)
-    return folder
+    return out
 
 
 class GifRecorder:
