@@ -23,7 +23,7 @@ import torch
 from inference.base import Estimate, Prior, Surroundings, guard_log_weights
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from models.densities import RandomWalk, gaussian_observation
-from models.kinematics import SnakeGeometry, predict_link_local, travel_heading
+from models.kinematics import SnakeGeometry, predict_link_local, predict_links, travel_heading
 
 __all__ = ["DistributedFilter", "message"]
 
@@ -61,7 +61,14 @@ class DistributedFilter:
         chunk_bytes: int = 128 * 2**20,
         link_seeds: list[int] | None = None,
         combine: str = "product",
+        predictor: str = "body",
+        link_index: list[int] | None = None,
     ) -> None:
+        if predictor not in ("body", "local"):
+            raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")
+        self.predictor = predictor
+        # which of the robot's joints these links are (a worker process hosts one): joint i drives link i+1
+        self.link_index = torch.tensor(link_index if link_index is not None else range(len(neighbours)), dtype=torch.long)
         if combine not in ("product", "sum"):
             raise ValueError(f"combine must be 'product' or 'sum', got {combine!r}")
         self.combine = combine
@@ -137,8 +144,14 @@ class DistributedFilter:
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
 
-        Each link predicts its own centre (:func:`models.kinematics.predict_link_local`) along the
-        body's direction of travel (which every link receives with the observation). With
+        With ``predictor="body"`` (the default) each link asks, with the body model of
+        :func:`models.kinematics.predict_links`, where the body would go if every joint took its
+        own state: the target attracts the head of that prediction (3.13) and the obstacles repel
+        the link's own predicted centre (3.14). Only the link's own particles and the current
+        poses (which every link receives with the observation) enter, so the update stays per
+        link. ``predictor="local"`` moves each link on its own (:func:`predict_link_local`): it
+        cannot see that an offset turns the whole body, and in peg-array it reached the target in
+        about half the seeds where ``"body"`` reached it in 8 of 10. With
         ``combine="product"`` (the default) the target factor multiplies the repulsion of each
         near obstacle, as (3.12)-(3.14) do; ``combine="sum"`` is (5.17) read literally, a sum over
         the link's objects, in which an obstacle's repulsion (close to 1 away from it) swamps the
@@ -146,13 +159,24 @@ class DistributedFilter:
         """
         if objects is None or self.geometry is None:
             return torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
-        link_xy = objects.link_xy[1:]  # joint i drives link i+1
+        joints = self.link_index.to(x_new.device)
+        link_xy = objects.link_xy[joints + 1]  # joint i drives link i+1
         heading = travel_heading(objects.link_yaw)
-        link_yaw = torch.full((self.L,), heading, dtype=self.dtype, device=self.device)
-        xy = predict_link_local(x_new, link_xy, link_yaw, self.geometry)  # [L, N, 2]
+        if self.predictor == "body":
+            # link i's hypothesis for the whole body: where would link i be if every joint took its state?
+            L, n, D = x_new.shape
+            J = self.geometry.n_joints
+            body = x_new.reshape(L * n, 1, D).expand(L * n, J, D)
+            every = predict_links(body, objects.link_xy[0], heading, objects.time, self.geometry).view(L, n, J + 1, 2)
+            xy = every[torch.arange(L, device=x_new.device), :, joints + 1, :]  # [L, N, 2]
+            aim = every[:, :, 0, :]  # the head under each link's hypothesis: what the target attracts (3.13)
+        else:
+            link_yaw = torch.full((self.L,), heading, dtype=self.dtype, device=self.device)
+            xy = predict_link_local(x_new, link_xy, link_yaw, self.geometry)  # [L, N, 2]
+            aim = xy
         terms = []
         if objects.target is not None:
-            terms.append(-((xy - objects.target) ** 2).sum(-1) / self.sigma_a**2)
+            terms.append(-((aim - objects.target) ** 2).sum(-1) / self.sigma_a**2)
         if objects.obstacles.numel():
             gap = torch.cdist(link_xy, objects.obstacles) - objects.radii  # [L, K] now
             near = gap <= self.radius

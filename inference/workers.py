@@ -32,18 +32,9 @@ from models.densities import RandomWalk
 __all__ = ["ProcessDistributedFilter"]
 
 
-def _link_view(objects: Surroundings | None, i: int) -> Surroundings | None:
-    """The surroundings as link ``i``'s single-link filter sees them (its row is row 1)."""
-    if objects is None:
-        return None
-    rows = torch.tensor([0, i + 1])
-    return Surroundings(objects.link_xy[rows], objects.link_yaw[rows], objects.time, objects.target,
-                        objects.obstacles, objects.radii)
-
-
-def _worker(conn, n: int, seed: int, kwargs: dict[str, Any]) -> None:
+def _worker(conn, n: int, seed: int, link: int, kwargs: dict[str, Any]) -> None:
     torch.set_num_threads(1)
-    f = DistributedFilter(n, {0: ()}, link_seeds=[seed], **kwargs)
+    f = DistributedFilter(n, {0: ()}, link_seeds=[seed], link_index=[link], **kwargs)
     while True:
         cmd, payload = conn.recv()
         if cmd == "init":
@@ -79,7 +70,7 @@ class ProcessDistributedFilter:
         self._conns, self._procs = [], []
         for i in range(self.L):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, n_particles, seed * 1009 + i, {"proposal": proposal, **kwargs}),
+            p = ctx.Process(target=_worker, args=(child, n_particles, seed * 1009 + i, i, {"proposal": proposal, **kwargs}),
                             daemon=True, name=f"disbc-link-{i}")
             p.start()
             self._conns.append(parent)
@@ -135,7 +126,7 @@ class ProcessDistributedFilter:
                     nbrs.append(sent[j])
                 else:
                     missing.append((i, j))
-            reply = self._ask(i, "weigh", (nbrs, _link_view(objects, i))) if i in sent else None
+            reply = self._ask(i, "weigh", (nbrs, objects)) if i in sent else None
             if reply is None:  # this link's worker is gone: keep its last estimate
                 last = self._last[i]
                 reply = (last[0], last[1], last[2], last[3], False, False)

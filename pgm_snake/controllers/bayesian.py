@@ -28,7 +28,7 @@ from pgm_snake.controllers.base import ControllerError, GaitController, GaitSett
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
-__all__ = ["CONTROLLER_PARAMS", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
+__all__ = ["DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -41,10 +41,6 @@ BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
 #: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller.
 DEFAULT_PARAMS: dict[str, float] = {"sigma_a": 0.2, "sigma_o": 0.3, "sigma_r": 0.15, "alpha_r": 1.001, "radius": 0.5,
                                     "sigma_c": 0.1, "sigma_m": 0.5}
-
-#: per-controller changes to DEFAULT_PARAMS: in DisBC every link is attracted to the target on
-#: its own (L factors where CenBC and DecBC have one), so its attraction is wider
-CONTROLLER_PARAMS: dict[str, dict[str, float]] = {"disbc": {"sigma_a": 0.5}}
 
 
 @dataclass(frozen=True)
@@ -104,7 +100,7 @@ class BayesianController(GaitController):
 
     def density_params(self) -> dict[str, float]:
         """The density parameters this controller compiles with (defaults, then the user's)."""
-        return {**DEFAULT_PARAMS, **CONTROLLER_PARAMS.get(self.name, {}), **self.settings.params}
+        return {**DEFAULT_PARAMS, **self.settings.params}
 
     def geometry_for(self, robot: Robot) -> SnakeGeometry:
         if self._geometry is not None:

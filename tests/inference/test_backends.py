@@ -144,3 +144,26 @@ def test_degenerate_weights_recover_by_the_documented_rule():
     est = f.step(None)
     assert est.recovered and f.degenerate_steps == 2
     assert torch.isfinite(est.state).all() and torch.isfinite(est.log_weights).all()
+
+
+def test_distributed_body_predictor_attracts_each_link_s_hypothesis_of_the_head():
+    """With predictor="body", link i's target factor is the (3.13) attraction of the head that
+    predict_links gives when every joint takes link i's state."""
+    import math
+
+    from inference.base import Surroundings
+    from inference.distributed import DistributedFilter
+    from models.densities import RandomWalk, target_attraction
+    from models.kinematics import SnakeGeometry, predict_links
+
+    geo = SnakeGeometry(n_joints=3)
+    f = DistributedFilter(5, {0: (1,), 1: (0, 2), 2: (1,)}, RandomWalk(0.05), geometry=geo, sigma_a=0.4)
+    x = torch.rand(3, 5, 2)
+    s = Surroundings(torch.tensor([[0.0, 0.0], [-0.2, 0.0], [-0.4, 0.0], [-0.6, 0.0]]), torch.zeros(4), 0.3,
+                     torch.tensor([2.0, 0.5]))
+    got = f._inputs(x, s)
+    for i in range(3):
+        body = x[i][:, None, :].expand(5, 3, 2)
+        expected = target_attraction(predict_links(body, s.link_xy[0], 0.0, 0.3, geo), s.target, 0.4)
+        torch.testing.assert_close(got[i], expected)
+    assert math.isfinite(float(got.sum()))

@@ -100,20 +100,11 @@ def test_bayesian_controllers_reach_the_target_on_open(name):
         assert m["rejected"] == 0 and m["unexpected_collisions"] == 0
 
 
-_DISBC_SHORT = pytest.mark.xfail(strict=True, reason="known shortfall (issue 5): DisBC reaches the target through "
-                                 "peg-array in about half the seeds; see docs/results/README.md")
-
-
-@pytest.mark.parametrize("name", ["cenbc", "decbc", pytest.param("disbc", marks=_DISBC_SHORT)])
+@pytest.mark.parametrize("name", ["cenbc", "decbc", "disbc"])
 def test_bayesian_controllers_reach_the_target_through_the_peg_array_in_most_seeds(name):
     runs = [run_in_simulation(RunSpec(name, "peg-array", seed=seed, seconds=20)) for seed in range(3)]
     assert sum(r["success"] for r in runs) >= 2, [(r["success"], r["unexpected_collisions"]) for r in runs]
     assert all(r["degenerate_steps"] == 0 or r["success"] for r in runs)
-
-
-def test_disbc_gets_through_the_peg_array_in_some_seeds():
-    runs = [run_in_simulation(RunSpec("disbc", "peg-array", seed=seed, seconds=20)) for seed in range(3)]
-    assert any(r["success"] for r in runs)
 
 
 def test_same_seed_same_run():
