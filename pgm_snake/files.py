@@ -9,12 +9,19 @@ from pathlib import Path
 __all__ = ["write_text_atomic", "write_bytes_atomic"]
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_bytes_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # as open() would make it (mkstemp makes it private)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -33,5 +40,7 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     >>> p = write_text_atomic(pathlib.Path(tempfile.mkdtemp()) / "a" / "b.txt", "hi")
     >>> p.read_text()
     'hi'
+    >>> oct(p.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+    True
     """
     return write_bytes_atomic(path, text.encode("utf-8"))

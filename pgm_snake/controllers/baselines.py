@@ -22,9 +22,9 @@ import torch
 from inference.base import Prior, Surroundings
 from inference.sis import JointStateFilter, WeightTerm
 from models.densities import RandomWalk, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
-from models.kinematics import SnakeGeometry, predict_links, travel_heading
+from models.kinematics import predict_links, travel_heading
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
-from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, surroundings_from
+from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, geometry_for, surroundings_from
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
@@ -133,9 +133,7 @@ class HeadFilterController(GaitController):
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
-        link = getattr(getattr(robot, "robot", None), "link_length", 0.201)
-        self.geometry = SnakeGeometry(n_joints=robot.n_joints, link_length=float(link), omega=self.gait.omega,
-                                      beta=self.gait.beta, horizon=self.horizon)
+        self.geometry = geometry_for(robot, self.gait, self.horizon)
         terms = [WeightTerm("input p(O | x_head)", self._head_input), WeightTerm("measurement p(q_head | x_head)", self._measurement)]
         self.filter = JointStateFilter(self.particles, 1, terms, RandomWalk(tuple(self.dynamics_sigma)), rounds=3, seed=self.seed,
                                        name=self.name)

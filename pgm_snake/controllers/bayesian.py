@@ -28,7 +28,7 @@ from pgm_snake.controllers.base import ControllerError, GaitController, GaitSett
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
-__all__ = ["DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
+__all__ = ["geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -66,6 +66,19 @@ class BayesianSettings:
             raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
         if not (self.update_period > 0 and math.isfinite(self.update_period)):
             raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
+
+
+def geometry_for(robot: Robot, gait: GaitSettings, horizon: float) -> SnakeGeometry:
+    """The kinematic model for ``robot``: its link length (``robot.link_length`` or, for the
+    simulation, ``robot.robot.link_length``), the gait's frequency and phase lag; the forward
+    speed per radian of amplitude scales with the link length (both presets were measured at
+    0.35 body lengths per second under the same gait), the turn rate per radian of offset is
+    geometric and kept."""
+    link = getattr(robot, "link_length", None) or getattr(getattr(robot, "robot", None), "link_length", None)
+    base = SnakeGeometry(n_joints=robot.n_joints)
+    link = float(link) if link else base.link_length
+    return SnakeGeometry(n_joints=robot.n_joints, link_length=link, omega=gait.omega, beta=gait.beta, horizon=horizon,
+                         speed_gain=base.speed_gain * link / base.link_length)
 
 
 def surroundings_from(obs: Observation) -> Surroundings:
@@ -107,9 +120,7 @@ class BayesianController(GaitController):
             if self._geometry.n_joints != robot.n_joints:
                 raise ControllerError(f"geometry has {self._geometry.n_joints} joints, the robot {robot.n_joints}")
             return self._geometry
-        link = getattr(getattr(robot, "robot", None), "link_length", 0.201)
-        return SnakeGeometry(n_joints=robot.n_joints, link_length=float(link), omega=self.gait.omega,
-                             beta=self.gait.beta, horizon=self.settings.horizon)
+        return geometry_for(robot, self.gait, self.settings.horizon)
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
