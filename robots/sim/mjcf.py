@@ -22,8 +22,9 @@ from robots.sim.scenes import Scene
 
 __all__ = ["robot_element", "scene_xml", "write_menagerie_folder", "link_body", "joint_name", "actuator_name"]
 
-ROBOT_RGBA = "0.25 0.55 0.25 1"
-HEAD_RGBA = "0.95 0.85 0.1 1"  # yellow head, green body, as JAW-I's tags (Section 2.2.1)
+ROBOT_RGBA = "0.4 0.4 0.43 1"  # the links are grey; each carries a coloured tag on top
+HEAD_RGBA = "0.95 0.85 0.1 1"  # tags: a yellow head, green body links, as JAW-I's (Section 2.2.1)
+BODY_TAG_RGBA = "0.2 0.75 0.25 1"
 TARGET_RGBA = "0.9 0.1 0.1 1"
 OBSTACLE_RGBA = "0.15 0.3 0.9 1"
 WALL_RGBA = "0.55 0.55 0.6 1"
@@ -73,8 +74,6 @@ def robot_element(robot: RobotPreset, start: tuple[float, float, float] = (0.0, 
         if i > 0:
             ET.SubElement(body, "joint", {"name": joint_name(i)})
         geom = {"name": f"{link_body(i)}_geom", "fromto": _f(-r, 0, 0, -L + r, 0, 0)}
-        if i == 0:
-            geom["rgba"] = HEAD_RGBA
         if robot.link_inertia is not None:
             izz = robot.link_inertia
             ixx = mass * r * r / 2
@@ -83,6 +82,9 @@ def robot_element(robot: RobotPreset, start: tuple[float, float, float] = (0.0, 
         else:
             geom["mass"] = _f(mass)
         ET.SubElement(body, "geom", geom)
+        ET.SubElement(body, "geom", {"name": f"{link_body(i)}_tag", "type": "cylinder", "size": _f(0.7 * r, 0.002),
+                                     "pos": _f(-L / 2, 0, r + 0.002), "contype": "0", "conaffinity": "0", "mass": "0",
+                                     "rgba": HEAD_RGBA if i == 0 else BODY_TAG_RGBA})
         ET.SubElement(body, "site", {"name": f"{link_body(i)}_centre", "pos": _f(-L / 2, 0, 0), "size": _f(r / 4),
                                      "rgba": "0 0 0 0", "group": "4"})
         parent = body

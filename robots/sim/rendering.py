@@ -20,7 +20,7 @@ from robots.errors import RenderingUnavailable
 if TYPE_CHECKING:  # pragma: no cover
     from robots.sim.simulation import SnakeSim
 
-__all__ = ["rendering_available", "camera_image", "lidar_scan", "lidar_image"]
+__all__ = ["rendering_available", "camera_image", "lidar_scan", "lidar_image", "floor_view"]
 
 _OBSTACLE_GROUPS = np.array([0, 0, 1, 1, 0, 0], dtype=np.uint8)  # walls/obstacles (2) and the target (3)
 
@@ -100,3 +100,35 @@ def lidar_image(sim: SnakeSim) -> np.ndarray:
     r, c = to_px(sim.data.site_xpos[sim._centres, :2])
     img[r, c, 2] = 255
     return img
+
+
+def floor_view(sim: SnakeSim, centre: tuple[float, float], height: float = 5.0, size: int = 640,
+               fovy: float = 20.0) -> tuple[np.ndarray, np.ndarray]:
+    """A camera straight above ``centre`` (m) at ``height`` (m) with vertical field of view ``fovy``
+    (deg): ``(image (size, size, 3) uint8, K)`` where ``K`` maps floor points to pixels through the
+    pinhole model, ``[u, v, 1] ~ K [x, y, 1]`` (x to the right, y up the image). Stands in for
+    JAW-I's overhead camera; ``K`` gives the floor points a calibration would measure."""
+    ok, why = rendering_available()
+    if not ok:
+        raise RenderingUnavailable(why)
+    m = sim.model
+    m.vis.global_.offwidth = max(m.vis.global_.offwidth, size)
+    m.vis.global_.offheight = max(m.vis.global_.offheight, size)
+    saved = float(m.vis.global_.fovy)
+    m.vis.global_.fovy = fovy
+    try:
+        renderer = mujoco.Renderer(m, size, size)
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = (centre[0], centre[1], 0.0)
+        cam.distance, cam.azimuth, cam.elevation = height, 90.0, -90.0
+        option = mujoco.MjvOption()
+        option.geomgroup[:] = 1  # the target (group 3) too
+        renderer.update_scene(sim.data, camera=cam, scene_option=option)
+        image = renderer.render().copy()
+        renderer.close()
+    finally:
+        m.vis.global_.fovy = saved
+    f = (size / 2) / np.tan(np.radians(fovy) / 2) / height  # pixels per metre on the floor
+    K = np.array([[f, 0.0, size / 2 - f * centre[0]], [0.0, -f, size / 2 + f * centre[1]], [0.0, 0.0, 1.0]])
+    return image, K

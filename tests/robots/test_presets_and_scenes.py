@@ -45,13 +45,14 @@ def test_unknown_preset():
 
 
 def test_shipped_scenes():
-    assert set(scene_names()) == {"open", "random", "peg-array", "corridor", "wall-like", "train-1", "train-2"}
+    assert set(scene_names()) == {"open", "random", "peg-array", "corridor", "wall-like", "train-1", "train-2", "desk"}
     random = load_scene("random", seed=3)
     assert random.arena == (5.0, 5.0) and len(random.obstacles) == 20  # Section 2.1
     assert len(load_scene("train-1").obstacles) == 1
     sizes = {o.radius for o in load_scene("train-2").obstacles}
     assert len(sizes) == 2
     assert any(o.movable for o in load_scene("corridor").obstacles)
+    assert len(load_scene("desk").obstacles) == 4 and load_scene("desk").target.radius == 0.08  # JAW-I sized (Fig. 5.6)
 
 
 def test_seeds_randomise_and_repeat():

@@ -4,7 +4,7 @@
   <default>
     <default class="snake">
       <joint type="hinge" axis="0 0 1" limited="true" range="-1.5708 1.5708" damping="0.5" armature="0.01" />
-      <geom type="capsule" size="0.062" contype="2" conaffinity="2" group="1" rgba="0.25 0.55 0.25 1" friction="0.5 0.005 0.0001" />
+      <geom type="capsule" size="0.062" contype="2" conaffinity="2" group="1" rgba="0.4 0.4 0.43 1" friction="0.5 0.005 0.0001" />
       <position kp="60" forcelimited="true" forcerange="-10 10" ctrllimited="true" ctrlrange="-1.5708 1.5708" />
     </default>
   </default>
@@ -12,47 +12,56 @@
     <body name="link0" pos="0 0 0.063" euler="0 0 0" childclass="snake">
       <freejoint name="root" />
       <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
-      <geom name="link0_geom" fromto="-0.062 0 0 -0.139 0 0" rgba="0.95 0.85 0.1 1" mass="0" />
+      <geom name="link0_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+      <geom name="link0_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.95 0.85 0.1 1" />
       <site name="link0_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
       <body name="link1" pos="-0.201 0 0">
         <joint name="joint1" />
         <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
         <geom name="link1_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+        <geom name="link1_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
         <site name="link1_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
         <body name="link2" pos="-0.201 0 0">
           <joint name="joint2" />
           <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
           <geom name="link2_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+          <geom name="link2_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
           <site name="link2_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
           <body name="link3" pos="-0.201 0 0">
             <joint name="joint3" />
             <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
             <geom name="link3_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+            <geom name="link3_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
             <site name="link3_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
             <body name="link4" pos="-0.201 0 0">
               <joint name="joint4" />
               <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
               <geom name="link4_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+              <geom name="link4_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
               <site name="link4_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
               <body name="link5" pos="-0.201 0 0">
                 <joint name="joint5" />
                 <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
                 <geom name="link5_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+                <geom name="link5_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
                 <site name="link5_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
                 <body name="link6" pos="-0.201 0 0">
                   <joint name="joint6" />
                   <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
                   <geom name="link6_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+                  <geom name="link6_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
                   <site name="link6_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
                   <body name="link7" pos="-0.201 0 0">
                     <joint name="joint7" />
                     <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
                     <geom name="link7_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+                    <geom name="link7_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
                     <site name="link7_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
                     <body name="link8" pos="-0.201 0 0">
                       <joint name="joint8" />
                       <inertial pos="-0.1005 0 0" mass="0.3" diaginertia="0.0005766 0.001612 0.001612" />
                       <geom name="link8_geom" fromto="-0.062 0 0 -0.139 0 0" mass="0" />
+                      <geom name="link8_tag" type="cylinder" size="0.0434 0.002" pos="-0.1005 0 0.064" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
                       <site name="link8_centre" pos="-0.1005 0 0" size="0.0155" rgba="0 0 0 0" group="4" />
                     </body>
                   </body>

@@ -4,38 +4,45 @@
   <default>
     <default class="snake">
       <joint type="hinge" axis="0 0 1" limited="true" range="-3.14159 3.14159" damping="0.02" armature="0.002" />
-      <geom type="capsule" size="0.0175" contype="2" conaffinity="2" group="1" rgba="0.25 0.55 0.25 1" friction="0.5 0.005 0.0001" />
+      <geom type="capsule" size="0.0175" contype="2" conaffinity="2" group="1" rgba="0.4 0.4 0.43 1" friction="0.5 0.005 0.0001" />
       <position kp="4" forcelimited="true" forcerange="-1.4 1.4" ctrllimited="true" ctrlrange="-3.14159 3.14159" />
     </default>
   </default>
   <worldbody>
     <body name="link0" pos="0 0 0.0185" euler="0 0 0" childclass="snake">
       <freejoint name="root" />
-      <geom name="link0_geom" fromto="-0.0175 0 0 -0.0575 0 0" rgba="0.95 0.85 0.1 1" mass="0.097" />
+      <geom name="link0_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+      <geom name="link0_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.95 0.85 0.1 1" />
       <site name="link0_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
       <body name="link1" pos="-0.075 0 0">
         <joint name="joint1" />
         <geom name="link1_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+        <geom name="link1_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
         <site name="link1_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
         <body name="link2" pos="-0.075 0 0">
           <joint name="joint2" />
           <geom name="link2_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+          <geom name="link2_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
           <site name="link2_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
           <body name="link3" pos="-0.075 0 0">
             <joint name="joint3" />
             <geom name="link3_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+            <geom name="link3_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
             <site name="link3_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
             <body name="link4" pos="-0.075 0 0">
               <joint name="joint4" />
               <geom name="link4_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+              <geom name="link4_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
               <site name="link4_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
               <body name="link5" pos="-0.075 0 0">
                 <joint name="joint5" />
                 <geom name="link5_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+                <geom name="link5_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
                 <site name="link5_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
                 <body name="link6" pos="-0.075 0 0">
                   <joint name="joint6" />
                   <geom name="link6_geom" fromto="-0.0175 0 0 -0.0575 0 0" mass="0.097" />
+                  <geom name="link6_tag" type="cylinder" size="0.01225 0.002" pos="-0.0375 0 0.0195" contype="0" conaffinity="0" mass="0" rgba="0.2 0.75 0.25 1" />
                   <site name="link6_centre" pos="-0.0375 0 0" size="0.004375" rgba="0 0 0 0" group="4" />
                 </body>
               </body>
