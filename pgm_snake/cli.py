@@ -103,6 +103,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a density parameter, e.g. sigma_a=0.3 (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default runs/<controller>-<scene>-<robot>-seed<seed>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
+    hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")
+    hw.add_argument("--emulate", action="store_true", help="run on the bus emulator (hardware in the loop, no robot needed)")
+    hw.add_argument("--baud", type=_positive(int), default=57600, help="bus baud rate (default 57600)")
+    hw.add_argument("--calibration", default=None, help="joint calibration JSON (offsets_deg, signs)")
+    hw.add_argument("--camera", default=None, help="overhead camera: a device index or a video file")
+    hw.add_argument("--homography", default=None, help="3x3 pixel-to-floor homography (text file, numpy.loadtxt) for --camera")
+
+    p = sub.add_parser("emulate", help="start the JAW-I bus emulator on a pseudo-terminal and print its port")
+    p.add_argument("robot", choices=["jaw-i"], help="the robot to emulate")
+    p.add_argument("--scene", default="desk", help="the simulated scene that drives the servos (default desk)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seconds", type=_positive(float), default=None, help="stop after this long (default: until Ctrl-C)")
+    for fault in ("drop", "corrupt", "late"):
+        p.add_argument(f"--{fault}", type=_probability, default=0.0, help=f"probability of a {fault} fault per instruction")
+    p.add_argument("--dead", type=int, action="append", default=[], metavar="ID", help="a servo that never answers (repeatable)")
 
     p = sub.add_parser("compare", help="compare controllers over seeds: a table with 95 % confidence intervals")
     p.add_argument("--controllers", type=_controllers, default=["bf", "pfc", "scc", "cenbc", "decbc", "disbc"],
@@ -139,6 +155,16 @@ def _controller(text: str) -> str:
         raise argparse.ArgumentTypeError(f"unknown controller {text!r}; choose one of {', '.join(CONTROLLERS)}"
                                          + (f" (did you mean {close[0]!r}?)" if close else ""))
     return text
+
+
+def _probability(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in [0, 1], got {text!r}")
+    return v
 
 
 def _controllers(text: str) -> list[str]:
@@ -247,6 +273,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from pgm_snake.controllers import make_controller
     from pgm_snake.experiments import RunSpec, run_in_simulation
 
+    if args.port or args.emulate:
+        return _run_jaw_i(args)
     _check_scene(args.scene)
     particles = args.particles
     spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param))
@@ -265,6 +293,74 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"  compute {m['compute_ms_mean']:.3f} ms/step mean, {m['compute_ms_max']:.2f} ms max; late steps {m['late']}; "
           f"rejected commands {m['rejected']}; clamped {m['clamped']}")
     print(f"wrote {folder}/: config.json metrics.json trajectory.npz top_view.png joints.png shape.png")
+    return 0
+
+
+def _run_jaw_i(args: argparse.Namespace) -> int:
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.hardware import run_on_robot
+    from robots.jaw_i.robot import JawI
+
+    if args.robot != "jaw-i":
+        print(f"pgm-snake run: --port and --emulate drive the JAW-I robot; use --robot jaw-i (got {args.robot})", file=sys.stderr)
+        return 2
+    if args.port and args.emulate:
+        print("pgm-snake run: give either --port (the robot) or --emulate (the emulator), not both", file=sys.stderr)
+        return 2
+    controller = make_controller(args.controller, particles=args.particles, seed=args.seed, params=dict(args.param) or None)
+    emulator, camera = None, None
+    if args.emulate:
+        from robots.jaw_i.emulator import BusEmulator
+
+        scene = args.scene if args.scene != "peg-array" else "desk"
+        emulator = BusEmulator(scene, seed=args.seed)
+        camera = emulator.tracker()
+        port = emulator.port
+    else:
+        port = args.port
+        if args.camera is not None:
+            import numpy as np
+
+            from robots.jaw_i.camera import TagCamera, TagDetector
+
+            if args.homography is None:
+                print("pgm-snake run: --camera needs --homography (the pixel-to-floor calibration)", file=sys.stderr)
+                return 2
+            source = int(args.camera) if args.camera.isdigit() else args.camera
+            camera = TagCamera(source, TagDetector(np.loadtxt(args.homography), n_links=7, link_length=0.075))
+    folder = Path(args.out or f"runs/{args.controller}-jaw-i-{'emulated' if emulator else 'robot'}-seed{args.seed}")
+    config = {"controller": args.controller, "robot": "jaw-i", "port": port, "emulated": bool(emulator), "seed": args.seed,
+              "calibration": args.calibration, "camera": args.camera}
+    try:
+        robot = JawI(port, baud=args.baud, camera=camera, calibration=args.calibration, pace=emulator is None)
+        m = run_on_robot(robot, controller, args.seconds or 30.0, out=folder, progress=not args.no_progress, config=config)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; torque disabled; partial run written to {folder}", file=sys.stderr)
+        return 130
+    finally:
+        if emulator is not None:
+            emulator.close()
+    print(f"{args.controller} on JAW-I ({'emulator' if emulator else port}): {m['steps']} steps, reached target "
+          f"{m['reached_target']}; late {m['late']}, held {m['held']}, rejected {m['rejected']}, clamped {m['clamped']}")
+    print(f"  bus: {m['bus_counts'] or 'no errors'}; safe stops {m['safe_stops']}")
+    print(f"wrote {folder}/: config.json metrics.json log.npz joints.png")
+    return 0
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    from robots.jaw_i.emulator import BusEmulator, Faults
+
+    faults = Faults(drop=args.drop, corrupt=args.corrupt, late=args.late, dead=set(args.dead))
+    with BusEmulator(args.scene, seed=args.seed, clock="realtime", faults=faults) as emu:
+        print(f"JAW-I bus emulator: six XL430-W250 servos (IDs 1-6, 57600 baud) on {emu.port}", flush=True)
+        print(f"  try: pgm-snake run --robot jaw-i --port {emu.port} --controller serpenoid   (Ctrl-C stops)", flush=True)
+        t0 = time.monotonic()
+        try:
+            while args.seconds is None or time.monotonic() - t0 < args.seconds:
+                time.sleep(0.1)
+        except KeyboardInterrupt:
+            pass
+        print(f"stopped after {emu.steps} control periods; instructions {dict(emu.instructions)}; injected {dict(emu.injected)}")
     return 0
 
 
@@ -293,7 +389,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate,
-                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce}
+                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate}
     from pgm_snake.controllers import ControllerError
     from robots.errors import RobotError
 
@@ -302,7 +398,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RobotError as err:
         print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
         return 2
-    except (GraphError, ControllerError) as err:
+    except (GraphError, ControllerError, ValueError) as err:
         print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
         return 2
 

@@ -22,7 +22,7 @@ from robots.sim import SnakeSim
 from robots.sim.metrics import RunMetrics, compute_metrics, reference_path
 from robots.sim.plotting import plot_top_view
 
-__all__ = ["GaitParams", "run_open_loop", "write_run", "GifRecorder"]
+__all__ = ["GaitParams", "run_open_loop", "write_run", "plot_joint_panels", "GifRecorder"]
 
 
 @dataclass(frozen=True)
@@ -84,15 +84,15 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, co
     write_bytes_atomic(folder / "top_view.png", _png(fig))
     plt.close(fig)
     t = arrays["time"]
-    _write_two_panels(folder / "joints.png", t, np.degrees(arrays["joint_angles"]), arrays["joint_torques"],
+    plot_joint_panels(folder / "joints.png", t, np.degrees(arrays["joint_angles"]), arrays["joint_torques"],
                       "joint angle (deg)", "joint torque (N m)")
     if shapes:
-        _write_two_panels(folder / "shape.png", arrays["shape_time"], arrays["shape"][:, :, 0], arrays["shape"][:, :, 1],
+        plot_joint_panels(folder / "shape.png", arrays["shape_time"], arrays["shape"][:, :, 0], arrays["shape"][:, :, 1],
                           "amplitude A (rad)", "offset gamma (rad)")
     return folder
 
 
-def _write_two_panels(path: Path, t: np.ndarray, top: np.ndarray, bottom: np.ndarray, top_label: str,
+def plot_joint_panels(path: Path, t: np.ndarray, top: np.ndarray, bottom: np.ndarray, top_label: str,
                       bottom_label: str) -> Path:
     """Two stacked panels of per-joint series ``[steps, joints]`` against time, saved as PNG."""
     import matplotlib.pyplot as plt

@@ -198,11 +198,11 @@ class JawI:
             raise ValueError(f"command needs {self.n_joints} joint angles, got shape {q.shape}")
         if not np.all(np.isfinite(q)):
             raise ValueError(f"command contains non-finite joint angles at joints {np.flatnonzero(~np.isfinite(q)) + 1}")
-        if not self._started:
-            raise BusError("JawI: call reset() (start-up) before command()")
         with self._lock:
             if self.watchdog_tripped:
                 raise BusLost("the watchdog disabled the torque (no command in time); reset() to start again")
+            if not self._started:
+                raise BusError("JawI: call reset() (start-up) before command()")
             step = self.max_rate * self._period
             q = np.clip(q, -self._limit, self._limit)
             q = np.clip(q, self._last - step, self._last + step)

@@ -111,3 +111,33 @@ def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
     data = json.loads((tmp_path / "table-5.1.json").read_text())
     assert data["seeds"] == 1 and len(data["runs"]) == 3
     assert (tmp_path / "table-5.1.png").stat().st_size > 1000
+
+
+def test_run_on_the_jaw_i_emulator_writes_a_hardware_run(tmp_path, capsys):
+    out = tmp_path / "hw"
+    assert main(["run", "--robot", "jaw-i", "--emulate", "--controller", "decbc", "--particles", "100", "--seconds", "10",
+                 "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "decbc on JAW-I (emulator)" in text and "reached target True" in text
+    config = json.loads((out / "config.json").read_text())
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert config["complete"] is True and config["emulated"] is True
+    assert metrics["reached_target"] and metrics["safe_stops"] == 0
+    assert {"log.npz", "joints.png"} <= {p.name for p in out.iterdir()}
+
+
+def test_hardware_arguments_are_checked(capsys):
+    assert main(["run", "--robot", "acm-r5", "--emulate", "--no-progress"]) == 2
+    assert "--robot jaw-i" in capsys.readouterr().err
+    assert main(["run", "--robot", "jaw-i", "--port", "/dev/ttyNOPE", "--no-progress", "--out", "/tmp/pgm-snake-nope"]) == 2
+    err = capsys.readouterr().err
+    assert "/dev/ttyNOPE" in err and "does not open" in err and "Traceback" not in err
+    with pytest.raises(SystemExit):
+        main(["emulate", "jaw-i", "--drop", "1.5"])
+    assert "probability" in capsys.readouterr().err
+
+
+def test_emulate_prints_its_port_and_stops(capsys):
+    assert main(["emulate", "jaw-i", "--seconds", "0.3", "--corrupt", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "/dev/pts/" in out and "stopped after" in out
