@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(PY) bench/sim.py
 	$(PY) bench/filters.py
 	$(PY) bench/controllers.py
+	$(PY) bench/jaw_i_faults.py
 
 reproduce: $(STAMP)
 	for e in table-4.2 table-5.1 fig-3.4 fig-8.2; do $(VENV)/bin/pgm-snake reproduce $$e --jobs 2 || exit 1; done

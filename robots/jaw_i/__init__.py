@@ -1,6 +1,9 @@
-"""JAW-I (Section 2.2): six DYNAMIXEL XL430-W250 servos on a serial bus.
+"""JAW-I (Section 2.2): six DYNAMIXEL XL430-W250 servos on a serial bus and an overhead camera.
 
-So far: the XL430-W250 control table as data and the Protocol 2.0 packet layer (encoding,
-byte stuffing, CRC, a streaming parser that never crashes on bus noise). The bus emulator,
-the driver and the ``Robot`` adapter are not written yet (issue 6).
+Layers, bottom up: ``control_table`` (the XL430-W250 registers as data), ``protocol`` (Protocol
+2.0 packets and a streaming parser, used by the emulator), ``driver`` (the servo group on
+ROBOTIS's dynamixel-sdk, typed exceptions), ``robot`` (``JawI``, the ``Robot`` protocol with
+start-up, clamping, rate limits, a watchdog and safe stops), ``camera`` (the coloured-tag
+detector with a floor homography) and ``emulator`` (six servos on a pseudo-terminal, driven by
+the MuJoCo simulation, with fault injection).
 """

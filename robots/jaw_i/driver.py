@@ -211,7 +211,8 @@ class XL430Bus:
             raise BusError(f"sync write of {name}: {self.packets.getTxRxResult(result)}")
 
     def sync_read(self, names: Iterable[str], ids: Iterable[int] | None = None) -> dict[int, dict[str, int]]:
-        """One SYNC_READ of the contiguous span covering ``names``; every servo's error byte is checked."""
+        """One SYNC_READ of the contiguous span covering ``names``; every servo's error byte is checked,
+        and a servo whose answer is lost or corrupted is asked again on its own (READ, with retries)."""
         from dynamixel_sdk import GroupSyncRead
 
         self._need_open()
@@ -220,20 +221,35 @@ class XL430Bus:
         length = max(r.address + r.size for r in regs) - start
         ids = tuple(ids or self.ids)
 
-        def once() -> dict[int, dict[str, int]]:
-            group = GroupSyncRead(self.port, self.packets, start, length)
-            for i in ids:
-                group.addParam(i)
-            result = group.txPacket()
-            self._check(result, 0, ids[0], "sync read")
-            out = {}
-            for i in ids:
-                data, result, error = self.packets.readRx(self.port, i, length)
-                self._check(result, error, i, "sync read")
-                out[i] = {r.name: _decode(r, data[r.address - start: r.address - start + r.size]) for r in regs}
-            return out
+        def decode(data) -> dict[str, int]:
+            return {r.name: _decode(r, data[r.address - start: r.address - start + r.size]) for r in regs}
 
-        return self._retry(once)
+        def single(i: int) -> dict[str, int]:
+            data, result, error = self.packets.readTxRx(self.port, i, start, length)
+            self._check(result, error, i, "reading after a failed sync read")
+            return decode(data)
+
+        group = GroupSyncRead(self.port, self.packets, start, length)
+        for i in ids:
+            group.addParam(i)
+
+        def send() -> None:
+            self._check(group.txPacket(), 0, ids[0], "sync read")
+
+        self._retry(send)
+        out, missed = {}, []
+        for i in ids:
+            data, result, error = self.packets.readRx(self.port, i, length)
+            try:
+                self._check(result, error, i, "sync read")
+            except (BusTimeout, CRCError):
+                missed.append(i)  # asked again on its own below (a read is safe to repeat)
+                continue
+            out[i] = decode(data)
+        for i in missed:
+            self.counts["retry"] += 1
+            out[i] = self._retry(single, i)
+        return {i: out[i] for i in ids}
 
     def torque(self, enable: bool, ids: Iterable[int] | None = None) -> None:
         """Torque on or off for the servos (each one written and acknowledged)."""

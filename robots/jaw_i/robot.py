@@ -39,7 +39,8 @@ LOAD_UNIT = XL430_W250["present_load"].unit  # 0.1 % per raw unit
 
 
 class BusLost(BusError):
-    """The bus stopped answering; the robot was brought to a safe stop."""
+    """A transaction failed after its retries (a silent servo, a hardware error, a dead bus): the
+    robot was brought to a safe stop; the message says what failed."""
 
 
 @dataclass(frozen=True)
@@ -183,7 +184,7 @@ class JawI:
                 angles, _, loads = self._read()
             except BusError as err:
                 self._safe_stop(f"reading the servos failed: {err}")
-                raise BusLost(f"the bus stopped answering while reading ({err}); torque was disabled") from err
+                raise BusLost(f"safe stop while reading the servos ({err}); torque was disabled") from err
         if self.camera is not None:
             poses, objects = self.camera.detect()
             poses = np.asarray(poses, dtype=float)
@@ -210,7 +211,7 @@ class JawI:
                 self.bus.sync_write("goal_position", self._ticks(q))
             except BusError as err:
                 self._safe_stop(f"writing goals failed: {err}")
-                raise BusLost(f"the bus stopped answering while writing goals ({err}); torque was disabled") from err
+                raise BusLost(f"safe stop while writing goals ({err}); torque was disabled") from err
             self._last = q
             self._last_command = time.perf_counter()
 

@@ -126,10 +126,10 @@ def test_run_on_the_jaw_i_emulator_writes_a_hardware_run(tmp_path, capsys):
     assert {"log.npz", "joints.png"} <= {p.name for p in out.iterdir()}
 
 
-def test_hardware_arguments_are_checked(capsys):
+def test_hardware_arguments_are_checked(tmp_path, capsys):
     assert main(["run", "--robot", "acm-r5", "--emulate", "--no-progress"]) == 2
     assert "--robot jaw-i" in capsys.readouterr().err
-    assert main(["run", "--robot", "jaw-i", "--port", "/dev/ttyNOPE", "--no-progress", "--out", "/tmp/pgm-snake-nope"]) == 2
+    assert main(["run", "--robot", "jaw-i", "--port", "/dev/ttyNOPE", "--no-progress", "--out", str(tmp_path / "nope")]) == 2
     err = capsys.readouterr().err
     assert "/dev/ttyNOPE" in err and "does not open" in err and "Traceback" not in err
     with pytest.raises(SystemExit):
