@@ -120,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(f"--{fault}", type=_probability, default=0.0, help=f"probability of a {fault} fault per instruction")
     p.add_argument("--dead", type=int, action="append", default=[], metavar="ID", help="a servo that never answers (repeatable)")
 
+    p = sub.add_parser("calibrate", help="JAW-I: record the joint offsets while the robot lies straight")
+    p.add_argument("robot", choices=["jaw-i"], help="the robot to calibrate")
+    p.add_argument("--port", required=True, help="serial port of the servo bus, e.g. /dev/ttyUSB0")
+    p.add_argument("--baud", type=_positive(int), default=57600)
+    p.add_argument("--out", default="jaw_i_calibration.json", help="where to write the calibration (default jaw_i_calibration.json)")
+
     p = sub.add_parser("compare", help="compare controllers over seeds: a table with 95 % confidence intervals")
     p.add_argument("--controllers", type=_controllers, default=["bf", "pfc", "scc", "cenbc", "decbc", "disbc"],
                    help=f"comma-separated, from {names} (default bf,pfc,scc,cenbc,decbc,disbc)")
@@ -364,6 +370,18 @@ def _cmd_emulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    import math
+
+    from robots.jaw_i.robot import calibrate_straight
+
+    cal = calibrate_straight(args.port, args.baud)
+    path = cal.save(args.out)
+    print("joint offsets (deg): " + ", ".join(f"{math.degrees(o):+.2f}" for o in cal.offsets))
+    print(f"wrote {path}; use it with pgm-snake run --robot jaw-i --port {args.port} --calibration {path}")
+    return 0
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     from pgm_snake.experiments import compare, format_table
 
@@ -389,7 +407,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate,
-                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate}
+                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate,
+                "calibrate": _cmd_calibrate}
     from pgm_snake.controllers import ControllerError
     from robots.errors import RobotError
 

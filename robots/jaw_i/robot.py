@@ -32,7 +32,7 @@ from robots.jaw_i.control_table import OPERATING_MODES, XL430_W250, radians_to_t
 from robots.jaw_i.driver import BusError, XL430Bus
 from robots.protocol import Observation
 
-__all__ = ["Calibration", "JawI", "BusLost", "chain_poses"]
+__all__ = ["Calibration", "JawI", "BusLost", "chain_poses", "calibrate_straight"]
 
 STALL_TORQUE = 1.4  # N m at 11.1 V: a present load of 100 %
 LOAD_UNIT = XL430_W250["present_load"].unit  # 0.1 % per raw unit
@@ -81,6 +81,18 @@ class Calibration:
 
     def from_raw(self, raw: np.ndarray) -> np.ndarray:
         return np.asarray(self.signs) * (raw - np.asarray(self.offsets))
+
+
+def calibrate_straight(port: str, baud: int = 57600, ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6),
+                       signs: tuple[int, ...] | None = None) -> Calibration:
+    """Read the servos with their torque off while the robot lies straight: each joint's raw angle
+    then is its offset. ``signs`` (+1/-1 per joint) say which way each servo is mounted."""
+    with XL430Bus(port, baud, ids) as bus:
+        bus.check_models()
+        bus.torque(False)
+        data = bus.sync_read(["present_position"])
+    offsets = tuple(ticks_to_radians(data[i]["present_position"]) for i in ids)
+    return Calibration(offsets, tuple(signs) if signs else (1,) * len(ids))
 
 
 def chain_poses(joint_angles: np.ndarray, link_length: float) -> np.ndarray:

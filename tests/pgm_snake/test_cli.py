@@ -1,4 +1,5 @@
 import json
+import math
 
 import pytest
 
@@ -47,7 +48,8 @@ def test_models_lists_every_model(capsys):
     assert "disbc-link" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command", ["verify", "check", "models", "simulate", "run", "compare", "reproduce"])
+@pytest.mark.parametrize("command", ["verify", "check", "models", "simulate", "run", "compare", "reproduce", "emulate",
+                                     "calibrate"])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as exit_:
         main([command, "--help"])
@@ -141,3 +143,15 @@ def test_emulate_prints_its_port_and_stops(capsys):
     assert main(["emulate", "jaw-i", "--seconds", "0.3", "--corrupt", "0.1"]) == 0
     out = capsys.readouterr().out
     assert "/dev/pts/" in out and "stopped after" in out
+
+
+def test_calibrate_records_the_straight_pose(tmp_path, capsys):
+    from robots.jaw_i.emulator import BusEmulator
+    from robots.jaw_i.robot import Calibration
+
+    with BusEmulator("desk", seed=0) as emu:
+        emu.servos[2].put("present_position", 2048 + 23)  # servo 2's horn is mounted 2 degrees off
+        assert main(["calibrate", "jaw-i", "--port", emu.port, "--out", str(tmp_path / "cal.json")]) == 0
+    assert "wrote" in capsys.readouterr().out
+    cal = Calibration.load(tmp_path / "cal.json")
+    assert abs(cal.offsets[1] - 23 * 2 * math.pi / 4096) < 1e-9 and all(abs(o) < 0.01 for o in cal.offsets[2:])
