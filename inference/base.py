@@ -47,6 +47,11 @@ class Surroundings:
     radii: torch.Tensor = field(default_factory=lambda: torch.zeros(0))
 
     def to(self, device: torch.device | str, dtype: torch.dtype) -> Surroundings:
+        """These surroundings on ``device`` in ``dtype``: ``self`` when they are there already (so
+        that what a step derives from them, e.g. the near obstacles, is computed once)."""
+        device = torch.device(device)
+        if self.link_xy.dtype == dtype and self.link_xy.device == device and self.obstacles.dtype == dtype:
+            return self
         conv = lambda t: None if t is None else t.to(device=device, dtype=dtype)  # noqa: E731
         return Surroundings(conv(self.link_xy), conv(self.link_yaw), self.time, conv(self.target),
                             conv(self.obstacles), conv(self.radii))
@@ -68,8 +73,9 @@ class Estimate:
 
 def guard_log_weights(before: torch.Tensor, after: torch.Tensor, dim: int = -1) -> tuple[torch.Tensor, torch.Tensor]:
     """Apply the degeneracy rule along ``dim``; returns (log-weights, mask of rows recovered)."""
-    after = torch.where(torch.isnan(after) | (after == float("inf")), torch.full_like(after, float("-inf")), after)
-    dead = torch.isinf(after).all(dim=dim) & (after < 0).all(dim=dim)
+    inf = float("-inf")
+    after = torch.nan_to_num(after, nan=inf, posinf=inf, neginf=inf)  # one op: NaN and +inf become -inf
+    dead = torch.isneginf(after).all(dim=dim)
     if bool(dead.any()):
         after = torch.where(dead.unsqueeze(dim), before, after)
     return after, dead

@@ -11,13 +11,14 @@ The decoupled backend (DecBC) is this filter with the MNSF as its input term.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 
 from inference.base import Estimate, Prior, Surroundings, guard_log_weights
-from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from inference.resampling import get_resampler, normalise_log_weights
 from models.densities import RandomWalk
 
 __all__ = ["WeightTerm", "JointStateFilter"]
@@ -69,6 +70,7 @@ class JointStateFilter:
         self.particles: torch.Tensor | None = None
         self.log_weights: torch.Tensor | None = None
         self.degenerate_steps = 0
+        self._uniform: torch.Tensor | None = None
 
     def init(self, prior: Prior) -> Estimate:
         """Draw the initial particles from the prior; weights uniform."""
@@ -83,15 +85,19 @@ class JointStateFilter:
         self.degenerate_steps = 0
         return self._estimate(self.particles, self.log_weights, False, False)
 
-    def _estimate(self, x: torch.Tensor, log_w: torch.Tensor, resampled: bool, recovered: bool, **info) -> Estimate:
-        w = torch.exp(log_w)
-        state = torch.einsum("n,nld->ld", w, x)
-        return Estimate(state, float(effective_sample_size(log_w)), x, log_w, resampled, recovered, info)
+    def _estimate(self, x: torch.Tensor, log_w: torch.Tensor, resampled: bool, recovered: bool,
+                  w: torch.Tensor | None = None, ess: float | None = None, **info) -> Estimate:
+        """``log_w`` normalised; ``w = exp(log_w)`` and the ESS when the caller has them already."""
+        w = torch.exp(log_w) if w is None else w
+        state = (w[:, None] * x.reshape(self.n, -1)).sum(0).reshape(x.shape[1:])
+        ess = float(1.0 / (w * w).sum()) if ess is None else ess
+        return Estimate(state, ess, x, log_w, resampled, recovered, info)
 
-    def _resample(self, log_w: torch.Tensor, *arrays: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        idx = self.resample(torch.exp(log_w), self.generator)
-        uniform = torch.full_like(log_w, -torch.log(torch.tensor(float(self.n))).item())
-        return (uniform, *(a[idx] for a in arrays))
+    def _resample(self, w: torch.Tensor, *arrays: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        idx = self.resample(w, self.generator)
+        if self._uniform is None or self._uniform.dtype != w.dtype:
+            self._uniform = torch.full_like(w, -math.log(self.n))
+        return (self._uniform, *(a.index_select(0, idx) for a in arrays))  # index_select: faster than a[idx] on CPU
 
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None) -> Estimate:
         """Predict ``X_{t+1}`` given the observation ``Q_t`` (``[L, D]`` or None) and the objects."""
@@ -126,10 +132,13 @@ class JointStateFilter:
                 recovered = True
                 self.degenerate_steps += 1
             log_w = normalise_log_weights(new_w)
-            if j == self.rounds - 1:
-                estimate = self._estimate(x_new, log_w, resampled, recovered)
-            if j < self.rounds - 1 or float(effective_sample_size(log_w)) < self.ess_threshold * self.n:
-                log_w, x_new, x_old, incr = self._resample(log_w, x_new, x_old, incr)
+            w = torch.exp(log_w)
+            last = j == self.rounds - 1
+            ess = float(1.0 / (w * w).sum()) if last else 0.0
+            if last:
+                estimate = self._estimate(x_new, log_w, resampled, recovered, w=w, ess=ess)
+            if not last or ess < self.ess_threshold * self.n:
+                log_w, x_new, x_old, incr = self._resample(w, x_new, x_old, incr)
                 resampled = True
         self.particles, self.log_weights = x_new, log_w
         return estimate

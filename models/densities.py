@@ -107,8 +107,9 @@ def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_
     (no target: a flat density, zeros)."""
     if target is None:
         return torch.zeros(link_xy.shape[0], dtype=link_xy.dtype, device=link_xy.device)
-    d2 = ((link_xy[:, 0, :] - target) ** 2).sum(-1)
-    return -d2 / sigma_a**2
+    diff = link_xy[:, 0, :] - target
+    dx, dy = diff[:, 0], diff[:, 1]  # not .sum(-1): a reduction over an axis of 2 is slow on CPU
+    return (dx * dx + dy * dy) * (-1.0 / sigma_a**2)
 
 
 def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:
@@ -129,17 +130,19 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
     the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
     :func:`near_obstacles` (or its ``nonzero`` pairs, precomputed, as ``pairs``)."""
     n = link_xy.shape[0]
-    if obstacles.numel() == 0 or not bool(mask.any()):
+    li, ki = pairs if pairs is not None else mask.nonzero(as_tuple=True)
+    if obstacles.numel() == 0 or li.numel() == 0:
         return torch.zeros(n, dtype=link_xy.dtype, device=link_xy.device)
-    if pairs is not None and pairs[0].numel() * 4 < mask.numel():  # few near pairs: gather them
-        li, ki = pairs
-        diff = link_xy[:, li, :] - obstacles[ki]  # [N, P, 2]
-        d = torch.clamp(torch.sqrt((diff * diff).sum(-1)) - radii[ki], min=0.0)
-        arg = torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)
-        return torch.log1p(-torch.exp(-arg) / alpha_r).sum(-1)
-    d = torch.clamp(torch.cdist(link_xy, obstacles.expand(n, -1, -1)) - radii, min=0.0)  # [N, links, K]
-    arg = torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)
-    return (torch.log1p(-torch.exp(-arg) / alpha_r) * mask).sum(dim=(-2, -1))
+    # only the near pairs: the transcendental functions dominate, so never evaluate the others
+    # x and y gathered apart: index_select over the links of an [N, links, 2] tensor, and a sum
+    # over its axis of 2, are both slow on CPU
+    dx = link_xy[..., 0].index_select(1, li) - obstacles[:, 0].index_select(0, ki)  # [N, P]
+    dy = link_xy[..., 1].index_select(1, li) - obstacles[:, 1].index_select(0, ki)
+    d = torch.clamp(torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki), min=0.0)
+    arg = torch.clamp(d * d * (1.0 / sigma_r**2), max=_MAX_EXP)
+    # log(1 - u) with u <= 1 / alpha_r < 1: torch's log is vectorised where log1p is not, and the
+    # absolute error for tiny u (~1e-7) does not matter in a log-weight
+    return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r)).sum(-1)
 
 
 # ------------------------------------------------------------------ MNSF terms (4.15), (4.19)

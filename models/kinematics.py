@@ -62,20 +62,23 @@ def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: flo
     direction of travel ``heading`` (rad, see :func:`travel_heading`)."""
     amp, off = x[..., 0], x[..., 1]
     h = geo.horizon
-    new_heading = heading - geo.turn_gain * off.mean(dim=-1) * h  # [N]
+    means = x.mean(dim=1)  # [N, 2]: one reduction for both parameters
+    new_heading = heading - (geo.turn_gain * h) * means[:, 1]  # [N]
     mid = 0.5 * (heading + new_heading)
-    step = geo.speed_gain * amp.mean(dim=-1) * h
-    head = head_xy + torch.stack([step * torch.cos(mid), step * torch.sin(mid)], dim=-1)  # [N, 2]
+    step = (geo.speed_gain * h) * means[:, 0]
     l = torch.arange(1, geo.n_joints + 1, dtype=x.dtype, device=x.device)
     theta = amp * torch.sin(geo.omega * (t + h) + l * geo.phase_lag) + off  # [N, L]
-    relative = torch.cat([torch.zeros_like(theta[:, :1]), torch.cumsum(theta, dim=-1)], dim=-1)  # [N, L+1]
-    link_heading = new_heading[:, None] + relative - relative.mean(dim=-1, keepdim=True)
+    relative = torch.nn.functional.pad(torch.cumsum(theta, dim=-1), (1, 0))  # [N, L+1], link 0 at 0
+    link_heading = (new_heading[:, None] - relative.mean(dim=-1, keepdim=True)) + relative
+    # centre_i = head - half * sum_{k<i} (d_k + d_{k+1}) = head - half * (2 S_i - d_i - d_0), S the
+    # inclusive cumulative sum of the link directions d: no concatenation, one cumsum per axis
     half = 0.5 * geo.link_length
-    d = torch.stack([torch.cos(link_heading), torch.sin(link_heading)], dim=-1)  # [N, L+1, 2]
-    # centre_i = head - sum_{k<i} (half d_k + half d_{k+1})
-    steps = half * (d[:, :-1] + d[:, 1:])
-    back = torch.cat([torch.zeros_like(steps[:, :1]), torch.cumsum(steps, dim=1)], dim=1)
-    return head[:, None, :] - back
+    out = []
+    for trig, head0 in ((torch.cos, head_xy[0]), (torch.sin, head_xy[1])):
+        d = trig(link_heading)
+        centre = head0 + step * trig(mid)  # the head's predicted centre, [N]
+        out.append(centre[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
+    return torch.stack(out, dim=-1)
 
 
 def predict_link_local(x: torch.Tensor, link_xy: torch.Tensor, link_yaw: torch.Tensor, geo: SnakeGeometry,
