@@ -23,7 +23,7 @@ import torch
 from inference.base import Estimate, Prior, Surroundings, guard_log_weights
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from models.densities import RandomWalk, gaussian_observation
-from models.kinematics import SnakeGeometry, predict_link_local, predict_links, travel_heading
+from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
 
 __all__ = ["DistributedFilter", "message"]
 
@@ -144,14 +144,14 @@ class DistributedFilter:
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
 
-        With ``predictor="body"`` (the default) each link asks, with the body model of
-        :func:`models.kinematics.predict_links`, where the body would go if every joint took its
-        own state: the target attracts the head of that prediction (3.13) and the obstacles repel
-        the link's own predicted centre (3.14). Only the link's own particles and the current
-        poses (which every link receives with the observation) enter, so the update stays per
-        link. ``predictor="local"`` moves each link on its own (:func:`predict_link_local`): it
-        cannot see that an offset turns the whole body, and in peg-array it reached the target in
-        about half the seeds where ``"body"`` reached it in 8 of 10. With
+        Obstacles repel each link's own predicted centre (:func:`predict_link_local`, (3.14)).
+        With ``predictor="body"`` (the default) the target attracts the head that the body model
+        predicts if every joint took the link's own state (:func:`predict_head`, (3.13)): only
+        the link's own particles and the current poses (which every link receives with the
+        observation) enter, so the update stays per link and O(N) per link. ``predictor="local"``
+        lets the target attract the link's own local prediction instead: a link then cannot see
+        that an offset turns the whole body, and in peg-array DisBC reached the target in about
+        half the seeds. With
         ``combine="product"`` (the default) the target factor multiplies the repulsion of each
         near obstacle, as (3.12)-(3.14) do; ``combine="sum"`` is (5.17) read literally, a sum over
         the link's objects, in which an obstacle's repulsion (close to 1 away from it) swamps the
@@ -162,17 +162,12 @@ class DistributedFilter:
         joints = self.link_index.to(x_new.device)
         link_xy = objects.link_xy[joints + 1]  # joint i drives link i+1
         heading = travel_heading(objects.link_yaw)
+        link_yaw = torch.full((self.L,), heading, dtype=self.dtype, device=self.device)
+        xy = predict_link_local(x_new, link_xy, link_yaw, self.geometry)  # [L, N, 2]: what obstacles repel
         if self.predictor == "body":
-            # link i's hypothesis for the whole body: where would link i be if every joint took its state?
-            L, n, D = x_new.shape
-            J = self.geometry.n_joints
-            body = x_new.reshape(L * n, 1, D).expand(L * n, J, D)
-            every = predict_links(body, objects.link_xy[0], heading, objects.time, self.geometry).view(L, n, J + 1, 2)
-            xy = every[torch.arange(L, device=x_new.device), :, joints + 1, :]  # [L, N, 2]
-            aim = every[:, :, 0, :]  # the head under each link's hypothesis: what the target attracts (3.13)
+            # link i's hypothesis for the whole body: where would the head go if every joint took its state?
+            aim = predict_head(x_new, objects.link_xy[0], heading, self.geometry)  # [L, N, 2]
         else:
-            link_yaw = torch.full((self.L,), heading, dtype=self.dtype, device=self.device)
-            xy = predict_link_local(x_new, link_xy, link_yaw, self.geometry)  # [L, N, 2]
             aim = xy
         terms = []
         if objects.target is not None:

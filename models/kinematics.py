@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import torch
 
-__all__ = ["SnakeGeometry", "predict_links", "predict_link_local", "travel_heading"]
+__all__ = ["SnakeGeometry", "predict_links", "predict_head", "predict_link_local", "travel_heading"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,17 @@ def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: flo
         centre = head0 + step * trig(mid)  # the head's predicted centre, [N]
         out.append(centre[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
     return torch.stack(out, dim=-1)
+
+
+def predict_head(x: torch.Tensor, head_xy: torch.Tensor, heading: float, geo: SnakeGeometry) -> torch.Tensor:
+    """The head's predicted centre ``[..., 2]`` if every joint took the shape ``x`` ``[..., 2]``: what
+    :func:`predict_links` gives for the head when all joints share one (A, gamma), in O(1) per
+    particle (the head depends on the joints' mean shape only)."""
+    h = geo.horizon
+    new_heading = heading - (geo.turn_gain * h) * x[..., 1]
+    mid = 0.5 * (heading + new_heading)
+    step = (geo.speed_gain * h) * x[..., 0]
+    return torch.stack([head_xy[0] + step * torch.cos(mid), head_xy[1] + step * torch.sin(mid)], dim=-1)
 
 
 def predict_link_local(x: torch.Tensor, link_xy: torch.Tensor, link_yaw: torch.Tensor, geo: SnakeGeometry,

@@ -149,8 +149,6 @@ def test_degenerate_weights_recover_by_the_documented_rule():
 def test_distributed_body_predictor_attracts_each_link_s_hypothesis_of_the_head():
     """With predictor="body", link i's target factor is the (3.13) attraction of the head that
     predict_links gives when every joint takes link i's state."""
-    import math
-
     from inference.base import Surroundings
     from inference.distributed import DistributedFilter
     from models.densities import RandomWalk, target_attraction
@@ -166,4 +164,3 @@ def test_distributed_body_predictor_attracts_each_link_s_hypothesis_of_the_head(
         body = x[i][:, None, :].expand(5, 3, 2)
         expected = target_attraction(predict_links(body, s.link_xy[0], 0.0, 0.3, geo), s.target, 0.4)
         torch.testing.assert_close(got[i], expected)
-    assert math.isfinite(float(got.sum()))
