@@ -138,7 +138,8 @@ class JointStateFilter:
             if last:
                 estimate = self._estimate(x_new, log_w, resampled, recovered, w=w, ess=ess)
             if not last or ess < self.ess_threshold * self.n:
-                log_w, x_new, x_old, incr = self._resample(w, x_new, x_old, incr)
+                # every factor is evaluated already: only the new particles and their factors move
+                log_w, x_new, incr = self._resample(w, x_new, incr)
                 resampled = True
         self.particles, self.log_weights = x_new, log_w
         return estimate

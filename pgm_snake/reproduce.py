@@ -80,7 +80,7 @@ def _rmse_plot(runs, rows, ax):
 EXPERIMENTS: dict[str, Experiment] = {
     "table-4.2": Experiment(
         "Table 4.2: BF, PFC, CenBC, DecBC on peg-array", "peg-array",
-        (("bf", "bf", 2000), ("pfc", "pfc", 1000), ("cenbc", "cenbc", 300), ("decbc", "decbc", 300)), 10,
+        (("bf", "bf", 2000), ("pfc", "pfc", 1000), ("cenbc", "cenbc", 300), ("decbc", "decbc", 300)), 20,
         "| method | samples | cycles | unexpected collisions |\n|---|---|---|---|\n| BF | 2000 | 53 | 18 |\n"
         "| PFC | 1000 | 37 | 16 |\n| BSC | 300 | 33 | 14 |\n| CenBC | 300 | 31 | 8 |\n| DecBC | 300 | 27 | 3 |",
         _bar_plot("unexpected_collisions", "unexpected collisions")),
