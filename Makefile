@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/pgm-snake verify --failing --markdown runs/demo/derivations.md
-	$(VENV)/bin/pgm-snake run --controller decbc --robot acm-r5 --scene peg-array --particles 300 --seed 0 --out runs/demo/decbc-peg-array
+	$(VENV)/bin/pgm-snake run --controller decbc --robot acm-r5 --scene peg-array --particles 300 --seed 2 --out runs/demo/decbc-peg-array
 	@echo "plots and metrics: runs/demo/decbc-peg-array/ (top_view.png, joints.png, shape.png, metrics.json)"
 
 test: $(STAMP)
