@@ -11,7 +11,7 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["DetectedObject", "Observation", "Robot"]
+__all__ = ["DetectedObject", "Observation", "Robot", "ClosedOnExit"]
 
 
 @dataclass(frozen=True)
@@ -79,3 +79,16 @@ class Robot(Protocol):
     def advance(self) -> None: ...
 
     def close(self) -> None: ...
+
+
+class ClosedOnExit:
+    """Mixin: ``with thing:`` calls ``thing.close()`` on the way out (also after an exception)."""
+
+    def close(self) -> None:  # pragma: no cover - every user defines it
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -45,6 +45,7 @@ from robots.jaw_i.protocol import (
     PacketParser,
     encode,
 )
+from robots.protocol import ClosedOnExit
 
 __all__ = ["Faults", "BusEmulator", "SimulationTracker", "ERR_RESULT_FAIL", "ERR_INSTRUCTION", "ERR_CRC", "ERR_DATA_RANGE",
            "ERR_DATA_LENGTH", "ERR_ACCESS", "ERR_ALERT"]
@@ -116,7 +117,7 @@ class _Servo:
 _BY_ADDRESS = {r.address: r for r in XL430_W250.values()}
 
 
-class BusEmulator:
+class BusEmulator(ClosedOnExit):
     """Six (``ids``) emulated XL430-W250 servos on a pseudo-terminal; ``port`` is its device path."""
 
     def __init__(self, scene: str = "open", seed: int | None = 0, ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6),
@@ -354,11 +355,6 @@ class BusEmulator:
                 pass
         self.sim.close()
 
-    def __enter__(self) -> BusEmulator:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class SimulationTracker:

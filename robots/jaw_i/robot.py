@@ -30,7 +30,7 @@ import numpy as np
 
 from robots.jaw_i.control_table import OPERATING_MODES, XL430_W250, radians_to_ticks, ticks_to_radians
 from robots.jaw_i.driver import BusError, XL430Bus
-from robots.protocol import Observation
+from robots.protocol import ClosedOnExit, Observation
 
 __all__ = ["Calibration", "JawI", "BusLost", "chain_poses", "calibrate_straight"]
 
@@ -105,7 +105,7 @@ def chain_poses(joint_angles: np.ndarray, link_length: float) -> np.ndarray:
     return np.column_stack([xy, yaw])
 
 
-class JawI:
+class JawI(ClosedOnExit):
     """The JAW-I robot on a serial port; see the module docstring."""
 
     realtime = True  # the run loop holds the last safe command when a step misses its deadline
@@ -246,11 +246,6 @@ class JawI:
                 self.bus.close()
             self._started = False
 
-    def __enter__(self) -> JawI:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ---------------------------------------------------------------- safety
     def _torque_off_everywhere(self) -> list[int]:

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from robots.errors import RobotError, SceneError
-from robots.protocol import DetectedObject, Observation
+from robots.protocol import ClosedOnExit, DetectedObject, Observation
 from robots.sim.mjcf import actuator_name, joint_name, link_body, scene_xml
 from robots.sim.presets import RobotPreset, make_robot
 from robots.sim.scenes import Scene, load_scene
@@ -90,7 +90,7 @@ class Trajectory:
         }
 
 
-class SnakeSim:
+class SnakeSim(ClosedOnExit):
     """A planar snake robot in a MuJoCo scene, driven by joint-angle commands every control period."""
 
     def __init__(
@@ -212,11 +212,6 @@ class SnakeSim:
             self._renderer.close()
             self._renderer = None
 
-    def __enter__(self) -> SnakeSim:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ----------------------------------------------------------------- internals
     def _check_fits(self, scene: Scene) -> None:
