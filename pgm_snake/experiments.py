@@ -85,11 +85,19 @@ def run_in_simulation(spec: RunSpec, out: str | Path | None = None, progress: bo
     with ``out``, write the run folder there. ``controller`` may be given ready-made."""
     import torch
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one core per run (a comparison runs several in parallel); restored below
+    try:
+        return _run(spec, out, progress, sensors, controller, on_step)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> dict[str, Any]:
     from pgm_snake.simulate import write_run
     from robots.sim import SnakeSim
     from robots.sim.metrics import compute_metrics
 
-    torch.set_num_threads(1)
     sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=sensors)
     seconds = float(spec.seconds or sim.scene.duration)
     if controller is None:
