@@ -187,6 +187,7 @@ def compile_filter(
     params: dict[str, Any] | None = None,
     check: bool = True,
     workers: Literal["batched", "processes"] = "batched",
+    densities: dict[str, Any] | None = None,
 ) -> JointStateFilter | DistributedFilter:
     """Build a filter for ``model`` (a DBN, or a thesis model key such as ``"cenbc"``).
 
@@ -194,9 +195,22 @@ def compile_filter(
     backend needs. ``params`` overrides density parameters (``sigma_a``, ``sigma_r``,
     ``alpha_r``, ``sigma_m``, ``sigma_o``, ``sigma_c``, ``radius``). For ``distributed``,
     ``workers="processes"`` runs one worker process per link (close it with ``.close()``).
+    ``densities`` replaces the analytic factor of the new slice named ``"input"`` or
+    ``"observation"`` by any callable ``(x_new [N, L, D], x_old, observation [L, D] | None,
+    objects | None) -> log-factor [N]``, e.g. a learned ``torch.nn.Module`` (``sis`` and
+    ``decoupled``); the graph still decides which factors there are.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    densities = dict(densities or {})
+    bad = set(densities) - {"input", "observation"}
+    if bad:
+        raise CompileError(f"densities can replace the 'input' and 'observation' factors, not {', '.join(sorted(bad))}")
+    if densities and backend == "distributed":
+        raise CompileError("the distributed backend's per-link factors cannot be replaced yet; use sis or decoupled")
+    for kind, fn in densities.items():
+        if not callable(fn):
+            raise CompileError(f"densities[{kind!r}] must be callable (x_new, x_old, observation, objects) -> [N], got {type(fn).__name__}")
     if isinstance(model, str):
         from models.zoo import thesis_model
 
@@ -265,6 +279,9 @@ def compile_filter(
                     described.append(f"dynamics {text} / proposal f{text[1:]}")
             elif kind == "coupling":
                 described.append(f"{text}: inside the joint state" + (" and the MNSF link-constraint (4.15)" if backend == "decoupled" else ""))
+            elif kind in densities:
+                terms.append(WeightTerm(f"{kind} {text} (given)", densities.pop(kind)))
+                described.append(f"{kind} {text}: {type(terms[-1].fn).__name__} (given)")
             elif kind == "input":
                 mnsf = MNSF(geometry, p["radius"], p["sigma_c"], p["sigma_r"], p["alpha_r"]) if backend == "decoupled" else None
                 terms.append(WeightTerm(f"input {text}", InputInfluence(geometry, p["sigma_a"], p["sigma_r"], p["alpha_r"], p["radius"], mnsf)))
@@ -275,6 +292,8 @@ def compile_filter(
             elif kind == "observation":
                 terms.append(WeightTerm(f"measurement {text}", Measurement(measurement, p["sigma_m"], p["sigma_o"])))
                 described.append(f"measurement {text} ({'3.15' if measurement == 'bhattacharyya' else '5.2.3'})")
+        if densities:
+            raise CompileError(f"{model.name} has no {' or '.join(sorted(densities))} factor to replace")
         f = JointStateFilter(particles, L, terms, proposal, rounds=rounds, resampler=resampler,
                              ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype, name=backend)
     f.factors = described  # type: ignore[attr-defined]

@@ -164,3 +164,50 @@ def test_distributed_body_predictor_attracts_each_link_s_hypothesis_of_the_head(
         body = x[i][:, None, :].expand(5, 3, 2)
         expected = target_attraction(predict_links(body, s.link_xy[0], 0.0, 0.3, geo), s.target, 0.4)
         torch.testing.assert_close(got[i], expected)
+
+
+def test_a_learned_density_plugs_into_the_same_interface():
+    """A torch module trained to be the Gaussian observation likelihood (5.2.3) replaces the
+    analytic factor; the filter's estimates then agree with the analytic filter's."""
+    from inference.base import Prior
+    from models.densities import gaussian_observation
+
+    class LearnedObservation(torch.nn.Module):
+        """log p(q | x) as a small network over the per-link residual q - x."""
+
+        def __init__(self):
+            super().__init__()
+            self.net = torch.nn.Sequential(torch.nn.Linear(2, 32), torch.nn.Tanh(), torch.nn.Linear(32, 1))
+
+        def forward(self, x_new, x_old, q, objects):
+            if q is None:
+                return torch.zeros(x_new.shape[0])
+            return self.net(q - x_new).squeeze(-1).sum(-1)
+
+    torch.manual_seed(0)
+    learned = LearnedObservation()
+    opt = torch.optim.Adam(learned.parameters(), lr=0.02)
+    for _ in range(1500):  # fit the per-link log-density (up to a constant) on random residuals
+        r = 0.25 * torch.randn(256, 1, 2)
+        target = gaussian_observation(torch.zeros_like(r), r, 0.1, event_dims=1).squeeze(-1)
+        pred = learned.net(r).squeeze(-1).squeeze(-1)
+        loss = ((pred - pred.mean()) - (target - target.mean())).pow(2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    model = thesis_model("disbc-full")
+    analytic = inference.compile(model, backend="sis", particles=400, seed=1, measurement="gaussian", params={"sigma_o": 0.1})
+    plugged = inference.compile(model, backend="sis", particles=400, seed=1, densities={"observation": learned})
+    assert any("LearnedObservation (given)" in line for line in plugged.factors)
+    prior = Prior(torch.zeros(3, 2), torch.full((3, 2), 0.3))
+    q = torch.tensor([[0.2, -0.1], [0.0, 0.15], [-0.2, 0.05]])
+    with torch.no_grad():
+        for f in (analytic, plugged):
+            f.init(prior)
+        for _ in range(5):
+            a, b = analytic.step(q), plugged.step(q)
+    torch.testing.assert_close(a.state, b.state, atol=0.03, rtol=0)
+    with pytest.raises(inference.CompileError, match="not prior"):
+        inference.compile(model, densities={"prior": learned})
+    with pytest.raises(inference.CompileError, match="distributed"):
+        inference.compile(model, backend="distributed", densities={"observation": learned})
