@@ -24,7 +24,7 @@ from inference.sis import JointStateFilter, WeightTerm
 from models.densities import RandomWalk, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
 from models.kinematics import predict_links, travel_heading
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
-from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, geometry_for, surroundings_from
+from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, geometry_for, scaled_params, surroundings_from
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
@@ -112,7 +112,8 @@ class HeadFilterController(GaitController):
         unknown = set(params or {}) - set(DEFAULT_PARAMS)
         if unknown:
             raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
-        self.params = {**DEFAULT_PARAMS, **(params or {})}
+        self.user_params = dict(params or {})
+        self.params = {**DEFAULT_PARAMS, **self.user_params}
 
     def _head_input(self, x: torch.Tensor, _old: torch.Tensor, _q, s: Surroundings | None) -> torch.Tensor:
         if s is None:
@@ -134,6 +135,7 @@ class HeadFilterController(GaitController):
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
         self.geometry = geometry_for(robot, self.gait, self.horizon)
+        self.params = {**scaled_params(self.geometry), **self.user_params}
         terms = [WeightTerm("input p(O | x_head)", self._head_input), WeightTerm("measurement p(q_head | x_head)", self._measurement)]
         self.filter = JointStateFilter(self.particles, 1, terms, RandomWalk(tuple(self.dynamics_sigma)), rounds=3, seed=self.seed,
                                        name=self.name)

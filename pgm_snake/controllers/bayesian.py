@@ -28,7 +28,7 @@ from pgm_snake.controllers.base import ControllerError, GaitController, GaitSett
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
-__all__ = ["geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
+__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -38,7 +38,9 @@ BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
 #: target attraction sigma_a (m), Gaussian observation sigma_o (rad), obstacle repulsion
 #: sigma_r (m) and alpha_r, the radius (m) within which an obstacle counts as near a link,
 #: and the couplings sigma_c (rad) of the MNSF (4.15) and of DisBC's inter-link likelihood (5.9).
-#: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller.
+#: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller; the
+#: lengths are for the ACM-R5 (0.201 m links) and scale with another robot's link length
+#: (:func:`scaled_params`).
 DEFAULT_PARAMS: dict[str, float] = {"sigma_a": 0.2, "sigma_o": 0.3, "sigma_r": 0.15, "alpha_r": 1.001, "radius": 0.5,
                                     "sigma_c": 0.1, "sigma_m": 0.5}
 
@@ -66,6 +68,17 @@ class BayesianSettings:
             raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
         if not (self.update_period > 0 and math.isfinite(self.update_period)):
             raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
+
+
+#: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
+LENGTH_PARAMS = ("sigma_a", "sigma_r", "radius")
+
+
+def scaled_params(geometry: SnakeGeometry) -> dict[str, float]:
+    """DEFAULT_PARAMS with the lengths scaled by the robot's link length over the ACM-R5's, so
+    that a smaller snake (JAW-I: 0.075 m links) sees obstacles and targets in body lengths."""
+    k = geometry.link_length / SnakeGeometry(n_joints=geometry.n_joints).link_length
+    return {name: v * k if name in LENGTH_PARAMS else v for name, v in DEFAULT_PARAMS.items()}
 
 
 def geometry_for(robot: Robot, gait: GaitSettings, horizon: float) -> SnakeGeometry:
@@ -111,9 +124,12 @@ class BayesianController(GaitController):
         self.estimates: list[tuple[float, torch.Tensor, torch.Tensor]] = []  # (time, particles, log-weights), kept when record=True
         self.record = False
 
-    def density_params(self) -> dict[str, float]:
-        """The density parameters this controller compiles with (defaults, then the user's)."""
-        return {**DEFAULT_PARAMS, **self.settings.params}
+    def density_params(self, geometry: SnakeGeometry | None = None) -> dict[str, float]:
+        """The density parameters this controller compiles with: the defaults, their lengths
+        scaled to ``geometry``'s robot (:func:`scaled_params`), then the user's."""
+        if geometry is None:
+            return getattr(self, "_params", None) or {**DEFAULT_PARAMS, **self.settings.params}
+        return {**scaled_params(geometry), **self.settings.params}
 
     def geometry_for(self, robot: Robot) -> SnakeGeometry:
         if self._geometry is not None:
@@ -131,7 +147,8 @@ class BayesianController(GaitController):
             model = controller_model(self.name, robot.n_joints)
             self.filter = compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
                                          seed=s.seed, geometry=geometry, dynamics=RandomWalk(tuple(s.dynamics_sigma)),
-                                         measurement=s.measurement, params=self.density_params(), device=self.device)
+                                         measurement=s.measurement, params=self.density_params(geometry), device=self.device)
+            self._params = self.density_params(geometry)
         L = robot.n_joints
         prior = Prior(torch.as_tensor(self.shape, dtype=torch.float32),
                       torch.as_tensor(np.tile(s.prior_std, (L, 1)), dtype=torch.float32))

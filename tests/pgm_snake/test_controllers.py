@@ -120,3 +120,22 @@ def test_baselines_run_and_steer(name):
     assert m["rejected"] == 0 and m["path_length"] > 2.0
     # the run got closer to the target than it started (2.9 m away)
     assert m["success"] or m["rmse_to_reference"] < 2.0
+
+
+def test_density_lengths_scale_with_the_robot():
+    from models.kinematics import SnakeGeometry
+    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, scaled_params
+
+    same = scaled_params(SnakeGeometry(n_joints=8))
+    assert same == DEFAULT_PARAMS  # the ACM-R5's 0.201 m links: unchanged
+    small = scaled_params(SnakeGeometry(n_joints=6, link_length=0.075))
+    k = 0.075 / 0.201
+    assert small["radius"] == pytest.approx(DEFAULT_PARAMS["radius"] * k)
+    assert small["sigma_a"] == pytest.approx(DEFAULT_PARAMS["sigma_a"] * k)
+    assert small["sigma_o"] == DEFAULT_PARAMS["sigma_o"] and small["alpha_r"] == DEFAULT_PARAMS["alpha_r"]  # not lengths
+
+
+@pytest.mark.parametrize("name", ["cenbc", "decbc", "disbc", "bf"])
+def test_controllers_drive_jaw_i_to_the_target_in_the_desk_scene(name):
+    m = run_in_simulation(RunSpec(name, "desk", robot="jaw-i", seed=0, seconds=15))
+    assert m["success"] and m["unexpected_collisions"] <= 2, m
