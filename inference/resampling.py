@@ -14,6 +14,7 @@ they differ in variance: multinomial > stratified >= systematic, residual in bet
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 
 import torch
 
@@ -39,8 +40,14 @@ def systematic(weights: torch.Tensor, generator: torch.Generator) -> torch.Tenso
     """One uniform offset, ``N`` evenly spaced points on the CDF."""
     n = _check(weights)
     u0 = torch.rand((), generator=generator, dtype=weights.dtype, device=weights.device)
-    u = (torch.arange(n, dtype=weights.dtype, device=weights.device) + u0) / n
+    u = _grid(n, weights.dtype, weights.device) + u0 / n
     return _inverse_cdf(weights, u)
+
+
+@lru_cache(maxsize=16)
+def _grid(n: int, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """``[0, 1/n, ..., (n-1)/n]``, made once per size (read-only: callers add to it, never in place)."""
+    return torch.arange(n, dtype=dtype, device=device) / n
 
 
 def stratified(weights: torch.Tensor, generator: torch.Generator) -> torch.Tensor:

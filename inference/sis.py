@@ -123,9 +123,13 @@ class JointStateFilter:
         repeated = [t for t in self.terms if t.every_round]
         # The factors depend on the particles only, and resampling only re-indexes them, so they
         # are evaluated once and re-indexed in later rounds (the same numbers Table 3.1 recomputes).
-        incr = torch.zeros_like(log_w)
+        incr = None
         for term in repeated:
-            incr = incr + term.sign * term.fn(x_new, x_old, observation, objects)
+            value = term.fn(x_new, x_old, observation, objects)
+            value = value if term.sign == 1.0 else term.sign * value
+            incr = value if incr is None else incr + value
+        if incr is None:
+            incr = torch.zeros_like(log_w)
         for j in range(self.rounds):
             new_w, dead = guard_log_weights(log_w, log_w + incr)
             if bool(dead):

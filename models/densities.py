@@ -64,6 +64,8 @@ class RandomWalk:
 
     def sample(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+        if isinstance(self.sigma, (int, float)):
+            return torch.add(x, noise, alpha=float(self.sigma))  # one fused op
         return x + noise * self._scale(x)
 
     def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, event_dims: int = 2) -> torch.Tensor:

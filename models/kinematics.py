@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import torch
 
@@ -51,6 +52,12 @@ class SnakeGeometry:
         return -2 * math.pi / self.n_joints if self.beta is None else self.beta
 
 
+@lru_cache(maxsize=32)
+def _phases(n_joints: int, phase_lag: float, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    """``l * beta`` for joints ``l = 1..n`` (made once per robot; read-only)."""
+    return torch.arange(1, n_joints + 1, dtype=dtype, device=device) * phase_lag
+
+
 def travel_heading(link_yaw: torch.Tensor) -> float:
     """The body's direction of travel (rad): the circular mean of the link yaws ``[links]``."""
     return float(torch.atan2(torch.sin(link_yaw).mean(), torch.cos(link_yaw).mean()))
@@ -66,8 +73,8 @@ def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: flo
     new_heading = heading - (geo.turn_gain * h) * means[:, 1]  # [N]
     mid = 0.5 * (heading + new_heading)
     step = (geo.speed_gain * h) * means[:, 0]
-    l = torch.arange(1, geo.n_joints + 1, dtype=x.dtype, device=x.device)
-    theta = amp * torch.sin(geo.omega * (t + h) + l * geo.phase_lag) + off  # [N, L]
+    wave = torch.sin(_phases(geo.n_joints, geo.phase_lag, x.dtype, x.device) + geo.omega * (t + h))  # [L]
+    theta = torch.addcmul(off, amp, wave)  # amp * wave + off, [N, L]
     relative = torch.nn.functional.pad(torch.cumsum(theta, dim=-1), (1, 0))  # [N, L+1], link 0 at 0
     link_heading = (new_heading[:, None] - relative.mean(dim=-1, keepdim=True)) + relative
     # centre_i = head - half * sum_{k<i} (d_k + d_{k+1}) = head - half * (2 S_i - d_i - d_0), S the
