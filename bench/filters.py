@@ -1,6 +1,7 @@
 """Benchmark: per-step latency of the compiled backends, side by side in one run with Pyro's
 ``SMCFilter`` and a plain vectorised numpy version of the same SIS model (same densities, same
-neighbour rule, same systematic resampling). One thread. Prints a table, writes
+neighbour rule, same systematic resampling). One thread; SIS, DecBC, numpy and Pyro take their steps
+interleaved. Prints a table, writes
 ``bench/results/filters.json``.
 
 Model: random-walk dynamics, the (3.15) measurement, target attraction (3.13) and obstacle
@@ -65,6 +66,24 @@ def timed(fn, steps: int) -> tuple[float, float]:
         samples.append(time.perf_counter() - t0)
     samples.sort()
     return 1e3 * statistics.median(samples), 1e3 * samples[int(0.9 * (len(samples) - 1))]
+
+
+def timed_together(fns: dict, steps: int) -> dict[str, tuple[float, float]]:
+    """Like :func:`timed` for several peers, their steps interleaved (a, b, c, a, b, c, ...) so that
+    the shared machine's slow spells fall on all of them alike."""
+    for fn in fns.values():
+        fn()
+    samples: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(steps):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            samples[k].append(time.perf_counter() - t0)
+    out = {}
+    for k, v in samples.items():
+        v.sort()
+        out[k] = (1e3 * statistics.median(v), 1e3 * v[int(0.9 * (len(v) - 1))])
+    return out
 
 
 # ----------------------------------------------------------------------------- numpy peer
@@ -161,20 +180,22 @@ def bench_config(n: int, L: int, steps: int) -> dict:
     prior = Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1))
     row: dict[str, object] = {"N": n, "L": L}
     model = snake_model(L)
+    peers = {}
     for backend in ("sis", "decoupled"):
         f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False)
         f.init(prior)
-        row[backend] = timed(lambda f=f: f.step(q, s), steps)
-    dist_f = inference.compile(model, backend="distributed", particles=n, geometry=geo, check=False)
-    dist_f.init(prior)
-    row["distributed"] = timed(lambda: dist_f.step(q, s), steps if n * L <= 500 * 64 else 2)  # O(L N^2) messages
+        peers[backend] = lambda f=f: f.step(q, s)
     npf = NumpySIS(n, L, geo, s)
     qn = q.numpy()
-    row["numpy_sis"] = timed(lambda: npf.step(qn), steps)
+    peers["numpy_sis"] = lambda: npf.step(qn)
     pyro.set_rng_seed(0)
     smc = SMCFilter(PyroModel(L, geo, s), PyroGuide(), num_particles=n, max_plate_nesting=0)
     smc.init(initial=torch.full((L, 2), 0.3))
-    row["pyro_smc"] = timed(lambda: smc.step(q), steps)
+    peers["pyro_smc"] = lambda: smc.step(q)
+    row.update(timed_together(peers, steps))  # the peers interleaved step by step
+    dist_f = inference.compile(model, backend="distributed", particles=n, geometry=geo, check=False)
+    dist_f.init(prior)
+    row["distributed"] = timed(lambda: dist_f.step(q, s), steps if n * L <= 500 * 64 else 2)  # O(L N^2) messages
     return row
 
 
