@@ -1,7 +1,7 @@
 """Benchmark: per-step latency of the compiled backends, side by side in one run with Pyro's
 ``SMCFilter`` and a plain vectorised numpy version of the same SIS model (same densities, same
 neighbour rule, same systematic resampling). One thread; SIS, DecBC, numpy and Pyro take their steps
-interleaved. Prints a table, writes
+interleaved in turns of 10 steps. Prints a table, writes
 ``bench/results/filters.json``.
 
 Model: random-walk dynamics, the (3.15) measurement, target attraction (3.13) and obstacle
@@ -68,17 +68,21 @@ def timed(fn, steps: int) -> tuple[float, float]:
     return 1e3 * statistics.median(samples), 1e3 * samples[int(0.9 * (len(samples) - 1))]
 
 
-def timed_together(fns: dict, steps: int) -> dict[str, tuple[float, float]]:
-    """Like :func:`timed` for several peers, their steps interleaved (a, b, c, a, b, c, ...) so that
-    the shared machine's slow spells fall on all of them alike."""
+def timed_together(fns: dict, steps: int, block: int = 10) -> dict[str, tuple[float, float]]:
+    """Like :func:`timed` for several peers, in turns of ``block`` steps each (a x10, b x10, c x10,
+    a x10, ...): the shared machine's slow spells fall on all of them alike, while each peer runs
+    with its own data in the CPU caches, as a filter stepping in a loop does. (Alternating single
+    steps instead measures each peer after the others flushed the caches, which mostly measures
+    the others' memory traffic.)"""
     for fn in fns.values():
         fn()
     samples: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(steps):
+    for _ in range(-(-steps // block)):
         for k, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            samples[k].append(time.perf_counter() - t0)
+            for _ in range(block):
+                t0 = time.perf_counter()
+                fn()
+                samples[k].append(time.perf_counter() - t0)
     out = {}
     for k, v in samples.items():
         v.sort()
@@ -181,10 +185,14 @@ def bench_config(n: int, L: int, steps: int) -> dict:
     row: dict[str, object] = {"N": n, "L": L}
     model = snake_model(L)
     peers = {}
-    for backend in ("sis", "decoupled"):
-        f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False)
+    for name, backend, fused in (("sis", "sis", False), ("sis_fused", "sis", True), ("decoupled", "decoupled", False)):
+        f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False, fused=fused)
         f.init(prior)
-        peers[backend] = lambda f=f: f.step(q, s)
+        t0 = time.perf_counter()
+        f.step(q, s)  # the fused step compiles on its first call
+        if fused:
+            row["sis_fused_first_step_s"] = time.perf_counter() - t0
+        peers[name] = lambda f=f: f.step(q, s)
     npf = NumpySIS(n, L, geo, s)
     qn = q.numpy()
     peers["numpy_sis"] = lambda: npf.step(qn)

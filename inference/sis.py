@@ -7,6 +7,11 @@ influence and measurement, (3.11)), normalise, and resample between rounds (and 
 when the ESS falls under ``ess_threshold * N``); predict with the weighted mean. The estimate
 (state, ESS, particles, log-weights) is taken after the last weighting, before its resampling.
 The decoupled backend (DecBC) is this filter with the MNSF as its input term.
+
+When every factor is an analytic one, the same step also exists fused into one program
+(:mod:`inference.fused`): ``fused="native"`` runs it as C built on first use (CPU, float32,
+:mod:`inference.native`), ``fused="compiled"`` through ``torch.compile``, ``fused="eager"`` as
+plain torch; ``fused=True`` takes the native form where it can be built, else the compiled one.
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ class JointStateFilter:
         dtype: torch.dtype = torch.float32,
         state_dim: int = 2,
         name: str = "sis",
+        fused: bool | str = False,
     ) -> None:
         if n_particles < 1 or n_links < 1 or rounds < 1:
             raise ValueError(f"need particles >= 1, links >= 1, rounds >= 1; got {n_particles}, {n_links}, {rounds}")
@@ -71,6 +77,44 @@ class JointStateFilter:
         self.log_weights: torch.Tensor | None = None
         self.degenerate_steps = 0
         self._uniform: torch.Tensor | None = None
+        self.fused_fallback: str | None = None
+        self.fused = self._fused_step(fused)
+
+    def _fused_step(self, fused: bool | str):
+        """The :class:`inference.fused.FusedStep` for ``fused`` (None when False); refuses a model it cannot fuse."""
+        if fused is False:
+            return None
+        if fused not in (True, "native", "compiled", "eager"):
+            raise ValueError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {fused!r}")
+        from inference.fused import FusedPlan, FusedStep, fusable
+
+        parts, why = fusable(self.terms, self.proposal, self.resample, self.D)
+        if parts is None:
+            raise ValueError(f"{self.name}: cannot fuse this filter's step: {why}")
+        from inference.resampling import stratified
+
+        sigma = self.proposal.sigma
+        sigma = (float(sigma),) if isinstance(sigma, (int, float)) else tuple(float(v) for v in sigma)
+        inp, meas = parts.get("input"), parts.get("measurement")
+        plan = FusedPlan(
+            n=self.n, links=self.L, dim=self.D, rounds=self.rounds, ess_threshold=self.ess_threshold,
+            stratified=self.resample is stratified, sigma=sigma,
+            geometry=None if inp is None else inp.geometry,
+            **({} if inp is None else dict(sigma_a=inp.sigma_a, sigma_r=inp.sigma_r, alpha_r=inp.alpha_r, radius=inp.radius)),
+            **({} if meas is None else dict(measurement=meas.kind, sigma_m=meas.sigma_m, sigma_o=meas.sigma_o)),
+        )
+        if plan.geometry is not None and plan.geometry.n_joints != self.L:
+            raise ValueError(f"{self.name}: cannot fuse: the geometry has {plan.geometry.n_joints} joints, the state {self.L} links")
+        if fused in (True, "native"):
+            from inference.native import NativeKernelUnavailable, NativeStep
+
+            try:
+                return NativeStep(plan, inp, dtype=self.dtype, device=self.device)
+            except NativeKernelUnavailable as e:
+                if fused == "native":
+                    raise ValueError(f"{self.name}: fused='native' is not available: {e}") from None
+                self.fused_fallback = str(e)  # fused=True: the compiled torch program instead
+        return FusedStep(plan, inp, dtype=self.dtype, device=self.device, compiled=fused != "eager")
 
     def init(self, prior: Prior) -> Estimate:
         """Draw the initial particles from the prior; weights uniform."""
@@ -107,10 +151,12 @@ class JointStateFilter:
             observation = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
             if observation.shape != (self.L, self.D):
                 raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(observation.shape)}")
-            if not bool(torch.all(torch.isfinite(observation))):
+            if not math.isfinite(float(observation.sum())):  # one reduction: any NaN or inf makes the sum so
                 observation = None  # a lost reading: weight by the other factors only
         if objects is not None:
             objects = objects.to(self.device, self.dtype)
+        if self.fused is not None:
+            return self._step_fused(observation, objects)
         x_old = self.particles
         x_new = self.proposal.sample(x_old, self.generator)
         log_w = self.log_weights
@@ -147,3 +193,11 @@ class JointStateFilter:
                 resampled = True
         self.particles, self.log_weights = x_new, log_w
         return estimate
+
+    def _step_fused(self, observation: torch.Tensor | None, objects: Surroundings | None) -> Estimate:
+        state, ess, particles, log_w, next_x, next_lw, dead = self.fused(
+            self.particles, self.log_weights, self.generator, observation, objects)
+        dead = int(dead)  # the torch forms return tensors, the native one numbers
+        self.degenerate_steps += dead
+        self.particles, self.log_weights = next_x, next_lw
+        return Estimate(state, float(ess), particles, log_w, self.rounds > 1, dead > 0, {})

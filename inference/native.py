@@ -1,0 +1,198 @@
+"""The fused SIS step as native code: ``inference/kernels/sis_step.c``, built on first use.
+
+The C source is the step of :mod:`inference.fused` written as plain loops over particles (no
+per-operation overhead, the transcendental functions vectorised by glibc's libmvec). It is
+compiled once per machine with the system C compiler (``$CC``, else ``cc`` or ``gcc``) into a
+cache folder (``$PGM_SNAKE_CACHE``, else ``~/.cache/pgm-snake``), keyed by the source, the flags
+and the CPU, and loaded with :mod:`ctypes`. It runs on the CPU in float32; the random numbers
+still come from the filter's ``torch.Generator``.
+
+Without a C compiler :func:`load_kernel` raises :class:`NativeKernelUnavailable`, which says so;
+``fused=True`` then uses the compiled torch program instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+import torch
+
+from inference.base import Surroundings
+from inference.fused import FusedPlan
+
+__all__ = ["NativeKernelUnavailable", "NativeStep", "load_kernel", "kernel_source"]
+
+_SOURCE = Path(__file__).with_name("kernels") / "sis_step.c"
+_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
+_LIBS = ("-lmvec", "-lm")
+_ABI = 1
+
+
+class NativeKernelUnavailable(RuntimeError):
+    """The native step cannot be built or loaded here (the message says why)."""
+
+
+class _Plan(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_int32) for name in ("n", "links", "dim", "rounds", "stratified", "has_input", "measurement")] + [
+        (name, ctypes.c_float) for name in ("ess_threshold", "speed_gain", "turn_gain", "horizon", "omega", "phase_lag",
+                                            "link_length", "sigma_a", "sigma_r", "alpha_r", "max_exp", "sigma_m",
+                                            "particle_var", "sigma_o")]
+
+
+def kernel_source() -> str:
+    return _SOURCE.read_text()
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("PGM_SNAKE_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "pgm-snake")
+    return Path(root) / "kernels"
+
+
+def _cpu_key() -> str:
+    """What ``-march=native`` depends on: the CPU's model and flags."""
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+        lines = [ln for ln in info.splitlines() if ln.startswith(("model name", "flags"))][:2]
+    except OSError:
+        lines = []
+    return "\n".join(lines) or platform.processor() or platform.machine()
+
+
+def _compiler() -> str:
+    for cand in (os.environ.get("CC"), "cc", "gcc"):
+        if cand and shutil.which(cand):
+            return cand
+    raise NativeKernelUnavailable("no C compiler found (set $CC, or install gcc) to build inference/kernels/sis_step.c")
+
+
+@lru_cache(maxsize=1)
+def load_kernel() -> ctypes.CDLL:
+    """Build (once per machine) and load the native step; raises :class:`NativeKernelUnavailable`."""
+    if platform.system() != "Linux":
+        raise NativeKernelUnavailable(f"the native step is built for Linux with glibc's libmvec, not {platform.system()}")
+    cc = _compiler()
+    src = kernel_source()
+    key = hashlib.sha256("\0".join([src, cc, *_FLAGS, *_LIBS, _cpu_key()]).encode()).hexdigest()[:16]
+    lib_path = _cache_dir() / f"sis_step-{key}.so"
+    if not lib_path.exists():
+        lib_path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib_path.parent)
+        os.close(fd)
+        cmd = [cc, *_FLAGS, str(_SOURCE), "-o", tmp, *_LIBS]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+            if done.returncode != 0:
+                raise NativeKernelUnavailable(f"building the native step failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+            os.replace(tmp, lib_path)  # atomic: a concurrent build never leaves half a library
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    try:
+        lib = ctypes.CDLL(str(lib_path))
+    except OSError as e:
+        raise NativeKernelUnavailable(f"loading {lib_path} failed: {e}") from None
+    if lib.pgm_sis_abi() != _ABI:
+        raise NativeKernelUnavailable(f"{lib_path} has ABI {lib.pgm_sis_abi()}, expected {_ABI}")
+    P = ctypes.c_void_p
+    lib.pgm_sis_step.restype = ctypes.c_int32
+    lib.pgm_sis_step.argtypes = [ctypes.POINTER(_Plan), P, P, P, P, P, ctypes.c_int32, P, ctypes.c_int32, P,
+                                 ctypes.c_int32, P, P, P, P, P, P, P, P, P, P, P, P, P, P]
+    lib.pgm_sis_work_floats.restype = lib.pgm_sis_work_ints.restype = ctypes.c_int64
+    lib.pgm_sis_work_floats.argtypes = lib.pgm_sis_work_ints.argtypes = [ctypes.POINTER(_Plan)]
+    return lib
+
+
+class NativeStep:
+    """Runs :func:`inference.fused._step`'s model through the native kernel (CPU, float32)."""
+
+    def __init__(self, plan: FusedPlan, input_term=None, dtype: torch.dtype = torch.float32,
+                 device: torch.device | str = "cpu"):
+        device = torch.device(device)
+        if device.type != "cpu" or dtype != torch.float32:
+            raise NativeKernelUnavailable(f"the native step runs on the CPU in float32, not {device} {dtype}")
+        if plan.geometry is not None and plan.dim != 2:
+            raise NativeKernelUnavailable(f"the input factor needs the state (amplitude, offset), dim 2, not {plan.dim}")
+        self.lib = load_kernel()
+        self.plan, self.input_term, self.dtype = plan, input_term, dtype
+        geo = plan.geometry
+        g = dict(speed_gain=geo.speed_gain, turn_gain=geo.turn_gain, horizon=geo.horizon, omega=geo.omega,
+                 phase_lag=geo.phase_lag, link_length=geo.link_length) if geo is not None else {}
+        kind = {None: 0, "bhattacharyya": 1, "gaussian": 2}[plan.measurement]
+        self._plan = _Plan(n=plan.n, links=plan.links, dim=plan.dim, rounds=plan.rounds, stratified=int(plan.stratified),
+                           has_input=int(geo is not None), measurement=kind, ess_threshold=plan.ess_threshold,
+                           sigma_a=plan.sigma_a, sigma_r=plan.sigma_r, alpha_r=plan.alpha_r, max_exp=60.0,
+                           sigma_m=plan.sigma_m, particle_var=plan.particle_var, sigma_o=plan.sigma_o, **g)
+        self._plan_ref = ctypes.byref(self._plan)
+        self._ws = torch.empty(int(self.lib.pgm_sis_work_floats(self._plan_ref)), dtype=torch.float32)
+        self._iws = torch.empty(int(self.lib.pgm_sis_work_ints(self._plan_ref)), dtype=torch.int64)
+        self._cdf = torch.empty(plan.n, dtype=torch.float64)
+        self._sigma = torch.tensor(plan.sigma, dtype=torch.float32)
+        self._offsets = (plan.rounds, plan.n if plan.stratified else 1)
+        self._zeros_q = torch.zeros(plan.links, plan.dim)
+        self._no_pairs = (torch.zeros(0, dtype=torch.int64), torch.zeros(0), torch.zeros(0), torch.zeros(0))
+        self._pairs_for: Surroundings | None = None
+        self._fixed = [t.data_ptr() for t in (self._ws, self._cdf, self._iws)]
+
+    def last_log_factor(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(proposed particles ``[N, L, D]``, their log-factors ``[N]``) of the last step, from the
+        kernel's scratch (for checks; NaN and +inf already mapped to -inf)."""
+        m = self.plan.n * self.plan.links * self.plan.dim
+        return self._ws[:m].reshape(self.plan.n, self.plan.links, self.plan.dim).clone(), self._ws[m: m + self.plan.n].clone()
+
+    def _pairs(self, s: Surroundings) -> tuple[torch.Tensor, ...]:
+        """(link, x, y, radius) of the near pairs of :meth:`inference.terms.InputInfluence.mask`, cached per surroundings."""
+        if s is self._pairs_for:
+            return self._pairs_cache
+        out = self._no_pairs
+        if s.obstacles.numel():
+            self.input_term.mask(s)
+            li, ki = self.input_term._pairs
+            if li.numel():
+                if int(li.max()) > self.plan.links:
+                    raise ValueError(f"surroundings have {s.link_xy.shape[0]} links; the filter has {self.plan.links + 1}")
+                xy = s.obstacles.index_select(0, ki)
+                out = (li.contiguous(), xy[:, 0].contiguous(), xy[:, 1].contiguous(), s.radii.index_select(0, ki).contiguous())
+        self._pairs_for, self._pairs_cache = s, out
+        return out
+
+    def __call__(self, x: torch.Tensor, log_w: torch.Tensor, generator: torch.Generator,
+                 observation: torch.Tensor | None, objects: Surroundings | None):
+        plan = self.plan
+        n, L, D = plan.n, plan.links, plan.dim
+        noise = torch.randn(x.shape, generator=generator, dtype=torch.float32)
+        offsets = torch.rand(self._offsets, generator=generator, dtype=torch.float32)
+        q = self._zeros_q if observation is None else observation.contiguous()
+        if plan.geometry is not None and objects is not None:
+            s = objects
+            hx, hy = s.link_xy[0].tolist()
+            tx, ty = (0.0, 0.0) if s.target is None else s.target.tolist()
+            yaw = s.link_yaw.contiguous()
+            pairs = self._pairs(s)
+            t_on = float(s.target is not None)
+            clock = float(s.time)
+        else:
+            hx = hy = tx = ty = clock = t_on = 0.0
+            yaw, pairs = self._zeros_q[0, :1], self._no_pairs
+        scalars = torch.tensor([hx, hy, clock, tx, ty, float(observation is not None), t_on])
+        state = torch.empty(L, D)
+        est_x, next_x = torch.empty(n, L, D), torch.empty(n, L, D)
+        est_lw, next_lw = torch.empty(n), torch.empty(n)
+        out = torch.empty(3)
+        ws, cdf, iws = self._fixed
+        rc = self.lib.pgm_sis_step(
+            self._plan_ref, x.data_ptr(), log_w.data_ptr(), noise.data_ptr(), offsets.data_ptr(), self._sigma.data_ptr(),
+            self._sigma.numel(), scalars.data_ptr(), yaw.numel(), yaw.data_ptr(), pairs[0].numel(), pairs[0].data_ptr(),
+            pairs[1].data_ptr(), pairs[2].data_ptr(), pairs[3].data_ptr(), q.data_ptr(), ws, cdf, iws,
+            state.data_ptr(), est_x.data_ptr(), est_lw.data_ptr(), next_x.data_ptr(), next_lw.data_ptr(), out.data_ptr())
+        if rc:
+            raise RuntimeError(f"native SIS step failed with code {rc} (plan {plan})")
+        ess, resampled, dead = out.tolist()
+        return state, ess, est_x, est_lw, next_x, next_lw, int(dead)

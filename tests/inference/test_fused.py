@@ -1,0 +1,248 @@
+"""The fused SIS step (inference.fused, inference.native) against the generic one: given the same
+particles and the same random numbers, every form gives the same estimate, weights and next
+particles, in every case the step distinguishes (no target, no obstacles, no or a lost
+observation, the Gaussian measurement, stratified resampling, a per-component proposal scale,
+degenerate weights)."""
+
+import math
+
+import pytest
+import torch
+
+import inference
+from inference import CompileError, Prior, Surroundings
+from inference.fused import FusedStep, layout_matrix
+from inference.native import NativeKernelUnavailable, load_kernel
+from models import DBN
+from models.densities import RandomWalk
+from models.kinematics import SnakeGeometry
+
+
+def snake_model(L):
+    dbn = DBN(plates={"l": L}, roles={"q": "observed", "o": "input"}, name=f"snake-{L}")
+    return dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]", "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+
+
+def scene(L, K=12, seed=0, target=(3.0, 0.5), time=0.37):
+    g = torch.Generator().manual_seed(seed)
+    xy = torch.stack([torch.tensor([-0.201 * i, 0.02 * i]) for i in range(L + 1)])
+    yaw = 0.1 * torch.randn(L + 1, generator=g)
+    obstacles = torch.stack([-0.201 * L * torch.rand(K, generator=g), 0.3 * (torch.rand(K, generator=g) - 0.5)], dim=1)
+    return Surroundings(xy, yaw, time, None if target is None else torch.tensor(target), obstacles,
+                        torch.full((K,), 0.05))
+
+
+def native_available():
+    try:
+        load_kernel()
+        return True
+    except NativeKernelUnavailable:
+        return False
+
+
+needs_native = pytest.mark.skipif(not native_available(), reason="no C compiler to build the native step")
+
+
+def make(fused, L=6, n=300, **kw):
+    f = inference.compile(snake_model(L), backend="sis", particles=n, geometry=SnakeGeometry(n_joints=L), check=False,
+                          fused=fused, seed=3, **kw)
+    f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+    return f
+
+
+def step_both(a, b, q, s):
+    """One step of each from the same particles, weights and generator state."""
+    b.particles, b.log_weights = a.particles.clone(), a.log_weights.clone()
+    b.generator.set_state(a.generator.get_state())
+    return a.step(q, s), b.step(q, s)
+
+
+def generic_log_factor(f, x_new, x_old, q, s):
+    """What the generic filter adds for particles ``x_new``: its assembled terms, NaN/+inf as -inf."""
+    if q is not None and not torch.isfinite(q).all():
+        q = None
+    total = sum(t.sign * t.fn(x_new, x_old, q, s) for t in f.terms)
+    return torch.nan_to_num(total, nan=-math.inf, posinf=-math.inf, neginf=-math.inf)
+
+
+def fused_log_factor(f, x_old, q, s):
+    """(proposed particles, log-factors) of the fused form ``f`` for one step from ``x_old``."""
+    if q is not None and not torch.isfinite(q).all():
+        q = None
+    if isinstance(f.fused, FusedStep):
+        g = f.generator.get_state()
+        x_new = f.proposal.sample(x_old, f.generator)
+        f.generator.set_state(g)
+        return x_new, f.fused.log_factor(x_new, q, s)
+    f.particles = x_old
+    f.step(q, s)
+    return f.fused.last_log_factor()
+
+
+def assert_agree(ea, eb, a, b):
+    """Same step up to floating-point order: the same estimate and weights, and nearly all the same
+    ancestors (a resampling point that falls within rounding of a CDF step may pick a neighbour)."""
+    torch.testing.assert_close(ea.state, eb.state, atol=2e-3, rtol=2e-3)
+    assert ea.ess == pytest.approx(eb.ess, rel=2e-2)
+    assert (ea.resampled, ea.recovered) == (eb.resampled, eb.recovered)
+    same = torch.isclose(ea.particles, eb.particles, atol=1e-5, rtol=1e-5).all(dim=(1, 2))
+    assert same.float().mean() > 0.97
+    assert torch.equal(torch.isfinite(ea.log_weights), torch.isfinite(eb.log_weights))
+    assert a.degenerate_steps == b.degenerate_steps
+
+
+CASES = {
+    "full": dict(s=scene(6), q=True),
+    "no target": dict(s=scene(6, target=None), q=True),
+    "no obstacles": dict(s=scene(6, K=0), q=True),
+    "no objects": dict(s=None, q=True),
+    "no observation": dict(s=scene(6), q=False),
+    "lost observation": dict(s=scene(6), q="nan"),
+}
+
+
+def observation(kind, L=6):
+    if kind is False:
+        return None
+    q = torch.full((L, 2), 0.3)
+    if kind == "nan":
+        q[2, 1] = float("nan")
+    return q
+
+
+FORMS = ["eager", pytest.param("native", marks=needs_native)]
+OPTIONS = [dict(measurement="gaussian"), dict(resampler="stratified"), dict(dynamics=RandomWalk((0.05, 0.02))),
+           dict(rounds=1, ess_threshold=1.0), dict(params={"sigma_a": 0.7, "alpha_r": 1.001, "radius": 0.5})]
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("case", list(CASES))
+def test_fused_log_factors_equal_the_generic_terms(form, case):
+    generic, fused = make(False), make(form)
+    c = CASES[case]
+    q = observation(c["q"])
+    x_new, got = fused_log_factor(fused, generic.particles, q, c["s"])
+    want = generic_log_factor(generic, x_new, generic.particles, q, c["s"])
+    torch.testing.assert_close(got, want, atol=1e-3, rtol=1e-4)
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("case", list(CASES))
+def test_fused_steps_agree_with_the_generic_step(form, case):
+    generic, fused = make(False), make(form)
+    c = CASES[case]
+    for _ in range(4):
+        ea, eb = step_both(generic, fused, observation(c["q"]), c["s"])
+        assert_agree(ea, eb, generic, fused)
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("options", OPTIONS)
+def test_fused_forms_follow_the_model_s_options(form, options):
+    generic, fused = make(False, **options), make(form, **options)
+    s, q = scene(6), torch.full((6, 2), 0.3)
+    x_new, got = fused_log_factor(fused, generic.particles, q, s)
+    torch.testing.assert_close(got, generic_log_factor(generic, x_new, generic.particles, q, s), atol=1e-3, rtol=1e-4)
+    for _ in range(3):
+        ea, eb = step_both(generic, fused, q, s)
+        assert_agree(ea, eb, generic, fused)
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_fused_forms_apply_the_degeneracy_rule(form):
+    # alpha_r = 1 and every obstacle on a link centre: every particle's (3.14) factor is 0
+    L = 4
+    params = {"alpha_r": 1.0, "radius": 5.0}
+    generic, fused = make(False, L=L, n=64, params=params), make(form, L=L, n=64, params=params)
+    xy = torch.stack([torch.tensor([-0.201 * i, 0.0]) for i in range(L + 1)])
+    s = Surroundings(xy, torch.zeros(L + 1), 0.0, torch.tensor([2.0, 0.0]), xy.clone(), torch.full((L + 1,), 5.0))
+    ea, eb = step_both(generic, fused, torch.full((L, 2), 0.3), s)
+    assert ea.recovered and eb.recovered
+    assert fused.degenerate_steps == generic.degenerate_steps == 3
+    assert torch.isfinite(eb.state).all() and math.isfinite(eb.ess)
+    assert_agree(ea, eb, generic, fused)
+
+
+@needs_native
+def test_native_step_matches_the_generic_one_at_larger_sizes():
+    generic, fused = make(False, L=16, n=2000), make("native", L=16, n=2000)
+    s = scene(16, K=30, seed=5)
+    for _ in range(3):
+        ea, eb = step_both(generic, fused, torch.full((16, 2), 0.25), s)
+        assert_agree(ea, eb, generic, fused)
+
+
+def test_compiled_step_equals_the_eager_one_and_compiles_once():
+    pytest.importorskip("torch._inductor")
+    from torch._dynamo.utils import counters
+
+    eager, compiled = make("eager", L=5, n=128), make("compiled", L=5, n=128)
+    assert isinstance(compiled.fused, FusedStep) and compiled.fused.compiled
+    before = counters["stats"]["unique_graphs"]
+    for seed, k in ((0, 10), (1, 3), (2, 25), (3, 0)):  # different numbers of near pairs
+        s = scene(5, K=k, seed=seed)
+        ea, eb = step_both(eager, compiled, torch.full((5, 2), 0.3), s)
+        assert_agree(ea, eb, eager, compiled)
+    assert counters["stats"]["unique_graphs"] - before == 1
+
+
+def test_layout_matrix_is_the_cumulative_layout_of_predict_links():
+    # centre_i - head = -(l/2) (2 S_i - d_i - d_0) with S the inclusive cumulative sum of directions d
+    d = torch.randn(7, 6, generator=torch.Generator().manual_seed(0))
+    expected = 2.0 * torch.cumsum(d, dim=1) - d - d[:, :1]
+    torch.testing.assert_close(d @ layout_matrix(5), expected)
+
+
+def test_fused_refuses_what_it_cannot_fuse_and_says_why():
+    with pytest.raises(CompileError, match="sis backend only"):
+        inference.compile(snake_model(4), backend="decoupled", particles=10, geometry=SnakeGeometry(n_joints=4), fused=True)
+    with pytest.raises(CompileError, match="resampler 'multinomial'"):
+        make("eager", resampler="multinomial")
+    with pytest.raises(CompileError, match="has no fused form"):
+        make("eager", densities={"observation": lambda xn, xo, q, s: torch.zeros(xn.shape[0])})
+    with pytest.raises(CompileError, match="fused must be"):
+        make("fast")
+
+
+def test_without_a_compiler_native_is_refused_and_true_falls_back(monkeypatch, tmp_path):
+    import inference.native as native
+
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setenv("PATH", str(tmp_path))  # neither cc nor gcc
+    monkeypatch.setenv("PGM_SNAKE_CACHE", str(tmp_path))
+    native.load_kernel.cache_clear()
+    try:
+        with pytest.raises(CompileError, match="no C compiler"):
+            make("native")
+        f = make(True)
+        assert isinstance(f.fused, FusedStep) and "no C compiler" in f.fused_fallback
+    finally:
+        native.load_kernel.cache_clear()
+
+
+@needs_native
+def test_native_kernel_is_built_once_into_the_cache(monkeypatch, tmp_path):
+    import inference.native as native
+
+    monkeypatch.setenv("PGM_SNAKE_CACHE", str(tmp_path))
+    native.load_kernel.cache_clear()
+    try:
+        native.load_kernel()
+        built = list((tmp_path / "kernels").glob("sis_step-*.so"))
+        assert len(built) == 1
+        mtime = built[0].stat().st_mtime_ns
+        native.load_kernel.cache_clear()
+        native.load_kernel()
+        assert built[0].stat().st_mtime_ns == mtime  # loaded, not rebuilt
+        assert not list((tmp_path / "kernels").glob("*.so.*")) and len(list((tmp_path / "kernels").iterdir())) == 1
+    finally:
+        native.load_kernel.cache_clear()
+
+
+@needs_native
+def test_native_step_same_seed_same_result():
+    a, b = make("native"), make("native")
+    s = scene(6)
+    for _ in range(5):
+        ea, eb = a.step(torch.full((6, 2), 0.3), s), b.step(torch.full((6, 2), 0.3), s)
+        assert torch.equal(ea.state, eb.state) and torch.equal(ea.particles, eb.particles)
