@@ -1,8 +1,8 @@
 """Benchmark: per-step latency of the compiled backends, side by side in one run with Pyro's
 ``SMCFilter`` and a plain vectorised numpy version of the same SIS model (same densities, same
-neighbour rule, same systematic resampling). One thread; SIS, DecBC, numpy and Pyro take their steps
-interleaved in turns of 10 steps. Prints a table, writes
-``bench/results/filters.json``.
+neighbour rule, same systematic resampling). One thread; the SIS step in its generic form and
+fused (native C and ``torch.compile``), DecBC, numpy and Pyro take their steps in turns of 10.
+Also the peak memory one step allocates. Prints a table, writes ``bench/results/filters.json``.
 
 Model: random-walk dynamics, the (3.15) measurement, target attraction (3.13) and obstacle
 repulsion (3.14) on predicted link positions, K=20 obstacles of which those within 0.3 m of a
@@ -21,6 +21,7 @@ import resource
 import statistics
 import sys
 import time
+import tracemalloc
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -31,6 +32,7 @@ import pyro  # noqa: E402
 import pyro.distributions as pdist  # noqa: E402
 import torch  # noqa: E402
 from pyro.infer import SMCFilter  # noqa: E402
+from torch.profiler import ProfilerActivity, profile  # noqa: E402
 
 import inference  # noqa: E402
 from inference import Prior, Surroundings  # noqa: E402
@@ -177,6 +179,29 @@ class PyroGuide:
         pyro.sample(f"x_{self.t}", pdist.Normal(state["x"], SIGMA).to_event(2))
 
 
+def peak_step_bytes(step, numpy_peer: bool = False) -> int:
+    """Peak memory one step allocates beyond what it started with (bytes): torch's allocations from
+    the profiler's memory events (a running sum of allocations and frees in time order), numpy's
+    from :mod:`tracemalloc`."""
+    if numpy_peer:
+        tracemalloc.start()
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        step()
+        peak = tracemalloc.get_traced_memory()[1] - base
+        tracemalloc.stop()
+        return peak
+    with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+        step()
+    events = sorted((e.time_range.start if e.name == "[memory]" else e.time_range.end,
+                     e.cpu_memory_usage if e.name == "[memory]" else e.self_cpu_memory_usage) for e in prof.events())
+    live = peak = 0
+    for _, change in events:
+        live += change
+        peak = max(peak, live)
+    return peak
+
+
 def bench_config(n: int, L: int, steps: int) -> dict:
     geo = SnakeGeometry(n_joints=L)
     s = scene(L)
@@ -184,26 +209,33 @@ def bench_config(n: int, L: int, steps: int) -> dict:
     prior = Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1))
     row: dict[str, object] = {"N": n, "L": L}
     model = snake_model(L)
-    peers = {}
-    for name, backend, fused in (("sis", "sis", False), ("sis_fused", "sis", True), ("decoupled", "decoupled", False)):
+    peers, memory = {}, {}
+    for name, backend, fused in (("sis", "sis", False), ("sis_native", "sis", "native"), ("sis_compiled", "sis", "compiled"),
+                                 ("decoupled", "decoupled", False)):
         f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False, fused=fused)
         f.init(prior)
         t0 = time.perf_counter()
-        f.step(q, s)  # the fused step compiles on its first call
-        if fused:
-            row["sis_fused_first_step_s"] = time.perf_counter() - t0
+        f.step(q, s)  # the compiled step compiles on its first call
+        row[f"{name}_first_step_s"] = time.perf_counter() - t0
         peers[name] = lambda f=f: f.step(q, s)
+        memory[name] = peak_step_bytes(peers[name]) + getattr(f.fused, "scratch_bytes", 0)  # the native step's fixed scratch
     npf = NumpySIS(n, L, geo, s)
     qn = q.numpy()
     peers["numpy_sis"] = lambda: npf.step(qn)
+    memory["numpy_sis"] = peak_step_bytes(peers["numpy_sis"], numpy_peer=True)
     pyro.set_rng_seed(0)
     smc = SMCFilter(PyroModel(L, geo, s), PyroGuide(), num_particles=n, max_plate_nesting=0)
     smc.init(initial=torch.full((L, 2), 0.3))
     peers["pyro_smc"] = lambda: smc.step(q)
-    row.update(timed_together(peers, steps))  # the peers interleaved step by step
+    memory["pyro_smc"] = peak_step_bytes(peers["pyro_smc"])
+    row.update(timed_together(peers, steps))  # the peers in turns
     dist_f = inference.compile(model, backend="distributed", particles=n, geometry=geo, check=False)
     dist_f.init(prior)
-    row["distributed"] = timed(lambda: dist_f.step(q, s), steps if n * L <= 500 * 64 else 2)  # O(L N^2) messages
+    dist_steps = steps if n * L <= 500 * 64 else 2  # O(L N^2) messages
+    row["distributed"] = timed(lambda: dist_f.step(q, s), dist_steps)
+    # (at N=5000 a step takes about a minute under the profiler: not measured there; see the N=1000, L=64 run)
+    memory["distributed"] = peak_step_bytes(lambda: dist_f.step(q, s)) if n * L <= 500 * 64 else None
+    row["peak_step_bytes"] = memory
     return row
 
 
@@ -213,16 +245,19 @@ def main() -> int:
     args = ap.parse_args()
     steps = 10 if args.quick else 40
     rows = []
-    print(f"{'N':>5} {'L':>3} | {'sis':>12} {'decoupled':>12} {'distributed':>12} {'numpy SIS':>12} {'Pyro SMC':>12} | "
-          f"pyro/sis numpy/sis   (median ms, p90 ms)")
+    cols = ("sis", "sis_native", "sis_compiled", "decoupled", "distributed", "numpy_sis", "pyro_smc")
+    print(f"{'N':>5} {'L':>3} | " + " ".join(f"{c:>13}" for c in cols) + " | pyro/native numpy/native pyro/sis"
+          "   (median ms, p90 ms)")
     for n in (100, 500, 5000):
         for L in (8, 64):
             r = bench_config(n, L, steps if n < 5000 else max(5, steps // 4))
             rows.append(r)
-            cell = lambda k: f"{r[k][0]:6.2f},{r[k][1]:5.2f}"  # noqa: E731
-            print(f"{n:>5} {L:>3} | {cell('sis'):>12} {cell('decoupled'):>12} {cell('distributed'):>12} "
-                  f"{cell('numpy_sis'):>12} {cell('pyro_smc'):>12} | {r['pyro_smc'][0] / r['sis'][0]:8.2f} "
-                  f"{r['numpy_sis'][0] / r['sis'][0]:9.2f}", flush=True)
+            cell = lambda k: f"{r[k][0]:6.2f},{r[k][1]:6.2f}"  # noqa: E731
+            print(f"{n:>5} {L:>3} | " + " ".join(f"{cell(c):>13}" for c in cols)
+                  + f" | {r['pyro_smc'][0] / r['sis_native'][0]:11.2f} {r['numpy_sis'][0] / r['sis_native'][0]:12.2f}"
+                  f" {r['pyro_smc'][0] / r['sis'][0]:9.2f}", flush=True)
+            kib = lambda b: "-" if b is None else f"{b / 1024:.0f}"  # noqa: E731
+            print(f"{'':>9} peak KiB per step: " + " ".join(f"{c} {kib(r['peak_step_bytes'][c])}" for c in cols), flush=True)
     # distributed scaling with L at N=100 per link
     scaling = {}
     for L in (8, 16, 32, 64):
@@ -245,14 +280,19 @@ def main() -> int:
           f"(unchunked it would be {2 * (L - 1) * n * n * 4 * 3 / 2**30:.2f} GiB); process max RSS grew {(rss1 - rss0) / 1024:.0f} MiB")
     r500 = next(r for r in rows if r["N"] == 500 and r["L"] == 8)
     r5000 = next(r for r in rows if r["N"] == 5000 and r["L"] == 64)
-    goals = {
-        "sis_vs_pyro_N500_L8": r500["pyro_smc"][0] / r500["sis"][0],
-        "sis_vs_numpy_N500_L8": r500["numpy_sis"][0] / r500["sis"][0],
-        "sis_vs_pyro_N5000_L64": r5000["pyro_smc"][0] / r5000["sis"][0],
+    goals = {  # the SIS backend in its native fused form (compile(..., fused="native"))
+        "sis_vs_pyro_N500_L8": r500["pyro_smc"][0] / r500["sis_native"][0],
+        "sis_vs_numpy_N500_L8": r500["numpy_sis"][0] / r500["sis_native"][0],
+        "sis_vs_pyro_N5000_L64": r5000["pyro_smc"][0] / r5000["sis_native"][0],
         "distributed_L64_over_L8": scaling[64] / scaling[8],
     }
-    print("goals: SIS >= 5x Pyro at N=500,L=8: {:.2f}x; >= 2x numpy: {:.2f}x; >= 2x Pyro at N=5000,L=64: {:.2f}x; "
-          "distributed L=64/L=8 <= 8: {:.2f}".format(*goals.values()))
+    generic = {k.replace("sis_vs", "generic_sis_vs"): r[p][0] / r["sis"][0]
+               for k, r, p in (("sis_vs_pyro_N500_L8", r500, "pyro_smc"), ("sis_vs_numpy_N500_L8", r500, "numpy_sis"),
+                               ("sis_vs_pyro_N5000_L64", r5000, "pyro_smc"))}
+    print("goals (SIS, native fused step): >= 5x Pyro at N=500,L=8: {:.2f}x; >= 2x numpy: {:.2f}x; >= 2x Pyro at "
+          "N=5000,L=64: {:.2f}x; distributed L=64/L=8 <= 8: {:.2f}".format(*goals.values()))
+    print("the generic (unfused) SIS step: {:.2f}x Pyro, {:.2f}x numpy at N=500,L=8; {:.2f}x Pyro at N=5000,L=64".format(*generic.values()))
+    goals.update(generic)
     out = {"rows": rows, "distributed_scaling_ms": scaling, "big_distributed": {"step_ms": big_ms, "peak_message_bytes": big.peak_message_bytes,
            "max_rss_growth_mib": (rss1 - rss0) / 1024}, "goals": goals, "threads": torch.get_num_threads()}
     print(f"wrote {write_text_atomic(Path(__file__).parent / 'results' / 'filters.json', json.dumps(out, indent=1))}")

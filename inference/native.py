@@ -140,6 +140,8 @@ class NativeStep:
         self._no_pairs = (torch.zeros(0, dtype=torch.int64), torch.zeros(0), torch.zeros(0), torch.zeros(0))
         self._pairs_for: Surroundings | None = None
         self._fixed = [t.data_ptr() for t in (self._ws, self._cdf, self._iws)]
+        #: bytes of the kernel's working memory, allocated once (the step allocates only its outputs)
+        self.scratch_bytes = sum(t.numel() * t.element_size() for t in (self._ws, self._cdf, self._iws))
 
     def last_log_factor(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(proposed particles ``[N, L, D]``, their log-factors ``[N]``) of the last step, from the

@@ -102,6 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
                    help="override a density parameter, e.g. sigma_a=0.3 (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default runs/<controller>-<scene>-<robot>-seed<seed>)")
+    p.add_argument("--fused", action="store_true",
+                   help="cenbc: run the filter's fused step (native C built on first use, else torch.compile)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
     hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")
@@ -283,8 +285,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return _run_jaw_i(args)
     _check_scene(args.scene)
     particles = args.particles
-    spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param))
-    controller = make_controller(spec.controller, particles=particles, seed=args.seed, params=spec.params or None)
+    settings = {"fused": True} if args.fused else {}
+    spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param), settings)
+    controller = make_controller(spec.controller, particles=particles, seed=args.seed, params=spec.params or None, **settings)
     folder = Path(args.out or f"runs/{spec.label()}")
     try:
         m = run_in_simulation(spec, out=folder, progress=not args.no_progress, controller=controller)
@@ -313,7 +316,8 @@ def _run_jaw_i(args: argparse.Namespace) -> int:
     if args.port and args.emulate:
         print("pgm-snake run: give either --port (the robot) or --emulate (the emulator), not both", file=sys.stderr)
         return 2
-    controller = make_controller(args.controller, particles=args.particles, seed=args.seed, params=dict(args.param) or None)
+    controller = make_controller(args.controller, particles=args.particles, seed=args.seed, params=dict(args.param) or None,
+                                 **({"fused": True} if args.fused else {}))
     emulator, camera = None, None
     if args.emulate:
         from robots.jaw_i.emulator import BusEmulator

@@ -59,6 +59,7 @@ class BayesianSettings:
     params: dict[str, Any] = field(default_factory=dict)
     horizon: float = 1.0  # s: how far ahead the kinematic model predicts the links
     seed: int = 0
+    fused: bool | str = False  # CenBC only: the fused SIS step (inference.compile_filter(fused=...))
 
     def __post_init__(self) -> None:
         if not (isinstance(self.particles, int) and self.particles >= 1):
@@ -68,6 +69,8 @@ class BayesianSettings:
             raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
         if not (self.update_period > 0 and math.isfinite(self.update_period)):
             raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
+        if self.fused not in (False, True, "native", "compiled", "eager"):
+            raise ControllerError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {self.fused!r}")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -118,6 +121,8 @@ class BayesianController(GaitController):
         self.name = name
         self.backend = BAYESIAN[name]
         self.settings = settings or BayesianSettings()
+        if self.settings.fused is not False and self.backend != "sis":
+            raise ControllerError(f"{name}: the fused step exists for cenbc (the sis backend) only, not {self.backend}")
         self._geometry = geometry
         self.device = device
         self.filter = None
@@ -147,7 +152,8 @@ class BayesianController(GaitController):
             model = controller_model(self.name, robot.n_joints)
             self.filter = compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
                                          seed=s.seed, geometry=geometry, dynamics=RandomWalk(tuple(s.dynamics_sigma)),
-                                         measurement=s.measurement, params=self.density_params(geometry), device=self.device)
+                                         measurement=s.measurement, params=self.density_params(geometry), device=self.device,
+                                         fused=s.fused)
             self._params = self.density_params(geometry)
         L = robot.n_joints
         prior = Prior(torch.as_tensor(self.shape, dtype=torch.float32),

@@ -71,6 +71,16 @@ def test_run_writes_a_complete_folder_and_prints_a_summary(tmp_path, capsys):
     assert {"top_view.png", "joints.png", "shape.png", "trajectory.npz"} <= {p.name for p in out.iterdir()}
 
 
+def test_run_fused_cenbc_records_the_setting(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--controller", "cenbc", "--scene", "open", "--particles", "100", "--seconds", "1", "--fused",
+                 "--out", str(out), "--no-progress"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["settings"]["fused"] is True and config["complete"] is True
+    assert main(["run", "--controller", "decbc", "--fused", "--no-progress", "--out", str(tmp_path / "x")]) == 2
+    assert "cenbc (the sis backend) only" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("argv, message", [
     (["run", "--controller", "decbx"], "did you mean 'decbc'"),
     (["run", "--particles", "0"], "positive"),
