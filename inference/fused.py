@@ -34,7 +34,7 @@ import torch
 from inference.base import Surroundings
 from models.kinematics import SnakeGeometry
 
-__all__ = ["FusedPlan", "FusedStep", "fusable", "layout_matrix", "PAIR_BLOCK"]
+__all__ = ["FusedPlan", "FusedStep", "NearPairs", "fusable", "layout_matrix", "PAIR_BLOCK"]
 
 PAIR_BLOCK = 8  # near pairs are padded to a multiple of this (and to at least this many)
 _FAR = 1.0e4  # m: a padding pair's obstacle distance; exp(-min(d^2/sigma^2, 60)) / alpha leaves 1.0 exactly
@@ -196,7 +196,31 @@ def _step(plan: FusedPlan, x: torch.Tensor, log_w: torch.Tensor, noise: torch.Te
     return state, ess, particles, log_norm, next_x, next_lw, dead_rounds
 
 
-class FusedStep:
+class NearPairs:
+    """The near (link, obstacle) pairs of :meth:`inference.terms.InputInfluence.near_pairs` for a
+    step's surroundings, as (link, obstacle x, obstacle y, radius), put in the form a fused step
+    takes by ``_format`` and cached per surroundings object."""
+
+    input_term = None
+    _pairs_for: Surroundings | None = None
+
+    def _format(self, found: tuple[torch.Tensor, ...] | None):
+        raise NotImplementedError
+
+    def _pairs(self, s: Surroundings):
+        if s is self._pairs_for:
+            return self._pairs_cache
+        found = None
+        if s.obstacles.numel():
+            li, ki = self.input_term.near_pairs(s)
+            if li.numel():
+                xy = s.obstacles.index_select(0, ki)
+                found = (li, xy[:, 0].contiguous(), xy[:, 1].contiguous(), s.radii.index_select(0, ki))
+        self._pairs_for, self._pairs_cache = s, self._format(found)
+        return self._pairs_cache
+
+
+class FusedStep(NearPairs):
     """Prepares a step's inputs (the near pairs, the random numbers, the scalars) and runs
     :func:`_step`, compiled (``compiled=True``: the first call compiles for some seconds, and torch
     caches the result on disk) or eagerly."""
@@ -208,7 +232,6 @@ class FusedStep:
         self._M = layout_matrix(plan.links, dtype=dtype, device=self.device)
         self._offsets = (plan.rounds, plan.n if plan.stratified else 1)
         self._zeros_q = torch.zeros(plan.links, plan.dim, dtype=dtype, device=self.device)
-        self._pairs_for: Surroundings | None = None
         self._no_pairs = self._pad([], [], [], [])
         self.compiled = compiled
         self._fn = torch.compile(self._call, fullgraph=True, dynamic=False) if compiled else self._call
@@ -229,19 +252,8 @@ class FusedStep:
             torch._dynamo.maybe_mark_dynamic(t, 1)  # the number of pairs: one compiled program for all
         return cols, obstacles
 
-    def _pairs(self, s: Surroundings) -> tuple[torch.Tensor, torch.Tensor]:
-        """The near (link, obstacle) pairs of :meth:`inference.terms.InputInfluence.mask`, cached per surroundings."""
-        if s is self._pairs_for:
-            return self._pairs_cache
-        out = self._no_pairs
-        if s.obstacles.numel():
-            self.input_term.mask(s)
-            li, ki = self.input_term._pairs
-            if li.numel():
-                xy = s.obstacles.index_select(0, ki)
-                out = self._pad([li], [xy[:, 0]], [xy[:, 1]], [s.radii.index_select(0, ki)])
-        self._pairs_for, self._pairs_cache = s, out
-        return out
+    def _format(self, found: tuple[torch.Tensor, ...] | None) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._no_pairs if found is None else self._pad(*([t] for t in found))
 
     def log_factor(self, x_new: torch.Tensor, observation: torch.Tensor | None, objects: Surroundings | None) -> torch.Tensor:
         """The new slice's log-factors ``[N]`` for particles ``x_new``, uncompiled (for checks)."""

@@ -26,7 +26,7 @@ from pathlib import Path
 import torch
 
 from inference.base import Surroundings
-from inference.fused import FusedPlan
+from inference.fused import FusedPlan, NearPairs
 
 __all__ = ["NativeKernelUnavailable", "NativeStep", "load_kernel", "kernel_source"]
 
@@ -110,7 +110,7 @@ def load_kernel() -> ctypes.CDLL:
     return lib
 
 
-class NativeStep:
+class NativeStep(NearPairs):
     """Runs :func:`inference.fused._step`'s model through the native kernel (CPU, float32)."""
 
     def __init__(self, plan: FusedPlan, input_term=None, dtype: torch.dtype = torch.float32,
@@ -138,7 +138,6 @@ class NativeStep:
         self._offsets = (plan.rounds, plan.n if plan.stratified else 1)
         self._zeros_q = torch.zeros(plan.links, plan.dim)
         self._no_pairs = (torch.zeros(0, dtype=torch.int64), torch.zeros(0), torch.zeros(0), torch.zeros(0))
-        self._pairs_for: Surroundings | None = None
         self._fixed = [t.data_ptr() for t in (self._ws, self._cdf, self._iws)]
         #: bytes of the kernel's working memory, allocated once (the step allocates only its outputs)
         self.scratch_bytes = sum(t.numel() * t.element_size() for t in (self._ws, self._cdf, self._iws))
@@ -149,21 +148,12 @@ class NativeStep:
         m = self.plan.n * self.plan.links * self.plan.dim
         return self._ws[:m].reshape(self.plan.n, self.plan.links, self.plan.dim).clone(), self._ws[m: m + self.plan.n].clone()
 
-    def _pairs(self, s: Surroundings) -> tuple[torch.Tensor, ...]:
-        """(link, x, y, radius) of the near pairs of :meth:`inference.terms.InputInfluence.mask`, cached per surroundings."""
-        if s is self._pairs_for:
-            return self._pairs_cache
-        out = self._no_pairs
-        if s.obstacles.numel():
-            self.input_term.mask(s)
-            li, ki = self.input_term._pairs
-            if li.numel():
-                if int(li.max()) > self.plan.links:
-                    raise ValueError(f"surroundings have {s.link_xy.shape[0]} links; the filter has {self.plan.links + 1}")
-                xy = s.obstacles.index_select(0, ki)
-                out = (li.contiguous(), xy[:, 0].contiguous(), xy[:, 1].contiguous(), s.radii.index_select(0, ki).contiguous())
-        self._pairs_for, self._pairs_cache = s, out
-        return out
+    def _format(self, found: tuple[torch.Tensor, ...] | None) -> tuple[torch.Tensor, ...]:
+        if found is None:
+            return self._no_pairs
+        if int(found[0].max()) > self.plan.links:
+            raise ValueError(f"the surroundings have links up to {int(found[0].max())}; the filter has {self.plan.links + 1} links")
+        return tuple(t.contiguous() for t in found)
 
     def __call__(self, x: torch.Tensor, log_w: torch.Tensor, generator: torch.Generator,
                  observation: torch.Tensor | None, objects: Surroundings | None):

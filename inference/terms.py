@@ -43,6 +43,11 @@ class InputInfluence:
             self._mask_for = s
         return self._mask
 
+    def near_pairs(self, s: Surroundings) -> tuple[torch.Tensor, torch.Tensor]:
+        """(link, obstacle) index pairs of :meth:`mask` (computed once per surroundings)."""
+        self.mask(s)
+        return self._pairs
+
     def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
         if s is None:
             return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
