@@ -259,11 +259,12 @@ def main() -> int:
             kib = lambda b: "-" if b is None else f"{b / 1024:.0f}"  # noqa: E731
             print(f"{'':>9} peak KiB per step: " + " ".join(f"{c} {kib(r['peak_step_bytes'][c])}" for c in cols), flush=True)
     # distributed scaling with L at N=100 per link
-    scaling = {}
-    for L in (8, 16, 32, 64):
+    sizes = {}
+    for L in (8, 16, 32, 64):  # the sizes in turns too, so that a slow spell does not fall on one of them
         f = inference.compile(snake_model(L), backend="distributed", particles=100, geometry=SnakeGeometry(n_joints=L), check=False)
         f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
-        scaling[L] = timed(lambda f=f, L=L: f.step(torch.full((L, 2), 0.3), scene(L)), steps)[0]
+        sizes[L] = lambda f=f, L=L: f.step(torch.full((L, 2), 0.3), scene(L))  # new surroundings every step, as in a run
+    scaling = {L: ms for L, (ms, _) in timed_together(sizes, steps).items()}
     print("distributed, N=100 per link: " + ", ".join(f"L={L}: {ms:.2f} ms" for L, ms in scaling.items())
           + f"; cost ratio L=64/L=8 = {scaling[64] / scaling[8]:.2f} (linear would be 8)")
     # memory of the [L, N, N'] messages at N=1000, L=64
