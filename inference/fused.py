@@ -1,4 +1,5 @@
-"""One SIS step (Table 3.1) as a single tensor program, for :func:`torch.compile`.
+"""One SIS step (Table 3.1) as a single tensor program, for :func:`torch.compile` (and the
+model of its native form, :mod:`inference.native`).
 
 The generic :class:`inference.sis.JointStateFilter` adds up the log-factors the compiler
 assembled, one small tensor operation at a time; at the thesis's sizes (a few hundred
@@ -11,13 +12,10 @@ resampling, the estimate) is written here once as a pure function of tensors, wh
 (tests check the log-factors and the resampling against it); only the order of floating-point
 sums differs.
 
-The kinematic prediction of :func:`models.kinematics.predict_links` is linear in the joint
-angles up to the trigonometric functions, so it is written with two small matrices:
-
-- ``R`` ``[L, L+1]``: joint angles to each link's heading relative to the body's mean heading;
-- ``M`` ``[L+1, L+1]``: link directions to link centres relative to the head
-  (``centre_i = head - (l/2) (2 S_i - d_i - d_0)``, ``S_i`` the cumulative sum of directions),
-  of which only the columns of the links near an obstacle are used.
+The kinematic prediction is that of :func:`models.kinematics.predict_links`; the centres of
+the links near an obstacle come out of one matrix product of the link directions with the
+columns of :func:`layout_matrix` (``centre_i = head - (l/2) (2 S_i - d_i - d_0)``, ``S_i`` the
+cumulative sum of the directions) for those links.
 
 Obstacle pairs are padded to a multiple of :data:`PAIR_BLOCK` with a pair far away, whose
 factor is exactly 1, so that the compiled program sees no empty dimension (no recompilation
@@ -56,7 +54,7 @@ class FusedPlan:
     sigma_a: float = 2.0
     sigma_r: float = 0.15
     alpha_r: float = 1.05
-    radius: float = 0.3
+    radius: float = 0.3  # the near-pair rule: applied where the pairs are gathered (InputInfluence.near_pairs)
     measurement: str | None = None  # "bhattacharyya" | "gaussian" | None
     sigma_m: float = 0.5
     sigma_o: float = 0.1
@@ -202,6 +200,7 @@ class NearPairs:
     takes by ``_format`` and cached per surroundings object."""
 
     input_term = None
+    plan: FusedPlan
     _pairs_for: Surroundings | None = None
 
     def _format(self, found: tuple[torch.Tensor, ...] | None):
@@ -214,6 +213,9 @@ class NearPairs:
         if s.obstacles.numel():
             li, ki = self.input_term.near_pairs(s)
             if li.numel():
+                if s.link_xy.shape[0] != self.plan.links + 1:
+                    raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has "
+                                     f"{self.plan.links} joints ({self.plan.links + 1} links)")
                 xy = s.obstacles.index_select(0, ki)
                 found = (li, xy[:, 0].contiguous(), xy[:, 1].contiguous(), s.radii.index_select(0, ki))
         self._pairs_for, self._pairs_cache = s, self._format(found)

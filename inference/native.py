@@ -151,22 +151,27 @@ class NativeStep(NearPairs):
     def _format(self, found: tuple[torch.Tensor, ...] | None) -> tuple[torch.Tensor, ...]:
         if found is None:
             return self._no_pairs
-        if int(found[0].max()) > self.plan.links:
-            raise ValueError(f"the surroundings have links up to {int(found[0].max())}; the filter has {self.plan.links + 1} links")
-        return tuple(t.contiguous() for t in found)
+        li, *rest = found
+        return (li.contiguous(), *(t.to(torch.float32).contiguous() for t in rest))
 
     def __call__(self, x: torch.Tensor, log_w: torch.Tensor, generator: torch.Generator,
                  observation: torch.Tensor | None, objects: Surroundings | None):
         plan = self.plan
         n, L, D = plan.n, plan.links, plan.dim
+        # the kernel reads raw memory: shapes and dtypes are checked here, never assumed
+        if tuple(x.shape) != (n, L, D) or tuple(log_w.shape) != (n,):
+            raise ValueError(f"particles must be [{n}, {L}, {D}] and log-weights [{n}], got {tuple(x.shape)} and {tuple(log_w.shape)}")
+        if observation is not None and tuple(observation.shape) != (L, D):
+            raise ValueError(f"observation must be [{L}, {D}], got {tuple(observation.shape)}")
+        x, log_w = x.to(torch.float32).contiguous(), log_w.to(torch.float32).contiguous()
         noise = torch.randn(x.shape, generator=generator, dtype=torch.float32)
         offsets = torch.rand(self._offsets, generator=generator, dtype=torch.float32)
-        q = self._zeros_q if observation is None else observation.contiguous()
+        q = self._zeros_q if observation is None else observation.to(torch.float32).contiguous()
         if plan.geometry is not None and objects is not None:
             s = objects
             hx, hy = s.link_xy[0].tolist()
             tx, ty = (0.0, 0.0) if s.target is None else s.target.tolist()
-            yaw = s.link_yaw.contiguous()
+            yaw = s.link_yaw.to(torch.float32).contiguous()
             pairs = self._pairs(s)
             t_on = float(s.target is not None)
             clock = float(s.time)

@@ -51,6 +51,9 @@ class InputInfluence:
     def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
         if s is None:
             return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
+        if s.link_xy.shape[0] != xn.shape[1] + 1:
+            raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has {xn.shape[1]} joints "
+                             f"({xn.shape[1] + 1} links)")
         xy = predict_links(xn, s.link_xy[0], self.heading(s), s.time, self.geometry)
         out = target_attraction(xy, s.target, self.sigma_a)
         if s.obstacles.numel():

@@ -193,6 +193,13 @@ def test_layout_matrix_is_the_cumulative_layout_of_predict_links():
     torch.testing.assert_close(d @ layout_matrix(5), expected)
 
 
+@pytest.mark.parametrize("form", [False, *FORMS])
+def test_every_form_names_surroundings_of_another_robot(form):
+    f = make(form, L=6)
+    with pytest.raises(ValueError, match="the surroundings have 9 links; the filter's state has 6 joints"):
+        f.step(torch.full((6, 2), 0.3), scene(8))
+
+
 def test_fused_refuses_what_it_cannot_fuse_and_says_why():
     with pytest.raises(CompileError, match="sis backend only"):
         inference.compile(snake_model(4), backend="decoupled", particles=10, geometry=SnakeGeometry(n_joints=4), fused=True)
