@@ -83,8 +83,11 @@ def load_kernel() -> ctypes.CDLL:
     key = hashlib.sha256("\0".join([src, cc, *_FLAGS, *_LIBS, _cpu_key()]).encode()).hexdigest()[:16]
     lib_path = _cache_dir() / f"sis_step-{key}.so"
     if not lib_path.exists():
-        lib_path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib_path.parent)
+        try:
+            lib_path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib_path.parent)
+        except OSError as e:
+            raise NativeKernelUnavailable(f"cannot write the kernel cache {lib_path.parent} ({e}); set $PGM_SNAKE_CACHE") from None
         os.close(fd)
         cmd = [cc, *_FLAGS, str(_SOURCE), "-o", tmp, *_LIBS]
         try:

@@ -228,6 +228,21 @@ def test_without_a_compiler_native_is_refused_and_true_falls_back(monkeypatch, t
 
 
 @needs_native
+def test_an_unwritable_kernel_cache_is_named(monkeypatch, tmp_path):
+    import inference.native as native
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("PGM_SNAKE_CACHE", str(blocker))
+    native.load_kernel.cache_clear()
+    try:
+        with pytest.raises(CompileError, match="cannot write the kernel cache"):
+            make("native")
+    finally:
+        native.load_kernel.cache_clear()
+
+
+@needs_native
 def test_native_kernel_is_built_once_into_the_cache(monkeypatch, tmp_path):
     import inference.native as native
 
