@@ -1,8 +1,8 @@
 """Benchmark: closed-loop controllers on ``peg-array`` as a multiple of real time, on one core.
 
 Every controller runs the same scene and seeds in this one process (one torch thread), with
-its default sample size (DecBC 300; goal: at least 10x real time), CenBC also with its
-filter's fused step, and the open-loop gait as the floor (physics and sensing only). Reports the real-time factor (simulated seconds per wall
+its default sample size (DecBC 300; goal: at least 10x real time), CenBC and DecBC also with
+their filters' fused step, and the open-loop gait as the floor (physics and sensing only). Reports the real-time factor (simulated seconds per wall
 second over the whole loop: physics, sensing, the controller) and the controller's compute per
 10 ms control step (mean, p90, max), and the time per filter update.
 
@@ -27,9 +27,10 @@ import numpy as np  # noqa: E402
 from pgm_snake.experiments import RunSpec, run_in_simulation  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
-#: (label, controller, settings): CenBC also with its filter's fused step (compile_filter(fused=True))
+#: (label, controller, settings): CenBC and DecBC also with their filters' fused step (compile_filter(fused=True))
 CONTROLLERS = (("serpenoid", "serpenoid", {}), ("scc", "scc", {}), ("bf", "bf", {}), ("pfc", "pfc", {}), ("cenbc", "cenbc", {}),
-               ("cenbc fused", "cenbc", {"fused": True}), ("decbc", "decbc", {}), ("disbc", "disbc", {}))
+               ("cenbc fused", "cenbc", {"fused": True}), ("decbc", "decbc", {}), ("decbc fused", "decbc", {"fused": True}),
+               ("disbc", "disbc", {}))
 
 
 def main() -> None:

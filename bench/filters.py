@@ -1,7 +1,8 @@
 """Benchmark: per-step latency of the compiled backends, side by side in one run with Pyro's
 ``SMCFilter`` and a plain vectorised numpy version of the same SIS model (same densities, same
 neighbour rule, same systematic resampling). One thread; the SIS step in its generic form and
-fused (native C and ``torch.compile``), DecBC, numpy and Pyro take their steps in turns of 10.
+fused (native C and ``torch.compile``), DecBC generic and fused (native), numpy and Pyro take
+their steps in turns of 10.
 Also the peak memory one step allocates. Prints a table, writes ``bench/results/filters.json``.
 
 Model: random-walk dynamics, the (3.15) measurement, target attraction (3.13) and obstacle
@@ -211,7 +212,7 @@ def bench_config(n: int, L: int, steps: int) -> dict:
     model = snake_model(L)
     peers, memory = {}, {}
     for name, backend, fused in (("sis", "sis", False), ("sis_native", "sis", "native"), ("sis_compiled", "sis", "compiled"),
-                                 ("decoupled", "decoupled", False)):
+                                 ("decoupled", "decoupled", False), ("decoupled_native", "decoupled", "native")):
         f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False, fused=fused)
         f.init(prior)
         t0 = time.perf_counter()
@@ -245,7 +246,7 @@ def main() -> int:
     args = ap.parse_args()
     steps = 10 if args.quick else 40
     rows = []
-    cols = ("sis", "sis_native", "sis_compiled", "decoupled", "distributed", "numpy_sis", "pyro_smc")
+    cols = ("sis", "sis_native", "sis_compiled", "decoupled", "decoupled_native", "distributed", "numpy_sis", "pyro_smc")
     print(f"{'N':>5} {'L':>3} | " + " ".join(f"{c:>13}" for c in cols) + " | pyro/native numpy/native pyro/sis"
           "   (median ms, p90 ms)")
     for n in (100, 500, 5000):

@@ -199,10 +199,11 @@ def compile_filter(
     ``densities`` replaces the analytic factor of the new slice named ``"input"`` or
     ``"observation"`` by any callable ``(x_new [N, L, D], x_old, observation [L, D] | None,
     objects | None) -> log-factor [N]``, e.g. a learned ``torch.nn.Module`` (``sis`` and
-    ``decoupled``); the graph still decides which factors there are. ``fused=True`` (``sis``
-    only) compiles the whole step into one program with :func:`torch.compile` (the first step
-    compiles for some seconds; :mod:`inference.fused`), ``fused="eager"`` runs that program
-    uncompiled; a model whose factors are not all analytic is refused.
+    ``decoupled``); the graph still decides which factors there are. ``fused`` (``sis`` and
+    ``decoupled``) runs the whole step as one program (:mod:`inference.fused`): ``"native"`` as C
+    built on first use, ``"compiled"`` through :func:`torch.compile`, ``"eager"`` in plain torch,
+    ``True`` the native form where it can be built (else the compiled one; the MNSF of
+    ``decoupled`` has the native form only); a model whose factors are not all analytic is refused.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -211,7 +212,7 @@ def compile_filter(
     if bad:
         raise CompileError(f"densities can replace the 'input' and 'observation' factors, not {', '.join(sorted(bad))}")
     if fused is not False and backend == "distributed":
-        raise CompileError("fused steps exist for the sis backend only, not 'distributed'")
+        raise CompileError("fused steps exist for the sis and decoupled backends, not 'distributed'")
     if densities and backend == "distributed":
         raise CompileError("the distributed backend's per-link factors cannot be replaced yet; use sis or decoupled")
     for kind, fn in densities.items():
@@ -300,8 +301,6 @@ def compile_filter(
                 described.append(f"measurement {text} ({'3.15' if measurement == 'bhattacharyya' else '5.2.3'})")
         if densities:
             raise CompileError(f"{model.name} has no {' or '.join(sorted(densities))} factor to replace")
-        if fused is not False and backend != "sis":
-            raise CompileError(f"fused steps exist for the sis backend only, not {backend!r} (the MNSF has no fused form)")
         try:
             f = JointStateFilter(particles, L, terms, proposal, rounds=rounds, resampler=resampler,
                                  ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype, name=backend,

@@ -101,19 +101,25 @@ class MNSF:
         self._plan_for = near_state.clone()
         return self._cached
 
+    def groups_for(self, near: torch.Tensor, n_states: int):
+        """The step's plan for a ``[links, K]`` mask: (groups, object columns, first state link of each,
+        pair object, pair links a and b, group membership); sets ``last_groups``. State ``l`` (joint
+        ``l + 1``) drives link ``l + 1``; the head link (0) has no joint and counts for the first."""
+        if near.shape[0] == n_states + 1:
+            near_state = near[1:, :].clone()
+            near_state[0] |= near[0]
+        else:
+            near_state = near
+        plan = self._plan(near_state)
+        self.last_groups = plan[0]
+        return plan
+
     def evaluate(self, x_new: torch.Tensor, x_old: torch.Tensor, link_xy_pred: torch.Tensor, objects: Surroundings,
                  near: torch.Tensor) -> torch.Tensor:
         """``log MNSF`` ``[N]``; ``link_xy_pred`` ``[N, links, 2]``, ``near`` ``[links, K]``."""
         n, L = x_new.shape[0], x_new.shape[1]
-        # state l (joint l, 1-based) drives link l; the head link (0) has no joint and counts for joint 1
-        if near.shape[0] == L + 1:
-            near_state = near[1:, :].clone()
-            near_state[0] |= near[0]
-            xy = link_xy_pred[:, 1:, :]
-        else:
-            near_state, xy = near, link_xy_pred
-        groups, objs, first, pair_obj, pair_a, pair_b, member = self._plan(near_state)
-        self.last_groups = groups
+        xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
+        groups, objs, first, pair_obj, pair_a, pair_b, member = self.groups_for(near, L)
         if not groups:
             return torch.zeros(n, dtype=x_new.dtype, device=x_new.device)
         dev = x_new.device

@@ -59,13 +59,17 @@ class FusedPlan:
     sigma_m: float = 0.5
     sigma_o: float = 0.1
     particle_var: float = 0.01  # the Bhattacharyya variances of (3.15), equal (models.densities.shape_likelihood)
+    mnsf: bool = False  # the obstacle factor is DecBC's MNSF (4.19): the native form only
+    sigma_c: float = 0.1
+    reach: float = 0.3
 
 
 def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, str]:
     """``(parts, "")`` when every weight term has a fused form, else ``(None, reason)``.
 
     ``parts`` names the input influence and the measurement terms found (``"input"``,
-    ``"measurement"``); the caller builds the :class:`FusedPlan`.
+    ``"measurement"``); the caller builds the :class:`FusedPlan` (an input influence with the MNSF
+    has a native form only).
     """
     from inference.resampling import stratified, systematic
     from inference.terms import InputInfluence, Measurement
@@ -79,7 +83,7 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
     for t in terms:
         if not t.every_round:
             return None, f"term {t.name!r}: a proposal other than the dynamics"
-        if isinstance(t.fn, InputInfluence) and t.fn.mnsf is None and "input" not in parts and t.sign == 1.0:
+        if isinstance(t.fn, InputInfluence) and "input" not in parts and t.sign == 1.0:
             parts["input"] = t.fn
         elif isinstance(t.fn, Measurement) and "measurement" not in parts and t.sign == 1.0:
             parts["measurement"] = t.fn
@@ -229,6 +233,8 @@ class FusedStep(NearPairs):
 
     def __init__(self, plan: FusedPlan, input_term=None, dtype: torch.dtype = torch.float32,
                  device: torch.device | str = "cpu", compiled: bool = True):
+        if plan.mnsf:
+            raise ValueError("the MNSF (DecBC) has a native fused form only (fused=True or 'native', on the CPU)")
         self.plan, self.input_term = plan, input_term
         self.dtype, self.device = dtype, torch.device(device)
         self._M = layout_matrix(plan.links, dtype=dtype, device=self.device)

@@ -33,7 +33,7 @@ __all__ = ["NativeKernelUnavailable", "NativeStep", "load_kernel", "kernel_sourc
 _SOURCE = Path(__file__).with_name("kernels") / "sis_step.c"
 _FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
 _LIBS = ("-lmvec", "-lm")
-_ABI = 1
+_ABI = 2
 
 
 class NativeKernelUnavailable(RuntimeError):
@@ -41,10 +41,19 @@ class NativeKernelUnavailable(RuntimeError):
 
 
 class _Plan(ctypes.Structure):
-    _fields_ = [(name, ctypes.c_int32) for name in ("n", "links", "dim", "rounds", "stratified", "has_input", "measurement")] + [
+    _fields_ = [(name, ctypes.c_int32) for name in ("n", "links", "dim", "rounds", "stratified", "has_input", "measurement",
+                                                    "mnsf")] + [
         (name, ctypes.c_float) for name in ("ess_threshold", "speed_gain", "turn_gain", "horizon", "omega", "phase_lag",
                                             "link_length", "sigma_a", "sigma_r", "alpha_r", "max_exp", "sigma_m",
-                                            "particle_var", "sigma_o")]
+                                            "particle_var", "sigma_o", "sigma_c", "reach")]
+
+
+class _Groups(ctypes.Structure):
+    """The MNSF's interaction groups of a step (``Groups`` in the C source)."""
+
+    _fields_ = [(name, ctypes.c_int32) for name in ("n_objects", "n_pairs", "n_groups")] + [
+        (name, ctypes.c_void_p) for name in ("obj_x", "obj_y", "obj_r", "first", "pair_obj", "pair_a", "pair_b",
+                                             "group_start", "term")]
 
 
 def kernel_source() -> str:
@@ -107,7 +116,7 @@ def load_kernel() -> ctypes.CDLL:
     P = ctypes.c_void_p
     lib.pgm_sis_step.restype = ctypes.c_int32
     lib.pgm_sis_step.argtypes = [ctypes.POINTER(_Plan), P, P, P, P, P, ctypes.c_int32, P, ctypes.c_int32, P,
-                                 ctypes.c_int32, P, P, P, P, P, P, P, P, P, P, P, P, P, P]
+                                 ctypes.c_int32, P, P, P, P, ctypes.POINTER(_Groups), P, P, P, P, P, P, P, P, P, P]
     lib.pgm_sis_work_floats.restype = lib.pgm_sis_work_ints.restype = ctypes.c_int64
     lib.pgm_sis_work_floats.argtypes = lib.pgm_sis_work_ints.argtypes = [ctypes.POINTER(_Plan)]
     return lib
@@ -132,7 +141,8 @@ class NativeStep(NearPairs):
         self._plan = _Plan(n=plan.n, links=plan.links, dim=plan.dim, rounds=plan.rounds, stratified=int(plan.stratified),
                            has_input=int(geo is not None), measurement=kind, ess_threshold=plan.ess_threshold,
                            sigma_a=plan.sigma_a, sigma_r=plan.sigma_r, alpha_r=plan.alpha_r, max_exp=60.0,
-                           sigma_m=plan.sigma_m, particle_var=plan.particle_var, sigma_o=plan.sigma_o, **g)
+                           sigma_m=plan.sigma_m, particle_var=plan.particle_var, sigma_o=plan.sigma_o,
+                           mnsf=int(plan.mnsf), sigma_c=plan.sigma_c, reach=plan.reach, **g)
         self._plan_ref = ctypes.byref(self._plan)
         self._ws = torch.empty(int(self.lib.pgm_sis_work_floats(self._plan_ref)), dtype=torch.float32)
         self._iws = torch.empty(int(self.lib.pgm_sis_work_ints(self._plan_ref)), dtype=torch.int64)
@@ -150,6 +160,30 @@ class NativeStep(NearPairs):
         kernel's scratch (for checks; NaN and +inf already mapped to -inf)."""
         m = self.plan.n * self.plan.links * self.plan.dim
         return self._ws[:m].reshape(self.plan.n, self.plan.links, self.plan.dim).clone(), self._ws[m: m + self.plan.n].clone()
+
+    def _groups(self, s: Surroundings):
+        """The MNSF's groups for this step as a ``_Groups`` (None: no interacting object), from
+        :meth:`inference.decoupled.MNSF.groups_for` (which also sets its ``last_groups``)."""
+        mnsf = self.input_term.mnsf
+        if not s.obstacles.numel():
+            mnsf.last_groups = []
+            return None
+        if s.link_xy.shape[0] != self.plan.links + 1:
+            raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has "
+                             f"{self.plan.links} joints ({self.plan.links + 1} links)")
+        groups, objs, first, pair_obj, pair_a, pair_b, _ = mnsf.groups_for(self.input_term.mask(s), self.plan.links)
+        if not groups:
+            return None
+        starts = [0]
+        for g in groups:
+            starts.append(starts[-1] + len(g.objects))
+        xy = s.obstacles.index_select(0, objs).to(torch.float32)
+        keep = [xy[:, 0].contiguous(), xy[:, 1].contiguous(), s.radii.index_select(0, objs).to(torch.float32).contiguous(),
+                first.contiguous(), pair_obj.contiguous(), pair_a.contiguous(), pair_b.contiguous(),
+                torch.tensor(starts, dtype=torch.int64), torch.empty(len(objs) * self.plan.n)]
+        out = _Groups(len(objs), pair_obj.numel(), len(groups), *(t.data_ptr() for t in keep))
+        out._keep = keep  # the arrays live as long as the struct that points at them
+        return out
 
     def _format(self, found: tuple[torch.Tensor, ...] | None) -> tuple[torch.Tensor, ...]:
         if found is None:
@@ -175,12 +209,17 @@ class NativeStep(NearPairs):
             hx, hy = s.link_xy[0].tolist()
             tx, ty = (0.0, 0.0) if s.target is None else s.target.tolist()
             yaw = s.link_yaw.to(torch.float32).contiguous()
-            pairs = self._pairs(s)
+            if plan.mnsf:
+                pairs, groups = self._no_pairs, self._groups(s)
+            else:
+                pairs, groups = self._pairs(s), None
             t_on = float(s.target is not None)
             clock = float(s.time)
         else:
             hx = hy = tx = ty = clock = t_on = 0.0
-            yaw, pairs = self._zeros_q[0, :1], self._no_pairs
+            yaw, pairs, groups = self._zeros_q[0, :1], self._no_pairs, None
+            if plan.mnsf:
+                self.input_term.mnsf.last_groups = []
         scalars = torch.tensor([hx, hy, clock, tx, ty, float(observation is not None), t_on])
         state = torch.empty(L, D)
         est_x, next_x = torch.empty(n, L, D), torch.empty(n, L, D)
@@ -190,7 +229,8 @@ class NativeStep(NearPairs):
         rc = self.lib.pgm_sis_step(
             self._plan_ref, x.data_ptr(), log_w.data_ptr(), noise.data_ptr(), offsets.data_ptr(), self._sigma.data_ptr(),
             self._sigma.numel(), scalars.data_ptr(), yaw.numel(), yaw.data_ptr(), pairs[0].numel(), pairs[0].data_ptr(),
-            pairs[1].data_ptr(), pairs[2].data_ptr(), pairs[3].data_ptr(), q.data_ptr(), ws, cdf, iws,
+            pairs[1].data_ptr(), pairs[2].data_ptr(), pairs[3].data_ptr(), None if groups is None else ctypes.byref(groups),
+            q.data_ptr(), ws, cdf, iws,
             state.data_ptr(), est_x.data_ptr(), est_lw.data_ptr(), next_x.data_ptr(), next_lw.data_ptr(), out.data_ptr())
         if rc:
             raise RuntimeError(f"native SIS step failed with code {rc} (plan {plan})")

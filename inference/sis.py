@@ -101,6 +101,7 @@ class JointStateFilter:
             stratified=self.resample is stratified, sigma=sigma,
             geometry=None if inp is None else inp.geometry,
             **({} if inp is None else dict(sigma_a=inp.sigma_a, sigma_r=inp.sigma_r, alpha_r=inp.alpha_r, radius=inp.radius)),
+            **({} if inp is None or inp.mnsf is None else dict(mnsf=True, sigma_c=inp.mnsf.sigma_c, reach=inp.mnsf.reach)),
             **({} if meas is None else dict(measurement=meas.kind, sigma_m=meas.sigma_m, sigma_o=meas.sigma_o)),
         )
         if plan.geometry is not None and plan.geometry.n_joints != self.L:
@@ -111,10 +112,13 @@ class JointStateFilter:
             try:
                 return NativeStep(plan, inp, dtype=self.dtype, device=self.device)
             except NativeKernelUnavailable as e:
-                if fused == "native":
-                    raise ValueError(f"{self.name}: fused='native' is not available: {e}") from None
+                if fused == "native" or plan.mnsf:
+                    raise ValueError(f"{self.name}: fused={fused!r} is not available: {e}") from None
                 self.fused_fallback = str(e)  # fused=True: the compiled torch program instead
-        return FusedStep(plan, inp, dtype=self.dtype, device=self.device, compiled=fused != "eager")
+        try:
+            return FusedStep(plan, inp, dtype=self.dtype, device=self.device, compiled=fused != "eager")
+        except ValueError as e:
+            raise ValueError(f"{self.name}: {e}") from None
 
     def init(self, prior: Prior) -> Estimate:
         """Draw the initial particles from the prior; weights uniform."""

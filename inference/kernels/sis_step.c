@@ -8,6 +8,9 @@
  * degeneracy rule of inference/base.py: NaN and +inf log-factors count as -inf, and a round whose
  * weights are all zero is dropped.
  *
+ * With `mnsf` set, the obstacle factor is DecBC's multi-neural-stimulus function (4.19) over the
+ * step's interaction groups instead (inference.decoupled.MNSF, the same terms).
+ *
  * Arrays are particle-minor (structure of arrays, [row][particle]) inside, so that the loops over
  * particles vectorise; expf/logf/cosf/sinf then come from glibc's vector maths (libmvec).
  */
@@ -24,23 +27,93 @@ __attribute__((simd("notinbranch"))) float sinf(float);
 
 typedef struct {
     int32_t n, links, dim, rounds, stratified, has_input, measurement; /* 0 none, 1 (3.15), 2 (5.2.3) */
+    int32_t mnsf; /* 1: the obstacle factor is the MNSF (4.19) of DecBC instead of (3.14) */
     float ess_threshold;
     float speed_gain, turn_gain, horizon, omega, phase_lag, link_length;
     float sigma_a, sigma_r, alpha_r, max_exp;
     float sigma_m, particle_var, sigma_o;
+    float sigma_c, reach; /* the MNSF's link-constraint and stimulus-propagation (4.15) */
 } Plan;
+
+/* The step's interaction groups for the MNSF (inference.decoupled.MNSF._plan): objects ordered by
+ * group, group g holding objects group_start[g] .. group_start[g+1]-1; per object its centre,
+ * radius and the first (state) link it touches; per consecutive link pair touching an object,
+ * the object and the two state links. */
+typedef struct {
+    int32_t n_objects, n_pairs, n_groups;
+    const float *obj_x, *obj_y, *obj_r;
+    const int64_t *first, *pair_obj, *pair_a, *pair_b, *group_start;
+    float *term; /* scratch [n_objects][n] */
+} Groups;
 
 /* scratch sizes, in floats and in int64 */
 int64_t pgm_sis_work_floats(const Plan *p) { /* x', incr, lw, w; then input_factor's rows */
     return (int64_t)p->n * (p->links * p->dim + 3 + 2 * p->links + 5 * (p->links + 1) + 10);
 }
 int64_t pgm_sis_work_ints(const Plan *p) { return 3 * (int64_t)p->n; }
-int32_t pgm_sis_abi(void) { return 1; }
+int32_t pgm_sis_abi(void) { return 2; }
+
+/* log MNSF (4.19) = sum over groups of log sum over their objects of
+ *   exp( object-link-stimulus of the first link + sum over the object's consecutive link pairs of
+ *        log p(v^b | v^a, o) - log p(v^b | v^a) )
+ * on the predicted link centres cx, cy [links+1][n] (state link l is link l+1); v = x' - x. */
+static void mnsf_factor(const Plan *p, const Groups *g, const float *restrict x, const float *restrict xn,
+                        const float *restrict cx, const float *restrict cy, float *restrict incr)
+{
+    const int n = p->n, L = p->links, D = p->dim, LD = L * D;
+    const float inv_s2 = 1.0f / (p->sigma_r * p->sigma_r), inv_alpha = 1.0f / p->alpha_r, top = p->max_exp;
+    const float inv_c2 = 1.0f / (p->sigma_c * p->sigma_c);
+    for (int c = 0; c < g->n_objects; c++) { /* object-link-stimulus p(o^k | v^0) */
+        const int64_t f = g->first[c] + 1;
+        const float *ux = cx + f * n, *uy = cy + f * n;
+        const float ox = g->obj_x[c], oy = g->obj_y[c], r = g->obj_r[c];
+        float *t = g->term + (int64_t)c * n;
+        for (int i = 0; i < n; i++) {
+            const float ex = ux[i] - ox, ey = uy[i] - oy;
+            float d = sqrtf(ex * ex + ey * ey) - r;
+            d = d > 0.0f ? d : 0.0f;
+            float arg = d * d * inv_s2;
+            arg = arg < top ? arg : top;
+            t[i] = logf(1.0f - expf(-arg) * inv_alpha);
+        }
+    }
+    for (int q = 0; q < g->n_pairs; q++) { /* stimulus-propagation over link-constraint, (4.15) */
+        const int64_t c = g->pair_obj[q], a = g->pair_a[q], b = g->pair_b[q];
+        const float *ux = cx + (b + 1) * n, *uy = cy + (b + 1) * n;
+        const float ox = g->obj_x[c], oy = g->obj_y[c], r = g->obj_r[c];
+        float *t = g->term + c * n;
+        for (int i = 0; i < n; i++) {
+            const float ex = ux[i] - ox, ey = uy[i] - oy;
+            float gap = sqrtf(ex * ex + ey * ey) - r;
+            gap = gap > 0.0f ? gap : 0.0f;
+            const float var = p->sigma_c * p->sigma_c * 0.5f * (1.0f + gap / p->reach);
+            float quad = 0.0f;
+            for (int e = 0; e < D; e++) {
+                const float va = xn[(int64_t)i * LD + a * D + e] - x[(int64_t)i * LD + a * D + e];
+                const float vb = xn[(int64_t)i * LD + b * D + e] - x[(int64_t)i * LD + b * D + e];
+                const float z = vb - va;
+                quad += z * z;
+            }
+            t[i] += -0.5f * quad / var + 0.5f * quad * inv_c2 - 0.5f * (float)D * logf(var * inv_c2);
+        }
+    }
+    for (int k = 0; k < g->n_groups; k++) { /* product over groups of sums over their objects */
+        const int64_t lo = g->group_start[k], hi = g->group_start[k + 1];
+        for (int i = 0; i < n; i++) {
+            float m = -INFINITY;
+            for (int64_t c = lo; c < hi; c++) { const float v = g->term[c * n + i]; m = v > m ? v : m; }
+            if (m == -INFINITY) { incr[i] = -INFINITY; continue; }
+            double acc = 0.0;
+            for (int64_t c = lo; c < hi; c++) acc += exp((double)(g->term[c * n + i] - m));
+            incr[i] += m + (float)log(acc);
+        }
+    }
+}
 
 static void input_factor(const Plan *p, const float *restrict xn, const float *restrict sc, int32_t n_yaw,
                          const float *restrict yaw, int32_t P, const int64_t *restrict pair_link,
                          const float *restrict pair_x, const float *restrict pair_y, const float *restrict pair_r,
-                         float *restrict incr, float *restrict ws)
+                         const Groups *groups, const float *restrict x, float *restrict incr, float *restrict ws)
 {
     const int n = p->n, L = p->links, D = p->dim, K = L + 1;
     float *restrict amp = ws, *restrict off = amp + (int64_t)L * n;
@@ -109,6 +182,10 @@ static void input_factor(const Plan *p, const float *restrict xn, const float *r
             oy[i] = hy[i] - half * (2.0f * sy[i] - uy[i] - dy[i]);
         }
     }
+    if (p->mnsf) {
+        if (groups && groups->n_groups) mnsf_factor(p, groups, x, xn, cx, cy, incr);
+        return;
+    }
     /* (3.14) over the near pairs */
     const float inv_s2 = 1.0f / (p->sigma_r * p->sigma_r), inv_alpha = 1.0f / p->alpha_r, top = p->max_exp;
     for (int q = 0; q < P; q++) {
@@ -131,7 +208,8 @@ int32_t pgm_sis_step(const Plan *p, const float *restrict x, const float *restri
                      const float *restrict offsets, const float *restrict sigma, int32_t n_sigma,
                      const float *restrict scalars, int32_t n_yaw, const float *restrict yaw, int32_t P,
                      const int64_t *restrict pair_link, const float *restrict pair_x, const float *restrict pair_y,
-                     const float *restrict pair_r, const float *restrict q, float *restrict ws, double *restrict cdf,
+                     const float *restrict pair_r, const Groups *groups, const float *restrict q, float *restrict ws,
+                     double *restrict cdf,
                      int64_t *restrict iws, float *restrict state, float *restrict est_x, float *restrict est_lw,
                      float *restrict next_x, float *restrict next_lw, float *restrict out)
 {
@@ -150,7 +228,7 @@ int32_t pgm_sis_step(const Plan *p, const float *restrict x, const float *restri
     }
     for (int i = 0; i < n; i++) incr[i] = 0.0f;
     if (p->has_input)
-        input_factor(p, xn, scalars, n_yaw, yaw, P, pair_link, pair_x, pair_y, pair_r, incr, scratch);
+        input_factor(p, xn, scalars, n_yaw, yaw, P, pair_link, pair_x, pair_y, pair_r, groups, x, incr, scratch);
     if (p->measurement && scalars[5] != 0.0f) {
         const float v8 = 1.0f / (8.0f * p->particle_var), im = 1.0f / (p->sigma_m * p->sigma_m);
         const float ig = 0.5f / (p->sigma_o * p->sigma_o);

@@ -59,7 +59,7 @@ class BayesianSettings:
     params: dict[str, Any] = field(default_factory=dict)
     horizon: float = 1.0  # s: how far ahead the kinematic model predicts the links
     seed: int = 0
-    fused: bool | str = False  # CenBC only: the fused SIS step (inference.compile_filter(fused=...))
+    fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
 
     def __post_init__(self) -> None:
         if not (isinstance(self.particles, int) and self.particles >= 1):
@@ -121,8 +121,8 @@ class BayesianController(GaitController):
         self.name = name
         self.backend = BAYESIAN[name]
         self.settings = settings or BayesianSettings()
-        if self.settings.fused is not False and self.backend != "sis":
-            raise ControllerError(f"{name}: the fused step exists for cenbc (the sis backend) only, not {self.backend}")
+        if self.settings.fused is not False and self.backend == "distributed":
+            raise ControllerError(f"{name}: the fused step exists for cenbc and decbc, not for the distributed backend")
         self._geometry = geometry
         self.device = device
         self.filter = None

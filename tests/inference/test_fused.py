@@ -43,8 +43,8 @@ def native_available():
 needs_native = pytest.mark.skipif(not native_available(), reason="no C compiler to build the native step")
 
 
-def make(fused, L=6, n=300, **kw):
-    f = inference.compile(snake_model(L), backend="sis", particles=n, geometry=SnakeGeometry(n_joints=L), check=False,
+def make(fused, L=6, n=300, backend="sis", **kw):
+    f = inference.compile(snake_model(L), backend=backend, particles=n, geometry=SnakeGeometry(n_joints=L), check=False,
                           fused=fused, seed=3, **kw)
     f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
     return f
@@ -163,6 +163,43 @@ def test_fused_forms_apply_the_degeneracy_rule(form):
     assert_agree(ea, eb, generic, fused)
 
 
+def near_scene(L, seed):
+    """Obstacles beside the body, several links each: the MNSF forms groups of one and more objects."""
+    g = torch.Generator().manual_seed(seed)
+    xy = torch.stack([torch.tensor([-0.201 * i, 0.0]) for i in range(L + 1)])
+    along = -0.201 * L * torch.rand(5, generator=g)
+    side = torch.where(torch.rand(5, generator=g) < 0.5, -1.0, 1.0) * (0.12 + 0.1 * torch.rand(5, generator=g))
+    obstacles = torch.cat([torch.stack([along, side], dim=1), torch.tensor([[9.0, 9.0]])])
+    return Surroundings(xy, 0.05 * torch.randn(L + 1, generator=g), 0.2, torch.tensor([3.0, 0.2]), obstacles,
+                        torch.full((6,), 0.05))
+
+
+@needs_native
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_native_decbc_step_equals_the_generic_mnsf(seed):
+    generic, fused = make(False, backend="decoupled", L=8), make("native", backend="decoupled", L=8)
+    s, q = near_scene(8, seed), torch.full((8, 2), 0.3)
+    x_new, got = fused_log_factor(fused, generic.particles, q, s)
+    want = generic_log_factor(generic, x_new, generic.particles, q, s)
+    groups = generic.terms[0].fn.mnsf.last_groups
+    assert groups and groups == fused.fused.input_term.mnsf.last_groups
+    assert any(len(g.objects) > 1 or len(g.links) > 1 for g in groups)
+    torch.testing.assert_close(got, want, atol=1e-3, rtol=1e-4)
+    for _ in range(3):
+        ea, eb = step_both(generic, fused, q, s)
+        assert_agree(ea, eb, generic, fused)
+
+
+@needs_native
+def test_native_decbc_without_interacting_objects_is_plain_propagation():
+    generic, fused = make(False, backend="decoupled"), make("native", backend="decoupled")
+    far = Surroundings(scene(6).link_xy, torch.zeros(7), 0.0, torch.tensor([2.0, 0.0]), torch.tensor([[50.0, 50.0]]),
+                       torch.tensor([0.1]))
+    ea, eb = step_both(generic, fused, torch.full((6, 2), 0.3), far)
+    assert fused.fused.input_term.mnsf.last_groups == []
+    assert_agree(ea, eb, generic, fused)
+
+
 @needs_native
 def test_native_step_matches_the_generic_one_at_larger_sizes():
     generic, fused = make(False, L=16, n=2000), make("native", L=16, n=2000)
@@ -201,8 +238,11 @@ def test_every_form_names_surroundings_of_another_robot(form):
 
 
 def test_fused_refuses_what_it_cannot_fuse_and_says_why():
-    with pytest.raises(CompileError, match="sis backend only"):
-        inference.compile(snake_model(4), backend="decoupled", particles=10, geometry=SnakeGeometry(n_joints=4), fused=True)
+    with pytest.raises(CompileError, match="not 'distributed'"):
+        inference.compile(snake_model(4), backend="distributed", particles=10, geometry=SnakeGeometry(n_joints=4), fused=True)
+    for form in ("eager", "compiled"):
+        with pytest.raises(CompileError, match="MNSF .DecBC. has a native fused form only"):
+            make(form, backend="decoupled")
     with pytest.raises(CompileError, match="resampler 'multinomial'"):
         make("eager", resampler="multinomial")
     with pytest.raises(CompileError, match="has no fused form"):
