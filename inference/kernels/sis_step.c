@@ -53,6 +53,17 @@ int64_t pgm_sis_work_floats(const Plan *p) { /* x', incr, lw, w; then input_fact
 int64_t pgm_sis_work_ints(const Plan *p) { return 3 * (int64_t)p->n; }
 int32_t pgm_sis_abi(void) { return 2; }
 
+/* (3.14) for one (link, obstacle) pair: log(1 - exp(-min(d^2 / sigma_r^2, top)) / alpha_r), d the
+ * distance from the link centre (ex, ey from the obstacle's centre) to the obstacle's edge */
+static inline float repulsion(float ex, float ey, float r, float inv_s2, float inv_alpha, float top)
+{
+    float d = sqrtf(ex * ex + ey * ey) - r;
+    d = d > 0.0f ? d : 0.0f;
+    float arg = d * d * inv_s2;
+    arg = arg < top ? arg : top;
+    return logf(1.0f - expf(-arg) * inv_alpha);
+}
+
 /* log MNSF (4.19) = sum over groups of log sum over their objects of
  *   exp( object-link-stimulus of the first link + sum over the object's consecutive link pairs of
  *        log p(v^b | v^a, o) - log p(v^b | v^a) )
@@ -68,14 +79,7 @@ static void mnsf_factor(const Plan *p, const Groups *g, const float *restrict x,
         const float *ux = cx + f * n, *uy = cy + f * n;
         const float ox = g->obj_x[c], oy = g->obj_y[c], r = g->obj_r[c];
         float *t = g->term + (int64_t)c * n;
-        for (int i = 0; i < n; i++) {
-            const float ex = ux[i] - ox, ey = uy[i] - oy;
-            float d = sqrtf(ex * ex + ey * ey) - r;
-            d = d > 0.0f ? d : 0.0f;
-            float arg = d * d * inv_s2;
-            arg = arg < top ? arg : top;
-            t[i] = logf(1.0f - expf(-arg) * inv_alpha);
-        }
+        for (int i = 0; i < n; i++) t[i] = repulsion(ux[i] - ox, uy[i] - oy, r, inv_s2, inv_alpha, top);
     }
     for (int q = 0; q < g->n_pairs; q++) { /* stimulus-propagation over link-constraint, (4.15) */
         const int64_t c = g->pair_obj[q], a = g->pair_a[q], b = g->pair_b[q];
@@ -193,14 +197,7 @@ static void input_factor(const Plan *p, const float *restrict xn, const float *r
         if (l < 0 || l >= K) continue; /* checked in Python; never read out of bounds */
         const float *ux = cx + l * n, *uy = cy + l * n;
         const float ox = pair_x[q], oy = pair_y[q], r = pair_r[q];
-        for (int i = 0; i < n; i++) {
-            const float ex = ux[i] - ox, ey = uy[i] - oy;
-            float gap = sqrtf(ex * ex + ey * ey) - r;
-            gap = gap > 0.0f ? gap : 0.0f;
-            float arg = gap * gap * inv_s2;
-            arg = arg < top ? arg : top;
-            incr[i] += logf(1.0f - expf(-arg) * inv_alpha);
-        }
+        for (int i = 0; i < n; i++) incr[i] += repulsion(ux[i] - ox, uy[i] - oy, r, inv_s2, inv_alpha, top);
     }
 }
 
