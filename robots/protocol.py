@@ -11,7 +11,7 @@ from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["DetectedObject", "Observation", "Robot", "ClosedOnExit"]
+__all__ = ["DetectedObject", "Observation", "Robot", "ClosedOnExit", "checked_command"]
 
 
 @dataclass(frozen=True)
@@ -92,3 +92,14 @@ class ClosedOnExit:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def checked_command(joint_angles, n_joints: int) -> np.ndarray:
+    """A command as ``[n_joints]`` float angles (rad); a wrong shape or a non-finite angle is refused
+    with a ``ValueError`` that names the joints (what every :class:`Robot`'s ``command`` does first)."""
+    q = np.asarray(joint_angles, dtype=float)
+    if q.shape != (n_joints,):
+        raise ValueError(f"command needs {n_joints} joint angles, got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"command contains non-finite joint angles at joints {np.flatnonzero(~np.isfinite(q)) + 1}")
+    return q

@@ -30,7 +30,7 @@ import numpy as np
 
 from robots.jaw_i.control_table import OPERATING_MODES, XL430_W250, radians_to_ticks, ticks_to_radians
 from robots.jaw_i.driver import BusError, XL430Bus
-from robots.protocol import ClosedOnExit, Observation
+from robots.protocol import ClosedOnExit, Observation, checked_command
 
 __all__ = ["Calibration", "JawI", "BusLost", "chain_poses", "calibrate_straight"]
 
@@ -206,11 +206,7 @@ class JawI(ClosedOnExit):
 
     def command(self, joint_angles: np.ndarray) -> None:
         """Clamp, rate-limit and send the goal positions in one SYNC_WRITE; NaN is refused."""
-        q = np.asarray(joint_angles, dtype=float)
-        if q.shape != (self.n_joints,):
-            raise ValueError(f"command needs {self.n_joints} joint angles, got shape {q.shape}")
-        if not np.all(np.isfinite(q)):
-            raise ValueError(f"command contains non-finite joint angles at joints {np.flatnonzero(~np.isfinite(q)) + 1}")
+        q = checked_command(joint_angles, self.n_joints)
         with self._lock:
             if self.watchdog_tripped:
                 raise BusLost("the watchdog disabled the torque (no command in time); reset() to start again")

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from robots.errors import RobotError, SceneError
-from robots.protocol import ClosedOnExit, DetectedObject, Observation
+from robots.protocol import ClosedOnExit, DetectedObject, Observation, checked_command
 from robots.sim.mjcf import actuator_name, joint_name, link_body, scene_xml
 from robots.sim.presets import RobotPreset, make_robot
 from robots.sim.scenes import Scene, load_scene
@@ -164,11 +164,7 @@ class SnakeSim(ClosedOnExit):
 
     def command(self, joint_angles: np.ndarray) -> None:
         """Set the joint-angle targets (rad), clamped to the joint limits; NaN is refused."""
-        q = np.asarray(joint_angles, dtype=float)
-        if q.shape != (self.n_joints,):
-            raise ValueError(f"command needs {self.n_joints} joint angles, got shape {q.shape}")
-        if not np.all(np.isfinite(q)):
-            raise ValueError(f"command contains non-finite joint angles at joints {np.flatnonzero(~np.isfinite(q)) + 1}")
+        q = checked_command(joint_angles, self.n_joints)
         lim = self.robot.joint_limit
         clipped = np.clip(q, -lim, lim)
         if np.any(clipped != q):
