@@ -57,6 +57,15 @@ OVERLOAD_BIT = 1 << 5
 STALL_TORQUE = 1.4  # N m: what a present load of 100 % stands for
 
 
+#: the control table's other values at power-up (XL430-W250 e-manual defaults, a servo at rest)
+_FACTORY = {
+    "firmware_version": 46, "operating_mode": 3, "protocol_type": 2, "temperature_limit": 72,
+    "max_voltage_limit": 140, "min_voltage_limit": 60, "velocity_limit": 265, "max_position_limit": 4095,
+    "min_position_limit": 0, "shutdown": 52, "status_return_level": 2, "position_p_gain": 800,
+    "present_input_voltage": 120, "present_temperature": 30,
+}
+
+
 @dataclass
 class Faults:
     """Probabilities per instruction (0..1), and servos that are dead or overloaded (by ID)."""
@@ -79,23 +88,8 @@ class _Servo:
     def __init__(self, dxl_id: int, baud_index: int) -> None:
         self.mem = bytearray(256)
         self.id = dxl_id
-        self.put("model_number", MODEL_NUMBER)
-        self.put("firmware_version", 46)
-        self.put("id", dxl_id)
-        self.put("baud_rate", baud_index)
-        self.put("operating_mode", 3)
-        self.put("protocol_type", 2)
-        self.put("temperature_limit", 72)
-        self.put("max_voltage_limit", 140)
-        self.put("min_voltage_limit", 60)
-        self.put("velocity_limit", 265)
-        self.put("max_position_limit", 4095)
-        self.put("min_position_limit", 0)
-        self.put("shutdown", 52)
-        self.put("status_return_level", 2)
-        self.put("position_p_gain", 800)
-        self.put("present_input_voltage", 120)
-        self.put("present_temperature", 30)
+        for name, value in {"model_number": MODEL_NUMBER, "id": dxl_id, "baud_rate": baud_index, **_FACTORY}.items():
+            self.put(name, value)
 
     def put(self, name: str, value: int) -> None:
         r = XL430_W250[name]
