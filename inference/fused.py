@@ -54,7 +54,6 @@ class FusedPlan:
     sigma_a: float = 2.0
     sigma_r: float = 0.15
     alpha_r: float = 1.05
-    radius: float = 0.3  # the near-pair rule: applied where the pairs are gathered (InputInfluence.near_pairs)
     measurement: str | None = None  # "bhattacharyya" | "gaussian" | None
     sigma_m: float = 0.5
     sigma_o: float = 0.1

@@ -133,7 +133,7 @@ class NativeStep(NearPairs):
         if plan.geometry is not None and plan.dim != 2:
             raise NativeKernelUnavailable(f"the input factor needs the state (amplitude, offset), dim 2, not {plan.dim}")
         self.lib = load_kernel()
-        self.plan, self.input_term, self.dtype = plan, input_term, dtype
+        self.plan, self.input_term = plan, input_term
         geo = plan.geometry
         g = dict(speed_gain=geo.speed_gain, turn_gain=geo.turn_gain, horizon=geo.horizon, omega=geo.omega,
                  phase_lag=geo.phase_lag, link_length=geo.link_length) if geo is not None else {}

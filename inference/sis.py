@@ -100,7 +100,7 @@ class JointStateFilter:
             n=self.n, links=self.L, dim=self.D, rounds=self.rounds, ess_threshold=self.ess_threshold,
             stratified=self.resample is stratified, sigma=sigma,
             geometry=None if inp is None else inp.geometry,
-            **({} if inp is None else dict(sigma_a=inp.sigma_a, sigma_r=inp.sigma_r, alpha_r=inp.alpha_r, radius=inp.radius)),
+            **({} if inp is None else dict(sigma_a=inp.sigma_a, sigma_r=inp.sigma_r, alpha_r=inp.alpha_r)),
             **({} if inp is None or inp.mnsf is None else dict(mnsf=True, sigma_c=inp.mnsf.sigma_c, reach=inp.mnsf.reach)),
             **({} if meas is None else dict(measurement=meas.kind, sigma_m=meas.sigma_m, sigma_o=meas.sigma_o)),
         )
