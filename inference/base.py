@@ -9,11 +9,12 @@ weights before it are kept), the estimate is flagged ``recovered=True`` and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import torch
 
-__all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights"]
+__all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_objects", "positive_int"]
 
 
 @dataclass(frozen=True)
@@ -24,10 +25,19 @@ class Prior:
     std: torch.Tensor
 
     def __post_init__(self) -> None:
+        for name in ("mean", "std"):
+            value = getattr(self, name)
+            if not isinstance(value, torch.Tensor):
+                try:
+                    object.__setattr__(self, name, torch.as_tensor(value, dtype=torch.float32))
+                except (TypeError, ValueError, RuntimeError) as err:
+                    raise ValueError(f"prior {name} must be an [L, D] array of numbers: {err}") from None
         if self.mean.shape != self.std.shape or self.mean.dim() != 2:
             raise ValueError(f"prior mean and std must both be [L, D], got {tuple(self.mean.shape)} and {tuple(self.std.shape)}")
-        if not (torch.all(torch.isfinite(self.mean)) and torch.all(self.std >= 0)):
-            raise ValueError("prior mean must be finite and std non-negative")
+        if not bool(torch.isfinite(self.mean).all()):
+            raise ValueError("prior mean must be finite (no NaN or inf)")
+        if not bool((torch.isfinite(self.std) & (self.std >= 0)).all()):
+            raise ValueError(f"prior std must be finite and non-negative, got {self.std.tolist()}")
 
 
 @dataclass(frozen=True)
@@ -45,6 +55,39 @@ class Surroundings:
     target: torch.Tensor | None = None
     obstacles: torch.Tensor = field(default_factory=lambda: torch.zeros(0, 2))
     radii: torch.Tensor = field(default_factory=lambda: torch.zeros(0))
+
+    def __post_init__(self) -> None:
+        def bad(name: str, want: str, got: object) -> ValueError:
+            shape = tuple(got.shape) if isinstance(got, torch.Tensor) else type(got).__name__
+            return ValueError(f"Surroundings.{name} must be {want}, got {shape}")
+
+        for name in ("link_xy", "link_yaw", "obstacles", "radii", "target"):
+            value = getattr(self, name)
+            if value is None and name == "target":
+                continue
+            if not isinstance(value, torch.Tensor):
+                raise bad(name, "a torch tensor", value)
+            if not value.is_floating_point():
+                raise ValueError(f"Surroundings.{name} must hold floating-point numbers, got {value.dtype}")
+        links = self.link_xy.shape[0] if self.link_xy.dim() == 2 else -1
+        if self.link_xy.dim() != 2 or self.link_xy.shape[1] != 2 or links < 1:
+            raise bad("link_xy", "[links, 2] (x, y of each link centre, m)", self.link_xy)
+        if self.link_yaw.shape != (links,):
+            raise bad("link_yaw", f"[{links}] (one heading per link, rad)", self.link_yaw)
+        if self.target is not None and self.target.shape != (2,):
+            raise bad("target", "[2] (x, y in m) or None", self.target)
+        if self.obstacles.dim() != 2 or self.obstacles.shape[1] != 2:
+            raise bad("obstacles", "[K, 2] (x, y of each obstacle, m)", self.obstacles)
+        if self.radii.shape != (self.obstacles.shape[0],):
+            raise bad("radii", f"[{self.obstacles.shape[0]}] (one radius per obstacle, m)", self.radii)
+        if not isinstance(self.time, (int, float)) or isinstance(self.time, bool) or not math.isfinite(self.time):
+            raise ValueError(f"Surroundings.time must be a finite number of seconds, got {self.time!r}")
+        for name in ("link_xy", "link_yaw", "target", "obstacles", "radii"):
+            value = getattr(self, name)
+            if value is not None and value.numel() and not bool(torch.isfinite(value).all()):
+                raise ValueError(f"Surroundings.{name} holds NaN or inf")
+        if self.radii.numel() and bool((self.radii < 0).any()):
+            raise ValueError("Surroundings.radii must be non-negative")
 
     def to(self, device: torch.device | str, dtype: torch.dtype) -> Surroundings:
         """These surroundings on ``device`` in ``dtype``: ``self`` when they are there already (so
@@ -69,6 +112,22 @@ class Estimate:
     resampled: bool = False
     recovered: bool = False
     info: dict = field(default_factory=dict)
+
+
+def positive_int(name: str, value: object) -> int:
+    """``value`` if it is an integer of at least 1 (not a bool, not 2.5); else a ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return value
+
+
+def checked_objects(objects: object) -> Surroundings | None:
+    """``objects`` as a step takes them: None or :class:`Surroundings` (whose shapes were checked
+    when they were made); anything else is refused, naming what it is. (Whether they belong to
+    the filter's robot is checked by the factors that use the link poses.)"""
+    if objects is not None and not isinstance(objects, Surroundings):
+        raise TypeError(f"objects must be inference.base.Surroundings or None, got {type(objects).__name__}")
+    return objects
 
 
 def guard_log_weights(before: torch.Tensor, after: torch.Tensor, dim: int = -1) -> tuple[torch.Tensor, torch.Tensor]:

@@ -25,7 +25,7 @@ from inference.sis import JointStateFilter, WeightTerm
 from inference.terms import InputInfluence, Measurement
 from models.chain_graph import ChainGraph
 from models.dbn import DBN, TemporalModel
-from models.densities import RandomWalk
+from models.densities import RandomWalk, check_density_params
 from models.errors import GraphError
 from models.kinematics import SnakeGeometry
 
@@ -224,18 +224,26 @@ def compile_filter(
         model = thesis_model(model)  # type: ignore[assignment]
     if not isinstance(model, DBN):
         raise CompileError(f"compile needs a DBN template (not a view such as {type(model).__name__})")
-    if particles < 1:
-        raise CompileError(f"particles must be positive, got {particles}")
+    if not (isinstance(particles, int) and not isinstance(particles, bool) and particles >= 1):
+        raise CompileError(f"particles must be a positive integer, got {particles!r}")
+    if not (isinstance(rounds, int) and not isinstance(rounds, bool) and rounds >= 1):
+        raise CompileError(f"rounds must be a positive integer, got {rounds!r}")
     if measurement not in ("bhattacharyya", "gaussian"):
         raise CompileError(f"measurement must be 'bhattacharyya' (3.15) or 'gaussian' (5.2.3), got {measurement!r}")
     p = {"sigma_a": 2.0, "sigma_r": 0.15, "alpha_r": 1.05, "sigma_m": 0.5, "sigma_o": 0.1, "sigma_c": 0.1, "radius": 0.3}
-    unknown = set(params or {}) - set(p)
-    if unknown:
-        raise CompileError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(p)}")
-    p.update(params or {})
+    try:
+        p.update(check_density_params(params))
+    except ValueError as err:
+        raise CompileError(str(err)) from None
     roles = model_roles(model)
-    if backend == "distributed" and roles.plate is None:
-        raise CompileError(f"the distributed backend needs the state {roles.state} on a plate of links")
+    if backend == "distributed":
+        if roles.plate is None:
+            raise CompileError(f"the distributed backend needs the state {roles.state} on a plate of links")
+        off = [v for v in (*roles.inputs, roles.observation) if v is not None and model.variables[v].plate != roles.plate]
+        if off:
+            where = ", ".join(f"{v} on {model.variables[v].plate or 'no plate'}" for v in off)
+            raise CompileError(f"the distributed backend runs one filter per member of plate {roles.plate!r}, so every input "
+                               f"and observation must be on that plate too (one per link); {model.name} has {where}")
     checked: list[str] = []
     if check:
         view = model.decompose(roles.plate) if backend == "distributed" else model

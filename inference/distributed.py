@@ -20,7 +20,7 @@ from collections.abc import Iterable
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, guard_log_weights
+from inference.base import Estimate, Prior, Surroundings, checked_objects, guard_log_weights, positive_int
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from models.densities import RandomWalk, gaussian_observation
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
@@ -64,6 +64,8 @@ class DistributedFilter:
         predictor: str = "body",
         link_index: list[int] | None = None,
     ) -> None:
+        positive_int("particles", n_particles)
+        positive_int("state_dim", state_dim)
         if predictor not in ("body", "local"):
             raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")
         self.predictor = predictor
@@ -133,12 +135,21 @@ class DistributedFilter:
             recv, send = recv[keep], send[keep]
         if recv.numel() == 0:
             return out
-        per_pair = self.n * self.n * x.element_size() * 3  # the [N, N'] distances, their log-terms, logsumexp
-        chunk = max(1, self.chunk_bytes // per_pair)
-        self.peak_message_bytes = max(self.peak_message_bytes, min(chunk, recv.numel()) * per_pair)
-        for s in range(0, recv.numel(), chunk):
-            r, j = recv[s : s + chunk], send[s : s + chunk]
-            out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self.sigma_c))
+        per_row = self.n * x.element_size() * 3  # one receiving particle: its N' distances, log-terms, logsumexp
+        per_pair = self.n * per_row
+        if per_pair <= self.chunk_bytes:  # whole pairs per chunk
+            chunk = self.chunk_bytes // per_pair
+            self.peak_message_bytes = max(self.peak_message_bytes, min(chunk, recv.numel()) * per_pair)
+            for s in range(0, recv.numel(), chunk):
+                r, j = recv[s : s + chunk], send[s : s + chunk]
+                out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self.sigma_c))
+            return out
+        rows = max(1, self.chunk_bytes // per_row)  # one pair is too big: blocks of its receiving particles
+        self.peak_message_bytes = max(self.peak_message_bytes, rows * per_row)
+        for r, j in zip(recv.tolist(), send.tolist(), strict=True):
+            sender = log_w[j] + obs_lp[j]
+            for s in range(0, self.n, rows):
+                out[r, s : s + rows] += message(x[r, s : s + rows][None], x[j][None], sender[None], self.sigma_c)[0]
         return out
 
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
@@ -196,6 +207,7 @@ class DistributedFilter:
              failed: Iterable[int] = ()) -> Estimate:
         """One step for every link at once; ``failed`` links send no message this step."""
         failed = {int(j) for j in failed}
+        objects = checked_objects(objects)
         x_new, prev, obs_lp = self.propagate(observation)
         missing = sorted({(i, j) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed}) if failed else []
         return self.weigh(self.messages(x_new, prev, obs_lp, failed), objects, missing)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, guard_log_weights
+from inference.base import Estimate, Prior, Surroundings, checked_objects, guard_log_weights, positive_int
 from inference.resampling import get_resampler, normalise_log_weights
 from models.densities import RandomWalk
 
@@ -61,8 +61,8 @@ class JointStateFilter:
         name: str = "sis",
         fused: bool | str = False,
     ) -> None:
-        if n_particles < 1 or n_links < 1 or rounds < 1:
-            raise ValueError(f"need particles >= 1, links >= 1, rounds >= 1; got {n_particles}, {n_links}, {rounds}")
+        for what, value in (("particles", n_particles), ("links", n_links), ("rounds", rounds), ("state_dim", state_dim)):
+            positive_int(what, value)
         if not 0.0 <= ess_threshold <= 1.0:
             raise ValueError(f"ess_threshold must be in [0, 1], got {ess_threshold}")
         self.n, self.L, self.D = n_particles, n_links, state_dim
@@ -157,6 +157,7 @@ class JointStateFilter:
                 raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(observation.shape)}")
             if not math.isfinite(float(observation.sum())):  # one reduction: any NaN or inf makes the sum so
                 observation = None  # a lost reading: weight by the other factors only
+        objects = checked_objects(objects)
         if objects is not None:
             objects = objects.to(self.device, self.dtype)
         if self.fused is not None:

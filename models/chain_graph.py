@@ -334,16 +334,13 @@ class ChainGraph:
             if comp_of[a] == comp_of[b]:
                 back = self._undirected_path(b, a)
                 self._raise_cycle([(a, "->", b)] + _lines(back))
-        dag = nx.DiGraph()
         witness_edge: dict[tuple[int, int], tuple[str, str]] = {}
         for a, b in self.directed_edges:
-            key = (comp_of[a], comp_of[b])
-            witness_edge.setdefault(key, (a, b))
-            dag.add_edge(*key)
-        try:
-            cycle = nx.find_cycle(dag)
-        except nx.NetworkXNoCycle:
+            witness_edge.setdefault((comp_of[a], comp_of[b]), (a, b))
+        if _acyclic(len(self._raw_components), witness_edge):  # linear; networkx's find_cycle is not when there is none
             return
+        dag = nx.DiGraph(list(witness_edge))
+        cycle = nx.find_cycle(dag)
         steps: list[tuple[str, str, str]] = []
         arrows = [witness_edge[(u, v)] for u, v, *_ in cycle]
         for i, (a, b) in enumerate(arrows):
@@ -357,6 +354,25 @@ class ChainGraph:
         text = steps[0][0] + "".join(f" {kind} {b}" for _, kind, b in steps)
         nodes = tuple(s[0] for s in steps) + (steps[0][0],)
         raise PartiallyDirectedCycleError(f"partially directed cycle: {text}", nodes)
+
+
+def _acyclic(n: int, edges: Iterable[tuple[int, int]]) -> bool:
+    """Whether the directed graph on ``0..n-1`` with ``edges`` has no cycle (Kahn's algorithm)."""
+    out: list[list[int]] = [[] for _ in range(n)]
+    indegree = [0] * n
+    for a, b in edges:
+        out[a].append(b)
+        indegree[b] += 1
+    ready = [i for i in range(n) if indegree[i] == 0]
+    done = 0
+    while ready:
+        v = ready.pop()
+        done += 1
+        for u in out[v]:
+            indegree[u] -= 1
+            if indegree[u] == 0:
+                ready.append(u)
+    return done == n
 
 
 def _lines(path: list[str]) -> list[tuple[str, str, str]]:

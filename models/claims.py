@@ -35,7 +35,7 @@ from functools import lru_cache
 from models.chain_graph import ChainGraph
 from models.errors import ClaimError, UnknownNodeError
 from models.notation import Claim, Ref, parse_claim
-from models.separation import Witness, separated, witness
+from models.separation import Witness, witness
 
 __all__ = ["IndependenceTest", "ClaimInstance", "ClaimResult", "check_claim", "resolve"]
 
@@ -154,6 +154,9 @@ def _ranges(values: list[int]) -> str:
 @dataclass(frozen=True)
 class _NameIndex:
     by_var: dict[str, list[tuple[tuple[int, ...], str]]]
+    by_first: dict[str, dict[int, list[tuple[tuple[int, ...], str]]]]  # variable -> first index (the slice) -> entries
+    rank: dict[str, int]  # variable -> the most indices its nodes have
+    members: dict[str, tuple[int, int]]  # variable -> (first, last) second index (the plate member), where there is one
 
     @property
     def variables(self) -> list[str]:
@@ -171,7 +174,19 @@ def _name_index(g: ChainGraph) -> _NameIndex:
             continue
         idx = tuple(int(v) for v in m.group(2).split(",")) if m.group(2) else ()
         by_var.setdefault(m.group(1), []).append((idx, n))
-    index = _NameIndex(by_var)
+    by_first: dict[str, dict[int, list[tuple[tuple[int, ...], str]]]] = {}
+    for var, entries in by_var.items():
+        groups = by_first.setdefault(var, {})
+        for entry in entries:
+            if entry[0]:
+                groups.setdefault(entry[0][0], []).append(entry)
+    rank = {var: max(len(idx) for idx, _ in entries) for var, entries in by_var.items()}
+    members = {}
+    for var, entries in by_var.items():
+        seconds = [idx[1] for idx, _ in entries if len(idx) >= 2]
+        if seconds:
+            members[var] = (min(seconds), max(seconds))
+    index = _NameIndex(by_var, by_first, rank, members)
     g.__dict__["_claim_name_index"] = index
     return index
 
@@ -192,6 +207,24 @@ def _variable(index: _NameIndex, ref: Ref, text: str) -> str:
     )
 
 
+def _check_index_range(g: ChainGraph, var: str, members: tuple[int, int] | None, example: str, ref: Ref,
+                       bounds: list[tuple[int, int]], text: str) -> None:
+    """Refuse an index that names what cannot exist (rather than let the claim hold vacuously): a
+    single time slice before slice 0, and a literal plate member outside the plate (as
+    :meth:`DBN.add` refuses it). A symbolic neighbour such as ``l+1`` past the last member names
+    no node, as in edge templates."""
+    where = f"{ref} (at position {ref.pos} of {text!r})"
+    if ref.indices and ref.indices[0].stop is None and bounds[0][0] < 0:
+        raise ClaimError(f"{where} names slice {bounds[0][0]}, before the first slice 0; check the claim for larger t")
+    if len(ref.indices) >= 2 and ref.indices[1].is_literal and members is not None:
+        lo, hi = bounds[1]
+        first, last = members
+        if lo < first or hi > last:
+            plate = g.attributes(example).get("plate")
+            name = f"plate {plate!r}" if plate else f"the members of {var}"
+            raise ClaimError(f"{where}: {name} has members {first}..{last}")
+
+
 def resolve(g: ChainGraph, refs: Iterable[Ref], bindings: Mapping[str, int], text: str = "") -> tuple[str, ...]:
     """The graph's nodes that the references name under ``bindings``, in graph order."""
     index = _name_index(g)
@@ -208,15 +241,23 @@ def resolve(g: ChainGraph, refs: Iterable[Ref], bindings: Mapping[str, int], tex
         var = _variable(index, ref, text)
         entries = index.by_var[var]
         bounds = [item.bounds(bindings) for item in ref.indices]
-        max_rank = max(len(idx) for idx, _ in entries)
+        max_rank = index.rank[var]
         if len(bounds) > max_rank:
             raise ClaimError(
                 f"{ref} (at position {ref.pos} of {text!r}) has {len(bounds)} indices; "
                 f"the nodes of {var} have at most {max_rank}"
             )
+        _check_index_range(g, var, index.members.get(var), entries[0][1], ref, bounds, text)
+        if bounds:  # only the entries at the slices named (the index keeps them by their first index)
+            lo0, hi0 = bounds[0]
+            by_first = index.by_first[var]
+            firsts = range(lo0, hi0 + 1) if hi0 - lo0 < len(by_first) else sorted(by_first)
+            candidates = [e for f in firsts for e in by_first.get(f, ())]
+        else:
+            candidates = entries
         hits = [
             n
-            for idx, n in entries
+            for idx, n in candidates
             if len(idx) >= len(bounds) and all(lo <= idx[k] <= hi for k, (lo, hi) in enumerate(bounds))
         ]
         if not hits and all(item.is_literal for item in ref.indices):
@@ -242,8 +283,8 @@ def _node_rank(g: ChainGraph) -> dict[str, int]:
 
 # --------------------------------------------------------------------------- checking
 def _test(g: ChainGraph, x: tuple[str, ...], y: tuple[str, ...], z: tuple[str, ...]) -> IndependenceTest:
-    holds = separated(g, x, y, z)
-    return IndependenceTest(x, y, z, holds, None if holds else witness(g, x, y, z))
+    path = witness(g, x, y, z)  # None exactly when z separates x and y (tests check it against separated)
+    return IndependenceTest(x, y, z, path is None, path)
 
 
 def _overlap(a: tuple[str, ...], b: tuple[str, ...]) -> list[str]:

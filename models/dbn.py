@@ -40,11 +40,13 @@ from models.notation import EdgeTemplate, IndexItem, Ref, parse_edge, parse_set
 from models.transforms import cluster as cluster_graph
 from models.transforms import decompose_link
 
-__all__ = ["ROLES", "Variable", "TemporalModel", "DBN", "ClusteredModel", "RestrictedModel", "LinkDecomposition"]
+__all__ = ["ROLES", "MAX_SLICES", "Variable", "TemporalModel", "DBN", "ClusteredModel", "RestrictedModel", "LinkDecomposition"]
 
 ROLES = ("hidden", "observed", "input")
 TIME = "t"
 DEFAULT_TIMES = range(1, 7)
+#: the most slices a claim check unrolls to (a claim naming a later slice, or times beyond it, is refused)
+MAX_SLICES = 1000
 
 
 @dataclass(frozen=True)
@@ -135,13 +137,23 @@ class TemporalModel:
         axes: list[tuple[str, list[int]]] = []
         if TIME in symbols:
             ts = list(times)
-            if not ts or any(not isinstance(t, int) or t < 0 for t in ts):
+            if not ts or any(isinstance(t, bool) or not isinstance(t, int) or t < 0 for t in ts):
                 raise ClaimError(f"times must be non-negative integers, got {ts!r}")
+            if max(ts) >= MAX_SLICES:
+                raise ClaimError(f"times up to {max(ts)}: a check unrolls at most {MAX_SLICES} slices (models.dbn.MAX_SLICES)")
             axes.append((TIME, ts))
         for sym in sorted(symbols & set(plates)):
-            axes.append((sym, list(members.get(sym, range(1, plates[sym] + 1)))))
+            given = list(members.get(sym, range(1, plates[sym] + 1)))
+            wrong = [m for m in given if isinstance(m, bool) or not isinstance(m, int) or not 1 <= m <= plates[sym]]
+            if wrong or not given:
+                raise ClaimError(f"members of {sym!r}: plate {sym!r} has members 1..{plates[sym]}, got {wrong or given!r}")
+            axes.append((sym, given))
         all_bindings = [dict(zip([a for a, _ in axes], combo, strict=True)) for combo in itertools.product(*[v for _, v in axes])]
-        T = max(self._latest_slice(parsed.refs, b) for b in all_bindings) + 2 + self._backward_lag()
+        latest = max(self._latest_slice(parsed.refs, b) for b in all_bindings)
+        T = latest + 2 + self._backward_lag()
+        if T > MAX_SLICES:
+            raise ClaimError(f"{parsed.text!r} names slice {latest} (with the times given); a check unrolls at most "
+                             f"{MAX_SLICES} slices (models.dbn.MAX_SLICES)")
         instances = []
         for b in all_bindings:
             g = self._graph(T, b)

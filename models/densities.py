@@ -19,7 +19,9 @@ torch.Size([4])
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from torch.distributions import Normal
@@ -38,7 +40,51 @@ __all__ = [
     "inter_link_likelihood",
     "modulated_dynamics",
     "normal_log_prob",
+    "DENSITY_PARAMETERS",
+    "check_density_params",
 ]
+
+#: every density parameter a filter can be given: name -> (unit, what it is, its lower bound, whether
+#: the bound itself is allowed). alpha_r = 1 is allowed: touching an obstacle then has weight 0, which
+#: the degeneracy rule (inference.base) handles; above 1 keeps the factor positive.
+DENSITY_PARAMETERS: dict[str, tuple[str, str, float, bool]] = {
+    "sigma_a": ("m", "target attraction length (3.13)", 0.0, False),
+    "sigma_r": ("m", "obstacle repulsion length (3.14)", 0.0, False),
+    "alpha_r": ("1", "obstacle repulsion scale (3.14)", 1.0, True),
+    "radius": ("m", "distance within which an obstacle counts as near a link (Section 3.2.1)", 0.0, False),
+    "sigma_m": ("1", "scale of the Bhattacharyya measurement (3.15)", 0.0, False),
+    "sigma_o": ("rad", "std of the Gaussian observation (Section 5.2.3)", 0.0, False),
+    "sigma_c": ("rad", "std of the link coupling (4.15) and the inter-link likelihood (5.9)", 0.0, False),
+}
+
+
+def check_density_params(params: Mapping[str, Any] | None) -> dict[str, float]:
+    """Check density parameters (names from :data:`DENSITY_PARAMETERS`, finite numbers above
+    their bounds); returns them as floats, or raises ``ValueError`` naming the parameter.
+
+    >>> check_density_params({"sigma_a": 0.3})
+    {'sigma_a': 0.3}
+    >>> check_density_params({"alpha_r": 0.5})
+    Traceback (most recent call last):
+    ...
+    ValueError: density parameter alpha_r must be a finite number, at least 1; got 0.5 (obstacle repulsion scale (3.14))
+    """
+    if params is None:
+        return {}
+    if not isinstance(params, Mapping):
+        raise ValueError(f"density parameters must be a mapping of name to number, got {type(params).__name__}")
+    out: dict[str, float] = {}
+    for name, value in params.items():
+        if name not in DENSITY_PARAMETERS:
+            raise ValueError(f"unknown density parameter {name!r}; known: {', '.join(DENSITY_PARAMETERS)}")
+        _, what, low, inclusive = DENSITY_PARAMETERS[name]
+        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not (number and (value >= low if inclusive else value > low)):
+            bound = "positive" if low == 0 and not inclusive else f"{'at least' if inclusive else 'above'} {low:g}"
+            raise ValueError(f"density parameter {name} must be a finite number, {bound}; got {value!r} ({what})")
+        out[name] = float(value)
+    return out
+
 
 _MAX_EXP = 60.0  # clamp for exp(-arg): beyond it the term is 0 to double precision anyway
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)

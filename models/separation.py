@@ -201,6 +201,7 @@ def separated(g: ChainGraph, x: NodeArg, y: NodeArg, z: NodeArg = ()) -> bool:
     seen = set(xs)
     seen.update(zs)
     stack = list(xs)
+    married: set[int] = set()  # components whose parents were all reached already: each is expanded once
     while stack:
         v = stack.pop()
         for nbrs in (ne[v], pa[v], ch[v]):
@@ -211,13 +212,15 @@ def separated(g: ChainGraph, x: NodeArg, y: NodeArg, z: NodeArg = ()) -> bool:
                     seen.add(u)
                     stack.append(u)
         for ci in child_comps[v]:
-            if comp_rep[ci][0] in an:  # anterior sets hold whole chain components
-                for u in comp_parents[ci]:
-                    if u not in seen:
-                        if u in ys:
-                            return False
-                        seen.add(u)
-                        stack.append(u)
+            if ci in married or comp_rep[ci][0] not in an:  # anterior sets hold whole chain components
+                continue
+            married.add(ci)
+            for u in comp_parents[ci]:
+                if u not in seen:
+                    if u in ys:
+                        return False
+                    seen.add(u)
+                    stack.append(u)
     return True
 
 
@@ -279,36 +282,47 @@ def witness(g: ChainGraph, x: NodeArg, y: NodeArg, z: NodeArg = ()) -> Witness |
     if not xs or not ys:
         return None
     an = _anterior(g, (*xs, *ys, *zs))
-    prev: dict[str, WitnessEdge | None] = {v: None for v in xs}
+    prev: dict[str, tuple[str, str, int] | None] = dict.fromkeys(xs)  # node -> (from, kind, component or -1)
     blocked = set(zs)
     queue = list(xs)
+    married: set[int] = set()  # each component's parents are married in once: near-linear in the graph's size
+    ne, pa, ch = g._ne, g._pa, g._ch
     for v in queue:
-        steps: list[WitnessEdge] = []
-        steps += [WitnessEdge(v, u, "--") for u in g._ne[v]]
-        steps += [WitnessEdge(v, u, "<-") for u in g._pa[v]]
-        steps += [WitnessEdge(v, u, "->") for u in g._ch[v]]
+        for kind, nbrs in (("--", ne[v]), ("<-", pa[v]), ("->", ch[v])):
+            for u in nbrs:
+                if u not in prev and u in an and u not in blocked:
+                    prev[u] = (v, kind, -1)
+                    if u in ys:
+                        return _trace(g, prev, u)
+                    queue.append(u)
         for ci in g._child_components[v]:
-            comp = g._raw_components[ci]
-            if comp[0] in an:
-                steps += [
-                    WitnessEdge(v, u, "~", frozenset(comp))
-                    for u in g._comp_parents[ci]
-                    if u != v
-                ]
-        for step in steps:
-            u = step.b
-            if u in an and u not in prev and u not in blocked:
-                prev[u] = step
-                if u in ys:
-                    return _trace(prev, u)
-                queue.append(u)
+            if ci in married or g._raw_components[ci][0] not in an:
+                continue
+            married.add(ci)
+            for u in g._comp_parents[ci]:
+                if u not in prev and u not in blocked:  # parents of an anterior component are anterior
+                    prev[u] = (v, "~", ci)
+                    if u in ys:
+                        return _trace(g, prev, u)
+                    queue.append(u)
     return None
 
 
-def _trace(prev: dict[str, WitnessEdge | None], end: str) -> Witness:
+def _frozen_components(g: ChainGraph) -> list[frozenset[str]]:
+    """The chain components as frozensets, built once per graph (witness edges share them)."""
+    cached = g.__dict__.get("_frozen_components")
+    if cached is None:
+        cached = [frozenset(c) for c in g._raw_components]
+        g.__dict__["_frozen_components"] = cached
+    return cached
+
+
+def _trace(g: ChainGraph, prev: dict[str, tuple[str, str, int] | None], end: str) -> Witness:
+    frozen = _frozen_components(g)
     edges: list[WitnessEdge] = []
-    step = prev[end]
+    node, step = end, prev[end]
     while step is not None:
-        edges.append(step)
-        step = prev[step.a]
+        a, kind, ci = step
+        edges.append(WitnessEdge(a, node, kind, frozen[ci] if ci >= 0 else None))  # type: ignore[arg-type]
+        node, step = a, prev[a]
     return Witness(tuple(reversed(edges)))

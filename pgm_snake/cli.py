@@ -19,12 +19,23 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from models.errors import GraphError
-from models.zoo import READINGS, THESIS_MODELS, decompositions, thesis_model, verify
-from models.zoo.derivations import to_markdown, to_text
 from pgm_snake.files import write_text_atomic
+from pgm_snake.runs import (
+    check_output_file,
+    check_output_folder,
+    deferred_signals,
+    interruptible,
+    open_run_folder,
+    safe_name,
+    scene_label,
+)
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "MAX_SEED", "WITNESS_SHOWN"]
+
+#: seeds are unsigned 32-bit integers (what numpy, torch and MuJoCo all accept)
+MAX_SEED = 2**32 - 1
+#: steps of a witness path printed by ``check`` (the whole path is in ``--json``)
+WITNESS_SHOWN = 12
 
 
 def _times(text: str) -> range:
@@ -38,6 +49,16 @@ def _times(text: str) -> range:
     if a < 0 or b < a:
         raise argparse.ArgumentTypeError(f"expected 0 <= first <= last, got {text!r}")
     return range(a, b + 1)
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"a seed is an integer in 0..{MAX_SEED}, got {text}")
+    return value
 
 
 def _positive(kind):
@@ -54,6 +75,8 @@ def _positive(kind):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from models.zoo import READINGS, THESIS_MODELS
+
     parser = argparse.ArgumentParser(prog="pgm-snake", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -70,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("claim", help="e.g. 'p(X[t+1] | X[0:t]) = p(X[t+1] | X[t])'")
     p.add_argument("--reading", choices=READINGS, default="derivation")
     p.add_argument("--times", type=_times, default=range(1, 7), help="values of t, e.g. 1:6 (default)")
+    p.add_argument("--json", metavar="PATH", help="also write the result as JSON to PATH (with the whole witness path)")
 
     sub.add_parser("models", help="list the thesis's models")
 
@@ -79,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
     p.add_argument("--scene", default="peg-array", help=f"a shipped scene ({', '.join(scene_names())}) or a JSON file")
     p.add_argument("--seconds", type=_positive(float), default=20.0, help="simulated time (s)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--amplitude", type=float, default=0.6, help="serpenoid amplitude (rad)")
     p.add_argument("--offset", type=float, default=0.0, help="serpenoid offset (rad); positive turns clockwise")
     p.add_argument("--omega", type=_positive(float), default=math.pi, help="temporal frequency (rad/s)")
@@ -97,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene", default="peg-array", help=f"a shipped scene ({', '.join(scene_names())}) or a JSON file")
     p.add_argument("--particles", type=_positive(int), default=None,
                    help="samples (default: the thesis's, " + ", ".join(f"{k} {v}" for k, v in DEFAULT_PARTICLES.items()) + ")")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit (default: the scene's)")
     p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
                    help="override a density parameter, e.g. sigma_a=0.3 (repeatable)")
@@ -116,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("emulate", help="start the JAW-I bus emulator on a pseudo-terminal and print its port")
     p.add_argument("robot", choices=["jaw-i"], help="the robot to emulate")
     p.add_argument("--scene", default="desk", help="the simulated scene that drives the servos (default desk)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--seconds", type=_positive(float), default=None, help="stop after this long (default: until Ctrl-C)")
     for fault in ("drop", "corrupt", "late"):
         p.add_argument(f"--{fault}", type=_probability, default=0.0, help=f"probability of a {fault} fault per instruction")
@@ -128,7 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--baud", type=_positive(int), default=57600)
     p.add_argument("--out", default="jaw_i_calibration.json", help="where to write the calibration (default jaw_i_calibration.json)")
 
-    p = sub.add_parser("compare", help="compare controllers over seeds: a table with 95 % confidence intervals")
+    p = sub.add_parser("compare", help="compare controllers over seeds: a table with 95 %% confidence intervals")
     p.add_argument("--controllers", type=_controllers, default=["bf", "pfc", "scc", "cenbc", "decbc", "disbc"],
                    help=f"comma-separated, from {names} (default bf,pfc,scc,cenbc,decbc,disbc)")
     p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
@@ -149,6 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit per run")
     p.add_argument("--jobs", type=_positive(int), default=1, help="runs in parallel processes (default 1)")
     p.add_argument("--out", default="docs/results", help="folder for NAME.md, NAME.json, NAME.png (default docs/results)")
+    p.add_argument("--runs", default=None, metavar="DIR",
+                   help="folder that keeps each finished run, to resume from (default runs/reproduce-NAME)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -183,23 +209,28 @@ def _controllers(text: str) -> list[str]:
 
 
 def _param(text: str) -> tuple[str, float]:
-    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS
+    from models.densities import check_density_params
 
     name, sep, value = text.partition("=")
     if not sep:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    if name not in DEFAULT_PARAMS:
-        raise argparse.ArgumentTypeError(f"unknown density parameter {name!r}; known: {', '.join(DEFAULT_PARAMS)}")
     try:
         v = float(value)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{name}: expected a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{name}: expected a positive number, got {value!r}")
-    return name, v
+        v = value  # type: ignore[assignment]  # named in the error below
+    try:
+        return name, check_density_params({name: v})[name]
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
+    from models.zoo import READINGS, decompositions, verify
+    from models.zoo.derivations import to_markdown, to_text
+
+    for option, path in (("--markdown", args.markdown), ("--json", args.json)):
+        if path:
+            check_output_file(path, option)  # before the table is computed and printed
     rows = verify(keys=args.model, readings=tuple(args.reading or READINGS))
     shown = [r for r in rows if not r.holds] if args.failing else rows
     print(to_text(shown, of=rows))
@@ -216,55 +247,101 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _short_witness(text: str, shown: int = WITNESS_SHOWN) -> str:
+    """A witness path of more than ``shown`` steps, as its first and last steps around a count."""
+    path, sep, notes = text.partition("  (")
+    parts = path.split(" ")  # node, edge, node, edge, ..., node
+    steps = (len(parts) - 1) // 2
+    if steps <= shown:
+        return text
+    half = shown // 2
+    head, tail = parts[: 2 * half + 1], parts[-(2 * half + 1):]
+    notes_text = f"  ({notes}" if sep else ""
+    if len(notes_text) > 300:
+        notes_text = notes_text[:300] + " ...)"
+    return f"{' '.join(head)} ... [{steps - 2 * half} more steps] ... {' '.join(tail)}{notes_text}"
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
+    from models.zoo import thesis_model
+
+    if args.json:
+        check_output_file(args.json, "--json")
     model = thesis_model(args.model, args.reading)
     result = model.check(args.claim, times=args.times)
     print(f"{model.name} ({args.reading} reading): {args.claim}")
-    print(result)
+    lines = str(result).split("\n")
+    print("\n".join(_short_witness(line) if "witness" in line or " -> " in line or " -- " in line else line
+                    for line in lines))
+    if args.json:
+        w = result.witness
+        payload = {"model": model.name, "reading": args.reading, "claim": args.claim, "holds": result.holds,
+                   "times": [args.times.start, args.times.stop - 1],
+                   "fails_at": [dict(b) for b in result.failing],
+                   "witness": None if w is None else {"path": list(w.path), "text": str(w)}}
+        print(f"wrote {write_text_atomic(args.json, json.dumps(payload, indent=1))}")
     return 0 if result.holds else 1
 
 
 def _cmd_models(args: argparse.Namespace) -> int:
+    from models.zoo import THESIS_MODELS
+
     for key, spec in THESIS_MODELS.items():
         print(f"{key:<16} {spec.figure:<15} {spec.description}")
     return 0
 
 
+def _interrupted(command: str, stop: KeyboardInterrupt, folder: Path, what: str = "") -> int:
+    signal_name = getattr(stop, "signal", "SIGINT")
+    print(f"\npgm-snake {command}: {signal_name}: stopped{what}; partial run in {folder} (config.json says complete: false)",
+          file=sys.stderr)
+    return 130
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from pgm_snake.loop import control_steps
     from pgm_snake.simulate import GaitParams, GifRecorder, run_open_loop, write_run
     from robots.sim import SnakeSim
     from robots.sim.rendering import rendering_available
 
     sim = SnakeSim(args.robot, args.scene, seed=args.seed)
-    folder = Path(args.out or f"runs/{sim.scene.name}-{args.robot}-seed{args.seed}")
-    gait = GaitParams(args.amplitude, args.offset, args.omega)
-    config = {"controller": "serpenoid (open loop)", "robot": args.robot, "scene": sim.scene.name, "seed": args.seed,
-              "seconds": args.seconds, "gait": {"amplitude": gait.amplitude, "offset": gait.offset, "omega": gait.omega}}
-    recorder = None
-    if args.video:
-        ok, why = rendering_available()
-        if ok:
-            recorder = GifRecorder()
-        else:
-            print(f"no video: {why}", file=sys.stderr)
-            config["video"] = f"not recorded: {why}"
-    write_run(folder, sim, None, config, complete=False)
-    t0 = time.perf_counter()
     try:
-        metrics = run_open_loop(sim, args.seconds, gait, progress=not args.no_progress, on_step=recorder)
-    except KeyboardInterrupt:
-        write_run(folder, sim, None, {**config, "interrupted_at": sim.time}, complete=False)
-        print(f"\ninterrupted at t = {sim.time:.2f} s; partial run written to {folder}", file=sys.stderr)
-        return 130
-    wall = time.perf_counter() - t0
-    write_run(folder, sim, metrics, {**config, "wall_seconds": wall}, complete=True)
-    if recorder is not None and recorder.frames:
-        print(f"wrote {recorder.save(folder / 'video.gif', sim.control_period)}")
+        control_steps(args.seconds, sim.control_period)
+        folder = Path(args.out) if args.out else Path("runs") / safe_name(sim.scene.name, args.robot, f"seed{args.seed}")
+        gait = GaitParams(args.amplitude, args.offset, args.omega)
+        config = {"controller": "serpenoid (open loop)", "robot": args.robot, "scene": sim.scene.name, "seed": args.seed,
+                  "seconds": args.seconds, "gait": {"amplitude": gait.amplitude, "offset": gait.offset, "omega": gait.omega}}
+        open_run_folder(folder, config)
+        recorder = None
+        if args.video:
+            ok, why = rendering_available()
+            if ok:
+                recorder = GifRecorder()
+            else:
+                print(f"no video: {why}", file=sys.stderr)
+                config["video"] = f"not recorded: {why}"
+        t0 = time.perf_counter()
+        try:
+            metrics = run_open_loop(sim, args.seconds, gait, progress=not args.no_progress, on_step=recorder)
+        except KeyboardInterrupt as stop:
+            with deferred_signals():
+                from robots.sim.metrics import compute_metrics
+
+                partial = compute_metrics(sim.trajectory, sim.scene, omega=gait.omega) if sim.trajectory.time else None
+                write_run(folder, sim, partial, {**config, "interrupted_at": sim.time,
+                                                 "stopped_by": getattr(stop, "signal", "SIGINT")}, complete=False, plots=False)
+            return _interrupted("simulate", stop, folder, f" at t = {sim.time:.2f} s")
+        wall = time.perf_counter() - t0
+        write_run(folder, sim, metrics, {**config, "wall_seconds": wall}, complete=True)
+        if recorder is not None and recorder.frames:
+            print(f"wrote {recorder.save(folder / 'video.gif', sim.control_period)}")
+    finally:
+        sim.close()
     m = metrics
+    tt = "-" if m.time_to_target is None else f"{m.time_to_target:.2f} s"
     print(f"{sim.robot.name} on {sim.scene.name} (seed {args.seed}), serpenoid open loop, {m.duration:.1f} s simulated "
           f"in {wall:.2f} s ({m.duration / max(wall, 1e-9):.0f}x real time)")
-    print(f"  success {m.success}; time to target {m.time_to_target if m.time_to_target is None else round(m.time_to_target, 2)} s; "
-          f"gait cycles {m.gait_cycles:.1f}; unexpected collisions {m.unexpected_collisions}")
+    print(f"  success {m.success}; time to target {tt}; gait cycles {m.gait_cycles:.1f}; unexpected collisions {m.unexpected_collisions}")
     print(f"  path {m.path_length:.2f} m, head speed {m.mean_head_speed:.2f} m/s, RMSE to reference "
           f"{m.rmse_to_reference:.3f} m, energy {m.energy:.1f} J, peak torque {m.peak_abs_torque:.2f} N m")
     print(f"wrote {folder}/: config.json metrics.json trajectory.npz top_view.png joints.png")
@@ -287,13 +364,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
     spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param), settings)
+    folder = Path(args.out) if args.out else Path("runs") / spec.label()
+    check_output_folder(folder)  # before the controller is compiled
     controller = make_controller(spec.controller, particles=particles, seed=args.seed, params=spec.params or None, **settings)
-    folder = Path(args.out or f"runs/{spec.label()}")
     try:
         m = run_in_simulation(spec, out=folder, progress=not args.no_progress, controller=controller)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted; partial run written to {folder} (config.json says complete: false)", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as stop:
+        return _interrupted("run", stop, folder)
     tt = "-" if m["time_to_target"] is None else f"{m['time_to_target']:.2f} s"
     print(f"{args.controller} on {args.scene} with {args.robot} (seed {args.seed}): {m['duration']:.1f} s simulated in "
           f"{m['wall_seconds']:.1f} s ({m['realtime_factor']:.1f}x real time)")
@@ -308,7 +385,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _run_jaw_i(args: argparse.Namespace) -> int:
     from pgm_snake.controllers import make_controller
     from pgm_snake.hardware import run_on_robot
-    from robots.jaw_i.robot import JawI
+    from robots.jaw_i.robot import BusLost, JawI
 
     if args.robot != "jaw-i":
         print(f"pgm-snake run: --port and --emulate drive the JAW-I robot; use --robot jaw-i (got {args.robot})", file=sys.stderr)
@@ -316,6 +393,9 @@ def _run_jaw_i(args: argparse.Namespace) -> int:
     if args.port and args.emulate:
         print("pgm-snake run: give either --port (the robot) or --emulate (the emulator), not both", file=sys.stderr)
         return 2
+    folder = Path(args.out) if args.out else Path("runs") / safe_name(args.controller, "jaw-i",
+                                                                      "emulated" if args.emulate else "robot", f"seed{args.seed}")
+    check_output_folder(folder)
     controller = make_controller(args.controller, particles=args.particles, seed=args.seed, params=dict(args.param) or None,
                                  **({"fused": True} if args.fused else {}))
     emulator, camera = None, None
@@ -338,15 +418,17 @@ def _run_jaw_i(args: argparse.Namespace) -> int:
                 return 2
             source = int(args.camera) if args.camera.isdigit() else args.camera
             camera = TagCamera(source, TagDetector(np.loadtxt(args.homography), n_links=7, link_length=0.075))
-    folder = Path(args.out or f"runs/{args.controller}-jaw-i-{'emulated' if emulator else 'robot'}-seed{args.seed}")
     config = {"controller": args.controller, "robot": "jaw-i", "port": port, "emulated": bool(emulator), "seed": args.seed,
               "calibration": args.calibration, "camera": args.camera}
     try:
         robot = JawI(port, baud=args.baud, camera=camera, calibration=args.calibration, pace=emulator is None)
         m = run_on_robot(robot, controller, args.seconds or 30.0, out=folder, progress=not args.no_progress, config=config)
-    except KeyboardInterrupt:
-        print(f"\ninterrupted; torque disabled; partial run written to {folder}", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as stop:
+        return _interrupted("run", stop, folder, "; torque disabled")
+    except BusLost as err:
+        print(f"\npgm-snake run: the servo bus was lost: {err}\n  partial run in {folder} "
+              "(config.json: complete false, stopped_by; metrics.json: safe_stops)", file=sys.stderr)
+        return 3
     finally:
         if emulator is not None:
             emulator.close()
@@ -379,6 +461,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
 
     from robots.jaw_i.robot import calibrate_straight
 
+    check_output_file(args.out, "--out")
     cal = calibrate_straight(args.port, args.baud)
     path = cal.save(args.out)
     print("joint offsets (deg): " + ", ".join(f"{math.degrees(o):+.2f}" for o in cal.offsets))
@@ -390,39 +473,63 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from pgm_snake.experiments import compare, format_table
 
     _check_scene(args.scene)
-    folder = Path(args.out or f"runs/compare-{Path(args.scene).stem}")
-    _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
-                      progress=not args.no_progress)
+    folder = Path(args.out) if args.out else Path("runs") / safe_name("compare", scene_label(args.scene))
+    check_output_folder(folder)
+    try:
+        _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
+                          progress=not args.no_progress)
+    except KeyboardInterrupt as stop:
+        print(f"\npgm-snake compare: {stop}", file=sys.stderr)
+        return 130
     print(f"{', '.join(args.controllers)} on {args.scene} with {args.robot}, {args.seeds} seeds (mean ± 95 % CI)")
     print(format_table(rows, markdown=False))
-    print(f"wrote {folder}/: table.md summary.json runs.json")
+    print(f"wrote {folder}/: table.md summary.json runs.json, and each run in runs/")
     return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pgm_snake.reproduce import reproduce
 
-    paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs, progress=not args.no_progress)
+    try:
+        paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs,
+                          progress=not args.no_progress, store=args.runs)
+    except KeyboardInterrupt as stop:
+        print(f"\npgm-snake reproduce: {stop}", file=sys.stderr)
+        return 130
     print(Path(paths[0]).read_text())
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate,
-                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate,
-                "calibrate": _cmd_calibrate}
+    """The ``pgm-snake`` command; returns its exit status (0 done, 1 a claim that fails, 2 bad
+    input, 3 the servo bus lost, 130 interrupted by SIGINT or SIGTERM)."""
+    command = "?"
+    try:
+        with interruptible():
+            args = build_parser().parse_args(argv)
+            command = args.command
+            return _dispatch(args)
+    except KeyboardInterrupt as stop:
+        print(f"\npgm-snake {command}: {getattr(stop, 'signal', 'SIGINT')}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    from models.errors import GraphError
     from pgm_snake.controllers import ControllerError
     from robots.errors import RobotError
 
+    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate,
+                "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate,
+                "calibrate": _cmd_calibrate}
     try:
         return commands[args.command](args)
-    except RobotError as err:
+    except (RobotError, GraphError, ControllerError, ValueError) as err:
         print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
         return 2
-    except (GraphError, ControllerError, ValueError) as err:
-        print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
+    except OSError as err:  # a file that cannot be written or read, named by the error
+        print(f"pgm-snake {args.command}: {err.strerror or err}: {err.filename or ''}".rstrip(": "), file=sys.stderr)
         return 2
 
 

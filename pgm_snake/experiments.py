@@ -9,11 +9,12 @@ summarises each metric with its mean and a 95 % confidence interval (Student's t
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,8 +24,9 @@ import numpy as np
 from pgm_snake.controllers import CONTROLLERS, make_controller
 from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
+from pgm_snake.runs import check_output_folder, deferred_signals, open_run_folder, safe_name, scene_label
 
-__all__ = ["RunSpec", "run_in_simulation", "compare", "summarise", "format_table", "METRICS"]
+__all__ = ["RunSpec", "RunsInterrupted", "run_in_simulation", "run_many", "compare", "summarise", "format_table", "METRICS"]
 
 #: the columns of a comparison: (key in a run's metrics, heading, format)
 METRICS: tuple[tuple[str, str, str], ...] = (
@@ -54,8 +56,9 @@ class RunSpec:
     settings: dict[str, Any] = field(default_factory=dict)
 
     def label(self) -> str:
-        n = f"-n{self.particles}" if self.particles else ""
-        return f"{self.controller}{n}-{self.scene}-{self.robot}-seed{self.seed}"
+        """A name for the run's folder, safe as one path component (``decbc-peg-array-acm-r5-seed0``)."""
+        n = f"n{self.particles}" if self.particles else ""
+        return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"seed{self.seed}")
 
 
 def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
@@ -98,22 +101,23 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
     from robots.sim import SnakeSim
     from robots.sim.metrics import compute_metrics
 
+    folder = open_run_folder(out, {"controller": spec.controller, **asdict(spec)}) if out is not None else None
     sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=sensors)
-    seconds = float(spec.seconds or sim.scene.duration)
-    if controller is None:
-        controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
-                                     **spec.settings)
-    folder = Path(out) if out is not None else None
-    stats = LoopStats()
-    config: dict[str, Any] = {}
     try:
+        seconds = float(spec.seconds or sim.scene.duration)
+        if controller is None:
+            controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
+                                         **spec.settings)
+        stats = LoopStats()
         try:
             run_loop(sim, controller, seconds, reset_seed=spec.seed, progress=progress, stats=stats, on_step=on_step)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as stop:
             if folder is not None:
-                config = _config(spec, controller, seconds)
-                metrics = _metrics(sim, stats, controller, compute_metrics)
-                write_run(folder, sim, metrics, {**config, "interrupted_at": sim.time}, complete=False, shapes=controller.history)
+                with deferred_signals():
+                    config = {**_config(spec, controller, seconds), "interrupted_at": sim.time,
+                              "stopped_by": getattr(stop, "signal", "SIGINT")}
+                    metrics = _metrics(sim, stats, controller, compute_metrics) if stats.steps else None
+                    write_run(folder, sim, metrics, config, complete=False, shapes=controller.history, plots=False)
             raise
         config = _config(spec, controller, seconds)
         metrics = _metrics(sim, stats, controller, compute_metrics)
@@ -122,7 +126,8 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         metrics["label"] = spec.label()
         return metrics
     finally:
-        controller.close()
+        if controller is not None:
+            controller.close()
         sim.close()
 
 
@@ -139,16 +144,79 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
     return run_in_simulation(spec)
 
 
-def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True) -> list[dict[str, Any]]:
-    """Run specs (in ``jobs`` processes when > 1), in order."""
+def _stored_path(store: Path, spec: RunSpec) -> Path:
+    """Where a finished run of ``spec`` is kept: its label and a digest of the whole spec."""
+    digest = hashlib.sha256(json.dumps(asdict(spec), sort_keys=True).encode()).hexdigest()[:10]
+    return store / f"{spec.label()}-{digest}.json"
+
+
+def _load_stored(store: Path, spec: RunSpec) -> dict[str, Any] | None:
+    path = _stored_path(store, spec)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None  # not run yet (or unreadable: run again)
+    return data["metrics"] if isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(asdict(spec))) else None
+
+
+def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, store: str | Path | None = None) -> list[dict[str, Any]]:
+    """Run specs (in ``jobs`` processes when > 1); returns their metrics in the order of ``specs``.
+
+    With ``store`` (a folder), each finished run is written there as it completes (atomically,
+    one JSON file per run), and runs already there are not run again: an interrupted comparison
+    resumes where it stopped. On an interrupt the finished runs stay on disk and
+    :class:`RunsInterrupted` says how many.
+    """
     from tqdm import tqdm
 
-    if jobs <= 1:
-        return [run_in_simulation(s) for s in tqdm(specs, disable=not progress, desc="runs", unit="run")]
-    import multiprocessing as mp
+    folder = check_output_folder(store, "the runs folder") if store is not None else None
+    results: dict[int, dict[str, Any]] = {}
+    if folder is not None:
+        for i, spec in enumerate(specs):
+            stored = _load_stored(folder, spec)
+            if stored is not None:
+                results[i] = stored
+    todo = [i for i in range(len(specs)) if i not in results]
+    bar = tqdm(total=len(specs), initial=len(results), disable=not progress, desc="runs", unit="run")
 
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-        return list(tqdm(pool.map(_run_quiet, specs), total=len(specs), disable=not progress, desc="runs", unit="run"))
+    def keep(i: int, metrics: dict[str, Any]) -> None:
+        results[i] = metrics
+        if folder is not None:
+            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "metrics": metrics}, indent=1))
+        bar.update(1)
+
+    try:
+        if jobs <= 1 or len(todo) <= 1:
+            for i in todo:
+                keep(i, run_in_simulation(specs[i]))
+        else:
+            import multiprocessing as mp
+
+            pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+            try:
+                futures = {pool.submit(_run_quiet, specs[i]): i for i in todo}
+                for fut in as_completed(futures):
+                    keep(futures[fut], fut.result())
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                for proc in list(getattr(pool, "_processes", {}).values()):  # no public way to stop running workers
+                    proc.terminate()
+                raise
+            pool.shutdown()
+    except KeyboardInterrupt as stop:
+        raise RunsInterrupted(len(results), len(specs), folder, getattr(stop, "signal", "SIGINT")) from None
+    finally:
+        bar.close()
+    return [results[i] for i in range(len(specs))]
+
+
+class RunsInterrupted(KeyboardInterrupt):
+    """A batch of runs was interrupted; ``done`` of ``total`` finished (kept in ``store`` if given)."""
+
+    def __init__(self, done: int, total: int, store: Path | None, signal: str = "SIGINT"):
+        kept = f"; they are kept in {store} and the same command resumes from them" if store is not None else ""
+        super().__init__(f"{signal}: {done} of {total} runs finished{kept}")
+        self.done, self.total, self.store, self.signal = done, total, store, signal
 
 
 def _ci(values: Iterable[float | None]) -> tuple[float, float, int]:
@@ -221,19 +289,19 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
             progress: bool = True) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
-    ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there."""
+    ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
+    kept in ``out/runs/`` as it completes, and a comparison started again resumes from them."""
     for c in controllers:
         make_controller(c, particles=particles if c not in ("serpenoid", "scc") else None)  # fail early on bad names
+    folder = check_output_folder(out) if out is not None else None
     specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None)
              for c in controllers for seed in range(seeds)]
-    runs = run_many(specs, jobs=jobs, progress=progress)
+    runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None)
     for spec, r in zip(specs, runs, strict=True):
         r["controller"] = spec.controller
         r["seed"] = spec.seed
     rows = summarise(runs)
-    if out is not None:
-        folder = Path(out)
-        folder.mkdir(parents=True, exist_ok=True)
+    if folder is not None:
         write_text_atomic(folder / "runs.json", json.dumps(runs, indent=1))
         write_text_atomic(folder / "summary.json", json.dumps(rows, indent=1))
         header = f"{', '.join(controllers)} on {scene} with {robot}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"

@@ -4,7 +4,9 @@
 The folder holds ``config.json`` (``"complete": false`` until the run ends), ``metrics.json``
 (the loop's counts, the bus's retries and errors, the robot's safety events), ``log.npz``
 (time, joint angles, loads, commands) and ``joints.png`` (angles and loads per joint, as
-Figs. 4.13 and 5.5). The robot is closed (torque off) whatever happens.
+Figs. 4.13 and 5.5). The robot is closed (torque off) whatever happens. A run that ends early
+(a lost bus: ``BusLost``; SIGINT or SIGTERM) keeps ``"complete": false`` and says what stopped it
+in ``"stopped_by"``; its ``metrics.json`` counts the safe stops.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
+from pgm_snake.runs import deferred_signals, open_run_folder
 
 __all__ = ["JointLog", "run_on_robot"]
 
@@ -43,21 +46,22 @@ class JointLog:
 
 
 def _write(folder: Path, config: dict[str, Any], metrics: dict[str, Any], log: JointLog, complete: bool) -> None:
+    """The run folder, ``config.json`` last; the plot only for a run that ended by itself."""
     from pgm_snake.simulate import plot_joint_panels
 
     folder.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
     write_text_atomic(folder / "metrics.json", json.dumps(metrics, indent=1, default=str))
     a = log.arrays()
     buf = io.BytesIO()
     np.savez_compressed(buf, **a)
     write_bytes_atomic(folder / "log.npz", buf.getvalue())
-    if len(log.time) > 1:
+    if len(log.time) > 1 and "stopped_by" not in config:
         import matplotlib
 
         matplotlib.use("Agg", force=False)
         plot_joint_panels(folder / "joints.png", a["time"], np.degrees(a["joint_angles"]), a["joint_loads"],
                           "joint angle (deg)", "load (N m)")
+    write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
 
 
 def run_on_robot(robot, controller, seconds: float, out: str | Path | None = None, progress: bool = False,
@@ -74,13 +78,15 @@ def run_on_robot(robot, controller, seconds: float, out: str | Path | None = Non
         return m
 
     if folder is not None:
-        _write(folder, config, metrics(), log, complete=False)
+        open_run_folder(folder, config)
     try:
         with robot:
             run_loop(robot, controller, seconds, progress=progress, stats=stats, on_step=log)
     except BaseException as err:
         if folder is not None:
-            _write(folder, {**config, "stopped_by": f"{type(err).__name__}: {err}"}, metrics(), log, complete=False)
+            with deferred_signals():
+                why = getattr(err, "signal", None) or f"{type(err).__name__}: {err}"
+                _write(folder, {**config, "stopped_by": why}, metrics(), log, complete=False)
         raise
     finally:
         controller.close()

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from robots.protocol import Observation, Robot
 
-__all__ = ["LoopStats", "run_loop", "reached_target"]
+__all__ = ["LoopStats", "run_loop", "reached_target", "control_steps"]
 
 
 @dataclass
@@ -55,6 +55,25 @@ class LoopStats:
         return out
 
 
+def control_steps(seconds: float, period: float) -> int:
+    """How many control periods ``seconds`` lasts; refuses a duration that is not a positive
+    number or is shorter than one period.
+
+    >>> control_steps(2.0, 0.01)
+    200
+    >>> control_steps(1e-9, 0.01)
+    Traceback (most recent call last):
+    ...
+    ValueError: seconds=1e-09 is shorter than one control period (0.01 s)
+    """
+    if isinstance(seconds, bool) or not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"seconds must be a positive number, got {seconds!r}")
+    steps = round(seconds / period)
+    if steps < 1:
+        raise ValueError(f"seconds={seconds!r} is shorter than one control period ({period} s)")
+    return steps
+
+
 def reached_target(obs: Observation) -> bool:
     """The head's centre is within the first target's radius."""
     if not obs.targets:
@@ -71,9 +90,8 @@ def run_loop(robot: Robot, controller, seconds: float, reset_seed: int | None = 
     ``stats`` may be passed in so that a caller keeps the counts when the run is interrupted
     (``KeyboardInterrupt`` propagates after ``stats.interrupted`` is set).
     """
-    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"seconds must be a positive number, got {seconds!r}")
     period = robot.control_period
+    steps = control_steps(seconds, period)
     deadline = period if deadline is None else deadline
     enforce = bool(getattr(robot, "realtime", False)) if enforce_deadline is None else enforce_deadline
     limits = np.asarray(robot.joint_limits, dtype=float)
@@ -81,7 +99,6 @@ def run_loop(robot: Robot, controller, seconds: float, reset_seed: int | None = 
     obs = robot.reset(reset_seed)
     controller.reset(robot, obs)
     safe = np.clip(np.nan_to_num(np.asarray(obs.joint_angles, dtype=float)), limits[:, 0], limits[:, 1])
-    steps = round(seconds / period)
     start_time = obs.time
     t_start = time.perf_counter()
     name = getattr(controller, "name", type(controller).__name__)

@@ -2,7 +2,8 @@
 
 A run folder holds ``config.json``, ``metrics.json``, ``trajectory.npz``, ``top_view.png``
 and ``joints.png``; every file is written atomically, and ``config.json`` says
-``"complete": false`` until the run has finished (an interrupted run is marked partial).
+``"complete": false`` until the run has finished (:mod:`pgm_snake.runs`: it exists from the
+start; an interrupted run keeps it at false, with its metrics and trajectory so far and no plots).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
+from pgm_snake.loop import control_steps
 from robots.gaits import serpenoid
 from robots.sim import SnakeSim
 from robots.sim.metrics import RunMetrics, compute_metrics, reference_path
@@ -37,7 +39,7 @@ def run_open_loop(sim: SnakeSim, seconds: float, gait: GaitParams = GaitParams()
                   on_step=None) -> RunMetrics:
     """Drive ``sim`` with the serpenoid gait for ``seconds`` (stopping at the target);
     ``on_step(sim, k)`` is called after each control step (e.g. to grab video frames)."""
-    steps = round(seconds / sim.control_period)
+    steps = control_steps(seconds, sim.control_period)
     target_r = sim.scene.target.radius
     for k in tqdm(range(steps), disable=not progress, desc=f"{sim.robot.name} on {sim.scene.name}", unit="step"):
         q = serpenoid(sim.time, gait.amplitude, gait.offset, sim.n_joints, omega=gait.omega, beta=gait.beta)
@@ -58,26 +60,37 @@ def _png(fig) -> bytes:
 
 
 def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, config: dict, complete: bool,
-              shapes: list[tuple[float, np.ndarray]] | None = None) -> Path:
-    """Write the run folder (see the module docstring); ``shapes`` (the controller's shape state
-    over time) adds ``shape.png`` and ``shape_time``/``shape`` arrays."""
+              shapes: list[tuple[float, np.ndarray]] | None = None, plots: bool = True) -> Path:
+    """Write the run folder (see the module docstring), ``config.json`` last; ``shapes`` (the
+    controller's shape state over time) adds ``shape.png`` and ``shape_time``/``shape`` arrays;
+    ``plots=False`` (an interrupted run, which must end at once) draws no PNGs."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if metrics is not None:
+        payload = metrics if isinstance(metrics, dict) else metrics.as_dict()
+        write_text_atomic(folder / "metrics.json", json.dumps(payload, indent=1))
+    arrays = sim.trajectory.arrays() if sim.trajectory.time else {}
+    if shapes:
+        arrays["shape_time"] = np.array([t for t, _ in shapes])
+        arrays["shape"] = np.stack([s for _, s in shapes])
+    if arrays:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        write_bytes_atomic(folder / "trajectory.npz", buf.getvalue())
+    if plots and "time" in arrays:
+        _plot_run(folder, sim, arrays, config, shapes)
+    elif not plots:
+        config = {**config, "plots": "not drawn: the run was interrupted (trajectory.npz holds the data)"}
+    write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
+    return folder
+
+
+def _plot_run(folder: Path, sim: SnakeSim, arrays: dict[str, np.ndarray], config: dict,
+              shapes: list[tuple[float, np.ndarray]] | None) -> None:
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    folder.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
-    if metrics is not None:
-        payload = metrics if isinstance(metrics, dict) else metrics.as_dict()
-        write_text_atomic(folder / "metrics.json", json.dumps(payload, indent=1))
-    arrays = sim.trajectory.arrays()
-    if shapes:
-        arrays["shape_time"] = np.array([t for t, _ in shapes])
-        arrays["shape"] = np.stack([s for _, s in shapes])
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    write_bytes_atomic(folder / "trajectory.npz", buf.getvalue())
     fig, ax = plt.subplots(figsize=(7, 7 * sim.scene.arena[1] / sim.scene.arena[0]))
     plot_top_view(sim.trajectory, sim.scene, ax=ax, reference=reference_path(sim.scene, arrays["link_xy"][0, 0]),
                   title=f"{config.get('controller', 'serpenoid')}: {sim.robot.name} on {sim.scene.name}")
@@ -89,7 +102,6 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, co
     if shapes:
         plot_joint_panels(folder / "shape.png", arrays["shape_time"], arrays["shape"][:, :, 0], arrays["shape"][:, :, 1],
                           "amplitude A (rad)", "offset gamma (rad)")
-    return folder
 
 
 def plot_joint_panels(path: Path, t: np.ndarray, top: np.ndarray, bottom: np.ndarray, top_label: str,

@@ -21,7 +21,7 @@ import torch
 
 from inference.base import Prior, Surroundings
 from inference.sis import JointStateFilter, WeightTerm
-from models.densities import RandomWalk, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
+from models.densities import RandomWalk, check_density_params, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
 from models.kinematics import predict_links, travel_heading
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, geometry_for, scaled_params, surroundings_from
@@ -109,10 +109,10 @@ class HeadFilterController(GaitController):
         self.name = name
         self.particles, self.avoid, self.update_period = particles, avoid_obstacles, update_period
         self.dynamics_sigma, self.seed, self.horizon = dynamics_sigma, seed, horizon
-        unknown = set(params or {}) - set(DEFAULT_PARAMS)
-        if unknown:
-            raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
-        self.user_params = dict(params or {})
+        try:
+            self.user_params = check_density_params(params)
+        except ValueError as err:
+            raise ControllerError(f"{name}: {err}") from None
         self.params = {**DEFAULT_PARAMS, **self.user_params}
 
     def _head_input(self, x: torch.Tensor, _old: torch.Tensor, _q, s: Surroundings | None) -> torch.Tensor:

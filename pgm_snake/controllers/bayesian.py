@@ -21,7 +21,7 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings
-from models.densities import RandomWalk
+from models.densities import RandomWalk, check_density_params
 from models.kinematics import SnakeGeometry
 from models.zoo import controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
@@ -62,11 +62,12 @@ class BayesianSettings:
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.particles, int) and self.particles >= 1):
+        if not (isinstance(self.particles, int) and not isinstance(self.particles, bool) and self.particles >= 1):
             raise ControllerError(f"particles must be a positive integer, got {self.particles!r}")
-        unknown = set(self.params) - set(DEFAULT_PARAMS)
-        if unknown:
-            raise ControllerError(f"unknown density parameter {', '.join(sorted(unknown))}; known: {', '.join(DEFAULT_PARAMS)}")
+        try:
+            check_density_params(self.params)
+        except ValueError as err:
+            raise ControllerError(str(err)) from None
         if not (self.update_period > 0 and math.isfinite(self.update_period)):
             raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
         if self.fused not in (False, True, "native", "compiled", "eager"):

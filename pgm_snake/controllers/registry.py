@@ -19,7 +19,7 @@ from pgm_snake.controllers.base import ControllerError, GaitController, GaitSett
 from pgm_snake.controllers.baselines import HeadFilterController, SCCSettings, ShapeCompliantController
 from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
 
-__all__ = ["CONTROLLERS", "DEFAULT_PARTICLES", "make_controller"]
+__all__ = ["CONTROLLERS", "DEFAULT_PARTICLES", "FUSED", "make_controller"]
 
 #: what each controller is, for --help and tables
 CONTROLLERS: dict[str, str] = {
@@ -36,6 +36,10 @@ CONTROLLERS: dict[str, str] = {
 DEFAULT_PARTICLES: dict[str, int] = {"bf": 2000, "pfc": 1000, "cenbc": 300, "decbc": 300, "disbc": 90}
 
 
+#: the controllers whose filter has a fused step (inference.compile_filter(fused=...))
+FUSED = ("cenbc", "decbc")
+
+
 def make_controller(name: str, particles: int | None = None, seed: int = 0, params: dict[str, Any] | None = None,
                     gait: GaitSettings | None = None, **settings: Any) -> GaitController:
     """A controller by name; ``particles`` defaults to the thesis's sample size for it, ``params``
@@ -44,8 +48,10 @@ def make_controller(name: str, particles: int | None = None, seed: int = 0, para
         close = difflib.get_close_matches(name, CONTROLLERS, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ControllerError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}{hint}")
-    if particles is not None and not (isinstance(particles, int) and particles >= 1):
+    if particles is not None and not (isinstance(particles, int) and not isinstance(particles, bool) and particles >= 1):
         raise ControllerError(f"particles must be a positive integer, got {particles!r}")
+    if "fused" in settings and name not in FUSED:
+        raise ControllerError(f"{name} has no fused step (fused=, --fused): only {' and '.join(FUSED)} have one")
     if name in ("serpenoid", "scc"):
         if particles is not None:
             raise ControllerError(f"{name} has no particles; drop --particles")

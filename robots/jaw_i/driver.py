@@ -5,7 +5,10 @@ The layers (DESIGN.md): the serial port and the Protocol 2.0 packets are the SDK
 servo group and raises typed exceptions instead of the SDK's integer codes:
 :class:`PortError` (the port does not open), :class:`BusTimeout` (no answer),
 :class:`CRCError` (a corrupted answer), :class:`ServoError` (the status packet's error byte,
-decoded) and :class:`ServoHardwareError` (a latched hardware error, with its bits decoded).
+decoded), :class:`ServoHardwareError` (a latched hardware error, with its bits decoded) and
+:class:`PortLost` (the port itself failed mid-transaction: a pulled cable, a bus adapter or an
+emulator that went away; whatever pyserial, termios or the SDK raised is wrapped in it, so that
+no raw ``serial.SerialException`` or ``termios.error`` leaves the driver).
 
 Registers are named from :data:`~robots.jaw_i.control_table.XL430_W250`, never written as
 literals. Reads, and writes that can be repeated without harm, are retried ``retries`` times on
@@ -20,7 +23,7 @@ from collections.abc import Iterable, Mapping
 from robots.errors import RobotError
 from robots.jaw_i.control_table import HARDWARE_ERROR_BITS, MODEL_NUMBER, XL430_W250, Register
 
-__all__ = ["BusError", "PortError", "BusTimeout", "CRCError", "ServoError", "ServoHardwareError", "XL430Bus",
+__all__ = ["BusError", "PortError", "PortLost", "BusTimeout", "CRCError", "ServoError", "ServoHardwareError", "XL430Bus",
            "STATUS_ERRORS"]
 
 #: the status packet's error byte (its low 7 bits), Protocol 2.0
@@ -34,6 +37,10 @@ class BusError(RobotError):
 
 class PortError(BusError):
     """The serial port does not open (a wrong path, a missing adapter, no permission)."""
+
+
+class PortLost(BusError):
+    """The serial port failed during a transaction (the device is gone or answers with I/O errors)."""
 
 
 class BusTimeout(BusError):
@@ -103,6 +110,8 @@ class XL430Bus:
         if self.port is not None:
             try:
                 self.port.closePort()
+            except Exception:  # noqa: BLE001 - a port that is already gone cannot be closed any further
+                pass
             finally:
                 self.port = None
 
@@ -133,6 +142,19 @@ class XL430Bus:
             self.counts["servo"] += 1
             raise ServoError(dxl_id, error & 0x7F, what)
 
+    def _io(self, what: str, fn, *args):
+        """Call the SDK (``fn(*args)``); any exception from the port beneath it becomes :class:`PortLost`."""
+        try:
+            return fn(*args)
+        except BusError:
+            raise
+        except Exception as err:  # noqa: BLE001 - serial.SerialException, OSError, termios.error, ...
+            self.counts["port"] += 1
+            if self.port is not None:
+                self.port.is_using = False  # the SDK leaves its port marked busy when an exception passes through
+            kind = type(err).__qualname__ if type(err).__module__ == "builtins" else f"{type(err).__module__}.{type(err).__qualname__}"
+            raise PortLost(f"the serial port {self.port_name!r} failed during {what}: {kind}: {err}") from err
+
     def _retry(self, fn, *args):
         for attempt in range(self.retries + 1):
             try:
@@ -148,7 +170,7 @@ class XL430Bus:
 
     # ---------------------------------------------------------------- single servos
     def _raw_read(self, dxl_id: int, r: Register) -> int:
-        data, result, error = self.packets.readTxRx(self.port, dxl_id, r.address, r.size)
+        data, result, error = self._io(f"reading {r.name}", self.packets.readTxRx, self.port, dxl_id, r.address, r.size)
         self._check(result, error & 0x7F, dxl_id, f"reading {r.name}")  # no recursion on the alert bit
         return _decode(r, data)
 
@@ -157,7 +179,7 @@ class XL430Bus:
         self._need_open()
 
         def once() -> int:
-            model, result, error = self.packets.ping(self.port, dxl_id)
+            model, result, error = self._io("ping", self.packets.ping, self.port, dxl_id)
             self._check(result, error, dxl_id, "ping")
             return model
 
@@ -169,7 +191,7 @@ class XL430Bus:
         r = XL430_W250[name]
 
         def once() -> int:
-            data, result, error = self.packets.readTxRx(self.port, dxl_id, r.address, r.size)
+            data, result, error = self._io(f"reading {name}", self.packets.readTxRx, self.port, dxl_id, r.address, r.size)
             self._check(result, error, dxl_id, f"reading {name}")
             return _decode(r, data)
 
@@ -184,7 +206,7 @@ class XL430Bus:
         data = _encode(r, int(value))
 
         def once() -> None:
-            result, error = self.packets.writeTxRx(self.port, dxl_id, r.address, r.size, data)
+            result, error = self._io(f"writing {name}", self.packets.writeTxRx, self.port, dxl_id, r.address, r.size, data)
             self._check(result, error, dxl_id, f"writing {name}")
 
         self._retry(once)
@@ -192,7 +214,7 @@ class XL430Bus:
     def reboot(self, dxl_id: int) -> None:
         """Reboot a servo (clears a latched hardware error; its torque comes back off)."""
         self._need_open()
-        result, error = self.packets.reboot(self.port, dxl_id)
+        result, error = self._io("reboot", self.packets.reboot, self.port, dxl_id)
         self._check(result, error & 0x7F, dxl_id, "reboot")
 
     # ---------------------------------------------------------------- the group, one transaction each
@@ -205,7 +227,7 @@ class XL430Bus:
         group = GroupSyncWrite(self.port, self.packets, r.address, r.size)
         for i, v in values.items():
             group.addParam(i, _encode(r, int(v)))
-        result = group.txPacket()
+        result = self._io(f"sync write of {name}", group.txPacket)
         if result != COMM_SUCCESS:
             self.counts["bus"] += 1
             raise BusError(f"sync write of {name}: {self.packets.getTxRxResult(result)}")
@@ -225,7 +247,7 @@ class XL430Bus:
             return {r.name: _decode(r, data[r.address - start: r.address - start + r.size]) for r in regs}
 
         def single(i: int) -> dict[str, int]:
-            data, result, error = self.packets.readTxRx(self.port, i, start, length)
+            data, result, error = self._io("reading after a failed sync read", self.packets.readTxRx, self.port, i, start, length)
             self._check(result, error, i, "reading after a failed sync read")
             return decode(data)
 
@@ -234,12 +256,12 @@ class XL430Bus:
             group.addParam(i)
 
         def send() -> None:
-            self._check(group.txPacket(), 0, ids[0], "sync read")
+            self._check(self._io("sync read", group.txPacket), 0, ids[0], "sync read")
 
         self._retry(send)
         out, missed = {}, []
         for i in ids:
-            data, result, error = self.packets.readRx(self.port, i, length)
+            data, result, error = self._io("sync read", self.packets.readRx, self.port, i, length)
             try:
                 self._check(result, error, i, "sync read")
             except (BusTimeout, CRCError):

@@ -195,8 +195,8 @@ class JawI(ClosedOnExit):
             try:
                 angles, _, loads = self._read()
             except BusError as err:
-                self._safe_stop(f"reading the servos failed: {err}")
-                raise BusLost(f"safe stop while reading the servos ({err}); torque was disabled") from err
+                done = self._safe_stop(f"reading the servos failed: {err}")
+                raise BusLost(f"safe stop while reading the servos ({err}); {done}") from err
         if self.camera is not None:
             poses, objects = self.camera.detect()
             poses = np.asarray(poses, dtype=float)
@@ -218,8 +218,8 @@ class JawI(ClosedOnExit):
             try:
                 self.bus.sync_write("goal_position", self._ticks(q))
             except BusError as err:
-                self._safe_stop(f"writing goals failed: {err}")
-                raise BusLost(f"safe stop while writing goals ({err}); torque was disabled") from err
+                done = self._safe_stop(f"writing goals failed: {err}")
+                raise BusLost(f"safe stop while writing goals ({err}); {done}") from err
             self._last = q
             self._last_command = time.perf_counter()
 
@@ -254,11 +254,15 @@ class JawI(ClosedOnExit):
                 silent.append(i)
         return silent
 
-    def _safe_stop(self, why: str) -> None:
+    def _safe_stop(self, why: str) -> str:
+        """Torque off everywhere, stop accepting commands, record the event; returns what was done."""
         self.safe_stops += 1
         silent = self._torque_off_everywhere()
         self._started = False
-        self.events.append(f"safe stop: {why}" + (f"; servos {silent} did not answer the torque-off" if silent else ""))
+        done = (f"torque-off sent; servos {silent} did not answer it (no bus: they keep their last goal until "
+                "power is cut)" if silent else "torque was disabled on every servo")
+        self.events.append(f"safe stop: {why}; {done}")
+        return done
 
     def _start_watchdog(self) -> None:
         self._stop.clear()

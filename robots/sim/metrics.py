@@ -21,6 +21,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from robots.sim.scenes import Scene
 from robots.sim.simulation import Trajectory
@@ -78,15 +79,24 @@ def reference_path(scene: Scene, start: np.ndarray | None = None, step: float = 
     obs = np.array([o.position for o in scene.obstacles], dtype=float).reshape(-1, 2)
     radius = np.array([o.radius for o in scene.obstacles], dtype=float)
     path = [pos.copy()]
+    # a hill further than 6 sigma_r from its edge pushes by less than 1e-15: only the obstacles
+    # within that reach of the point enter (found with a k-d tree: scenes may hold thousands)
+    tree = cKDTree(obs) if len(obs) > 64 else None
+    reach = 6 * sigma_r + (float(radius.max()) if len(obs) else 0.0)
     for _ in range(max_steps):
         to_target = target - pos
         dist = np.linalg.norm(to_target)
         if dist <= scene.target.radius:
             break
         grad = -to_target / max(dist, 1e-9)  # unit pull towards the target
-        if len(obs):
-            rel = pos - obs
-            d = np.maximum(np.linalg.norm(rel, axis=1) - radius, 0.0)
+        if tree is None:
+            near, near_r = obs, radius
+        else:
+            idx = tree.query_ball_point(pos, reach)
+            near, near_r = obs[idx], radius[idx]
+        if len(near):
+            rel = pos - near
+            d = np.maximum(np.linalg.norm(rel, axis=1) - near_r, 0.0)
             push = gain_r * np.exp(-(d**2) / sigma_r**2)[:, None] * rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-9)[:, None]
             grad = grad - push.sum(axis=0)
         n = np.linalg.norm(grad)

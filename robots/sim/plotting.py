@@ -16,6 +16,7 @@ def plot_top_view(traj: Trajectory, scene: Scene, ax: Any = None, reference: np.
                   title: str | None = None, every: int = 200) -> Any:
     """Draw the scene and the run from above; the body is drawn every ``every`` steps."""
     import matplotlib.pyplot as plt
+    from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle, Rectangle
 
     if ax is None:
@@ -24,14 +25,17 @@ def plot_top_view(traj: Trajectory, scene: Scene, ax: Any = None, reference: np.
     xy = a["link_xy"]
     for w in scene.walls:
         ax.plot([w.start[0], w.end[0]], [w.start[1], w.end[1]], color="0.45", lw=3, solid_capstyle="butt")
-    for o in scene.obstacles:
-        colour = "#6baed6" if o.movable else "#2171b5"
+    patches, colours = [], []
+    for o in scene.obstacles:  # one collection: a scene may hold thousands of obstacles
+        colours.append("#6baed6" if o.movable else "#2171b5")
         if o.shape == "cylinder":
-            ax.add_patch(Circle(o.position, o.size[0], color=colour))
+            patches.append(Circle(o.position, o.size[0]))
         else:
             sx, sy = o.size
-            ax.add_patch(Rectangle((o.position[0] - sx, o.position[1] - sy), 2 * sx, 2 * sy, angle=np.degrees(o.yaw),
-                                   rotation_point="center", color=colour))
+            patches.append(Rectangle((o.position[0] - sx, o.position[1] - sy), 2 * sx, 2 * sy, angle=np.degrees(o.yaw),
+                                     rotation_point="center"))
+    if patches:
+        ax.add_collection(PatchCollection(patches, facecolors=colours, edgecolors="none"))
     targets = {tuple(p) for p in a["target_xy"]} or {scene.target.position}
     for p in targets:
         ax.add_patch(Circle(p, scene.target.radius, color="#de2d26", alpha=0.6))

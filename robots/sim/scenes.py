@@ -22,7 +22,8 @@ import numpy as np
 
 from robots.errors import SceneError
 
-__all__ = ["Obstacle", "Wall", "Target", "Scene", "SCENE_DIR", "scene_names", "load_scene", "parse_scene"]
+__all__ = ["Obstacle", "Wall", "Target", "Scene", "SCENE_DIR", "scene_names", "load_scene", "parse_scene", "MAX_OBSTACLES",
+           "MAX_WALLS", "MAX_SHIFTS"]
 
 SCENE_DIR = Path(__file__).resolve().parents[1] / "scenes"
 
@@ -106,29 +107,56 @@ def load_scene(name_or_path: str | Path, seed: int | None = None) -> Scene:
 
 
 # ------------------------------------------------------------------------------ validation
+#: limits on what a scene may ask for (refused beyond them, with the key named)
+MAX_OBSTACLES = 10_000  # obstacles in all: listed, pegs and random ones
+MAX_WALLS = 1_000
+MAX_SHIFTS = 1_000  # target shifts
+MAX_ARENA = 1_000.0  # m, each side
+MAX_DURATION = 24 * 3600.0  # s
+
+
 class _Reader:
-    def __init__(self, where: str):
-        self.where = where
+    """Reads one object of a scene; errors name the key by its path (``target.position``)."""
+
+    def __init__(self, source: str, path: str = ""):
+        self.source, self.path = source, path
+
+    def key(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def child(self, key: str) -> _Reader:
+        return _Reader(self.source, self.key(key))
 
     def fail(self, key: str, msg: str) -> SceneError:
-        return SceneError(f"{self.where}: {key} {msg}")
+        return SceneError(f"scene {self.source}: {self.key(key)} {msg}")
 
     def number(self, d: Mapping[str, Any], key: str, default: float | None = None, positive: bool = False,
-               low: float | None = None) -> float:
+               low: float | None = None, high: float | None = None) -> float:
         if key not in d:
             if default is None:
                 raise self.fail(key, "is missing")
             return default
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.fail(key, f"must be a number, got {v!r}")
+            raise self.fail(key, f"must be a finite number, got {v!r}")
         if positive and v <= 0:
             raise self.fail(key, f"must be positive, got {v!r}")
         if low is not None and v < low:
             raise self.fail(key, f"must be at least {low}, got {v!r}")
+        if high is not None and v > high:
+            raise self.fail(key, f"must be at most {high}, got {v!r}")
         return float(v)
 
-    def point(self, d: Mapping[str, Any], key: str, default: tuple[float, float] | None = None) -> tuple[float, float]:
+    def count(self, d: Mapping[str, Any], key: str, high: int) -> int:
+        v = d.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v != int(v) or v < 1:
+            raise self.fail(key, f"must be a positive whole number, got {v!r}" if key in d else "is missing")
+        if v > high:
+            raise self.fail(key, f"must be at most {high}, got {int(v)}")
+        return int(v)
+
+    def point(self, d: Mapping[str, Any], key: str, default: tuple[float, float] | None = None,
+              limit: float = 1e6) -> tuple[float, float]:
         if key not in d:
             if default is None:
                 raise self.fail(key, "is missing")
@@ -136,17 +164,30 @@ class _Reader:
         v = d[key]
         if not (isinstance(v, list) and len(v) == 2 and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)):
             raise self.fail(key, f"must be a pair of numbers [x, y], got {v!r}")
+        if not all(math.isfinite(c) and abs(c) <= limit for c in v):
+            raise self.fail(key, f"must be a pair of finite numbers within +-{limit:g}, got {v!r}")
         return float(v[0]), float(v[1])
 
     def mapping(self, d: Any, key: str) -> Mapping[str, Any]:
         if not isinstance(d, dict):
-            raise self.fail(key, f"must be an object, got {type(d).__name__}")
+            raise self.fail(key, f"must be an object, got {type(d).__name__}") if key else SceneError(
+                f"scene {self.source}: must be an object, got {type(d).__name__}")
         return d
+
+    def items(self, d: Mapping[str, Any], key: str, high: int) -> list[Any]:
+        v = d.get(key, [])
+        if not isinstance(v, list):
+            raise self.fail(key, f"must be a list, got {type(v).__name__} {v!r}"[:200])
+        if len(v) > high:
+            raise self.fail(key, f"has {len(v)} entries; at most {high}")
+        return v
 
     def known(self, d: Mapping[str, Any], keys: set[str], what: str) -> None:
         unknown = set(d) - keys
         if unknown:
-            raise SceneError(f"{self.where}: unknown key {', '.join(sorted(unknown))} in {what}; expected {', '.join(sorted(keys))}")
+            at = f" at {self.path}" if self.path else ""
+            raise SceneError(f"scene {self.source}: unknown key {', '.join(sorted(map(str, unknown)))} in {what}{at}; "
+                             f"expected {', '.join(sorted(keys))}")
 
 
 _TOP = {"name", "description", "arena", "start", "target", "obstacles", "walls", "pegs", "random_obstacles",
@@ -154,51 +195,60 @@ _TOP = {"name", "description", "arena", "start", "target", "obstacles", "walls",
 
 
 def parse_scene(data: Mapping[str, Any], seed: int | None = None, source: str = "<scene>") -> Scene:
-    """Validate a scene's JSON data and apply the seed's randomisation."""
-    r = _Reader(f"scene {source}")
-    r.mapping(data, "the scene")
+    """Validate a scene's JSON data and apply the seed's randomisation.
+
+    Every number must be finite, and the counts stay within :data:`MAX_OBSTACLES`,
+    :data:`MAX_WALLS` and :data:`MAX_SHIFTS`; errors name the key by its path.
+    """
+    r = _Reader(source)
+    r.mapping(data, "")
     r.known(data, _TOP, "the scene")
     name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
+    if not isinstance(name, str) or not name.strip():
         raise r.fail("name", f"must be a non-empty string, got {name!r}")
-    aw, ah = r.point(data, "arena")
+    aw, ah = r.point(data, "arena", limit=MAX_ARENA)
     if aw <= 0 or ah <= 0:
         raise r.fail("arena", f"must be positive sizes, got {[aw, ah]}")
     rng = np.random.default_rng(seed)
 
-    start = r.mapping(data.get("start", {}), "start")
-    r.known(start, {"position", "heading"}, "start")
-    sx, sy = r.point(start, "position")
-    heading = r.number(start, "heading", 0.0)
-    jitter = r.mapping(data.get("start_jitter", {}), "start_jitter")
-    r.known(jitter, {"position", "heading"}, "start_jitter")
+    rs = r.child("start")
+    start = rs.mapping(data.get("start", {}), "")
+    rs.known(start, {"position", "heading"}, "start")
+    sx, sy = rs.point(start, "position")
+    heading = rs.number(start, "heading", 0.0)
+    rj = r.child("start_jitter")
+    jitter = rj.mapping(data.get("start_jitter", {}), "")
+    rj.known(jitter, {"position", "heading"}, "start_jitter")
     if seed is not None:
-        js = r.number(jitter, "position", 0.0, low=0.0)
-        jh = r.number(jitter, "heading", 0.0, low=0.0)
+        js = rj.number(jitter, "position", 0.0, low=0.0, high=aw)
+        jh = rj.number(jitter, "heading", 0.0, low=0.0, high=2 * math.pi)
         sx, sy = sx + rng.normal(0, js), sy + rng.normal(0, js)
         heading = heading + rng.normal(0, jh)
 
-    t = r.mapping(data.get("target"), "target") if "target" in data else None
-    if t is None:
+    if "target" not in data:
         raise r.fail("target", "is missing")
-    r.known(t, {"position", "radius", "shifts"}, "target")
+    rt = r.child("target")
+    t = rt.mapping(data["target"], "")
+    rt.known(t, {"position", "radius", "shifts"}, "target")
     shifts = []
-    for i, s in enumerate(t.get("shifts", [])):
-        rs = _Reader(f"scene {source}: target.shifts[{i}]")
-        rs.mapping(s, "the shift")
-        rs.known(s, {"time", "position"}, "a shift")
-        shifts.append((rs.number(s, "time", low=0.0), rs.point(s, "position")))
-    target = Target(r.point(t, "position"), r.number(t, "radius", 0.2, positive=True), tuple(sorted(shifts)))
+    for i, sh in enumerate(rt.items(t, "shifts", MAX_SHIFTS)):
+        ri = rt.child(f"shifts[{i}]")
+        ri.mapping(sh, "")
+        ri.known(sh, {"time", "position"}, "a shift")
+        shifts.append((ri.number(sh, "time", low=0.0), ri.point(sh, "position")))
+    target = Target(rt.point(t, "position"), rt.number(t, "radius", 0.2, positive=True), tuple(sorted(shifts)))
 
-    obstacles: list[Obstacle] = []
-    for i, o in enumerate(data.get("obstacles", [])):
-        obstacles.append(_obstacle(o, f"obstacles[{i}]", source, f"obstacle{i}"))
+    listed = r.items(data, "obstacles", MAX_OBSTACLES)
+    obstacles: list[Obstacle] = [_obstacle(o, r.child(f"obstacles[{i}]"), f"obstacle{i}") for i, o in enumerate(listed)]
     pegs = data.get("pegs")
     if pegs is not None:
-        rp = _Reader(f"scene {source}: pegs")
-        rp.mapping(pegs, "pegs")
+        rp = r.child("pegs")
+        rp.mapping(pegs, "")
         rp.known(pegs, {"rows", "cols", "spacing", "origin", "radius", "height", "stagger"}, "pegs")
-        rows, cols = int(rp.number(pegs, "rows", positive=True)), int(rp.number(pegs, "cols", positive=True))
+        rows = rp.count(pegs, "rows", MAX_OBSTACLES)
+        cols = rp.count(pegs, "cols", MAX_OBSTACLES)
+        if len(obstacles) + rows * cols > MAX_OBSTACLES:
+            raise rp.fail("rows", f"x cols = {rows * cols} pegs; a scene holds at most {MAX_OBSTACLES} obstacles")
         sp = rp.number(pegs, "spacing", positive=True)
         ox, oy = rp.point(pegs, "origin", (0.0, 0.0))
         rad, hgt = rp.number(pegs, "radius", positive=True), rp.number(pegs, "height", 0.3, positive=True)
@@ -210,71 +260,93 @@ def parse_scene(data: Mapping[str, Any], seed: int | None = None, source: str = 
                 obstacles.append(Obstacle(f"peg{i}_{j}", "cylinder", (x, y), (rad,), hgt))
     ro = data.get("random_obstacles")
     if ro is not None:
-        rr = _Reader(f"scene {source}: random_obstacles")
-        rr.mapping(ro, "random_obstacles")
-        rr.known(ro, {"count", "radius", "keepout", "height", "region", "clear_behind"}, "random_obstacles")
-        count = int(rr.number(ro, "count", positive=True))
-        rmin, rmax = rr.point(ro, "radius")
-        if not 0 < rmin <= rmax:
-            raise rr.fail("radius", f"must be [min, max] with 0 < min <= max, got {[rmin, rmax]}")
-        keepout = rr.number(ro, "keepout", 0.6, low=0.0)
-        hgt = rr.number(ro, "height", 0.3, positive=True)
-        rw, rh = rr.point(ro, "region", (aw - 0.4, ah - 0.4))
-        behind = rr.number(ro, "clear_behind", 2.0, low=0.0)  # keep the start body clear too
-        tail = (sx - behind * math.cos(heading), sy - behind * math.sin(heading))
-        layout = np.random.default_rng(seed if seed is not None else 0)
-        placed = 0
-        for _ in range(200 * count):
-            if placed == count:
-                break
-            rad = float(layout.uniform(rmin, rmax))
-            x, y = float(layout.uniform(-rw / 2, rw / 2)), float(layout.uniform(-rh / 2, rh / 2))
-            clear = _segment_distance((x, y), (sx, sy), tail) > keepout + rad and math.hypot(x - target.position[0], y - target.position[1]) > keepout + rad
-            clear = clear and all(math.hypot(x - o.position[0], y - o.position[1]) > rad + o.radius + 0.15 for o in obstacles)
-            if clear:
-                obstacles.append(Obstacle(f"rand{placed}", "cylinder", (x, y), (rad,), hgt))
-                placed += 1
-        if placed < count:
-            raise rr.fail("count", f"{count} obstacles do not fit the region with keepout {keepout} m; placed {placed}")
-    oj = r.number(data, "obstacle_jitter", 0.0, low=0.0)
+        obstacles += _random_obstacles(r.child("random_obstacles"), ro, obstacles, (aw, ah), (sx, sy, heading),
+                                       target, seed)
+    oj = r.number(data, "obstacle_jitter", 0.0, low=0.0, high=max(aw, ah))
     if seed is not None and oj > 0:
         obstacles = [
             o if o.movable else replace(o, position=(o.position[0] + rng.normal(0, oj), o.position[1] + rng.normal(0, oj)))
             for o in obstacles
         ]
     names = [o.name for o in obstacles]
-    dup = {n for n in names if names.count(n) > 1}
-    if dup:
-        raise SceneError(f"scene {source}: obstacle names must be unique; repeated: {', '.join(sorted(dup))}")
+    if len(set(names)) != len(names):
+        seen: set[str] = set()
+        dup = {n for n in names if n in seen or seen.add(n)}  # type: ignore[func-returns-value]
+        raise SceneError(f"scene {source}: obstacle names must be unique; repeated: {', '.join(sorted(dup)[:10])}")
 
     walls: list[Wall] = []
-    if data.get("boundary_walls", False):
+    boundary = data.get("boundary_walls", False)
+    if not isinstance(boundary, bool):
+        raise r.fail("boundary_walls", f"must be true or false, got {boundary!r}")
+    if boundary:
         hw, hh = aw / 2, ah / 2
         corners = [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
         for i in range(4):
             walls.append(Wall(f"boundary{i}", corners[i], corners[(i + 1) % 4]))
-    for i, w in enumerate(data.get("walls", [])):
-        rw_ = _Reader(f"scene {source}: walls[{i}]")
-        rw_.mapping(w, "the wall")
+    for i, w in enumerate(r.items(data, "walls", MAX_WALLS)):
+        rw_ = r.child(f"walls[{i}]")
+        rw_.mapping(w, "")
         rw_.known(w, {"name", "start", "end", "thickness", "height"}, "a wall")
         a, b = rw_.point(w, "start"), rw_.point(w, "end")
         if a == b:
             raise rw_.fail("end", "must differ from start")
-        walls.append(Wall(w.get("name", f"wall{i}"), a, b, rw_.number(w, "thickness", 0.05, positive=True),
+        walls.append(Wall(str(w.get("name", f"wall{i}")), a, b, rw_.number(w, "thickness", 0.05, positive=True),
                           rw_.number(w, "height", 0.3, positive=True)))
     for label, (x, y) in (("start.position", (sx, sy)), ("target.position", target.position)):
         if abs(x) > aw / 2 or abs(y) > ah / 2:
-            raise r.fail(label, f"{[round(x, 3), round(y, 3)]} lies outside the {aw} x {ah} m arena")
+            raise SceneError(f"scene {source}: {label} {[round(x, 3), round(y, 3)]} lies outside the {aw} x {ah} m arena")
     return Scene(
         name=name, arena=(aw, ah), start=(sx, sy, heading), target=target, obstacles=tuple(obstacles),
-        walls=tuple(walls), duration=r.number(data, "duration", 30.0, positive=True),
+        walls=tuple(walls), duration=r.number(data, "duration", 30.0, positive=True, high=MAX_DURATION),
         description=str(data.get("description", "")), seed=seed, source=source,
     )
 
 
-def _obstacle(o: Any, key: str, source: str, default_name: str) -> Obstacle:
-    r = _Reader(f"scene {source}: {key}")
-    r.mapping(o, key)
+def _random_obstacles(rr: _Reader, ro: Any, placed_before: list[Obstacle], arena: tuple[float, float],
+                      start: tuple[float, float, float], target: Target, seed: int | None) -> list[Obstacle]:
+    """``random_obstacles``: ``count`` cylinders drawn uniformly in ``region``, clear of the start
+    body, the target and each other; refused when they do not fit."""
+    rr.mapping(ro, "")
+    rr.known(ro, {"count", "radius", "keepout", "height", "region", "clear_behind"}, "random_obstacles")
+    count = rr.count(ro, "count", MAX_OBSTACLES - len(placed_before))
+    rmin, rmax = rr.point(ro, "radius")
+    if not 0 < rmin <= rmax:
+        raise rr.fail("radius", f"must be [min, max] with 0 < min <= max, got {[rmin, rmax]}")
+    aw, ah = arena
+    sx, sy, heading = start
+    keepout = rr.number(ro, "keepout", 0.6, low=0.0)
+    hgt = rr.number(ro, "height", 0.3, positive=True)
+    rw, rh = rr.point(ro, "region", (aw - 0.4, ah - 0.4))
+    behind = rr.number(ro, "clear_behind", 2.0, low=0.0)  # keep the start body clear too
+    tail = (sx - behind * math.cos(heading), sy - behind * math.sin(heading))
+    layout = np.random.default_rng(seed if seed is not None else 0)
+    xy = np.array([o.position for o in placed_before], dtype=float).reshape(-1, 2)
+    reach = np.array([o.radius for o in placed_before], dtype=float)
+    buf_xy, buf_r = np.empty((count, 2)), np.empty(count)
+    out: list[Obstacle] = []
+    for _ in range(min(200 * count, 200_000)):
+        if len(out) == count:
+            break
+        rad = float(layout.uniform(rmin, rmax))
+        x, y = float(layout.uniform(-rw / 2, rw / 2)), float(layout.uniform(-rh / 2, rh / 2))
+        if _segment_distance((x, y), (sx, sy), tail) <= keepout + rad:
+            continue
+        if math.hypot(x - target.position[0], y - target.position[1]) <= keepout + rad:
+            continue
+        k = len(out)
+        if xy.size and np.any(np.hypot(xy[:, 0] - x, xy[:, 1] - y) <= rad + reach + 0.15):
+            continue
+        if k and np.any(np.hypot(buf_xy[:k, 0] - x, buf_xy[:k, 1] - y) <= rad + buf_r[:k] + 0.15):
+            continue
+        buf_xy[k], buf_r[k] = (x, y), rad
+        out.append(Obstacle(f"rand{k}", "cylinder", (x, y), (rad,), hgt))
+    if len(out) < count:
+        raise rr.fail("count", f"{count} obstacles do not fit the region with keepout {keepout} m; placed {len(out)}")
+    return out
+
+
+def _obstacle(o: Any, r: _Reader, default_name: str) -> Obstacle:
+    r.mapping(o, "")
     r.known(o, {"name", "shape", "position", "radius", "size", "height", "yaw", "movable", "mass"}, "an obstacle")
     shape = o.get("shape", "cylinder")
     if shape not in ("cylinder", "box"):

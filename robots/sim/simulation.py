@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
@@ -23,6 +24,17 @@ from robots.protocol import ClosedOnExit, DetectedObject, Observation, checked_c
 from robots.sim.mjcf import actuator_name, joint_name, link_body, scene_xml
 from robots.sim.presets import RobotPreset, make_robot
 from robots.sim.scenes import Scene, load_scene
+
+_log = logging.getLogger("robots.sim")
+
+
+def _mujoco_warning(message: str) -> None:
+    """MuJoCo's warnings go to the ``robots.sim`` logger instead of a ``MUJOCO_LOG.TXT`` file in
+    the working directory (MuJoCo's default)."""
+    _log.warning("MuJoCo: %s", message.strip())
+
+
+mujoco.set_mju_user_warning(_mujoco_warning)
 
 __all__ = ["SensorConfig", "Trajectory", "SnakeSim"]
 

@@ -119,7 +119,7 @@ def test_compile_errors_name_the_problem():
         inference.compile(thesis_model("ccrl-full"), geometry=SnakeGeometry(n_joints=4))
     with pytest.raises(CompileError, match="needs the state X on a plate"):
         inference.compile(thesis_model("cenbc"), backend="distributed", geometry=SnakeGeometry(n_joints=4))
-    with pytest.raises(CompileError, match="unknown density parameter sigma_z"):
+    with pytest.raises(CompileError, match="unknown density parameter 'sigma_z'"):
         inference.compile(thesis_model("disbc-full"), params={"sigma_z": 1})
 
 

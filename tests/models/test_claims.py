@@ -68,10 +68,12 @@ def test_unknown_references_are_named_with_suggestions(chain):
         chain.check("x[1,2] _||_ x[0]")
 
 
-def test_symbolic_indices_outside_the_graph_drop_out(chain):
-    # at t = 0, x[t-1] names no slice: the claim is vacuous rather than an error.
-    r = chain.check("x[t+1] _||_ x[t-1] | x[t]", t=0)
-    assert r.holds and r.instances[0].vacuous
+def test_a_slice_before_the_first_is_refused_not_vacuous(chain):
+    # at t = 0, x[t-1] names slice -1: reporting the claim as holding would answer wrongly
+    with pytest.raises(ClaimError, match=r"x\[t-1\] \(at position 12.*names slice -1, before the first slice 0"):
+        chain.check("x[t+1] _||_ x[t-1] | x[t]", t=0)
+    # a range that reaches before slice 0 is the usual empty past, as in the thesis's X[0:t-1] at t = 0
+    assert chain.check("x[t+1] _||_ x[0:t-1] | x[t]", t=0).holds
 
 
 def test_case_insensitive_fallback_and_joint_state():

@@ -78,7 +78,7 @@ def test_run_fused_cenbc_records_the_setting(tmp_path, capsys):
     config = json.loads((out / "config.json").read_text())
     assert config["settings"]["fused"] is True and config["complete"] is True
     assert main(["run", "--controller", "disbc", "--fused", "--no-progress", "--out", str(tmp_path / "x")]) == 2
-    assert "not for the distributed backend" in capsys.readouterr().err
+    assert "disbc has no fused step" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -66,13 +66,13 @@ def test_registry_rejects_bad_configurations():
         make_controller("serpenoid", particles=10)
     with pytest.raises(ControllerError, match="positive integer"):
         make_controller("cenbc", particles=0)
-    with pytest.raises(ControllerError, match="unknown density parameter sigma_z"):
+    with pytest.raises(ControllerError, match="unknown density parameter 'sigma_z'"):
         make_controller("decbc", params={"sigma_z": 1.0})
     with pytest.raises(ControllerError, match="update_period"):
         make_controller("cenbc", update_period=-1.0)
     with pytest.raises(ControllerError, match="unexpected keyword"):
         make_controller("pfc", wings=2)
-    with pytest.raises(ControllerError, match="not for the distributed backend"):
+    with pytest.raises(ControllerError, match="disbc has no fused step"):
         make_controller("disbc", fused=True)
     with pytest.raises(ControllerError, match="fused must be"):
         make_controller("cenbc", fused="fast")

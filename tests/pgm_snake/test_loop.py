@@ -82,7 +82,7 @@ def test_interrupted_run_writes_a_partial_folder(tmp_path):
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert config["complete"] is False and config["interrupted_at"] > 0
     assert metrics["interrupted"] is True and metrics["steps"] == 29
-    assert {"trajectory.npz", "top_view.png", "joints.png"} <= {p.name for p in (tmp_path / "run").iterdir()}
+    assert {"trajectory.npz", "metrics.json", "config.json"} == {p.name for p in (tmp_path / "run").iterdir()}  # no plots: it ends at once
     assert not list((tmp_path / "run").glob("*.tmp*"))
 
 

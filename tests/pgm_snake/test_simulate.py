@@ -31,7 +31,8 @@ def test_an_interrupted_run_is_written_and_marked_partial(tmp_path, monkeypatch,
     assert main(["simulate", "--robot", "jaw-i", "--scene", "open", "--out", str(out), "--no-progress"]) == 130
     config = json.loads((out / "config.json").read_text())
     assert config["complete"] is False and config["interrupted_at"] == pytest.approx(0.1)
-    assert (out / "trajectory.npz").exists() and not (out / "metrics.json").exists()
+    assert (out / "trajectory.npz").exists() and json.loads((out / "metrics.json").read_text())["duration"] == pytest.approx(0.1)
+    assert config["stopped_by"] == "SIGINT" and "not drawn" in config["plots"] and not (out / "top_view.png").exists()
     assert "partial run" in capsys.readouterr().err
 
 

@@ -107,7 +107,7 @@ def test_a_lost_bus_brings_a_safe_stop(emulator):
     with JawI(emulator.port, pace=False, retries=1) as robot:
         robot.reset()
         emulator.kill(2)
-        with pytest.raises(BusLost, match="torque was disabled"):
+        with pytest.raises(BusLost, match="safe stop while .*servos \\[2\\] did not answer it"):
             robot.observe()
         states = emulator.torque_states()
         assert states[2] is True  # the dead servo cannot hear the torque-off

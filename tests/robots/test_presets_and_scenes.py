@@ -74,7 +74,7 @@ def test_target_shifts():
         ({"arena": [4, 4], "start": {"position": [0, 0]}}, "target is missing"),
         ({"arena": [4, 4], "start": {"position": [0, 0]}, "target": {"position": [1]}}, r"target.position|position must be a pair"),
         ({"arena": [4, 4], "start": {"position": [0, 0]}, "target": {"position": [1, 1]},
-          "obstacles": [{"position": [0, 1], "radius": -2}]}, r"obstacles\[0\]: radius must be positive"),
+          "obstacles": [{"position": [0, 1], "radius": -2}]}, r"obstacles\[0\]\.radius must be positive"),
         ({"arena": [4, 4], "start": {"position": [0, 0]}, "target": {"position": [1, 1]},
           "obstacles": [{"position": [0, 1], "radius": 0.1, "shape": "cone"}]}, "shape must be 'cylinder' or 'box'"),
         ({"arena": [4, 4], "start": {"position": [0, 0]}, "target": {"position": [9, 1]}}, "outside the 4.0 x 4.0 m arena"),
