@@ -4,7 +4,14 @@ networkx's ``is_d_separator`` on the same DAG, in the same run. Prints a table a
 
 Goal (issue 2): within 2x of networkx and under 50 ms per query.
 
+Scaling (issue 14): one chain component of L links per slice (lines between the links), T=6, at
+L = 300, 1,000 and 10,000: unrolling, a separation and a witness query that cross the whole
+body, and one ``check`` of a claim, beside networkx's ``has_path`` on the same graph already
+moralised (a lower bound for a networkx-based check: no anterior set, no moralisation).
+Goal: separation and witness under 50 ms at L=1,000 and under 1 s at L=10,000.
+
     python bench/separation.py [--T 50] [--L 12] [--queries 20] [--repeat 15]
+                               [--scaling 300,1000,10000]
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import networkx as nx
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from models import DBN, separated  # noqa: E402
+from models.separation import moral_graph, witness  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
 
@@ -102,6 +110,47 @@ def time_call(fn, repeat: int, budget_s: float = 1.0, limit_s: int = 0) -> float
     return statistics.median(samples)
 
 
+def scaling_table(sizes: list[int], repeat: int) -> list[dict]:
+    """Unroll, separate, find a witness and check one claim on long chain components (T=6)."""
+    out = []
+    if sizes:
+        print(f"{'L':>6} {'nodes':>8} {'unroll s':>9} {'separated ms':>13} {'witness ms':>11} {'witness len':>11} "
+              f"{'check s':>8} {'nx has_path ms':>15} {'ratio':>6}", flush=True)
+    for L in sizes:
+        dbn = chain_dbn(L)
+        t0 = time.perf_counter()
+        g = dbn.unroll(6)
+        t_unroll = time.perf_counter() - t0
+        x, y, z = {"x[5,1]"}, {f"o[0,{L}]"}, {"x[3,1]"}  # connected around x[3,1] through the body's lines
+        assert not separated(g, x, y, z)
+        t_sep = time_call(lambda: separated(g, x, y, z), repeat, budget_s=3.0)
+        t_wit = time_call(lambda: witness(g, x, y, z), repeat, budget_s=3.0)
+        path = witness(g, x, y, z)
+        t0 = time.perf_counter()
+        dbn.check("q[t,1] _||_ q[t-1,l] | x[t-1,1]", members={"l": [L]})
+        t_check = time.perf_counter() - t0
+        # the peer: networkx searching the same graph already moralised (our moral_graph, Z removed), a
+        # lower bound for any networkx-based check (it leaves out the anterior set and the moralisation)
+        # (the moral graph marries the ~2L parents of each slice's component: ~2 L^2 edges, so it is
+        # built only up to L = 300; the search here never builds it)
+        t_nx = float("nan")
+        if L <= 300:
+            m = moral_graph(g)
+            m.remove_nodes_from(z)
+            t_nx = time_call(lambda: nx.has_path(m, next(iter(x)), next(iter(y))), repeat, budget_s=3.0)
+        row = {"L": L, "T": 6, "nodes": len(g), "unroll_s": t_unroll, "separated_ms": 1e3 * t_sep, "witness_ms": 1e3 * t_wit,
+               "witness_steps": len(path.edges), "check_s": t_check, "networkx_has_path_on_moral_graph_ms": 1e3 * t_nx}
+        out.append(row)
+        print(f"{L:>6} {len(g):>8} {t_unroll:9.3f} {1e3 * t_sep:13.2f} {1e3 * t_wit:11.2f} {len(path.edges):>11} "
+              f"{t_check:8.2f} {1e3 * t_nx:15.2f} {t_sep / t_nx:6.2f}", flush=True)
+    for row in out:
+        goal = {1000: 50.0, 10000: 1000.0}.get(row["L"])
+        if goal is not None:
+            met = max(row["separated_ms"], row["witness_ms"]) < goal
+            print(f"goal at L={row['L']} (separation and witness under {goal:g} ms):", "met" if met else "NOT met")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--T", type=int, default=50)
@@ -109,7 +158,9 @@ def main() -> int:
     ap.add_argument("--queries", type=int, default=12)
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--limit", type=int, default=20, help="seconds after which a networkx call is abandoned")
+    ap.add_argument("--scaling", default="300,1000,10000", help="links of the scaling table (comma-separated; empty: none)")
     args = ap.parse_args()
+    scaling = scaling_table([int(v) for v in args.scaling.split(",") if v], args.repeat)
 
     g = dag_dbn(args.L).unroll(args.T)
     d = g.to_networkx()
@@ -154,7 +205,7 @@ def main() -> int:
           f"(ratio {summary['median_ratio_ours_over_networkx_moral']:.3f}); "
           f"chain graph (lines between links) {summary['median_chain_graph_ms']:.3f} ms")
     out = write_text_atomic(Path(__file__).parent / "results" / "separation.json",
-                            json.dumps({"summary": summary, "rows": rows}, indent=1))
+                            json.dumps({"summary": summary, "rows": rows, "scaling": scaling}, indent=1))
     print(f"wrote {out}")
     goal = summary["median_ratio_ours_over_networkx"] <= 2.0 and summary["max_ours_ms"] < 50
     print("goal (within 2x of networkx, under 50 ms):", "met" if goal else "NOT met")

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-__all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_objects", "positive_int"]
+__all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_objects", "checked_prior", "positive_int"]
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,17 @@ class Estimate:
     resampled: bool = False
     recovered: bool = False
     info: dict = field(default_factory=dict)
+
+
+def checked_prior(prior: object, links: int, dim: int) -> Prior:
+    """``prior`` as ``init`` takes it: a :class:`Prior` of shape ``[links, dim]``, still finite (its
+    tensors may have been changed in place since it was made)."""
+    if not isinstance(prior, Prior):
+        raise TypeError(f"init needs an inference.base.Prior(mean, std), got {type(prior).__name__}")
+    if prior.mean.shape != (links, dim):
+        raise ValueError(f"prior must be [{links}, {dim}], got {tuple(prior.mean.shape)}")
+    Prior(prior.mean, prior.std)  # the one validation (finite mean, finite non-negative std)
+    return prior
 
 
 def positive_int(name: str, value: object) -> int:

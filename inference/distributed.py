@@ -20,7 +20,7 @@ from collections.abc import Iterable
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, checked_objects, guard_log_weights, positive_int
+from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, positive_int
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from models.densities import RandomWalk, gaussian_observation
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
@@ -107,8 +107,7 @@ class DistributedFilter:
         return torch.stack([torch.randn(shape, generator=g, device=self.device, dtype=self.dtype) for g in self.generators])
 
     def init(self, prior: Prior) -> Estimate:
-        if prior.mean.shape != (self.L, self.D):
-            raise ValueError(f"prior must be [{self.L}, {self.D}], got {tuple(prior.mean.shape)}")
+        prior = checked_prior(prior, self.L, self.D)
         for g, s in zip(self.generators, self.link_seeds, strict=True):
             g.manual_seed(s)
         mean = prior.mean.to(self.device, self.dtype)[:, None, :]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, checked_objects, guard_log_weights, positive_int
+from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, positive_int
 from inference.resampling import get_resampler, normalise_log_weights
 from models.densities import RandomWalk
 
@@ -122,8 +122,7 @@ class JointStateFilter:
 
     def init(self, prior: Prior) -> Estimate:
         """Draw the initial particles from the prior; weights uniform."""
-        if prior.mean.shape != (self.L, self.D):
-            raise ValueError(f"prior must be [{self.L}, {self.D}], got {tuple(prior.mean.shape)}")
+        prior = checked_prior(prior, self.L, self.D)
         self.generator.manual_seed(self.seed)
         mean = prior.mean.to(self.device, self.dtype)
         std = prior.std.to(self.device, self.dtype)

@@ -25,7 +25,7 @@ from typing import Any
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings
+from inference.base import Estimate, Prior, Surroundings, checked_prior, positive_int
 from inference.distributed import DistributedFilter, message
 from models.densities import RandomWalk
 
@@ -62,7 +62,7 @@ class ProcessDistributedFilter:
 
     def __init__(self, n_particles: int, neighbours: dict[int, tuple[int, ...]], proposal: RandomWalk, seed: int = 0,
                  timeout: float = 30.0, **kwargs: Any) -> None:
-        self.L, self.n, self.timeout = len(neighbours), n_particles, timeout
+        self.L, self.n, self.timeout = len(neighbours), positive_int("particles", n_particles), timeout
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
         self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
@@ -96,6 +96,7 @@ class ProcessDistributedFilter:
         self._procs[i].join(5)
 
     def init(self, prior: Prior) -> Estimate:
+        prior = checked_prior(prior, self.L, prior.mean.shape[-1] if isinstance(prior, Prior) else 2)
         out = [self._ask(i, "init", Prior(prior.mean[i : i + 1], prior.std[i : i + 1])) for i in range(self.L)]
         self._last = [o for o in out]
         return self._gather([(o[0], o[1], o[2], o[3], False, False) for o in out], [])

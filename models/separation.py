@@ -127,11 +127,11 @@ def moral_graph(g: ChainGraph) -> nx.Graph:
         out.add_edge(a, b, kind="undirected")
     for a, b in g.directed_edges:
         out.add_edge(a, b, kind="directed")
-    for comp, ps in zip(g._raw_components, g._comp_parents, strict=True):
+    for comp, ps in zip(_frozen_components(g), g._comp_parents, strict=True):  # one frozenset per component, shared
         for i, a in enumerate(ps):
             for b in ps[i + 1 :]:
                 if not out.has_edge(a, b):
-                    out.add_edge(a, b, kind="married", via=frozenset(comp))
+                    out.add_edge(a, b, kind="married", via=comp)
     return out
 
 

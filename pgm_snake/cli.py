@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -30,7 +31,7 @@ from pgm_snake.runs import (
     scene_label,
 )
 
-__all__ = ["main", "build_parser", "MAX_SEED", "WITNESS_SHOWN"]
+__all__ = ["main", "entry", "build_parser", "MAX_SEED", "WITNESS_SHOWN"]
 
 #: seeds are unsigned 32-bit integers (what numpy, torch and MuJoCo all accept)
 MAX_SEED = 2**32 - 1
@@ -77,7 +78,11 @@ def _positive(kind):
 def build_parser() -> argparse.ArgumentParser:
     from models.zoo import READINGS, THESIS_MODELS
 
-    parser = argparse.ArgumentParser(prog="pgm-snake", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="pgm-snake", description="Probabilistic graphical models for snake-robot control: check the Markov "
+        "properties of the thesis's models, run compiled Bayesian controllers in the MuJoCo simulation or on JAW-I, "
+        "and reproduce the thesis's comparisons.",
+        epilog="exit status: 0 done, 1 a claim that fails, 2 bad input, 3 the servo bus lost, 130 interrupted (SIGINT, SIGTERM)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("verify", help="check every Markov property the thesis's derivations use")
@@ -323,16 +328,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         try:
             metrics = run_open_loop(sim, args.seconds, gait, progress=not args.no_progress, on_step=recorder)
-        except KeyboardInterrupt as stop:
+            wall = time.perf_counter() - t0
+            write_run(folder, sim, metrics, {**config, "wall_seconds": wall}, complete=True)
+        except KeyboardInterrupt as stop:  # in the run or while its results are written
             with deferred_signals():
                 from robots.sim.metrics import compute_metrics
 
-                partial = compute_metrics(sim.trajectory, sim.scene, omega=gait.omega) if sim.trajectory.time else None
+                partial = (compute_metrics(sim.trajectory, sim.scene, omega=gait.omega, reference=False)
+                           if sim.trajectory.steps() else None)
                 write_run(folder, sim, partial, {**config, "interrupted_at": sim.time,
                                                  "stopped_by": getattr(stop, "signal", "SIGINT")}, complete=False, plots=False)
             return _interrupted("simulate", stop, folder, f" at t = {sim.time:.2f} s")
-        wall = time.perf_counter() - t0
-        write_run(folder, sim, metrics, {**config, "wall_seconds": wall}, complete=True)
         if recorder is not None and recorder.frames:
             print(f"wrote {recorder.save(folder / 'video.gif', sim.control_period)}")
     finally:
@@ -533,5 +539,17 @@ def _dispatch(args: argparse.Namespace) -> int:
         return 2
 
 
+def entry() -> None:
+    """The console script: :func:`main`, and after an interrupt (status 130, the partial run already
+    written and the robot closed) an exit that skips the interpreter's teardown of torch and
+    MuJoCo, which takes most of a second."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -111,18 +111,19 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         stats = LoopStats()
         try:
             run_loop(sim, controller, seconds, reset_seed=spec.seed, progress=progress, stats=stats, on_step=on_step)
-        except KeyboardInterrupt as stop:
+            config = _config(spec, controller, seconds)
+            metrics = _metrics(sim, stats, controller, compute_metrics)
+            if folder is not None:
+                write_run(folder, sim, metrics, config, complete=True, shapes=controller.history)
+        except KeyboardInterrupt as stop:  # in the loop or while its results are written: a valid partial folder
             if folder is not None:
                 with deferred_signals():
+                    stats.interrupted = True
                     config = {**_config(spec, controller, seconds), "interrupted_at": sim.time,
                               "stopped_by": getattr(stop, "signal", "SIGINT")}
-                    metrics = _metrics(sim, stats, controller, compute_metrics) if stats.steps else None
+                    metrics = _metrics(sim, stats, controller, compute_metrics, reference=False) if stats.steps else None
                     write_run(folder, sim, metrics, config, complete=False, shapes=controller.history, plots=False)
             raise
-        config = _config(spec, controller, seconds)
-        metrics = _metrics(sim, stats, controller, compute_metrics)
-        if folder is not None:
-            write_run(folder, sim, metrics, config, complete=True, shapes=controller.history)
         metrics["label"] = spec.label()
         return metrics
     finally:
@@ -131,8 +132,10 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         sim.close()
 
 
-def _metrics(sim, stats: LoopStats, controller, compute_metrics) -> dict[str, Any]:
-    m = compute_metrics(sim.trajectory, sim.scene, omega=controller.gait.omega).as_dict()
+def _metrics(sim, stats: LoopStats, controller, compute_metrics, reference: bool = True) -> dict[str, Any]:
+    """The run's metrics; ``reference=False`` (an interrupted run, which must end at once) leaves out
+    the RMSE to the reference path, the one metric that costs seconds on a long run."""
+    m = compute_metrics(sim.trajectory, sim.scene, omega=controller.gait.omega, reference=reference).as_dict()
     m.update(stats.summary())
     m["filter_updates"] = getattr(controller, "updates", 0)
     filt = getattr(controller, "filter", None)

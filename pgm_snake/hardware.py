@@ -82,6 +82,9 @@ def run_on_robot(robot, controller, seconds: float, out: str | Path | None = Non
     try:
         with robot:
             run_loop(robot, controller, seconds, progress=progress, stats=stats, on_step=log)
+        m = metrics()
+        if folder is not None:
+            _write(folder, config, m, log, complete=True)
     except BaseException as err:
         if folder is not None:
             with deferred_signals():
@@ -90,7 +93,4 @@ def run_on_robot(robot, controller, seconds: float, out: str | Path | None = Non
         raise
     finally:
         controller.close()
-    m = metrics()
-    if folder is not None:
-        _write(folder, config, m, log, complete=True)
     return m

@@ -63,18 +63,19 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, co
               shapes: list[tuple[float, np.ndarray]] | None = None, plots: bool = True) -> Path:
     """Write the run folder (see the module docstring), ``config.json`` last; ``shapes`` (the
     controller's shape state over time) adds ``shape.png`` and ``shape_time``/``shape`` arrays;
-    ``plots=False`` (an interrupted run, which must end at once) draws no PNGs."""
+    ``plots=False`` (an interrupted run, which must end at once) draws no PNGs and stores
+    ``trajectory.npz`` uncompressed."""
     folder.mkdir(parents=True, exist_ok=True)
     if metrics is not None:
         payload = metrics if isinstance(metrics, dict) else metrics.as_dict()
         write_text_atomic(folder / "metrics.json", json.dumps(payload, indent=1))
-    arrays = sim.trajectory.arrays() if sim.trajectory.time else {}
+    arrays = sim.trajectory.arrays() if sim.trajectory.steps() else {}
     if shapes:
         arrays["shape_time"] = np.array([t for t, _ in shapes])
         arrays["shape"] = np.stack([s for _, s in shapes])
     if arrays:
         buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
+        (np.savez_compressed if plots else np.savez)(buf, **arrays)  # an interrupted run is not kept waiting
         write_bytes_atomic(folder / "trajectory.npz", buf.getvalue())
     if plots and "time" in arrays:
         _plot_run(folder, sim, arrays, config, shapes)

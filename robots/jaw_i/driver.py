@@ -154,6 +154,10 @@ class XL430Bus:
                 self.port.is_using = False  # the SDK leaves its port marked busy when an exception passes through
             kind = type(err).__qualname__ if type(err).__module__ == "builtins" else f"{type(err).__module__}.{type(err).__qualname__}"
             raise PortLost(f"the serial port {self.port_name!r} failed during {what}: {kind}: {err}") from err
+        except BaseException:  # Ctrl-C or SIGTERM mid-transaction: the port must stay usable for the torque-off
+            if self.port is not None:
+                self.port.is_using = False
+            raise
 
     def _retry(self, fn, *args):
         for attempt in range(self.retries + 1):

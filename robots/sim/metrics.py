@@ -114,10 +114,14 @@ def path_rmse(path: np.ndarray, reference: np.ndarray) -> float:
     a, b = reference[:-1], reference[1:]
     ab = b - a
     n2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
-    ap = path[:, None, :] - a[None, :, :]
-    u = np.clip((ap * ab[None]).sum(axis=2) / n2[None], 0.0, 1.0)
-    closest = a[None] + u[..., None] * ab[None]
-    d = np.linalg.norm(path[:, None, :] - closest, axis=2).min(axis=1)
+    rows = max(1, 2_000_000 // len(a))  # points per block: the [points, segments] arrays stay ~50 MB
+    d = np.empty(len(path))
+    for s in range(0, len(path), rows):
+        p = path[s : s + rows]
+        ap = p[:, None, :] - a[None, :, :]
+        u = np.clip((ap * ab[None]).sum(axis=2) / n2[None], 0.0, 1.0)
+        closest = a[None] + u[..., None] * ab[None]
+        d[s : s + rows] = np.linalg.norm(p[:, None, :] - closest, axis=2).min(axis=1)
     return float(np.sqrt(np.mean(d**2)))
 
 

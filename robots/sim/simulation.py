@@ -90,15 +90,29 @@ class Trajectory:
     contacts: list[frozenset[str]] = field(default_factory=list)  # obstacles and walls touching the robot
     target_xy: list[np.ndarray] = field(default_factory=list)
 
+    _SERIES = ("time", "link_xy", "head_yaw", "joint_angles", "joint_velocities", "joint_torques", "commands", "contacts",
+               "target_xy")
+
+    def append(self, *row: object) -> None:
+        """Record one step (a value for each series, in the order of the fields)."""
+        for name, value in zip(self._SERIES, row, strict=True):
+            getattr(self, name).append(value)
+
+    def steps(self) -> int:
+        """Steps recorded in every series (a step cut short by an interrupt is not one)."""
+        return min(len(getattr(self, name)) for name in self._SERIES)
+
     def arrays(self) -> dict[str, np.ndarray]:
         """The recorded series as arrays (contacts as a boolean matrix over ``contact_names``)."""
-        names = sorted(set().union(*self.contacts)) if self.contacts else []
-        contact = np.array([[n in c for n in names] for c in self.contacts], dtype=bool).reshape(len(self.contacts), len(names))
+        n = self.steps()
+        contacts = self.contacts[:n]
+        names = sorted(set().union(*contacts)) if contacts else []
+        contact = np.array([[c_ in c for c_ in names] for c in contacts], dtype=bool).reshape(len(contacts), len(names))
         return {
-            "time": np.asarray(self.time), "link_xy": np.asarray(self.link_xy), "head_yaw": np.asarray(self.head_yaw),
-            "joint_angles": np.asarray(self.joint_angles), "joint_velocities": np.asarray(self.joint_velocities),
-            "joint_torques": np.asarray(self.joint_torques), "commands": np.asarray(self.commands),
-            "target_xy": np.asarray(self.target_xy), "contact": contact, "contact_names": np.asarray(names, dtype=str),
+            "time": np.asarray(self.time[:n]), "link_xy": np.asarray(self.link_xy[:n]), "head_yaw": np.asarray(self.head_yaw[:n]),
+            "joint_angles": np.asarray(self.joint_angles[:n]), "joint_velocities": np.asarray(self.joint_velocities[:n]),
+            "joint_torques": np.asarray(self.joint_torques[:n]), "commands": np.asarray(self.commands[:n]),
+            "target_xy": np.asarray(self.target_xy[:n]), "contact": contact, "contact_names": np.asarray(names, dtype=str),
         }
 
 
@@ -292,16 +306,9 @@ class SnakeSim(ClosedOnExit):
         d = self.data
         poses = self._link_poses()
         sensed = d.sensordata
-        tr = self.trajectory
-        tr.time.append(float(d.time))
-        tr.link_xy.append(poses[:, :2])
-        tr.head_yaw.append(float(poses[0, 2]))
-        tr.joint_angles.append(sensed[self._qpos])  # fancy indexing copies
-        tr.joint_velocities.append(sensed[self._qvel])
-        tr.joint_torques.append(sensed[self._tau])
-        tr.commands.append(self._command)  # replaced, never mutated, by command()
-        tr.contacts.append(self._touching())
-        tr.target_xy.append(d.mocap_pos[self._target_mocap, :2].copy())
+        row = (float(d.time), poses[:, :2], float(poses[0, 2]), sensed[self._qpos], sensed[self._qvel],  # fancy indexing copies
+               sensed[self._tau], self._command, self._touching(), d.mocap_pos[self._target_mocap, :2].copy())
+        self.trajectory.append(*row)  # everything measured first: an interrupt cannot leave a half-recorded step
 
     def object_positions(self) -> np.ndarray:
         """(K+1, 2) positions of the target (row 0) and the obstacles, as they are now (m)."""
