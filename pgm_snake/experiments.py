@@ -201,9 +201,12 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
                 for fut in as_completed(futures):
                     keep(futures[fut], fut.result())
             except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                for proc in list(getattr(pool, "_processes", {}).values()):  # no public way to stop running workers
+                workers = list((getattr(pool, "_processes", None) or {}).values())  # no public way to stop running ones
+                for proc in workers:
                     proc.terminate()
+                pool.shutdown(wait=False, cancel_futures=True)
+                for proc in workers:
+                    proc.join(timeout=5)
                 raise
             pool.shutdown()
     except KeyboardInterrupt as stop:
