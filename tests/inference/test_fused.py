@@ -308,3 +308,55 @@ def test_native_step_same_seed_same_result():
     for _ in range(5):
         ea, eb = a.step(torch.full((6, 2), 0.3), s), b.step(torch.full((6, 2), 0.3), s)
         assert torch.equal(ea.state, eb.state) and torch.equal(ea.particles, eb.particles)
+
+
+# ---------------------------------------------------------------- every parameter, randomly drawn
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_params = st.fixed_dictionaries({
+    "sigma_a": st.floats(0.05, 3.0), "sigma_r": st.floats(0.03, 0.5), "alpha_r": st.floats(1.0005, 3.0),
+    "radius": st.floats(0.05, 1.0), "sigma_m": st.floats(0.1, 2.0), "sigma_o": st.floats(0.03, 1.0),
+    "sigma_c": st.floats(0.03, 0.5),
+})
+_geometry = st.builds(lambda link, omega, beta, speed, turn, horizon: SnakeGeometry(
+    n_joints=6, link_length=link, omega=omega, beta=beta, speed_gain=speed, turn_gain=turn, horizon=horizon),
+    st.floats(0.05, 0.3), st.floats(0.5, 6.0), st.one_of(st.none(), st.floats(-2.0, -0.3)), st.floats(0.2, 2.0),
+    st.floats(0.5, 6.0), st.floats(0.1, 1.5))
+_dynamics = st.one_of(st.floats(0.005, 0.2).map(RandomWalk),
+                      st.tuples(st.floats(0.005, 0.2), st.floats(0.005, 0.2)).map(RandomWalk))
+
+
+@pytest.mark.parametrize("form", FORMS)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(params=_params, geometry=_geometry, dynamics=_dynamics, measurement=st.sampled_from(["gaussian", "bhattacharyya"]),
+       seed=st.integers(0, 2**16))
+def test_fused_sis_equals_the_generic_step_at_random_parameters(form, params, geometry, dynamics, measurement, seed):
+    """Every parameter of every density the fused step evaluates, drawn at random (a form that
+    ignored one, e.g. a constant sigma_o in the kernel, fails here)."""
+    kw = dict(params=params, geometry=geometry, dynamics=dynamics, measurement=measurement)
+    generic = inference.compile(snake_model(6), backend="sis", particles=200, check=False, seed=seed, **kw)
+    fused = inference.compile(snake_model(6), backend="sis", particles=200, check=False, seed=seed, fused=form, **kw)
+    for f in (generic, fused):
+        f.init(Prior(torch.full((6, 2), 0.3), torch.full((6, 2), 0.1)))
+    s, q = scene(6, seed=seed % 7), 0.3 + 0.1 * torch.randn(6, 2, generator=torch.Generator().manual_seed(seed))
+    x_new, got = fused_log_factor(fused, generic.particles, q, s)
+    want = generic_log_factor(generic, x_new, generic.particles, q, s)
+    torch.testing.assert_close(got, want, atol=2e-3, rtol=2e-4)
+
+
+@needs_native
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(params=_params, geometry=_geometry, seed=st.integers(0, 2**16))
+def test_native_decbc_equals_the_generic_mnsf_at_random_parameters(params, geometry, seed):
+    geometry = SnakeGeometry(8, geometry.link_length, geometry.omega, geometry.beta, geometry.speed_gain, geometry.turn_gain,
+                             geometry.horizon)
+    kw = dict(params=params, geometry=geometry, measurement="gaussian")
+    generic = inference.compile(snake_model(8), backend="decoupled", particles=200, check=False, seed=seed, **kw)
+    fused = inference.compile(snake_model(8), backend="decoupled", particles=200, check=False, seed=seed, fused="native", **kw)
+    for f in (generic, fused):
+        f.init(Prior(torch.full((8, 2), 0.3), torch.full((8, 2), 0.1)))
+    s, q = near_scene(8, seed % 5), torch.full((8, 2), 0.3)
+    x_new, got = fused_log_factor(fused, generic.particles, q, s)
+    want = generic_log_factor(generic, x_new, generic.particles, q, s)
+    torch.testing.assert_close(got, want, atol=2e-3, rtol=2e-4)
