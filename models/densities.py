@@ -4,7 +4,8 @@ Shape particles are ``[N, L, D]`` (``D = 2``: amplitude ``A``, offset ``gamma`` 
 function returns log-densities ``[N]`` (or ``[L, N]`` for the per-link ones). Distributions
 come from ``torch.distributions``; the unnormalised potentials of (3.13)-(3.14) are
 log-factors. Input densities are evaluated on predicted workspace geometry
-(:mod:`models.kinematics`), not on shape increments (DESIGN.md).
+(:mod:`models.kinematics`), not on shape increments (``docs/design.md``, which also holds the
+catalogue of these densities with their parameters, units and defaults).
 
 Learned versions (the thesis's BNNs) plug in by having the same signature.
 

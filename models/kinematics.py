@@ -2,7 +2,7 @@
 
 The thesis's input densities (3.13)-(3.14) write distances between objects and changes of
 shape parameters, which mix spaces; we evaluate them on predicted link positions instead
-(DESIGN.md). Assumptions of this model, all stated in SI units:
+(``docs/design.md``). Assumptions of this model, all stated in SI units:
 
 - the robot follows the serpenoid curve (1.11): joint ``l`` (1-based from the head) has angle
   ``A^l sin(omega (t + h) + l beta) + gamma^l`` at the end of the horizon ``h``;

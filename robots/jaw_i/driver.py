@@ -1,6 +1,6 @@
 """A Pythonic driver for a group of XL430-W250 servos, on ROBOTIS's ``dynamixel-sdk``.
 
-The layers (DESIGN.md): the serial port and the Protocol 2.0 packets are the SDK's
+The layers (``docs/design.md``): the serial port and the Protocol 2.0 packets are the SDK's
 (``PortHandler``, ``PacketHandler``, ``GroupSyncWrite``, ``GroupSyncRead``); this module is the
 servo group and raises typed exceptions instead of the SDK's integer codes:
 :class:`PortError` (the port does not open), :class:`BusTimeout` (no answer),
