@@ -22,7 +22,14 @@ import torch
 
 from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, positive_int
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
-from models.densities import RandomWalk, gaussian_observation
+from models.densities import (
+    RandomWalk,
+    attraction_log_factor,
+    gaussian_observation,
+    inter_link_log_kernel,
+    near_obstacles,
+    repulsion_log_factor,
+)
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
 
 __all__ = ["DistributedFilter", "message"]
@@ -32,10 +39,8 @@ def message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor
     """``log m_{j->i}(x^{i,n}) = log sum_{n'} w^{j,n'} p(q^j | x^{j,n'}) p(x^{j,n'} | x^{i,n})`` (5.17) with the
     Gaussian inter-link likelihood (5.9), for a batch of pairs: ``x_recv`` ``[P, N, D]``, ``x_send``
     ``[P, N', D]``, ``send_log_w`` ``[P, N']`` (the sender's log-weight plus its observation term)."""
-    D = x_recv.shape[-1]
-    d2 = torch.cdist(x_recv, x_send) ** 2  # [P, N, N']
-    lp = -D * math.log(sigma_c * math.sqrt(2 * math.pi)) - d2 / (2 * sigma_c**2) + send_log_w[:, None, :]
-    return torch.logsumexp(lp, dim=-1)
+    lp = inter_link_log_kernel(torch.cdist(x_recv, x_send) ** 2, x_recv.shape[-1], sigma_c)  # [P, N, N']
+    return torch.logsumexp(lp + send_log_w[:, None, :], dim=-1)
 
 
 class DistributedFilter:
@@ -181,13 +186,11 @@ class DistributedFilter:
             aim = xy
         terms = []
         if objects.target is not None:
-            terms.append(-((aim - objects.target) ** 2).sum(-1) / self.sigma_a**2)
+            terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
         if objects.obstacles.numel():
-            gap = torch.cdist(link_xy, objects.obstacles) - objects.radii  # [L, K] now
-            near = gap <= self.radius
+            near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
             if bool(near.any()):
-                d = torch.clamp(torch.cdist(xy, objects.obstacles) - objects.radii, min=0.0)  # [L, N, K]
-                rep = torch.log1p(-torch.exp(-torch.clamp(d * d / self.sigma_r**2, max=60.0)) / self.alpha_r)
+                rep = repulsion_log_factor(torch.cdist(xy, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r)  # [L, N, K]
                 if self.combine == "product":
                     terms.append((rep * near[:, None, :]).sum(-1))
                 else:

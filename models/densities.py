@@ -34,11 +34,14 @@ __all__ = [
     "gaussian_observation",
     "target_attraction",
     "obstacle_repulsion",
+    "attraction_log_factor",
+    "repulsion_log_factor",
     "near_obstacles",
     "link_constraint",
     "stimulus_propagation",
     "object_link_stimulus",
     "inter_link_likelihood",
+    "inter_link_log_kernel",
     "modulated_dynamics",
     "normal_log_prob",
     "DENSITY_PARAMETERS",
@@ -158,7 +161,29 @@ def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_
         return torch.zeros(link_xy.shape[0], dtype=link_xy.dtype, device=link_xy.device)
     diff = link_xy[:, 0, :] - target
     dx, dy = diff[:, 0], diff[:, 1]  # not .sum(-1): a reduction over an axis of 2 is slow on CPU
-    return (dx * dx + dy * dy) * (-1.0 / sigma_a**2)
+    return attraction_log_factor(dx * dx + dy * dy, sigma_a)
+
+
+def attraction_log_factor(squared_distance: torch.Tensor, sigma_a: float) -> torch.Tensor:
+    """(3.13)/(5.19) on squared distances (m^2) to the target, elementwise: ``-d_a^2 / sigma_a^2``.
+    The one definition; :func:`target_attraction` and the per-link form of DisBC call it."""
+    return squared_distance * (-1.0 / sigma_a**2)
+
+
+def repulsion_log_factor(distance: torch.Tensor, sigma_r: float, alpha_r: float) -> torch.Tensor:
+    """(3.14)/(5.20) on distances (m) from obstacle edges, elementwise:
+    ``log(1 - exp(-d^2 / sigma_r^2) / alpha_r)``, ``d`` taken as 0 inside an obstacle. The one
+    definition: :func:`obstacle_repulsion`, :func:`object_link_stimulus`, the MNSF and DisBC call it.
+
+    >>> import torch
+    >>> repulsion_log_factor(torch.tensor([0.0, 10.0]), 0.15, 2.0)
+    tensor([-0.6931,  0.0000])
+    """
+    d = torch.clamp(distance, min=0.0)
+    arg = torch.clamp(d * d * (1.0 / sigma_r**2), max=_MAX_EXP)
+    # log(1 - u) with u <= 1 / alpha_r: torch's log is vectorised where log1p is not, and the
+    # absolute error for tiny u (~1e-7) does not matter in a log-weight
+    return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r))
 
 
 def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:
@@ -187,11 +212,7 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
     # over its axis of 2, are both slow on CPU
     dx = link_xy[..., 0].index_select(1, li) - obstacles[:, 0].index_select(0, ki)  # [N, P]
     dy = link_xy[..., 1].index_select(1, li) - obstacles[:, 1].index_select(0, ki)
-    d = torch.clamp(torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki), min=0.0)
-    arg = torch.clamp(d * d * (1.0 / sigma_r**2), max=_MAX_EXP)
-    # log(1 - u) with u <= 1 / alpha_r < 1: torch's log is vectorised where log1p is not, and the
-    # absolute error for tiny u (~1e-7) does not matter in a log-weight
-    return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r)).sum(-1)
+    return repulsion_log_factor(torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki), sigma_r, alpha_r).sum(-1)
 
 
 # ------------------------------------------------------------------ MNSF terms (4.15), (4.19)
@@ -215,14 +236,22 @@ def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: 
     """(4.15) "object-link-stimulus" ``p(o^k | v^0)``: a kernel on the relative pose of Fig. 4.5 —
     the (3.14) repulsion of the first link touching the object, from its predicted centre
     ``link_xy`` ``[N, 2]``."""
-    d = torch.clamp(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, min=0.0)
-    return torch.log1p(-torch.exp(-torch.clamp(d * d / sigma_r**2, max=_MAX_EXP)) / alpha_r)
+    return repulsion_log_factor(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, sigma_r, alpha_r)
 
 
 def inter_link_likelihood(x_j: torch.Tensor, x_i: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
     """(5.9) inter-link likelihood ``p(x^j | x^i)``: Gaussian coupling of neighbouring links' states,
     ``x^j ~ N(x^i, sigma_c^2)``; broadcasts over leading axes, sums the last."""
-    return normal_log_prob(x_j, x_i, float(sigma_c)).sum(-1)
+    diff = x_j - x_i
+    return inter_link_log_kernel((diff * diff).sum(-1), x_j.shape[-1], sigma_c)
+
+
+def inter_link_log_kernel(squared_distance: torch.Tensor, dim: int, sigma_c: float) -> torch.Tensor:
+    """(5.9) on squared distances between two links' states (rad^2) in ``dim`` dimensions:
+    ``-|x^j - x^i|^2 / (2 sigma_c^2) - dim log(sigma_c sqrt(2 pi))``. The one definition:
+    :func:`inter_link_likelihood` and DisBC's messages (5.17), which take all pairwise distances
+    at once, call it."""
+    return squared_distance * (-0.5 / sigma_c**2) - dim * math.log(sigma_c * math.sqrt(2 * math.pi))
 
 
 def modulated_dynamics(x: torch.Tensor, x_prev: torch.Tensor, action: torch.Tensor, k: tuple[float, float] = (0.5, 0.5),
