@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(PY) bench/separation.py
 	$(PY) bench/sim.py
 	$(PY) bench/filters.py
+	$(PY) bench/messages.py
 	$(PY) bench/controllers.py
 	$(PY) bench/jaw_i_faults.py
 

@@ -20,7 +20,7 @@ from typing import Any, Literal
 import torch
 
 from inference.decoupled import MNSF
-from inference.distributed import DistributedFilter
+from inference.distributed import DistributedFilter, message_scheme_for
 from inference.sis import JointStateFilter, WeightTerm
 from inference.terms import InputInfluence, Measurement
 from models.chain_graph import ChainGraph
@@ -189,6 +189,8 @@ def compile_filter(
     workers: Literal["batched", "processes"] = "batched",
     densities: dict[str, Any] | None = None,
     fused: bool | str = False,
+    messages: str = "auto",
+    message_samples: int = 128,
 ) -> JointStateFilter | DistributedFilter:
     """Build a filter for ``model`` (a DBN, or a thesis model key such as ``"cenbc"``).
 
@@ -204,6 +206,9 @@ def compile_filter(
     built on first use, ``"compiled"`` through :func:`torch.compile`, ``"eager"`` in plain torch,
     ``True`` the native form where it can be built (else the compiled one; the MNSF of
     ``decoupled`` has the native form only); a model whose factors are not all analytic is refused.
+    ``messages`` (``distributed``) picks how the inter-link messages (5.17) are computed:
+    ``"exact"``, ``"subsample"`` (``message_samples`` sending particles), ``"gaussian"``, or
+    ``"auto"`` (exact up to 500 particles per link, Gaussian above); ``filter.factors`` says which.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -211,6 +216,8 @@ def compile_filter(
     bad = set(densities) - {"input", "observation"}
     if bad:
         raise CompileError(f"densities can replace the 'input' and 'observation' factors, not {', '.join(sorted(bad))}")
+    if messages != "auto" and backend != "distributed":
+        raise CompileError(f"messages= chooses the distributed backend's inter-link messages; backend {backend!r} has none")
     if fused is not False and backend == "distributed":
         raise CompileError("fused steps exist for the sis and decoupled backends, not 'distributed'")
     if densities and backend == "distributed":
@@ -266,7 +273,12 @@ def compile_filter(
                                           if g.attributes(u)["variable"] == x)) for m, n in members.items()}
         if workers not in ("batched", "processes"):
             raise CompileError(f"workers must be 'batched' or 'processes', got {workers!r}")
-        common = dict(sigma_o=p["sigma_o"], sigma_c=p["sigma_c"], geometry=geometry if roles.inputs else None,
+        try:
+            scheme = message_scheme_for(messages, particles)
+        except ValueError as err:
+            raise CompileError(str(err)) from None
+        common = dict(messages=scheme, message_samples=message_samples,
+                      sigma_o=p["sigma_o"], sigma_c=p["sigma_c"], geometry=geometry if roles.inputs else None,
                       sigma_a=p["sigma_a"], sigma_r=p["sigma_r"], alpha_r=p["alpha_r"], radius=p["radius"],
                       resampler=resampler, ess_threshold=ess_threshold, dtype=dtype)
         if workers == "processes":
@@ -278,7 +290,9 @@ def compile_filter(
         for kind, text in factors:
             described.append({
                 "dynamics": f"dynamics {text} / proposal: per link, the proposal is the dynamics",
-                "coupling": "inter-link likelihood p(x^j | x^i) (5.9), messages from the neighbours A(i)",
+                "coupling": "inter-link likelihood p(x^j | x^i) (5.9), messages from the neighbours A(i) (5.17): "
+                            + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",
+                               "subsample": f"{message_samples} sending particles drawn by weight (subsample), O(L N M)"}[scheme],
                 "input": f"environmental input {text} per link (5.19)-(5.20)",
                 "observation": f"observation {text} (5.2.3)",
             }[kind])

@@ -7,10 +7,26 @@ would own). A step, batched over all links:
     w^{i,n} ∝ w^{i,n}_prev  p(q^i | x^{i,n})  prod_{j in A(i)} m_{j->i}(x^{i,n})  sum_k p(o^{i,k} | x^{i,n})    (5.17)
     m_{j->i}(x^{i,n}) = sum_{n'} w^{j,n'} p(q^j | x^{j,n'}) p(x^{j,n'} | x^{i,n})
 
-The neighbour sets ``A(i)`` come from the graph's lines between links. Messages are computed for
-all ordered neighbour pairs at once, ``[P, N, N']``, in chunks of pairs so that the temporary
-tensor stays under ``chunk_bytes``. A neighbour listed in ``failed`` sends no message: link ``i``
-carries on with its own terms, and the estimate's ``info["missing_messages"]`` reports it.
+The neighbour sets ``A(i)`` come from the graph's lines between links. A neighbour listed in
+``failed`` sends no message: link ``i`` carries on with its own terms, and the estimate's
+``info["missing_messages"]`` reports it.
+
+Message schemes (``messages=``), each computed for all ordered neighbour pairs at once:
+
+- ``"exact"``: (5.17) as written, every receiving particle against every sending one,
+  ``O(L N^2)``, in chunks (of pairs, or of receiving particles when one pair is larger) so that the
+  temporary tensor stays under ``chunk_bytes``.
+- ``"subsample"``: ``message_samples`` (M) sending particles drawn by their weight (systematic
+  resampling, the receiving link's own message generator), the ``N'_s`` of (5.17): ``O(L N M)``,
+  an unbiased estimate of the sum; works with any inter-link density.
+- ``"gaussian"``: the sending cloud moment-matched, ``m(x) = mass N(x; mu_j, sigma_c^2 I +
+  Sigma_j)``: ``O(L N)``; exact when the sender's cloud is Gaussian, and close when the coupling
+  ``sigma_c`` is wider than the cloud.
+- ``"auto"`` (the default): ``exact`` up to ``AUTO_EXACT_UP_TO`` particles per link, ``gaussian``
+  above.
+
+Measured errors (the largest total-variation distance of a link's weights from the exact ones,
+``tests/inference/test_messages.py`` and ``bench/messages.py``) are in ``MESSAGE_ERRORS``.
 """
 
 from __future__ import annotations
@@ -32,7 +48,24 @@ from models.densities import (
 )
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
 
-__all__ = ["DistributedFilter", "message"]
+__all__ = ["DistributedFilter", "message", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_UP_TO",
+           "MESSAGE_ERRORS", "message_scheme_for"]
+
+MESSAGE_SCHEMES = ("exact", "subsample", "gaussian")
+#: ``messages="auto"`` takes the exact messages up to this many particles per link
+AUTO_EXACT_UP_TO = 500
+#: the total-variation bound each scheme is tested to (L = 8 links, N <= 1000, sigma_c = 0.1,
+#: clouds of std 0.05-0.2 rad, subsample with M = 128); exact is the reference
+MESSAGE_ERRORS = {"subsample": 0.06, "gaussian": 0.04}
+
+
+def message_scheme_for(messages: str, n_particles: int) -> str:
+    """The scheme ``messages`` names for ``n_particles`` per link (``"auto"`` resolved)."""
+    if messages == "auto":
+        return "exact" if n_particles <= AUTO_EXACT_UP_TO else "gaussian"
+    if messages not in MESSAGE_SCHEMES:
+        raise ValueError(f"messages must be 'auto' or one of {', '.join(MESSAGE_SCHEMES)}, got {messages!r}")
+    return messages
 
 
 def message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float) -> torch.Tensor:
@@ -41,6 +74,34 @@ def message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor
     ``[P, N', D]``, ``send_log_w`` ``[P, N']`` (the sender's log-weight plus its observation term)."""
     lp = inter_link_log_kernel(torch.cdist(x_recv, x_send) ** 2, x_recv.shape[-1], sigma_c)  # [P, N, N']
     return torch.logsumexp(lp + send_log_w[:, None, :], dim=-1)
+
+
+def subsampled_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float,
+                       offsets: torch.Tensor, samples: int) -> torch.Tensor:
+    """(5.17) with ``samples`` sending particles per pair drawn by weight (systematic: one uniform
+    ``offsets[p]`` in [0, 1) per pair): ``log mass + log mean_m p(x^{j,m} | x^{i,n})``. Shapes as
+    :func:`message`; ``[P, N]``."""
+    mass = torch.logsumexp(send_log_w, dim=-1, keepdim=True)  # [P, 1]
+    cdf = torch.cumsum(torch.exp(send_log_w - mass), dim=-1)
+    cdf[:, -1] = 1.0
+    u = (offsets[:, None] + torch.arange(samples, dtype=cdf.dtype, device=cdf.device)) / samples  # [P, M]
+    idx = torch.searchsorted(cdf, u).clamp_(max=x_send.shape[1] - 1)
+    picked = torch.gather(x_send, 1, idx[..., None].expand(-1, -1, x_send.shape[-1]))  # [P, M, D]
+    lp = inter_link_log_kernel(torch.cdist(x_recv, picked) ** 2, x_recv.shape[-1], sigma_c)  # [P, N, M]
+    return torch.logsumexp(lp, dim=-1) + mass - math.log(samples)
+
+
+def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float) -> torch.Tensor:
+    """(5.17) with the sending cloud moment-matched: ``log mass + log N(x^{i,n}; mu_j, sigma_c^2 I + Sigma_j)``
+    (the Gaussian (5.9) integrated against a Gaussian cloud). Shapes as :func:`message`; ``[P, N]``."""
+    mass = torch.logsumexp(send_log_w, dim=-1)  # [P]
+    w = torch.exp(send_log_w - mass[:, None])  # [P, N']
+    mu = torch.einsum("pn,pnd->pd", w, x_send)
+    centred = x_send - mu[:, None, :]
+    cov = torch.einsum("pn,pnd,pne->pde", w, centred, centred)
+    eye = torch.eye(x_send.shape[-1], dtype=x_send.dtype, device=x_send.device)
+    dist = torch.distributions.MultivariateNormal(mu[:, None, :], covariance_matrix=(cov + sigma_c**2 * eye)[:, None])
+    return dist.log_prob(x_recv) + mass[:, None]
 
 
 class DistributedFilter:
@@ -68,9 +129,13 @@ class DistributedFilter:
         combine: str = "product",
         predictor: str = "body",
         link_index: list[int] | None = None,
+        messages: str = "auto",
+        message_samples: int = 128,
     ) -> None:
         positive_int("particles", n_particles)
         positive_int("state_dim", state_dim)
+        self.message_scheme = message_scheme_for(messages, n_particles)
+        self.message_samples = positive_int("message_samples", message_samples)
         if predictor not in ("body", "local"):
             raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")
         self.predictor = predictor
@@ -102,6 +167,8 @@ class DistributedFilter:
         if len(self.link_seeds) != self.L:
             raise ValueError(f"link_seeds needs {self.L} seeds, got {len(self.link_seeds)}")
         self.generators = [torch.Generator(device=self.device) for _ in range(self.L)]
+        # the subsampled messages' draws: one stream per receiving link, apart from the proposal's
+        self.message_generators = [torch.Generator(device=self.device) for _ in range(self.L)]
         self.chunk_bytes = chunk_bytes
         self.particles: torch.Tensor | None = None
         self.log_weights: torch.Tensor | None = None
@@ -113,8 +180,9 @@ class DistributedFilter:
 
     def init(self, prior: Prior) -> Estimate:
         prior = checked_prior(prior, self.L, self.D)
-        for g, s in zip(self.generators, self.link_seeds, strict=True):
+        for g, mg, s in zip(self.generators, self.message_generators, self.link_seeds, strict=True):
             g.manual_seed(s)
+            mg.manual_seed(s + 7919)
         mean = prior.mean.to(self.device, self.dtype)[:, None, :]
         std = prior.std.to(self.device, self.dtype)[:, None, :]
         self.particles = mean + std * self._randn((self.n, self.D))
@@ -139,6 +207,12 @@ class DistributedFilter:
             recv, send = recv[keep], send[keep]
         if recv.numel() == 0:
             return out
+        if self.message_scheme == "gaussian":
+            return out.index_add_(0, recv, gaussian_message(x[recv], x[send], log_w[send] + obs_lp[send], self.sigma_c))
+        if self.message_scheme == "subsample":
+            offsets = self.message_offsets(recv.tolist())
+            return out.index_add_(0, recv, subsampled_message(x[recv], x[send], log_w[send] + obs_lp[send], self.sigma_c,
+                                                              offsets, self.message_samples))
         per_row = self.n * x.element_size() * 3  # one receiving particle: its N' distances, log-terms, logsumexp
         per_pair = self.n * per_row
         if per_pair <= self.chunk_bytes:  # whole pairs per chunk
@@ -155,6 +229,12 @@ class DistributedFilter:
             for s in range(0, self.n, rows):
                 out[r, s : s + rows] += message(x[r, s : s + rows][None], x[j][None], sender[None], self.sigma_c)[0]
         return out
+
+    def message_offsets(self, receivers: list[int]) -> torch.Tensor:
+        """One systematic-resampling offset per (receiver, sender) pair, from each receiving link's
+        own message generator, in pair order (a worker hosting link ``i`` draws the same ones)."""
+        return torch.cat([torch.rand(1, generator=self.message_generators[r], device=self.device, dtype=self.dtype)
+                          for r in receivers])
 
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).

@@ -26,7 +26,7 @@ from typing import Any
 import torch
 
 from inference.base import Estimate, Prior, Surroundings, checked_prior, positive_int
-from inference.distributed import DistributedFilter, message
+from inference.distributed import DistributedFilter, gaussian_message, message, subsampled_message
 from models.densities import RandomWalk
 
 __all__ = ["ProcessDistributedFilter"]
@@ -48,7 +48,13 @@ def _worker(conn, n: int, seed: int, link: int, kwargs: dict[str, Any]) -> None:
             x_new = f._pending[0]
             msg = torch.zeros(1, n, dtype=x_new.dtype)
             for x_j, lw_j in neighbours:
-                msg = msg + message(x_new, x_j[None], lw_j[None], f.sigma_c)
+                if f.message_scheme == "gaussian":
+                    msg = msg + gaussian_message(x_new, x_j[None], lw_j[None], f.sigma_c)
+                elif f.message_scheme == "subsample":
+                    msg = msg + subsampled_message(x_new, x_j[None], lw_j[None], f.sigma_c, f.message_offsets([0]),
+                                                   f.message_samples)
+                else:
+                    msg = msg + message(x_new, x_j[None], lw_j[None], f.sigma_c)
             est = f.weigh(msg, objects, [])
             conn.send((est.state, est.ess, est.particles, est.log_weights, est.resampled, est.recovered))
         elif cmd == "close":
