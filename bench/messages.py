@@ -3,9 +3,13 @@
 For each size (L links in a chain, N particles per link), every scheme computes the messages of
 one step from the same particles and weights: the median time per step's messages, the ratio to
 the exact messages, and the error, the largest total-variation distance of a link's weights from
-those the exact messages give. Prints a table, writes ``bench/results/messages.json``.
+those the exact messages give. Then whole steps (propagate, messages, the per-link inputs with
+20 obstacles and a target, normalising, resampling) with the default scheme beside the exact
+one, for the issue's goals: N=1000, L=64 at most 20 ms; N=5000, L=64 at most 100 ms; the cost
+linear in L (8 to 64: ratio at most 8) and in N (1000 to 5000: ratio at most 6). Prints tables,
+writes ``bench/results/messages.json``.
 
-    python bench/messages.py [--sizes 8x1000,8x5000,64x1000] [--repeat 5]
+    python bench/messages.py [--sizes 8x1000,8x5000,64x1000] [--repeat 5] [--steps 8x1000,8x5000,64x1000,64x5000]
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
-from inference.base import Prior  # noqa: E402
+from inference.base import Prior, Surroundings  # noqa: E402
 from inference.distributed import DistributedFilter  # noqa: E402
 from inference.resampling import normalise_log_weights  # noqa: E402
 from models.densities import RandomWalk  # noqa: E402
@@ -64,10 +68,37 @@ def run_size(L: int, n: int, repeat: int) -> list[dict]:
     return rows
 
 
+def step_times(L: int, n: int, repeat: int, schemes: tuple[str, ...]) -> dict[str, float]:
+    """Median seconds per whole step for each scheme, the schemes taking their steps in turns."""
+    from models.kinematics import SnakeGeometry
+
+    neighbours = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
+    g = torch.Generator().manual_seed(0)
+    obstacles = torch.stack([-0.2 * L * torch.rand(20, generator=g), 0.3 * (torch.rand(20, generator=g) - 0.5)], dim=1)
+    xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(L + 1)])
+    s = Surroundings(xy, torch.zeros(L + 1), 0.0, torch.tensor([3.0, 0.5]), obstacles, torch.full((20,), 0.05))
+    q = torch.full((L, 2), 0.3)
+    filters = {m: DistributedFilter(n, neighbours, RandomWalk(0.05), sigma_c=0.1, messages=m, geometry=SnakeGeometry(n_joints=L))
+               for m in schemes}
+    times: dict[str, list[float]] = {m: [] for m in schemes}
+    for f in filters.values():
+        f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+    for r in range(repeat + 2):
+        for m, f in filters.items():
+            if m == "exact" and r > 2 and n * n * L > 2e8:
+                continue
+            t0 = time.perf_counter()
+            f.step(q, s)
+            if r:
+                times[m].append(time.perf_counter() - t0)
+    return {m: statistics.median(v) for m, v in times.items()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="8x1000,8x5000,64x1000")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--steps", default="8x1000,8x5000,64x1000,64x5000")
     args = ap.parse_args()
     rows = []
     print(f"{'L':>4} {'N':>6} {'scheme':<16} {'ms / step':>10} {'x exact':>9} {'TV from exact':>14}", flush=True)
@@ -77,7 +108,35 @@ def main() -> int:
             rows.append(r)
             print(f"{r['L']:>4} {r['N']:>6} {r['scheme']:<16} {r['ms']:10.2f} {r['speed_up_over_exact']:9.1f} "
                   f"{r['tv_from_exact']:14.4f}", flush=True)
-    out = write_text_atomic(Path(__file__).parent / "results" / "messages.json", json.dumps({"rows": rows}, indent=1))
+    steps = []
+    print(f"\n{'L':>4} {'N':>6} {'auto scheme':<12} {'ms / step':>10} {'exact ms / step':>16} {'x exact':>8}", flush=True)
+    for size in (s for s in args.steps.split(",") if s):
+        L, n = (int(v) for v in size.split("x"))
+        from inference.distributed import message_scheme_for
+
+        auto = message_scheme_for("auto", n)
+        schemes = (auto,) if n * n * L > 1e9 else tuple(dict.fromkeys((auto, "exact")))
+        t = step_times(L, n, args.repeat, schemes)
+        exact = t.get("exact", float("nan"))
+        steps.append({"L": L, "N": n, "scheme": auto, "ms": 1e3 * t[auto], "exact_ms": 1e3 * exact})
+        print(f"{L:>4} {n:>6} {auto:<12} {1e3 * t[auto]:10.2f} {1e3 * exact:16.2f} {exact / t[auto]:8.1f}", flush=True)
+    by = {(r["L"], r["N"]): r["ms"] for r in steps}
+    goals = []
+    if (64, 1000) in by:
+        goals.append(("N=1000, L=64 at most 20 ms", by[(64, 1000)] <= 20))
+    if (64, 5000) in by:
+        goals.append(("N=5000, L=64 at most 100 ms", by[(64, 5000)] <= 100))
+    if (8, 1000) in by and (64, 1000) in by:
+        goals.append((f"linear in L (8 to 64 at N=1000: ratio {by[(64, 1000)] / by[(8, 1000)]:.2f}, at most 8)",
+                      by[(64, 1000)] / by[(8, 1000)] <= 8))
+    if (64, 1000) in by and (64, 5000) in by:
+        goals.append((f"linear in N (1000 to 5000 at L=64: ratio {by[(64, 5000)] / by[(64, 1000)]:.2f}, at most 6)",
+                      by[(64, 5000)] / by[(64, 1000)] <= 6))
+    for text, met in goals:
+        print(f"goal {text}:", "met" if met else "NOT met")
+    out = write_text_atomic(Path(__file__).parent / "results" / "messages.json",
+                            json.dumps({"rows": rows, "steps": steps, "goals": [{"goal": t, "met": m} for t, m in goals]},
+                                       indent=1))
     print(f"wrote {out}")
     return 0
 

@@ -269,13 +269,15 @@ class DistributedFilter:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
         if objects.obstacles.numel():
             near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
-            if bool(near.any()):
+            if bool(near.any()) and self.combine == "product":
+                li, ki = near.nonzero(as_tuple=True)  # only the near (link, obstacle) pairs: [P, N]
+                gap = torch.linalg.vector_norm(xy[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
+                rep = repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
+                terms.append(torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device).index_add_(0, li, rep))
+            elif bool(near.any()):  # combine="sum": a sum over the link's near objects
                 rep = repulsion_log_factor(torch.cdist(xy, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r)  # [L, N, K]
-                if self.combine == "product":
-                    terms.append((rep * near[:, None, :]).sum(-1))
-                else:
-                    rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
-                    terms.append(torch.logsumexp(rep, dim=-1))
+                rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
+                terms.append(torch.logsumexp(rep, dim=-1))
         if not terms:
             return torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
         stacked = torch.stack(terms)  # [terms, L, N]

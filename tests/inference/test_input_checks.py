@@ -116,7 +116,7 @@ def test_messages_stay_within_their_memory_bound_when_one_pair_exceeds_it():
     """At N = 1e5 one link pair's N x N message is 120 GB; the chunks must cut it into blocks of
     receiving particles. Checked at a size where the exact, unchunked message can be computed."""
     n = 600
-    f = DistributedFilter(n, {0: (1,), 1: (0,)}, RandomWalk(0.05), sigma_c=0.2, chunk_bytes=64 * 1024)
+    f = DistributedFilter(n, {0: (1,), 1: (0,)}, RandomWalk(0.05), sigma_c=0.2, chunk_bytes=64 * 1024, messages="exact")
     per_pair = n * n * 4 * 3
     assert per_pair > f.chunk_bytes  # the row-block path
     g = torch.Generator().manual_seed(0)
