@@ -9,7 +9,10 @@ one, for the issue's goals: N=1000, L=64 at most 20 ms; N=5000, L=64 at most 100
 linear in L (8 to 64: ratio at most 8) and in N (1000 to 5000: ratio at most 6). Prints tables,
 writes ``bench/results/messages.json``.
 
-    python bench/messages.py [--sizes 8x1000,8x5000,64x1000] [--repeat 5] [--steps 8x1000,8x5000,64x1000,64x5000]
+    python bench/messages.py [--sizes 8x1000,8x5000,64x1000] [--repeat 5] [--steps 8x1000,...] [--no-processes]
+
+Last, the process mode (one worker per link) against the batched filter at L=8, N=1000 with the
+exact messages (goal: at least 1.6x on this 2-core machine).
 """
 
 from __future__ import annotations
@@ -94,11 +97,38 @@ def step_times(L: int, n: int, repeat: int, schemes: tuple[str, ...]) -> dict[st
     return {m: statistics.median(v) for m, v in times.items()}
 
 
+def process_mode(L: int, n: int, repeat: int) -> dict[str, float]:
+    """Exact messages at L links, N particles: the batched filter in this process against one worker
+    process per link (the main process only relays), steps taken in turns."""
+    from inference.workers import ProcessDistributedFilter
+
+    neighbours = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
+    prior = Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1))
+    q = torch.full((L, 2), 0.3)
+    batched = DistributedFilter(n, neighbours, RandomWalk(0.05), messages="exact")
+    batched.init(prior)
+    tb, tp = [], []
+    with ProcessDistributedFilter(n, neighbours, RandomWalk(0.05), messages="exact", timeout=300) as procs:
+        procs.init(prior)
+        for r in range(repeat + 1):
+            t0 = time.perf_counter()
+            batched.step(q)
+            t1 = time.perf_counter()
+            procs.step(q)
+            t2 = time.perf_counter()
+            if r:
+                tb.append(t1 - t0)
+                tp.append(t2 - t1)
+    return {"L": L, "N": n, "batched_ms": 1e3 * statistics.median(tb), "processes_ms": 1e3 * statistics.median(tp),
+            "cores": os.cpu_count()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="8x1000,8x5000,64x1000")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--steps", default="8x1000,8x5000,64x1000,64x5000")
+    ap.add_argument("--no-processes", dest="processes", action="store_false", help="skip the process-mode comparison")
     args = ap.parse_args()
     rows = []
     print(f"{'L':>4} {'N':>6} {'scheme':<16} {'ms / step':>10} {'x exact':>9} {'TV from exact':>14}", flush=True)
@@ -120,6 +150,10 @@ def main() -> int:
         exact = t.get("exact", float("nan"))
         steps.append({"L": L, "N": n, "scheme": auto, "ms": 1e3 * t[auto], "exact_ms": 1e3 * exact})
         print(f"{L:>4} {n:>6} {auto:<12} {1e3 * t[auto]:10.2f} {1e3 * exact:16.2f} {exact / t[auto]:8.1f}", flush=True)
+    proc = process_mode(8, 1000, args.repeat) if args.processes else None
+    if proc is not None:
+        print(f"\nprocess mode, exact messages, L=8, N=1000 on {proc['cores']} cores: batched {proc['batched_ms']:.1f} ms, "
+              f"one process per link {proc['processes_ms']:.1f} ms ({proc['batched_ms'] / proc['processes_ms']:.2f}x)")
     by = {(r["L"], r["N"]): r["ms"] for r in steps}
     goals = []
     if (64, 1000) in by:
@@ -132,14 +166,17 @@ def main() -> int:
     if (64, 1000) in by and (64, 5000) in by:
         goals.append((f"linear in N (1000 to 5000 at L=64: ratio {by[(64, 5000)] / by[(64, 1000)]:.2f}, at most 6)",
                       by[(64, 5000)] / by[(64, 1000)] <= 6))
+    if proc is not None:
+        ratio = proc["batched_ms"] / proc["processes_ms"]
+        goals.append((f"process mode at least 1.6x the batched one (L=8, N=1000, exact: {ratio:.2f}x)", ratio >= 1.6))
     for text, met in goals:
         print(f"goal {text}:", "met" if met else "NOT met")
     out = write_text_atomic(Path(__file__).parent / "results" / "messages.json",
-                            json.dumps({"rows": rows, "steps": steps, "goals": [{"goal": t, "met": m} for t, m in goals]},
+                            json.dumps({"rows": rows, "steps": steps, "process_mode": proc, "goals": [{"goal": t, "met": m} for t, m in goals]},
                                        indent=1))
     print(f"wrote {out}")
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # the guard matters: the process mode spawns workers that import this file
     sys.exit(main())

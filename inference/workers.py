@@ -4,7 +4,9 @@ Each worker owns its link's particles, weights and random generator (seeded as l
 :class:`~inference.distributed.DistributedFilter`, so both modes give the same numbers). A step
 has two phases: every worker propagates and weighs by its own observation, then sends its
 particles and weights to its neighbours (through the main process); every worker then computes
-the messages it receives (5.17), adds its inputs, normalises and resamples. A worker that does
+the messages it receives (5.17), adds its inputs, normalises and resamples. In each phase the
+main process sends every worker its request before it waits for any reply, so the links compute
+at the same time (as many at once as there are cores). A worker that does
 not answer within ``timeout`` seconds is treated as failed: its neighbours carry on without its
 message, the estimate reports it, and its last estimate is kept.
 
@@ -85,16 +87,38 @@ class ProcessDistributedFilter:
         self._last: list[tuple] = []
 
     def _ask(self, i: int, cmd: str, payload: Any) -> Any | None:
-        if i in self.dead:
-            return None
-        try:
-            self._conns[i].send((cmd, payload))
-            if self._conns[i].poll(self.timeout):
-                return self._conns[i].recv()
-        except (BrokenPipeError, EOFError, OSError):
-            pass
-        self.dead.add(i)
-        return None
+        return self._ask_all({i: (cmd, payload)}).get(i)
+
+    def _ask_all(self, requests: dict[int, tuple[str, Any]]) -> dict[int, Any]:
+        """Send every live worker its request first, then gather the replies: the links compute at
+        the same time. A worker that fails to answer within ``timeout`` is marked dead."""
+        import time
+        from multiprocessing.connection import wait
+
+        sent = []
+        for i, request in requests.items():
+            if i in self.dead:
+                continue
+            try:
+                self._conns[i].send(request)
+                sent.append(i)
+            except (BrokenPipeError, EOFError, OSError):
+                self.dead.add(i)
+        replies: dict[int, Any] = {}
+        waiting = {self._conns[i]: i for i in sent}
+        deadline = time.monotonic() + self.timeout
+        while waiting:
+            ready = wait(list(waiting), timeout=max(0.0, deadline - time.monotonic()))
+            if not ready:
+                break
+            for conn in ready:
+                i = waiting.pop(conn)
+                try:
+                    replies[i] = conn.recv()
+                except (EOFError, OSError):
+                    self.dead.add(i)
+        self.dead.update(waiting.values())
+        return replies
 
     def kill(self, i: int) -> None:
         """Stop link ``i``'s worker (a fault, for tests and drills)."""
@@ -103,7 +127,10 @@ class ProcessDistributedFilter:
 
     def init(self, prior: Prior) -> Estimate:
         prior = checked_prior(prior, self.L, prior.mean.shape[-1] if isinstance(prior, Prior) else 2)
-        out = [self._ask(i, "init", Prior(prior.mean[i : i + 1], prior.std[i : i + 1])) for i in range(self.L)]
+        replies = self._ask_all({i: ("init", Prior(prior.mean[i : i + 1], prior.std[i : i + 1])) for i in range(self.L)})
+        if len(replies) < self.L:
+            raise RuntimeError(f"distributed workers {sorted(set(range(self.L)) - set(replies))} did not start")
+        out = [replies[i] for i in range(self.L)]
         self._last = [o for o in out]
         return self._gather([(o[0], o[1], o[2], o[3], False, False) for o in out], [])
 
@@ -118,14 +145,10 @@ class ProcessDistributedFilter:
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = ()) -> Estimate:
         failed = {int(j) for j in failed}
-        sent = {}
-        for i in range(self.L):
-            q = None if observation is None else observation[i : i + 1]
-            reply = self._ask(i, "propagate", q)
-            if reply is not None:
-                sent[i] = reply
+        sent = self._ask_all({i: ("propagate", None if observation is None else observation[i : i + 1])
+                              for i in range(self.L)})
         missing = []
-        parts = []
+        requests = {}
         for i in range(self.L):
             nbrs = []
             for j in self.neighbours[i]:
@@ -133,7 +156,12 @@ class ProcessDistributedFilter:
                     nbrs.append(sent[j])
                 else:
                     missing.append((i, j))
-            reply = self._ask(i, "weigh", (nbrs, objects)) if i in sent else None
+            if i in sent:
+                requests[i] = ("weigh", (nbrs, objects))
+        weighed = self._ask_all(requests)
+        parts = []
+        for i in range(self.L):
+            reply = weighed.get(i)
             if reply is None:  # this link's worker is gone: keep its last estimate
                 last = self._last[i]
                 reply = (last[0], last[1], last[2], last[3], False, False)
