@@ -119,8 +119,29 @@ def process_mode(L: int, n: int, repeat: int) -> dict[str, float]:
             if r:
                 tb.append(t1 - t0)
                 tp.append(t2 - t1)
-    return {"L": L, "N": n, "batched_ms": 1e3 * statistics.median(tb), "processes_ms": 1e3 * statistics.median(tp),
-            "cores": os.cpu_count()}
+    out = {"L": L, "N": n, "batched_ms": 1e3 * statistics.median(tb), "processes_ms": 1e3 * statistics.median(tp),
+           "cores": os.cpu_count()}
+    from inference.ray_workers import RayDistributedFilter, ray_available
+
+    if ray_available()[0]:  # the Ray mode's overhead: the same step with actors on a local Ray
+        for scheme in ("exact", "gaussian"):
+            times = {"batched": [], "ray": []}
+            b = DistributedFilter(n, neighbours, RandomWalk(0.05), messages=scheme)
+            b.init(prior)
+            with RayDistributedFilter(n, neighbours, RandomWalk(0.05), messages=scheme, timeout=300) as actors:
+                actors.init(prior)
+                for r in range(repeat + 1):
+                    t0 = time.perf_counter()
+                    b.step(q)
+                    t1 = time.perf_counter()
+                    actors.step(q)
+                    t2 = time.perf_counter()
+                    if r:
+                        times["batched"].append(t1 - t0)
+                        times["ray"].append(t2 - t1)
+            out[f"ray_{scheme}_ms"] = 1e3 * statistics.median(times["ray"])
+            out[f"batched_{scheme}_ms"] = 1e3 * statistics.median(times["batched"])
+    return out
 
 
 def main() -> int:
@@ -154,6 +175,10 @@ def main() -> int:
     if proc is not None:
         print(f"\nprocess mode, exact messages, L=8, N=1000 on {proc['cores']} cores: batched {proc['batched_ms']:.1f} ms, "
               f"one process per link {proc['processes_ms']:.1f} ms ({proc['batched_ms'] / proc['processes_ms']:.2f}x)")
+        for scheme in ("exact", "gaussian"):
+            if f"ray_{scheme}_ms" in proc:
+                print(f"Ray mode (local Ray, one actor per link), {scheme} messages: {proc[f'ray_{scheme}_ms']:.1f} ms per step "
+                      f"against {proc[f'batched_{scheme}_ms']:.1f} ms batched")
     by = {(r["L"], r["N"]): r["ms"] for r in steps}
     goals = []
     if (64, 1000) in by:

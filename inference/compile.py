@@ -186,7 +186,7 @@ def compile_filter(
     measurement: str = "bhattacharyya",
     params: dict[str, Any] | None = None,
     check: bool = True,
-    workers: Literal["batched", "processes"] = "batched",
+    workers: Literal["batched", "processes", "ray"] = "batched",
     densities: dict[str, Any] | None = None,
     fused: bool | str = False,
     messages: str = "auto",
@@ -197,7 +197,9 @@ def compile_filter(
     Refuses, with the claim and the witness path, a model whose graph breaks a property the
     backend needs. ``params`` overrides density parameters (``sigma_a``, ``sigma_r``,
     ``alpha_r``, ``sigma_m``, ``sigma_o``, ``sigma_c``, ``radius``). For ``distributed``,
-    ``workers="processes"`` runs one worker process per link (close it with ``.close()``).
+    ``workers="processes"`` runs one worker process per link, ``workers="ray"`` one Ray actor per link
+    (``pgm-snake[cluster]``; a local Ray unless ``RAY_ADDRESS`` names a cluster); close either with
+    ``.close()``.
     ``densities`` replaces the analytic factor of the new slice named ``"input"`` or
     ``"observation"`` by any callable ``(x_new [N, L, D], x_old, observation [L, D] | None,
     objects | None) -> log-factor [N]``, e.g. a learned ``torch.nn.Module`` (``sis`` and
@@ -271,8 +273,8 @@ def compile_filter(
         members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == x}
         neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
                                           if g.attributes(u)["variable"] == x)) for m, n in members.items()}
-        if workers not in ("batched", "processes"):
-            raise CompileError(f"workers must be 'batched' or 'processes', got {workers!r}")
+        if workers not in ("batched", "processes", "ray"):
+            raise CompileError(f"workers must be 'batched', 'processes' or 'ray', got {workers!r}")
         try:
             scheme = message_scheme_for(messages, particles)
         except ValueError as err:
@@ -285,6 +287,13 @@ def compile_filter(
             from inference.workers import ProcessDistributedFilter
 
             f = ProcessDistributedFilter(particles, neighbours, proposal, seed=seed, **common)
+        elif workers == "ray":
+            from inference.ray_workers import RayDistributedFilter, ray_available
+
+            ok, why = ray_available()
+            if not ok:
+                raise CompileError(f"workers='ray': {why}")
+            f = RayDistributedFilter(particles, neighbours, proposal, seed=seed, **common)
         else:
             f = DistributedFilter(particles, neighbours, proposal, seed=seed, device=device, **common)
         for kind, text in factors:

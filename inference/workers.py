@@ -31,12 +31,34 @@ from inference.base import Estimate, Prior, Surroundings, checked_prior, positiv
 from inference.distributed import DistributedFilter, gaussian_message, message, subsampled_message
 from models.densities import RandomWalk
 
-__all__ = ["ProcessDistributedFilter"]
+__all__ = ["ProcessDistributedFilter", "link_filter", "weigh_link", "gather_estimate"]
+
+
+def link_filter(n: int, seed: int, link: int, kwargs: dict[str, Any]) -> DistributedFilter:
+    """The filter a worker hosting one link runs (seeded as link ``link`` of the batched filter)."""
+    torch.set_num_threads(1)
+    return DistributedFilter(n, {0: ()}, link_seeds=[seed], link_index=[link], **kwargs)
+
+
+def weigh_link(f: DistributedFilter, neighbours: Iterable[tuple[torch.Tensor, torch.Tensor]],
+               objects: Surroundings | None) -> tuple:
+    """Phase 2 on a worker: the messages (5.17) from the neighbours' (particles, log-weights), in
+    the filter's scheme, then :meth:`DistributedFilter.weigh`; returns the estimate as a tuple."""
+    x_new = f._pending[0]
+    msg = torch.zeros(1, f.n, dtype=x_new.dtype)
+    for x_j, lw_j in neighbours:
+        if f.message_scheme == "gaussian":
+            msg = msg + gaussian_message(x_new, x_j[None], lw_j[None], f.sigma_c)
+        elif f.message_scheme == "subsample":
+            msg = msg + subsampled_message(x_new, x_j[None], lw_j[None], f.sigma_c, f.message_offsets([0]), f.message_samples)
+        else:
+            msg = msg + message(x_new, x_j[None], lw_j[None], f.sigma_c)
+    est = f.weigh(msg, objects, [])
+    return (est.state, est.ess, est.particles, est.log_weights, est.resampled, est.recovered)
 
 
 def _worker(conn, n: int, seed: int, link: int, kwargs: dict[str, Any]) -> None:
-    torch.set_num_threads(1)
-    f = DistributedFilter(n, {0: ()}, link_seeds=[seed], link_index=[link], **kwargs)
+    f = link_filter(n, seed, link, kwargs)
     while True:
         cmd, payload = conn.recv()
         if cmd == "init":
@@ -47,21 +69,21 @@ def _worker(conn, n: int, seed: int, link: int, kwargs: dict[str, Any]) -> None:
             conn.send((x_new[0], (prev + obs_lp)[0]))
         elif cmd == "weigh":
             neighbours, objects = payload
-            x_new = f._pending[0]
-            msg = torch.zeros(1, n, dtype=x_new.dtype)
-            for x_j, lw_j in neighbours:
-                if f.message_scheme == "gaussian":
-                    msg = msg + gaussian_message(x_new, x_j[None], lw_j[None], f.sigma_c)
-                elif f.message_scheme == "subsample":
-                    msg = msg + subsampled_message(x_new, x_j[None], lw_j[None], f.sigma_c, f.message_offsets([0]),
-                                                   f.message_samples)
-                else:
-                    msg = msg + message(x_new, x_j[None], lw_j[None], f.sigma_c)
-            est = f.weigh(msg, objects, [])
-            conn.send((est.state, est.ess, est.particles, est.log_weights, est.resampled, est.recovered))
+            conn.send(weigh_link(f, neighbours, objects))
         elif cmd == "close":
             conn.close()
             return
+
+
+def gather_estimate(parts: list[tuple], missing: list[tuple[int, int]], failed: list[int]) -> Estimate:
+    """The whole robot's estimate from the links' (state, ess, particles, log-weights, resampled,
+    recovered) tuples, in link order."""
+    state = torch.cat([p[0] for p in parts])
+    ess = torch.cat([torch.as_tensor(p[1]).reshape(1) for p in parts])
+    particles = torch.cat([p[2] for p in parts])
+    log_w = torch.cat([p[3] for p in parts])
+    return Estimate(state, ess, particles, log_w, any(p[4] for p in parts), any(p[5] for p in parts),
+                    {"missing_messages": missing, "failed_links": failed})
 
 
 class ProcessDistributedFilter:
@@ -135,12 +157,7 @@ class ProcessDistributedFilter:
         return self._gather([(o[0], o[1], o[2], o[3], False, False) for o in out], [])
 
     def _gather(self, parts: list[tuple], missing: list[tuple[int, int]]) -> Estimate:
-        state = torch.cat([p[0] for p in parts])
-        ess = torch.cat([torch.as_tensor(p[1]).reshape(1) for p in parts])
-        particles = torch.cat([p[2] for p in parts])
-        log_w = torch.cat([p[3] for p in parts])
-        return Estimate(state, ess, particles, log_w, any(p[4] for p in parts), any(p[5] for p in parts),
-                        {"missing_messages": missing, "failed_links": sorted(self.dead)})
+        return gather_estimate(parts, missing, sorted(self.dead))
 
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = ()) -> Estimate:

@@ -1,0 +1,66 @@
+"""The Ray mode of the distributed backend (``workers="ray"``) on a local Ray: the batched mode's
+numbers, neighbour particles actor to actor, and a killed actor tolerated, restarted, restored."""
+
+import pytest
+import torch
+
+pytest.importorskip("ray", reason="Ray is the optional [cluster] extra")
+
+from inference import Prior, Surroundings  # noqa: E402
+from inference.distributed import DistributedFilter  # noqa: E402
+from inference.ray_workers import RayDistributedFilter  # noqa: E402
+from models.densities import RandomWalk  # noqa: E402
+from models.kinematics import SnakeGeometry  # noqa: E402
+
+CHAIN = {0: (1,), 1: (0, 2), 2: (1,)}
+
+
+def scene():
+    xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(4)])
+    return Surroundings(xy, torch.zeros(4), 0.0, torch.tensor([2.0, 0.0]), torch.tensor([[-0.3, 0.15]]), torch.tensor([0.05]))
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
+             object_store_memory=100 * 2**20)
+    yield
+    ray.shutdown()
+
+
+def test_ray_actors_give_the_batched_numbers_and_survive_a_killed_actor(local_ray):
+    kw = dict(sigma_c=0.1, geometry=SnakeGeometry(n_joints=3), messages="exact")
+    prior = Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1))
+    batched = DistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, **kw)
+    batched.init(prior)
+    g = torch.Generator().manual_seed(0)
+    with RayDistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, timeout=60, **kw) as actors:
+        actors.init(prior)
+        for _ in range(3):
+            q = 0.3 + 0.05 * torch.randn(3, 2, generator=g)
+            a, b = batched.step(q, scene()), actors.step(q, scene())
+            torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
+            torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
+        before = b.particles[0].clone()
+        actors.kill(0)
+        est = actors.step(torch.full((3, 2), 0.3), scene())
+        assert (1, 0) in est.info["missing_messages"] and est.info["failed_links"] == [0]
+        torch.testing.assert_close(est.particles[0], before)  # its last estimate kept
+        est = actors.step(torch.full((3, 2), 0.3), scene())  # restarted by Ray, given its particles back
+        assert est.info["failed_links"] == [] and est.info["missing_messages"] == []
+        assert torch.isfinite(est.state).all()
+
+
+def test_compile_builds_the_ray_mode(local_ray):
+    import inference
+    from models.zoo import thesis_model
+
+    f = inference.compile(thesis_model("disbc-full"), backend="distributed", particles=32, workers="ray")
+    try:
+        est = f.init(Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1)))
+        assert est.state.shape == (3, 2)
+        assert f.step(torch.full((3, 2), 0.3)).state.shape == (3, 2)
+    finally:
+        f.close()
