@@ -174,7 +174,7 @@ def main() -> int:
     proc = process_mode(8, 1000, args.repeat) if args.processes else None
     if proc is not None:
         print(f"\nprocess mode, exact messages, L=8, N=1000 on {proc['cores']} cores: batched {proc['batched_ms']:.1f} ms, "
-              f"one process per link {proc['processes_ms']:.1f} ms ({proc['batched_ms'] / proc['processes_ms']:.2f}x)")
+              f"one worker per core {proc['processes_ms']:.1f} ms ({proc['batched_ms'] / proc['processes_ms']:.2f}x)")
         for scheme in ("exact", "gaussian"):
             if f"ray_{scheme}_ms" in proc:
                 print(f"Ray mode (local Ray, one actor per link), {scheme} messages: {proc[f'ray_{scheme}_ms']:.1f} ms per step "

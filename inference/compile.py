@@ -197,7 +197,8 @@ def compile_filter(
     Refuses, with the claim and the witness path, a model whose graph breaks a property the
     backend needs. ``params`` overrides density parameters (``sigma_a``, ``sigma_r``,
     ``alpha_r``, ``sigma_m``, ``sigma_o``, ``sigma_c``, ``radius``). For ``distributed``,
-    ``workers="processes"`` runs one worker process per link, ``workers="ray"`` one Ray actor per link
+    ``workers="processes"`` runs worker processes (one per core, each hosting a group of links),
+    ``workers="ray"`` one Ray actor per link
     (``pgm-snake[cluster]``; a local Ray unless ``RAY_ADDRESS`` names a cluster); close either with
     ``.close()``.
     ``densities`` replaces the analytic factor of the new slice named ``"input"`` or

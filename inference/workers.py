@@ -1,14 +1,17 @@
-"""DisBC with one worker process per link (Section 5.1: "one controller for each link").
+"""DisBC in worker processes (Section 5.1: "one controller for each link"), each worker hosting a
+contiguous group of links (``processes``: one per core by default, or one per link).
 
-Each worker owns its link's particles, weights and random generator (seeded as link ``i`` of
-:class:`~inference.distributed.DistributedFilter`, so both modes give the same numbers). A step
-has two phases: every worker propagates and weighs by its own observation, then sends its
-particles and weights to its neighbours (through the main process); every worker then computes
-the messages it receives (5.17), adds its inputs, normalises and resamples. In each phase the
-main process sends every worker its request before it waits for any reply, so the links compute
-at the same time (as many at once as there are cores). A worker that does
-not answer within ``timeout`` seconds is treated as failed: its neighbours carry on without its
-message, the estimate reports it, and its last estimate is kept.
+Each worker owns its links' particles, weights and random generators (each seeded as that link
+of :class:`~inference.distributed.DistributedFilter`, so both modes give the same numbers). A
+step has two phases: every worker propagates its links and weighs them by their own
+observations, and sends the particles and weights of its boundary links (those with a neighbour
+in another group) to the main process; every worker then computes the messages its links
+receive (5.17), from its own links and from the boundary links of its neighbouring groups, adds
+the inputs, normalises and resamples. In each phase the main process sends every worker its
+request before it waits for any reply, so the workers compute at the same time. A worker that
+does not answer within ``timeout`` seconds is treated as failed: the neighbours of its links
+carry on without their messages, the estimate reports it, and its links' last estimates are
+kept.
 
 >>> import torch
 >>> from inference.base import Prior
@@ -31,45 +34,86 @@ from inference.base import Estimate, Prior, Surroundings, checked_prior, positiv
 from inference.distributed import DistributedFilter, gaussian_message, message, subsampled_message
 from models.densities import RandomWalk
 
-__all__ = ["ProcessDistributedFilter", "link_filter", "weigh_link", "gather_estimate"]
+__all__ = ["ProcessDistributedFilter", "link_filter", "group_filter", "receive_messages", "weigh_link", "gather_estimate",
+           "link_groups"]
 
 
 def link_filter(n: int, seed: int, link: int, kwargs: dict[str, Any]) -> DistributedFilter:
     """The filter a worker hosting one link runs (seeded as link ``link`` of the batched filter)."""
+    return group_filter(n, [seed], [link], kwargs)
+
+
+def group_filter(n: int, seeds: list[int], links: list[int], kwargs: dict[str, Any]) -> DistributedFilter:
+    """The filter a worker hosting the links ``links`` runs: each seeded as that link of the batched
+    filter; the messages between them are computed by :func:`receive_messages`, not by the filter."""
     torch.set_num_threads(1)
-    return DistributedFilter(n, {0: ()}, link_seeds=[seed], link_index=[link], **kwargs)
+    return DistributedFilter(n, {k: () for k in range(len(links))}, link_seeds=seeds, link_index=links, **kwargs)
+
+
+def receive_messages(f: DistributedFilter, x_new: torch.Tensor,
+                     senders: list[list[tuple[torch.Tensor, torch.Tensor]]]) -> torch.Tensor:
+    """``[links, N]``: for each of ``f``'s links, the sum of the messages (5.17) from its senders'
+    (particles, log-weights), in the order given (the batched filter's: its neighbours in order,
+    so that the subsampled scheme draws the same offsets), in ``f``'s scheme."""
+    msg = torch.zeros(len(senders), f.n, dtype=x_new.dtype)
+    for k, nbrs in enumerate(senders):
+        for x_j, lw_j in nbrs:
+            if f.message_scheme == "gaussian":
+                m = gaussian_message(x_new[k : k + 1], x_j[None], lw_j[None], f.sigma_c)
+            elif f.message_scheme == "subsample":
+                m = subsampled_message(x_new[k : k + 1], x_j[None], lw_j[None], f.sigma_c, f.message_offsets([k]),
+                                       f.message_samples)
+            else:
+                m = message(x_new[k : k + 1], x_j[None], lw_j[None], f.sigma_c)
+            msg[k] += m[0]
+    return msg
 
 
 def weigh_link(f: DistributedFilter, neighbours: Iterable[tuple[torch.Tensor, torch.Tensor]],
                objects: Surroundings | None) -> tuple:
-    """Phase 2 on a worker: the messages (5.17) from the neighbours' (particles, log-weights), in
-    the filter's scheme, then :meth:`DistributedFilter.weigh`; returns the estimate as a tuple."""
-    x_new = f._pending[0]
-    msg = torch.zeros(1, f.n, dtype=x_new.dtype)
-    for x_j, lw_j in neighbours:
-        if f.message_scheme == "gaussian":
-            msg = msg + gaussian_message(x_new, x_j[None], lw_j[None], f.sigma_c)
-        elif f.message_scheme == "subsample":
-            msg = msg + subsampled_message(x_new, x_j[None], lw_j[None], f.sigma_c, f.message_offsets([0]), f.message_samples)
-        else:
-            msg = msg + message(x_new, x_j[None], lw_j[None], f.sigma_c)
-    est = f.weigh(msg, objects, [])
+    """Phase 2 for a one-link filter: the messages from ``neighbours``, then
+    :meth:`DistributedFilter.weigh`; the estimate as a tuple."""
+    est = f.weigh(receive_messages(f, f._pending[0], [list(neighbours)]), objects, [])
     return (est.state, est.ess, est.particles, est.log_weights, est.resampled, est.recovered)
 
 
-def _worker(conn, n: int, seed: int, link: int, kwargs: dict[str, Any]) -> None:
-    f = link_filter(n, seed, link, kwargs)
+def _link_tuples(est: Estimate, k: int) -> tuple:
+    return (est.state[k : k + 1], torch.as_tensor(est.ess).reshape(-1)[k : k + 1], est.particles[k : k + 1],
+            est.log_weights[k : k + 1], est.resampled, est.recovered)
+
+
+def _worker(conn, n: int, seeds: list[int], links: list[int], neighbours: dict[int, tuple[int, ...]],
+            kwargs: dict[str, Any]) -> None:
+    """A worker hosting ``links`` (global indices) of a chain with ``neighbours`` (global)."""
+    f = group_filter(n, seeds, links, kwargs)
+    local = {i: k for k, i in enumerate(links)}
     while True:
         cmd, payload = conn.recv()
         if cmd == "init":
             est = f.init(payload)
-            conn.send((est.state, est.ess, est.particles, est.log_weights))
+            conn.send([_link_tuples(est, k) for k in range(len(links))])
         elif cmd == "propagate":
-            x_new, prev, obs_lp = f.propagate(payload)
-            conn.send((x_new[0], (prev + obs_lp)[0]))
+            observation, export = payload
+            x_new, prev, obs_lp = f.propagate(observation)
+            sent = prev + obs_lp
+            conn.send({i: (x_new[local[i]], sent[local[i]]) for i in export})  # only what other workers need
         elif cmd == "weigh":
-            neighbours, objects = payload
-            conn.send(weigh_link(f, neighbours, objects))
+            incoming, failed, objects = payload
+            x_new, prev, obs_lp = f._pending
+            sent = prev + obs_lp
+            senders = []
+            for i in links:
+                nbrs = []
+                for j in neighbours[i]:
+                    if j in failed:
+                        continue
+                    if j in local:
+                        nbrs.append((x_new[local[j]], sent[local[j]]))
+                    elif j in incoming:
+                        nbrs.append(incoming[j])
+                senders.append(nbrs)
+            est = f.weigh(receive_messages(f, x_new, senders), objects, [])
+            conn.send([_link_tuples(est, k) for k in range(len(links))])
         elif cmd == "close":
             conn.close()
             return
@@ -79,116 +123,136 @@ def gather_estimate(parts: list[tuple], missing: list[tuple[int, int]], failed: 
     """The whole robot's estimate from the links' (state, ess, particles, log-weights, resampled,
     recovered) tuples, in link order."""
     state = torch.cat([p[0] for p in parts])
-    ess = torch.cat([torch.as_tensor(p[1]).reshape(1) for p in parts])
+    ess = torch.cat([torch.as_tensor(p[1]).reshape(-1) for p in parts])
     particles = torch.cat([p[2] for p in parts])
     log_w = torch.cat([p[3] for p in parts])
     return Estimate(state, ess, particles, log_w, any(p[4] for p in parts), any(p[5] for p in parts),
                     {"missing_messages": missing, "failed_links": failed})
 
 
+def link_groups(n_links: int, processes: int) -> list[list[int]]:
+    """``processes`` contiguous groups of links, as even as possible.
+
+    >>> link_groups(8, 3)
+    [[0, 1, 2], [3, 4, 5], [6, 7]]
+    """
+    size, extra = divmod(n_links, processes)
+    out, start = [], 0
+    for w in range(processes):
+        stop = start + size + (w < extra)
+        out.append(list(range(start, stop)))
+        start = stop
+    return out
+
+
 class ProcessDistributedFilter:
-    """The distributed backend run as one process per link; the same interface and numbers as
-    :class:`~inference.distributed.DistributedFilter` (CPU only)."""
+    """The distributed backend run in worker processes, each hosting a contiguous group of links
+    (``processes`` of them; default one per core, at most one per link); the same interface and
+    numbers as :class:`~inference.distributed.DistributedFilter` (CPU only). Only the particles of
+    links with a neighbour in another group leave a worker."""
 
     def __init__(self, n_particles: int, neighbours: dict[int, tuple[int, ...]], proposal: RandomWalk, seed: int = 0,
-                 timeout: float = 30.0, **kwargs: Any) -> None:
+                 timeout: float = 30.0, processes: int | None = None, **kwargs: Any) -> None:
         self.L, self.n, self.timeout = len(neighbours), positive_int("particles", n_particles), timeout
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
         self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
+        import os
+
+        workers = min(self.L, positive_int("processes", processes) if processes is not None else (os.cpu_count() or 1))
+        self.groups = link_groups(self.L, workers)
+        self._worker_of = {i: w for w, g in enumerate(self.groups) for i in g}
+        self._exports = [sorted({i for i in g for j in self.neighbours[i] if self._worker_of[j] != w})
+                         for w, g in enumerate(self.groups)]
         ctx = mp.get_context("spawn")
         self._conns, self._procs = [], []
-        for i in range(self.L):
+        for g in self.groups:
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, n_particles, seed * 1009 + i, i, {"proposal": proposal, **kwargs}),
-                            daemon=True, name=f"disbc-link-{i}")
+            args = (child, n_particles, [seed * 1009 + i for i in g], g, {i: self.neighbours[i] for i in g},
+                    {"proposal": proposal, **kwargs})
+            p = ctx.Process(target=_worker, args=args, daemon=True, name=f"disbc-links-{g[0]}-{g[-1]}")
             p.start()
             self._conns.append(parent)
             self._procs.append(p)
-        self.dead: set[int] = set()
+        self.dead: set[int] = set()  # workers
         self._last: list[tuple] = []
 
-    def _ask(self, i: int, cmd: str, payload: Any) -> Any | None:
-        return self._ask_all({i: (cmd, payload)}).get(i)
-
     def _ask_all(self, requests: dict[int, tuple[str, Any]]) -> dict[int, Any]:
-        """Send every live worker its request first, then gather the replies: the links compute at
+        """Send every live worker its request first, then gather the replies: the workers compute at
         the same time. A worker that fails to answer within ``timeout`` is marked dead."""
         import time
         from multiprocessing.connection import wait
 
         sent = []
-        for i, request in requests.items():
-            if i in self.dead:
+        for w, request in requests.items():
+            if w in self.dead:
                 continue
             try:
-                self._conns[i].send(request)
-                sent.append(i)
+                self._conns[w].send(request)
+                sent.append(w)
             except (BrokenPipeError, EOFError, OSError):
-                self.dead.add(i)
+                self.dead.add(w)
         replies: dict[int, Any] = {}
-        waiting = {self._conns[i]: i for i in sent}
+        waiting = {self._conns[w]: w for w in sent}
         deadline = time.monotonic() + self.timeout
         while waiting:
             ready = wait(list(waiting), timeout=max(0.0, deadline - time.monotonic()))
             if not ready:
                 break
             for conn in ready:
-                i = waiting.pop(conn)
+                w = waiting.pop(conn)
                 try:
-                    replies[i] = conn.recv()
+                    replies[w] = conn.recv()
                 except (EOFError, OSError):
-                    self.dead.add(i)
+                    self.dead.add(w)
         self.dead.update(waiting.values())
         return replies
 
+    @property
+    def failed_links(self) -> list[int]:
+        return sorted(i for w in self.dead for i in self.groups[w])
+
     def kill(self, i: int) -> None:
-        """Stop link ``i``'s worker (a fault, for tests and drills)."""
-        self._procs[i].kill()
-        self._procs[i].join(5)
+        """Stop the worker hosting link ``i`` (a fault, for tests and drills)."""
+        w = self._worker_of[i]
+        self._procs[w].kill()
+        self._procs[w].join(5)
 
     def init(self, prior: Prior) -> Estimate:
         prior = checked_prior(prior, self.L, prior.mean.shape[-1] if isinstance(prior, Prior) else 2)
-        replies = self._ask_all({i: ("init", Prior(prior.mean[i : i + 1], prior.std[i : i + 1])) for i in range(self.L)})
-        if len(replies) < self.L:
-            raise RuntimeError(f"distributed workers {sorted(set(range(self.L)) - set(replies))} did not start")
-        out = [replies[i] for i in range(self.L)]
-        self._last = [o for o in out]
-        return self._gather([(o[0], o[1], o[2], o[3], False, False) for o in out], [])
-
-    def _gather(self, parts: list[tuple], missing: list[tuple[int, int]]) -> Estimate:
-        return gather_estimate(parts, missing, sorted(self.dead))
+        replies = self._ask_all({w: ("init", Prior(prior.mean[g], prior.std[g])) for w, g in enumerate(self.groups)})
+        if len(replies) < len(self.groups):
+            raise RuntimeError(f"distributed workers for links {self.failed_links} did not start")
+        self._last = [part for w in range(len(self.groups)) for part in replies[w]]
+        return gather_estimate(self._last, [], [])
 
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = ()) -> Estimate:
         failed = {int(j) for j in failed}
-        sent = self._ask_all({i: ("propagate", None if observation is None else observation[i : i + 1])
-                              for i in range(self.L)})
-        missing = []
+        phase1 = self._ask_all({w: ("propagate", (None if observation is None else observation[g], self._exports[w]))
+                                for w, g in enumerate(self.groups)})
+        exported = {i: v for reply in phase1.values() for i, v in reply.items()}
+        up = {i for w in phase1 for i in self.groups[w]}
+        missing = sorted((i, j) for i in range(self.L) for j in self.neighbours[i] if j in failed or j not in up)
         requests = {}
-        for i in range(self.L):
-            nbrs = []
-            for j in self.neighbours[i]:
-                if j in sent and j not in failed:
-                    nbrs.append(sent[j])
-                else:
-                    missing.append((i, j))
-            if i in sent:
-                requests[i] = ("weigh", (nbrs, objects))
+        for w in phase1:
+            incoming = {j: exported[j] for i in self.groups[w] for j in self.neighbours[i]
+                        if self._worker_of[j] != w and j in exported and j not in failed}
+            requests[w] = ("weigh", (incoming, failed, objects))
         weighed = self._ask_all(requests)
-        parts = []
-        for i in range(self.L):
-            reply = weighed.get(i)
-            if reply is None:  # this link's worker is gone: keep its last estimate
-                last = self._last[i]
-                reply = (last[0], last[1], last[2], last[3], False, False)
-            self._last[i] = reply
-            parts.append(reply)
-        return self._gather(parts, sorted(missing))
+        for w, g in enumerate(self.groups):
+            if w in weighed:
+                for i, part in zip(g, weighed[w], strict=True):
+                    self._last[i] = part
+            else:  # this worker is gone: keep its links' last estimates
+                for i in g:
+                    last = self._last[i]
+                    self._last[i] = (last[0], last[1], last[2], last[3], False, False)
+        return gather_estimate(self._last, missing, self.failed_links)
 
     def close(self) -> None:
-        for i, (c, p) in enumerate(zip(self._conns, self._procs, strict=True)):
-            if i not in self.dead and p.is_alive():
+        for w, (c, p) in enumerate(zip(self._conns, self._procs, strict=True)):
+            if w not in self.dead and p.is_alive():
                 try:
                     c.send(("close", None))
                 except (BrokenPipeError, OSError):
