@@ -166,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--particles", type=_positive(int), default=None, help="samples for every filter (default: the thesis's)")
     p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit (default: the scene's)")
     p.add_argument("--jobs", type=_positive(int), default=1, help="runs in parallel processes (default 1)")
+    p.add_argument("--engine", choices=["local", "ray"], default="local",
+                   help="local processes (default) or Ray tasks on RAY_ADDRESS's cluster or a local Ray ([cluster] extra)")
     p.add_argument("--out", default=None, help="folder for runs.json, summary.json, table.md (default runs/compare-<scene>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -177,6 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_positive(int), default=None, help="seeds per setting (default: the experiment's)")
     p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit per run")
     p.add_argument("--jobs", type=_positive(int), default=1, help="runs in parallel processes (default 1)")
+    p.add_argument("--engine", choices=["local", "ray"], default="local",
+                   help="local processes (default) or Ray tasks on RAY_ADDRESS's cluster or a local Ray ([cluster] extra)")
     p.add_argument("--out", default="docs/results", help="folder for NAME.md, NAME.json, NAME.png (default docs/results)")
     p.add_argument("--runs", default=None, metavar="DIR",
                    help="folder that keeps each finished run, to resume from (default runs/reproduce-NAME)")
@@ -483,7 +487,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     check_output_folder(folder)
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, engine=args.engine)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130
@@ -498,7 +502,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
     try:
         paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs,
-                          progress=not args.no_progress, store=args.runs)
+                          progress=not args.no_progress, store=args.runs, engine=args.engine)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake reproduce: {stop}", file=sys.stderr)
         return 130

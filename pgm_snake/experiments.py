@@ -162,8 +162,15 @@ def _load_stored(store: Path, spec: RunSpec) -> dict[str, Any] | None:
     return data["metrics"] if isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(asdict(spec))) else None
 
 
-def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, store: str | Path | None = None) -> list[dict[str, Any]]:
+ENGINES = ("local", "ray")
+
+
+def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, store: str | Path | None = None,
+             engine: str = "local") -> list[dict[str, Any]]:
     """Run specs (in ``jobs`` processes when > 1); returns their metrics in the order of ``specs``.
+
+    ``engine="ray"`` runs them as Ray tasks instead (one core each, ``jobs`` at most at once), on
+    the cluster ``RAY_ADDRESS`` names or a local Ray (``pip install 'pgm-snake[cluster]'``).
 
     With ``store`` (a folder), each finished run is written there as it completes (atomically,
     one JSON file per run), and runs already there are not run again: an interrupted comparison
@@ -188,8 +195,12 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
             write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "metrics": metrics}, indent=1))
         bar.update(1)
 
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     try:
-        if jobs <= 1 or len(todo) <= 1:
+        if engine == "ray":
+            _run_on_ray(specs, todo, jobs, keep)
+        elif jobs <= 1 or len(todo) <= 1:
             for i in todo:
                 keep(i, run_in_simulation(specs[i]))
         else:
@@ -214,6 +225,33 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
     finally:
         bar.close()
     return [results[i] for i in range(len(specs))]
+
+
+def _run_on_ray(specs: Sequence[RunSpec], todo: list[int], jobs: int, keep) -> None:
+    """The runs ``todo`` as Ray tasks, at most ``jobs`` at once, each kept as it completes."""
+    try:
+        import ray
+    except ImportError as err:
+        raise ValueError(f"engine 'ray' needs Ray ({err}); pip install 'pgm-snake[cluster]'") from None
+    if not ray.is_initialized():
+        address = os.environ.get("RAY_ADDRESS")
+        local = {} if address else {"num_cpus": max(jobs, 1), "object_store_memory": 256 * 2**20}
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False, **local)
+    task = ray.remote(num_cpus=1, max_retries=1)(_run_quiet)
+    waiting: dict[Any, int] = {}
+    queue = list(todo)
+    try:
+        while queue or waiting:
+            while queue and len(waiting) < max(jobs, 1):
+                i = queue.pop(0)
+                waiting[task.remote(specs[i])] = i
+            done, _ = ray.wait(list(waiting), num_returns=1)
+            for ref in done:
+                keep(waiting.pop(ref), ray.get(ref))
+    except BaseException:
+        for ref in waiting:
+            ray.cancel(ref, force=True)
+        raise
 
 
 class RunsInterrupted(KeyboardInterrupt):
@@ -293,7 +331,7 @@ def format_table(rows: Sequence[dict[str, Any]], by: str = "controller", markdow
 
 def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 10, robot: str = "acm-r5",
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
-            progress: bool = True) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            progress: bool = True, engine: str = "local") -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them."""
@@ -302,7 +340,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     folder = check_output_folder(out) if out is not None else None
     specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None)
              for c in controllers for seed in range(seeds)]
-    runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None)
+    runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None, engine=engine)
     for spec, r in zip(specs, runs, strict=True):
         r["controller"] = spec.controller
         r["seed"] = spec.seed

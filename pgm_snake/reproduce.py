@@ -114,7 +114,7 @@ def _discussion_link(folder: Path) -> str:
 
 
 def reproduce(name: str, out: str | Path = "docs/results", seeds: int | None = None, seconds: float | None = None,
-              jobs: int = 1, progress: bool = True, store: str | Path | None = None) -> list[Path]:
+              jobs: int = 1, progress: bool = True, store: str | Path | None = None, engine: str = "local") -> list[Path]:
     """Run experiment ``name``; returns the paths written (the Markdown first).
 
     Each finished run is kept in ``store`` (default ``runs/reproduce-NAME``) as it completes; run
@@ -131,7 +131,7 @@ def reproduce(name: str, out: str | Path = "docs/results", seeds: int | None = N
         for seed in range(n_seeds):
             specs.append(RunSpec(controller, exp.scene, "acm-r5", seed, seconds, particles))
             labels.append(label)
-    runs = run_many(specs, jobs=jobs, progress=progress, store=store)
+    runs = run_many(specs, jobs=jobs, progress=progress, store=store, engine=engine)
     for spec, label, r in zip(specs, labels, runs, strict=True):
         r.update(setting=label, controller=spec.controller, seed=spec.seed, particles=spec.particles)
     rows = summarise(runs, by="setting")

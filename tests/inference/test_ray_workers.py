@@ -64,3 +64,4 @@ def test_compile_builds_the_ray_mode(local_ray):
         assert f.step(torch.full((3, 2), 0.3)).state.shape == (3, 2)
     finally:
         f.close()
+
