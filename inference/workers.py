@@ -4,10 +4,11 @@ contiguous group of links (``processes``: one per core by default, or one per li
 Each worker owns its links' particles, weights and random generators (each seeded as that link
 of :class:`~inference.distributed.DistributedFilter`, so both modes give the same numbers). A
 step has two phases: every worker propagates its links and weighs them by their own
-observations, and sends the particles and weights of its boundary links (those with a neighbour
-in another group) to the main process; every worker then computes the messages its links
-receive (5.17), from its own links and from the boundary links of its neighbouring groups, adds
-the inputs, normalises and resamples. In each phase the main process sends every worker its
+observations, and writes the particles and weights of its boundary links (those with a neighbour
+in another group) into shared-memory blocks that the neighbouring workers read: particles go
+worker to worker, the main process only coordinates. Every worker then computes the messages its
+links receive (5.17), from its own links and from the boundary links of its neighbouring groups,
+adds the inputs, normalises and resamples. In each phase the main process sends every worker its
 request before it waits for any reply, so the workers compute at the same time. A worker that
 does not answer within ``timeout`` seconds is treated as failed: the neighbours of its links
 carry on without their messages, the estimate reports it, and its links' last estimates are
@@ -82,23 +83,44 @@ def _link_tuples(est: Estimate, k: int) -> tuple:
             est.log_weights[k : k + 1], est.resampled, est.recovered)
 
 
+def _attach(name: str):
+    """A shared-memory block the main process made and unlinks; a spawned worker shares the main
+    process's resource tracker, so attaching registers nothing new."""
+    from multiprocessing import shared_memory
+
+    return shared_memory.SharedMemory(name=name)
+
+
+def _board(shm, n: int, dim: int, dtype: torch.dtype):
+    """The ``[N, dim + 1]`` view of a boundary link's block: its particles, then its log-weights."""
+    import numpy as np
+
+    return np.ndarray((n, dim + 1), dtype=torch.empty(0, dtype=dtype).numpy().dtype, buffer=shm.buf)
+
+
 def _worker(conn, n: int, seeds: list[int], links: list[int], neighbours: dict[int, tuple[int, ...]],
-            kwargs: dict[str, Any]) -> None:
-    """A worker hosting ``links`` (global indices) of a chain with ``neighbours`` (global)."""
+            kwargs: dict[str, Any], boards: dict[int, str]) -> None:
+    """A worker hosting ``links`` (global indices) of a chain with ``neighbours`` (global);
+    ``boards`` names the shared-memory blocks of the boundary links it writes or reads."""
     f = group_filter(n, seeds, links, kwargs)
     local = {i: k for k, i in enumerate(links)}
+    shms = {i: _attach(name) for i, name in boards.items()}
+    views = {i: _board(shm, n, f.D, f.dtype) for i, shm in shms.items()}
     while True:
         cmd, payload = conn.recv()
         if cmd == "init":
             est = f.init(payload)
             conn.send([_link_tuples(est, k) for k in range(len(links))])
         elif cmd == "propagate":
-            observation, export = payload
-            x_new, prev, obs_lp = f.propagate(observation)
+            x_new, prev, obs_lp = f.propagate(payload)
             sent = prev + obs_lp
-            conn.send({i: (x_new[local[i]], sent[local[i]]) for i in export})  # only what other workers need
+            for i in links:  # the boundary links, for the neighbouring workers: worker to worker
+                if i in views:
+                    views[i][:, : f.D] = x_new[local[i]].numpy()
+                    views[i][:, f.D] = sent[local[i]].numpy()
+            conn.send(True)
         elif cmd == "weigh":
-            incoming, failed, objects = payload
+            up, failed, objects = payload
             x_new, prev, obs_lp = f._pending
             sent = prev + obs_lp
             senders = []
@@ -109,12 +131,15 @@ def _worker(conn, n: int, seeds: list[int], links: list[int], neighbours: dict[i
                         continue
                     if j in local:
                         nbrs.append((x_new[local[j]], sent[local[j]]))
-                    elif j in incoming:
-                        nbrs.append(incoming[j])
+                    elif j in up:  # written by its worker in phase 1 (the main process waited for all)
+                        board = views[j]
+                        nbrs.append((torch.from_numpy(board[:, : f.D].copy()), torch.from_numpy(board[:, f.D].copy())))
                 senders.append(nbrs)
             est = f.weigh(receive_messages(f, x_new, senders), objects, [])
             conn.send([_link_tuples(est, k) for k in range(len(links))])
         elif cmd == "close":
+            for shm in shms.values():
+                shm.close()
             conn.close()
             return
 
@@ -149,7 +174,7 @@ class ProcessDistributedFilter:
     """The distributed backend run in worker processes, each hosting a contiguous group of links
     (``processes`` of them; default one per core, at most one per link); the same interface and
     numbers as :class:`~inference.distributed.DistributedFilter` (CPU only). Only the particles of
-    links with a neighbour in another group leave a worker."""
+    links with a neighbour in another group leave a worker, through shared memory."""
 
     def __init__(self, n_particles: int, neighbours: dict[int, tuple[int, ...]], proposal: RandomWalk, seed: int = 0,
                  timeout: float = 30.0, processes: int | None = None, **kwargs: Any) -> None:
@@ -162,14 +187,21 @@ class ProcessDistributedFilter:
         workers = min(self.L, positive_int("processes", processes) if processes is not None else (os.cpu_count() or 1))
         self.groups = link_groups(self.L, workers)
         self._worker_of = {i: w for w, g in enumerate(self.groups) for i in g}
-        self._exports = [sorted({i for i in g for j in self.neighbours[i] if self._worker_of[j] != w})
-                         for w, g in enumerate(self.groups)]
+        # a boundary link (a neighbour in another group) has a shared-memory block that its worker
+        # writes after propagating and the neighbouring workers read: particles never pass through here
+        from multiprocessing import shared_memory
+
+        dim = int(kwargs.get("state_dim", 2))
+        itemsize = torch.empty(0, dtype=kwargs.get("dtype", torch.float32)).element_size()
+        boundary = sorted({i for i in range(self.L) for j in self.neighbours[i] if self._worker_of[j] != self._worker_of[i]})
+        self._shms = {i: shared_memory.SharedMemory(create=True, size=max(1, self.n * (dim + 1) * itemsize)) for i in boundary}
         ctx = mp.get_context("spawn")
         self._conns, self._procs = [], []
-        for g in self.groups:
+        for w, g in enumerate(self.groups):
             parent, child = ctx.Pipe()
+            near = {i for i in boundary if self._worker_of[i] == w or any(self._worker_of[j] == w for j in self.neighbours[i])}
             args = (child, n_particles, [seed * 1009 + i for i in g], g, {i: self.neighbours[i] for i in g},
-                    {"proposal": proposal, **kwargs})
+                    {"proposal": proposal, **kwargs}, {i: self._shms[i].name for i in sorted(near)})
             p = ctx.Process(target=_worker, args=args, daemon=True, name=f"disbc-links-{g[0]}-{g[-1]}")
             p.start()
             self._conns.append(parent)
@@ -229,17 +261,11 @@ class ProcessDistributedFilter:
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = ()) -> Estimate:
         failed = {int(j) for j in failed}
-        phase1 = self._ask_all({w: ("propagate", (None if observation is None else observation[g], self._exports[w]))
+        phase1 = self._ask_all({w: ("propagate", None if observation is None else observation[g])
                                 for w, g in enumerate(self.groups)})
-        exported = {i: v for reply in phase1.values() for i, v in reply.items()}
         up = {i for w in phase1 for i in self.groups[w]}
         missing = sorted((i, j) for i in range(self.L) for j in self.neighbours[i] if j in failed or j not in up)
-        requests = {}
-        for w in phase1:
-            incoming = {j: exported[j] for i in self.groups[w] for j in self.neighbours[i]
-                        if self._worker_of[j] != w and j in exported and j not in failed}
-            requests[w] = ("weigh", (incoming, failed, objects))
-        weighed = self._ask_all(requests)
+        weighed = self._ask_all({w: ("weigh", (up, failed, objects)) for w in phase1})
         for w, g in enumerate(self.groups):
             if w in weighed:
                 for i, part in zip(g, weighed[w], strict=True):
@@ -261,6 +287,10 @@ class ProcessDistributedFilter:
             if p.is_alive():
                 p.kill()
         self._conns, self._procs = [], []
+        for shm in getattr(self, "_shms", {}).values():
+            shm.close()
+            shm.unlink()
+        self._shms = {}
 
     def __enter__(self) -> ProcessDistributedFilter:
         return self
