@@ -52,6 +52,7 @@ __all__ = ["DistributedFilter", "message", "subsampled_message", "gaussian_messa
            "MESSAGE_ERRORS", "message_scheme_for"]
 
 MESSAGE_SCHEMES = ("exact", "subsample", "gaussian")
+_CACHE_ELEMENTS = 2**19  # floats per temporary block of the subsampled messages (2 MiB)
 #: ``messages="auto"`` takes the exact messages up to this many particles per link
 AUTO_EXACT_UP_TO = 500
 #: the total-variation bound each scheme is tested to (L = 8 links, N <= 1000, sigma_c = 0.1,
@@ -87,8 +88,13 @@ def subsampled_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: t
     u = (offsets[:, None] + torch.arange(samples, dtype=cdf.dtype, device=cdf.device)) / samples  # [P, M]
     idx = torch.searchsorted(cdf, u).clamp_(max=x_send.shape[1] - 1)
     picked = torch.gather(x_send, 1, idx[..., None].expand(-1, -1, x_send.shape[-1]))  # [P, M, D]
-    lp = inter_link_log_kernel(torch.cdist(x_recv, picked) ** 2, x_recv.shape[-1], sigma_c)  # [P, N, M]
-    return torch.logsumexp(lp, dim=-1) + mass - math.log(samples)
+    # receiving particles in blocks, so that the [P, block, M] temporaries stay in cache: linear in N
+    block = max(1, _CACHE_ELEMENTS // max(1, x_recv.shape[0] * samples))
+    out = torch.empty(x_recv.shape[:2], dtype=x_recv.dtype, device=x_recv.device)
+    for s in range(0, x_recv.shape[1], block):
+        lp = inter_link_log_kernel(torch.cdist(x_recv[:, s : s + block], picked) ** 2, x_recv.shape[-1], sigma_c)
+        out[:, s : s + block] = torch.logsumexp(lp, dim=-1)
+    return out + mass - math.log(samples)
 
 
 def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float) -> torch.Tensor:
