@@ -102,12 +102,16 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
     (the Gaussian (5.9) integrated against a Gaussian cloud). Shapes as :func:`message`; ``[P, N]``."""
     mass = torch.logsumexp(send_log_w, dim=-1)  # [P]
     w = torch.exp(send_log_w - mass[:, None])  # [P, N']
-    mu = torch.einsum("pn,pnd->pd", w, x_send)
+    mu = torch.bmm(w[:, None, :], x_send)[:, 0]  # [P, D]
     centred = x_send - mu[:, None, :]
-    cov = torch.einsum("pn,pnd,pne->pde", w, centred, centred)
-    eye = torch.eye(x_send.shape[-1], dtype=x_send.dtype, device=x_send.device)
-    dist = torch.distributions.MultivariateNormal(mu[:, None, :], covariance_matrix=(cov + sigma_c**2 * eye)[:, None])
-    return dist.log_prob(x_recv) + mass[:, None]
+    D = x_send.shape[-1]
+    cov = torch.bmm((centred * w[..., None]).transpose(1, 2), centred)  # [P, D, D]
+    s = cov + sigma_c**2 * torch.eye(D, dtype=x_send.dtype, device=x_send.device)
+    # N(x; mu, S) with the small [P, D, D] matrices inverted once, the [P, N, D] work as one bmm
+    diff = x_recv - mu[:, None, :]
+    quad = (torch.bmm(diff, torch.linalg.inv(s)) * diff).sum(-1)  # [P, N]
+    log_norm = -0.5 * torch.logdet(s) - 0.5 * D * math.log(2 * math.pi)  # [P]
+    return -0.5 * quad + (log_norm + mass)[:, None]
 
 
 class DistributedFilter:
