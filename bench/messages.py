@@ -97,50 +97,44 @@ def step_times(L: int, n: int, repeat: int, schemes: tuple[str, ...]) -> dict[st
     return {m: statistics.median(v) for m, v in times.items()}
 
 
+def _in_turns(a, b, q: torch.Tensor, repeat: int) -> tuple[float, float]:
+    """Median seconds per step of filters ``a`` and ``b``, stepping in turns (the first turn warms up)."""
+    ta, tb = [], []
+    for r in range(repeat + 1):
+        t0 = time.perf_counter()
+        a.step(q)
+        t1 = time.perf_counter()
+        b.step(q)
+        t2 = time.perf_counter()
+        if r:
+            ta.append(t1 - t0)
+            tb.append(t2 - t1)
+    return statistics.median(ta), statistics.median(tb)
+
+
 def process_mode(L: int, n: int, repeat: int) -> dict[str, float]:
-    """Exact messages at L links, N particles: the batched filter in this process against one worker
-    process per link (the main process only relays), steps taken in turns."""
+    """At L links, N particles: the batched filter in this process against the worker processes
+    (one per core, exact messages) and, where Ray is installed, against Ray actors (one per link,
+    exact and Gaussian messages), steps taken in turns."""
+    from inference.ray_workers import RayDistributedFilter, ray_available
     from inference.workers import ProcessDistributedFilter
 
     neighbours = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
     prior = Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1))
     q = torch.full((L, 2), 0.3)
-    batched = DistributedFilter(n, neighbours, RandomWalk(0.05), messages="exact")
-    batched.init(prior)
-    tb, tp = [], []
-    with ProcessDistributedFilter(n, neighbours, RandomWalk(0.05), messages="exact", timeout=300) as procs:
-        procs.init(prior)
-        for r in range(repeat + 1):
-            t0 = time.perf_counter()
-            batched.step(q)
-            t1 = time.perf_counter()
-            procs.step(q)
-            t2 = time.perf_counter()
-            if r:
-                tb.append(t1 - t0)
-                tp.append(t2 - t1)
-    out = {"L": L, "N": n, "batched_ms": 1e3 * statistics.median(tb), "processes_ms": 1e3 * statistics.median(tp),
-           "cores": os.cpu_count()}
-    from inference.ray_workers import RayDistributedFilter, ray_available
-
-    if ray_available()[0]:  # the Ray mode's overhead: the same step with actors on a local Ray
-        for scheme in ("exact", "gaussian"):
-            times = {"batched": [], "ray": []}
-            b = DistributedFilter(n, neighbours, RandomWalk(0.05), messages=scheme)
-            b.init(prior)
-            with RayDistributedFilter(n, neighbours, RandomWalk(0.05), messages=scheme, timeout=300) as actors:
-                actors.init(prior)
-                for r in range(repeat + 1):
-                    t0 = time.perf_counter()
-                    b.step(q)
-                    t1 = time.perf_counter()
-                    actors.step(q)
-                    t2 = time.perf_counter()
-                    if r:
-                        times["batched"].append(t1 - t0)
-                        times["ray"].append(t2 - t1)
-            out[f"ray_{scheme}_ms"] = 1e3 * statistics.median(times["ray"])
-            out[f"batched_{scheme}_ms"] = 1e3 * statistics.median(times["batched"])
+    out: dict[str, float] = {"L": L, "N": n, "cores": os.cpu_count() or 1}
+    modes = [("processes", ProcessDistributedFilter, "exact")]
+    if ray_available()[0]:
+        modes += [("ray", RayDistributedFilter, "exact"), ("ray", RayDistributedFilter, "gaussian")]
+    for name, cls, scheme in modes:
+        batched = DistributedFilter(n, neighbours, RandomWalk(0.05), messages=scheme)
+        batched.init(prior)
+        with cls(n, neighbours, RandomWalk(0.05), messages=scheme, timeout=300) as other:
+            other.init(prior)
+            t_batched, t_other = _in_turns(batched, other, q, repeat)
+        key = "processes" if name == "processes" else f"ray_{scheme}"
+        out[f"{key}_ms"] = 1e3 * t_other
+        out["batched_ms" if name == "processes" else f"batched_{scheme}_ms"] = 1e3 * t_batched
     return out
 
 

@@ -20,15 +20,6 @@ def scene():
     return Surroundings(xy, torch.zeros(4), 0.0, torch.tensor([2.0, 0.0]), torch.tensor([[-0.3, 0.15]]), torch.tensor([0.05]))
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             object_store_memory=100 * 2**20)
-    yield
-    ray.shutdown()
-
 
 def test_ray_actors_give_the_batched_numbers_and_survive_a_killed_actor(local_ray):
     kw = dict(sigma_c=0.1, geometry=SnakeGeometry(n_joints=3), messages="exact")

@@ -5,15 +5,6 @@ import pytest
 pytest.importorskip("ray", reason="Ray is the optional [cluster] extra")
 
 
-@pytest.fixture(scope="module")
-def local_ray():
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             object_store_memory=100 * 2**20)
-    yield
-    ray.shutdown()
-
 
 def test_compare_runs_on_ray_and_keeps_each_run(local_ray, tmp_path, capsys):
     from pgm_snake.cli import main
