@@ -65,13 +65,23 @@ def test_ctrl_c_during_start_up_is_not_a_traceback(monkeypatch, capsys):
     assert "interrupted" in err and "Traceback" not in err
 
 
-def test_sigint_in_the_first_second_of_a_real_start_up():
-    proc = subprocess.Popen([sys.executable, "-m", "pgm_snake.cli", "run", "--no-progress"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(0.5)  # still importing
+@pytest.mark.skipif(not os.path.exists("/proc/self/maps"), reason="needs /proc to see the start-up's progress")
+def test_sigint_while_a_real_start_up_imports_torch(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "pgm_snake.cli", "run", "--no-progress", "--out", str(tmp_path / "r")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:  # the heavy imports of the start-up have begun
+        try:
+            with open(f"/proc/{proc.pid}/maps") as maps:
+                if "torch" in maps.read():
+                    break
+        except OSError:
+            pass
+        time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode in (130, -signal.SIGINT) and "Traceback" not in err
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
 
 
 def test_mujoco_warnings_leave_no_log_file_in_the_working_directory(tmp_path, monkeypatch, caplog):
@@ -129,7 +139,7 @@ def test_a_servo_bus_that_disappears_mid_run_ends_in_a_safe_stop(tmp_path, capsy
         line = emu.stdout.readline()
         port = line.split(" on ")[-1].strip()
         assert port.startswith("/dev/pts/"), line
-        threading.Timer(2.5, lambda: os.kill(emu.pid, signal.SIGKILL)).start()
+        threading.Timer(3.5, lambda: os.kill(emu.pid, signal.SIGKILL)).start()
         out = tmp_path / "run"
         rc = main(["run", "--robot", "jaw-i", "--port", port, "--controller", "serpenoid", "--seconds", "30",
                    "--out", str(out), "--no-progress"])

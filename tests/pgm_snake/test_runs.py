@@ -116,7 +116,7 @@ def _start(args: list[str], tmp_path: Path) -> tuple[subprocess.Popen, Path]:
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.05)
-    time.sleep(1.5)  # well into the run
+    time.sleep(3.0)  # well into the run (also on a loaded machine)
     return proc, out
 
 
