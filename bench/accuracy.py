@@ -8,7 +8,7 @@ coupling N(x[t,l+1]; x[t,l], sigma_c^2) of (5.9), taken as an observation of the
 (zero, with variance sigma_c^2), which is what the joint-state filter weighs by and what the
 exact filter conditions on. ``sis`` runs the joint state ``[N, L, 2]`` with that weight (one
 round, the proposal the dynamics); ``distributed`` runs DisBC's per-link filters with their
-messages (5.17) (the default scheme: exact up to 500 particles per link, Gaussian above).
+messages (5.17) (the default scheme: exact while links x particles^2 <= 2e6, Gaussian above).
 
 For L = 4 ... 64 and several sample sizes, the error is the root mean square over links, steps
 and seeds of (estimate - exact mean) / exact std; the time is the median wall time per step.
@@ -184,8 +184,8 @@ def main() -> int:
     lines += ["", "At equal wall time per step (SIS's error interpolated at DisBC's time, in log time):", ""]
     lines += [f"- L = {v['L']}: `distributed` more accurate at {v['distributed_better']} of {v['compared']} matched sizes"
               for v in verdicts]
-    lines += ["", "DisBC's messages are exact up to 500 particles per link and Gaussian above (the default), which is "
-              "why its 300-particle point can take longer than its 1,000-particle one. The points are labelled with N.", "",
+    lines += ["", "DisBC's messages are exact while links x particles^2 <= 2e6 and Gaussian above (the default), which is "
+              "why a smaller sample can take longer than a larger one. The points are labelled with N.", "",
               "![error against time per step](accuracy-vs-compute.png)", ""]
     write_text_atomic(out / "accuracy-vs-compute.md", "\n".join(lines))
     print(f"wrote {out}/accuracy-vs-compute.md, .json, .png")

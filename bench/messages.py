@@ -159,7 +159,7 @@ def main() -> int:
         L, n = (int(v) for v in size.split("x"))
         from inference.distributed import message_scheme_for
 
-        auto = message_scheme_for("auto", n)
+        auto = message_scheme_for("auto", n, L)
         schemes = (auto,) if n * n * L > 1e9 else tuple(dict.fromkeys((auto, "exact")))
         t = step_times(L, n, args.repeat, schemes)
         exact = t.get("exact", float("nan"))

@@ -211,7 +211,8 @@ def compile_filter(
     ``decoupled`` has the native form only); a model whose factors are not all analytic is refused.
     ``messages`` (``distributed``) picks how the inter-link messages (5.17) are computed:
     ``"exact"``, ``"subsample"`` (``message_samples`` sending particles), ``"gaussian"``, or
-    ``"auto"`` (exact up to 500 particles per link, Gaussian above); ``filter.factors`` says which.
+    ``"auto"`` (exact while links x particles^2 <= 2e6, e.g. 8 links x 500, Gaussian above);
+    ``filter.factors`` says which.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -277,7 +278,7 @@ def compile_filter(
         if workers not in ("batched", "processes", "ray"):
             raise CompileError(f"workers must be 'batched', 'processes' or 'ray', got {workers!r}")
         try:
-            scheme = message_scheme_for(messages, particles)
+            scheme = message_scheme_for(messages, particles, L)
         except ValueError as err:
             raise CompileError(str(err)) from None
         common = dict(messages=scheme, message_samples=message_samples,

@@ -22,8 +22,8 @@ Message schemes (``messages=``), each computed for all ordered neighbour pairs a
 - ``"gaussian"``: the sending cloud moment-matched, ``m(x) = mass N(x; mu_j, sigma_c^2 I +
   Sigma_j)``: ``O(L N)``; exact when the sender's cloud is Gaussian, and close when the coupling
   ``sigma_c`` is wider than the cloud.
-- ``"auto"`` (the default): ``exact`` up to ``AUTO_EXACT_UP_TO`` particles per link, ``gaussian``
-  above.
+- ``"auto"`` (the default): ``exact`` while the exact messages' work, links x particles^2, stays
+  within ``AUTO_EXACT_BUDGET`` (8 links x 500 particles, 64 x 176), ``gaussian`` above.
 
 Measured errors (the largest total-variation distance of a link's weights from the exact ones,
 ``tests/inference/test_messages.py`` and ``bench/messages.py``) are in ``MESSAGE_ERRORS``.
@@ -48,22 +48,26 @@ from models.densities import (
 )
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
 
-__all__ = ["DistributedFilter", "message", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_UP_TO",
+__all__ = ["DistributedFilter", "message", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_BUDGET",
            "MESSAGE_ERRORS", "message_scheme_for"]
 
 MESSAGE_SCHEMES = ("exact", "subsample", "gaussian")
 _CACHE_ELEMENTS = 2**19  # floats per temporary block of the subsampled messages (2 MiB)
-#: ``messages="auto"`` takes the exact messages up to this many particles per link
-AUTO_EXACT_UP_TO = 500
+#: ``messages="auto"`` takes the exact messages while links x particles^2 stays within this
+AUTO_EXACT_BUDGET = 2_000_000
 #: the total-variation bound each scheme is tested to (L = 8 links, N <= 1000, sigma_c = 0.1,
 #: clouds of std 0.05-0.2 rad, subsample with M = 128); exact is the reference
 MESSAGE_ERRORS = {"subsample": 0.06, "gaussian": 0.04}
 
 
-def message_scheme_for(messages: str, n_particles: int) -> str:
-    """The scheme ``messages`` names for ``n_particles`` per link (``"auto"`` resolved)."""
+def message_scheme_for(messages: str, n_particles: int, n_links: int) -> str:
+    """The scheme ``messages`` names for ``n_particles`` per link on ``n_links`` links (``"auto"`` resolved).
+
+    >>> message_scheme_for("auto", 500, 8), message_scheme_for("auto", 500, 64), message_scheme_for("auto", 90, 64)
+    ('exact', 'gaussian', 'exact')
+    """
     if messages == "auto":
-        return "exact" if n_particles <= AUTO_EXACT_UP_TO else "gaussian"
+        return "exact" if n_links * n_particles**2 <= AUTO_EXACT_BUDGET else "gaussian"
     if messages not in MESSAGE_SCHEMES:
         raise ValueError(f"messages must be 'auto' or one of {', '.join(MESSAGE_SCHEMES)}, got {messages!r}")
     return messages
@@ -144,7 +148,7 @@ class DistributedFilter:
     ) -> None:
         positive_int("particles", n_particles)
         positive_int("state_dim", state_dim)
-        self.message_scheme = message_scheme_for(messages, n_particles)
+        self.message_scheme = message_scheme_for(messages, n_particles, len(neighbours))
         self.message_samples = positive_int("message_samples", message_samples)
         if predictor not in ("body", "local"):
             raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")

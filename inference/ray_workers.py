@@ -84,6 +84,9 @@ class RayDistributedFilter:
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
         self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
+        from inference.distributed import message_scheme_for
+
+        kwargs["messages"] = message_scheme_for(kwargs.get("messages", "auto"), self.n, self.L)  # an actor sees one link
         if not ray.is_initialized():
             address = address or os.environ.get("RAY_ADDRESS")
             local = {} if address else {"num_cpus": os.cpu_count() or 1, "object_store_memory": 256 * 2**20}

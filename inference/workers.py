@@ -184,6 +184,10 @@ class ProcessDistributedFilter:
         self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
         import os
 
+        from inference.distributed import message_scheme_for
+
+        # "auto" resolved for the whole chain here: a worker sees only its own links
+        kwargs["messages"] = message_scheme_for(kwargs.get("messages", "auto"), self.n, self.L)
         workers = min(self.L, positive_int("processes", processes) if processes is not None else (os.cpu_count() or 1))
         self.groups = link_groups(self.L, workers)
         self._worker_of = {i: w for w, g in enumerate(self.groups) for i in g}

@@ -8,7 +8,7 @@ import torch
 import inference
 from inference import CompileError, Prior, Surroundings
 from inference.distributed import (
-    AUTO_EXACT_UP_TO,
+    AUTO_EXACT_BUDGET,
     MESSAGE_ERRORS,
     DistributedFilter,
     gaussian_message,
@@ -102,8 +102,9 @@ def test_worker_processes_give_the_batched_numbers_with_every_scheme(scheme):
 
 def test_compile_chooses_and_names_the_scheme():
     model = thesis_model("disbc-full")
-    small = inference.compile(model, backend="distributed", particles=AUTO_EXACT_UP_TO)
-    large = inference.compile(model, backend="distributed", particles=AUTO_EXACT_UP_TO + 1)
+    most = int((AUTO_EXACT_BUDGET / 3) ** 0.5)  # disbc-full has 3 links
+    small = inference.compile(model, backend="distributed", particles=most)
+    large = inference.compile(model, backend="distributed", particles=most + 1)
     assert small.message_scheme == "exact" and large.message_scheme == "gaussian"
     assert any("exact, O(L N^2)" in f for f in small.factors)
     assert any("moment-matched (gaussian), O(L N)" in f for f in large.factors)
