@@ -20,6 +20,7 @@ from inference.workers import ProcessDistributedFilter
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry
 from models.zoo import thesis_model
+from tests.inference.modes import assert_same_steps
 
 L = 8
 NEIGHBOURS = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
@@ -90,14 +91,9 @@ def test_worker_processes_give_the_batched_numbers_with_every_scheme(scheme):
     prior = Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1))
     batched = DistributedFilter(64, chain, RandomWalk(0.05), seed=2, **kw)
     batched.init(prior)
-    g = torch.Generator().manual_seed(0)
     with ProcessDistributedFilter(64, chain, RandomWalk(0.05), seed=2, timeout=60, **kw) as procs:
         procs.init(prior)
-        for _ in range(3):
-            q = 0.3 + 0.05 * torch.randn(3, 2, generator=g)
-            a, b = batched.step(q, scene()), procs.step(q, scene())
-            torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
-            torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
+        assert_same_steps(batched, procs, scene(), links=3)
 
 
 def test_compile_chooses_and_names_the_scheme():

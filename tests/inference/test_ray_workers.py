@@ -11,6 +11,7 @@ from inference.distributed import DistributedFilter  # noqa: E402
 from inference.ray_workers import RayDistributedFilter  # noqa: E402
 from models.densities import RandomWalk  # noqa: E402
 from models.kinematics import SnakeGeometry  # noqa: E402
+from tests.inference.modes import assert_same_steps  # noqa: E402
 
 CHAIN = {0: (1,), 1: (0, 2), 2: (1,)}
 
@@ -26,14 +27,9 @@ def test_ray_actors_give_the_batched_numbers_and_survive_a_killed_actor(local_ra
     prior = Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1))
     batched = DistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, **kw)
     batched.init(prior)
-    g = torch.Generator().manual_seed(0)
     with RayDistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, timeout=60, **kw) as actors:
         actors.init(prior)
-        for _ in range(3):
-            q = 0.3 + 0.05 * torch.randn(3, 2, generator=g)
-            a, b = batched.step(q, scene()), actors.step(q, scene())
-            torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
-            torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
+        _, b = assert_same_steps(batched, actors, scene(), links=3)
         before = b.particles[0].clone()
         actors.kill(0)
         est = actors.step(torch.full((3, 2), 0.3), scene())

@@ -8,6 +8,7 @@ from inference.distributed import DistributedFilter
 from inference.workers import ProcessDistributedFilter
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry
+from tests.inference.modes import assert_same_steps
 
 CHAIN = {0: (1,), 1: (0, 2), 2: (1,)}
 
@@ -22,14 +23,9 @@ def test_worker_processes_match_the_batched_backend_and_survive_a_dead_link():
     prior = Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.1))
     batched = DistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, **kw)
     batched.init(prior)
-    g = torch.Generator().manual_seed(0)
     with ProcessDistributedFilter(64, CHAIN, RandomWalk(0.05), seed=2, timeout=60, processes=3, **kw) as procs:
         procs.init(prior)
-        for _ in range(4):
-            q = 0.3 + 0.05 * torch.randn(3, 2, generator=g)
-            a, b = batched.step(q, scene()), procs.step(q, scene())
-            torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
-            torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
+        assert_same_steps(batched, procs, scene(), links=3, steps=4)
         procs.kill(0)
         est = procs.step(torch.full((3, 2), 0.3), scene())
         assert (1, 0) in est.info["missing_messages"] and est.info["failed_links"] == [0]
@@ -54,7 +50,6 @@ def test_workers_hosting_groups_of_links_give_the_batched_numbers_and_lose_a_gro
     prior = Prior(torch.full((5, 2), 0.3), torch.full((5, 2), 0.1))
     xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(6)])
     s = Surroundings(xy, torch.zeros(6), 0.0, torch.tensor([2.0, 0.0]), torch.tensor([[-0.5, 0.12]]), torch.tensor([0.05]))
-    g = torch.Generator().manual_seed(1)
     for scheme in ("exact", "subsample"):
         batched = DistributedFilter(48, chain, RandomWalk(0.05), seed=3, messages=scheme, message_samples=8, **kw)
         batched.init(prior)
@@ -62,12 +57,8 @@ def test_workers_hosting_groups_of_links_give_the_batched_numbers_and_lose_a_gro
                                       message_samples=8, **kw) as procs:
             assert procs.groups == [[0, 1, 2], [3, 4]]
             procs.init(prior)
-            for _ in range(3):
-                q = 0.3 + 0.05 * torch.randn(5, 2, generator=g)
-                a, b = batched.step(q, s, failed=[4]), procs.step(q, s, failed=[4])
-                torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
-                torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
-                assert a.info["missing_messages"] == b.info["missing_messages"] == [(3, 4)]
+            a, b = assert_same_steps(batched, procs, s, links=5, seed=1, failed=[4])
+            assert a.info["missing_messages"] == b.info["missing_messages"] == [(3, 4)]
     with ProcessDistributedFilter(48, chain, RandomWalk(0.05), seed=3, timeout=60, processes=2, **kw) as procs:
         procs.init(prior)
         procs.kill(4)
