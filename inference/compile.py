@@ -19,6 +19,7 @@ from typing import Any, Literal
 
 import torch
 
+from inference.base import positive_int
 from inference.decoupled import MNSF
 from inference.distributed import DistributedFilter, message_scheme_for
 from inference.sis import JointStateFilter, WeightTerm
@@ -235,10 +236,11 @@ def compile_filter(
         model = thesis_model(model)  # type: ignore[assignment]
     if not isinstance(model, DBN):
         raise CompileError(f"compile needs a DBN template (not a view such as {type(model).__name__})")
-    if not (isinstance(particles, int) and not isinstance(particles, bool) and particles >= 1):
-        raise CompileError(f"particles must be a positive integer, got {particles!r}")
-    if not (isinstance(rounds, int) and not isinstance(rounds, bool) and rounds >= 1):
-        raise CompileError(f"rounds must be a positive integer, got {rounds!r}")
+    try:
+        positive_int("particles", particles)
+        positive_int("rounds", rounds)
+    except ValueError as err:
+        raise CompileError(str(err)) from None
     if measurement not in ("bhattacharyya", "gaussian"):
         raise CompileError(f"measurement must be 'bhattacharyya' (3.15) or 'gaussian' (5.2.3), got {measurement!r}")
     p = {"sigma_a": 2.0, "sigma_r": 0.15, "alpha_r": 1.05, "sigma_m": 0.5, "sigma_o": 0.1, "sigma_c": 0.1, "radius": 0.3}

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from inference.base import Prior, Surroundings
+from inference.base import Prior, Surroundings, positive_int
 from inference.sis import JointStateFilter, WeightTerm
 from models.densities import RandomWalk, check_density_params, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
 from models.kinematics import predict_links, travel_heading
@@ -104,8 +104,10 @@ class HeadFilterController(GaitController):
                  dynamics_sigma: tuple[float, float] = (0.02, 0.04), params: dict[str, Any] | None = None,
                  gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0):
         super().__init__(gait)
-        if not (isinstance(particles, int) and particles >= 1):
-            raise ControllerError(f"particles must be a positive integer, got {particles!r}")
+        try:
+            positive_int("particles", particles)
+        except ValueError as err:
+            raise ControllerError(str(err)) from None
         self.name = name
         self.particles, self.avoid, self.update_period = particles, avoid_obstacles, update_period
         self.dynamics_sigma, self.seed, self.horizon = dynamics_sigma, seed, horizon

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from inference import compile_filter
-from inference.base import Prior, Surroundings
+from inference.base import Prior, Surroundings, positive_int
 from models.densities import RandomWalk, check_density_params
 from models.kinematics import SnakeGeometry
 from models.zoo import controller_model
@@ -62,9 +62,8 @@ class BayesianSettings:
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.particles, int) and not isinstance(self.particles, bool) and self.particles >= 1):
-            raise ControllerError(f"particles must be a positive integer, got {self.particles!r}")
         try:
+            positive_int("particles", self.particles)
             check_density_params(self.params)
         except ValueError as err:
             raise ControllerError(str(err)) from None

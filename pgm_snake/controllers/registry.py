@@ -15,6 +15,7 @@ from __future__ import annotations
 import difflib
 from typing import Any
 
+from inference.base import positive_int
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.baselines import HeadFilterController, SCCSettings, ShapeCompliantController
 from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
@@ -48,8 +49,11 @@ def make_controller(name: str, particles: int | None = None, seed: int = 0, para
         close = difflib.get_close_matches(name, CONTROLLERS, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ControllerError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}{hint}")
-    if particles is not None and not (isinstance(particles, int) and not isinstance(particles, bool) and particles >= 1):
-        raise ControllerError(f"particles must be a positive integer, got {particles!r}")
+    if particles is not None:
+        try:
+            positive_int("particles", particles)
+        except ValueError as err:
+            raise ControllerError(str(err)) from None
     if "fused" in settings and name not in FUSED:
         raise ControllerError(f"{name} has no fused step (fused=, --fused): only {' and '.join(FUSED)} have one")
     if name in ("serpenoid", "scc"):
