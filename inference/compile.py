@@ -1,5 +1,12 @@
 """Compile a filter from a declared model: check the Markov properties the backend relies on,
-then assemble its weight update from the factors the graph attaches to the new slice.
+then assemble its weight update from the densities attached to the model's new slice.
+
+The model carries its densities (:meth:`models.dbn.DBN.density`, :mod:`models.factors`); the
+compiler finds the state, its observation and the inputs from the roles, checks that every
+family the backend needs has a density (naming the one that lacks it), and builds the weight
+update from the factors of the new slice: the observation, the inputs and the potentials on the
+state's lines, divided by the proposal where one is attached (else the proposal is the
+dynamics: the bootstrap filter). It returns a :class:`CompiledFilter`.
 
 >>> from models.zoo import thesis_model
 >>> from models.kinematics import SnakeGeometry
@@ -10,27 +17,42 @@ input influence p(O[t] | X[t+1], X[t]) (3.12)-(3.14)
 measurement p(Q[t+1] | X[t+1]) (3.15)
 >>> print(f.checked_claims[0])
 (3.2a)/(4.1a) p(O[t] | O[0:t-1], X[0:t+1], Q[1:t]) = p(O[t] | X[t+1], X[t])
+>>> f.parameters["O[t] | X[t+1], X[t]"].sigma_a
+0.2
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import torch
 
-from inference.base import positive_int
+from inference.base import Estimate, Prior, positive_int
 from inference.decoupled import MNSF
 from inference.distributed import DistributedFilter, message_scheme_for
+from inference.factor_terms import FactorProposal, FactorTerm, StateLayout, sample_from
 from inference.sis import JointStateFilter, WeightTerm
 from inference.terms import InputInfluence, Measurement
-from models.chain_graph import ChainGraph
 from models.dbn import DBN, TemporalModel
-from models.densities import RandomWalk, check_density_params
-from models.errors import GraphError
+from models.densities import (
+    DENSITY_PARAMETERS,
+    BhattacharyyaMeasurement,
+    GaussianCoupling,
+    GaussianObservation,
+    RandomWalk,
+    SnakeInput,
+)
+from models.errors import FamilyError, GraphError
+from models.factors import Factor, _literal_time
 from models.kinematics import SnakeGeometry
+from models.parameters import ParameterSet
+from models.roles import ModelRoles, RoleError, families, state_lines
+from models.roles import model_roles as _model_roles
 
-__all__ = ["CompileError", "ModelRoles", "compile_filter", "model_roles", "required_claims", "BACKENDS"]
+__all__ = ["CompileError", "CompiledFilter", "ModelRoles", "compile_filter", "model_roles", "required_claims", "BACKENDS"]
 
 BACKENDS = ("sis", "decoupled", "distributed")
 Backend = Literal["sis", "decoupled", "distributed"]
@@ -40,60 +62,12 @@ class CompileError(GraphError):
     """The model cannot be compiled for the backend; the message says which claim fails and why."""
 
 
-@dataclass(frozen=True)
-class ModelRoles:
-    """The variables the filters use: the hidden state (with a transition), its observation, inputs."""
-
-    state: str
-    observation: str | None
-    inputs: tuple[str, ...]
-    input_offset: int  # the input at o[t + offset] belongs to the new slice x[t+1]
-    plate: str | None
-    extra: tuple[str, ...] = field(default=())
-
-
 def model_roles(model: DBN) -> ModelRoles:
-    """Identify the state, observation and input variables of a DBN from its roles and edges."""
-    if not isinstance(model, DBN):
-        raise CompileError(f"compile needs a DBN template, got {type(model).__name__}")
-    vars_ = model.variables
-    g = model.unroll(3)
-    def var(n: str) -> str:
-        return str(g.attributes(n)["variable"])
-    def time(n: str) -> int:
-        return int(g.attributes(n)["time"])
-    states = []
-    for v in vars_.values():
-        if v.role != "hidden" or not v.timed:
-            continue
-        nodes = [n for n in g.nodes if var(n) == v.name and time(n) == 1]
-        if any(var(p) == v.name and time(p) == 0 for n in nodes for p in g.parents(n)):
-            states.append(v.name)
-    if len(states) != 1:
-        raise CompileError(
-            f"{model.name}: the filters need exactly one hidden variable with a transition x[t] -> x[t+1]; "
-            f"found {', '.join(states) or 'none'}"
-        )
-    state = states[0]
-    observed = [v.name for v in vars_.values() if v.role == "observed"
-                and any(var(p) == state for n in g.nodes if var(n) == v.name for p in g.parents(n))]
-    if len(observed) > 1:
-        raise CompileError(f"{model.name}: more than one observation of {state}: {', '.join(observed)}")
-    inputs = tuple(v.name for v in vars_.values() if v.role == "input")
-    extra = tuple(v for v in vars_ if v not in {state, *observed, *inputs})
-    if extra:
-        raise CompileError(
-            f"{model.name}: variable {', '.join(extra)} is neither the state {state}, its observation nor an "
-            f"input; the filters do not model it (the coach RL models need their own layer)"
-        )
-    offset = 0
-    if inputs:
-        # find the slice of the input node that touches the state at slice 1 in the new slice
-        o = inputs[0]
-        touching = sorted({time(n) for n in g.nodes if var(n) == o
-                           for m in (*g.parents(n), *g.children(n)) if var(m) == state and time(m) == 2})
-        offset = (touching[0] - 1) if touching else 0
-    return ModelRoles(state, observed[0] if observed else None, inputs, offset, vars_[state].plate)
+    """The state, observation and inputs of ``model`` (:func:`models.roles.model_roles`), or a :class:`CompileError`."""
+    try:
+        return _model_roles(model)
+    except RoleError as err:
+        raise CompileError(str(err)) from None
 
 
 def _t(k: int) -> str:
@@ -150,32 +124,250 @@ def _check(model: TemporalModel, claims: list[tuple[str, str]], backend: str) ->
     return done
 
 
-def _slice_factors(model: DBN, roles: ModelRoles) -> list[str]:
-    """Describe the factors the graph attaches to the new slice (x[t+1], its observation, inputs)."""
-    x, q = roles.state, roles.observation
-    out = []
-    g: ChainGraph = model.unroll(3)
-    node = next(n for n in g.nodes if g.attributes(n)["variable"] == x and g.attributes(n)["time"] == 1)
-    out.append(("dynamics", f"p({x}[t+1] | {x}[t])"))
-    if g.neighbours(node):
-        out.append(("coupling", f"lines between the links of {x}"))
-    if roles.inputs:
-        o = roles.inputs[0]
-        s = roles.input_offset
-        parents = sorted({f"{x}[t]" if g.attributes(p)["time"] == 1 else f"{x}[t+1]" for n in g.nodes
-                          if g.attributes(n)["variable"] == o and g.attributes(n)["time"] == 1 + s
-                          for p in (*g.parents(n), *g.children(n)) if g.attributes(p)["variable"] == x})
-        out.append(("input", f"p({o}[t{'+' + str(s) if s else ''}] | {', '.join(parents)})"))
-    if q:
-        out.append(("observation", f"p({q}[t+1] | {x}[t+1])"))
+
+
+@dataclass(frozen=True)
+class SliceFactors:
+    """The densities of one step's new slice, as attached to the model."""
+
+    dynamics: Factor
+    proposal: Factor | None
+    observation: Factor | None
+    inputs: tuple[Factor, ...]
+    lines: tuple[Factor, ...]
+    prior: Factor | None
+
+    def all(self) -> tuple[Factor, ...]:
+        out = [self.dynamics, self.proposal, self.observation, *self.inputs, *self.lines, self.prior]
+        return tuple(f for f in out if f is not None)
+
+
+def _missing(model: DBN, family: str | None, what: str) -> CompileError:
+    fam = family or what
+    return CompileError(f"{model.name} has no density for the {what} {fam}; attach one with "
+                        f"model.density({fam!r}, ...) (a toolkit density, a builder returning a torch distribution, "
+                        f"or log_density=... with event_shape=...)")
+
+
+def slice_factors(model: DBN, roles: ModelRoles) -> SliceFactors:
+    """The model's densities for the filter's new slice; a :class:`CompileError` names a family with none."""
+    fam = families(model)
+    by_child: dict[str, list[Factor]] = {}
+    lines: list[Factor] = []
+    proposal = prior = None
+    for f in model.factors:
+        if f.kind == "potential":
+            if all(r.name == roles.state for r in f.parents):
+                lines.append(f)
+            continue
+        assert f.child is not None
+        if f.kind == "proposal":
+            proposal = f
+        elif f.child.name == roles.state and _literal_time(f.child) == 0 and not f.parents:
+            prior = f
+        else:
+            by_child.setdefault(f.child.name, []).append(f)
+
+    def one(var: str, what: str) -> Factor:
+        got = [f for f in by_child.get(var, []) if _literal_time(f.child) is None]  # type: ignore[arg-type]
+        if not got:
+            raise _missing(model, fam.get(var), what)
+        return got[-1]
+
+    dynamics = one(roles.state, "transition of the state")
+    if not any(r.name == roles.state for r in dynamics.parents):
+        raise CompileError(f"{model.name}: the density {dynamics.family} is not a transition (no earlier {roles.state})")
+    observation = one(roles.observation, "observation") if roles.observation else None
+    inputs = tuple(one(o, "input") for o in roles.inputs)
+    wanted = _state_line_pairs(model, roles.state)
+    covered = {frozenset(p) for f in lines for p in f.pairs}
+    missing = wanted - covered
+    if missing:
+        texts = ", ".join(state_lines(model, roles.state)) or "lines of the state"
+        raise CompileError(f"{model.name}: the lines {texts} have no potential on "
+                           f"{len(missing)} pair(s) of members; attach one with model.potential({state_lines(model, roles.state)[0]!r}, ...)"
+                           if state_lines(model, roles.state) else f"{model.name}: {texts} have no potential")
+    return SliceFactors(dynamics, proposal, observation, inputs, tuple(lines), prior)
+
+
+def _state_line_pairs(model: DBN, state: str) -> set[frozenset[int]]:
+    g = model.unroll(1)
+    out = set()
+    for n in g.nodes:
+        a = g.attributes(n)
+        if a["variable"] != state:
+            continue
+        for u in g.neighbours(n):
+            b = g.attributes(u)
+            if b["variable"] == state:
+                out.add(frozenset(((a["member"] or 1) - 1, (b["member"] or 1) - 1)))
     return out
+
+
+def _apply_params(model: DBN, factors: SliceFactors, params: Mapping[str, Any] | None) -> SliceFactors:
+    """``params`` given to the densities that take them; a name no density takes is refused
+    unless it is one of the toolkit's (a snake parameter for a density this model lacks)."""
+    if params is None:
+        return factors
+    if not isinstance(params, Mapping):
+        raise CompileError(f"params must be a mapping of density parameter to number, got {type(params).__name__}")
+    known = {n for f in factors.all() for n in f.params.names()}
+    unknown = [n for n in params if n not in known and n not in DENSITY_PARAMETERS]
+    if unknown:
+        raise CompileError(f"unknown density parameter {unknown[0]!r}; {model.name}'s densities take: {', '.join(sorted(known)) or 'none'}")
+    for name in params:  # toolkit names this model has no density for: checked all the same
+        if name not in known:
+            try:
+                DENSITY_PARAMETERS[name][-1](**{name: params[name]})
+            except (ValueError, TypeError) as err:
+                raise CompileError(str(err)) from None
+
+    def upd(f: Factor | None) -> Factor | None:
+        if f is None:
+            return None
+        mine = {k: v for k, v in params.items() if k in f.params.names()}
+        if not mine:
+            return f
+        try:
+            return f.with_params(**mine)
+        except FamilyError as err:
+            raise CompileError(str(err)) from None
+
+    return SliceFactors(upd(factors.dynamics), upd(factors.proposal), upd(factors.observation),  # type: ignore[arg-type]
+                        tuple(upd(f) for f in factors.inputs), tuple(upd(f) for f in factors.lines), upd(factors.prior))  # type: ignore[misc]
+
+
+def _replace_density(f: Factor, density: ParameterSet) -> Factor:
+    return dataclasses.replace(f, density=density, params=density, form="toolkit", label=getattr(density, "label", ""))
+
+
+@dataclass(eq=False)
+class CompiledFilter:
+    """A filter compiled from a model: the filter itself, the factors of its weight update (in words),
+    the claims checked, the roles, each density's parameters (by family), the geometry of the snake
+    densities (None without them), and the shapes the model declares: ``state_shape`` per particle
+    (``[*plate, *event]``) and ``observation_shape``.
+
+    ``init(prior)`` and ``step(observation, objects)`` take and return values in the model's shapes;
+    other attributes (``particles``, ``generator``, ...) are the filter's.
+    """
+
+    filter: Any
+    backend: str
+    model: str
+    factors: tuple[str, ...]
+    checked_claims: tuple[str, ...]
+    roles: ModelRoles
+    parameters: Mapping[str, ParameterSet]
+    geometry: SnakeGeometry | None
+    layout: StateLayout
+    observation_shape: tuple[int, ...] | None
+    prior_density: Factor | None = None
+
+    @property
+    def state_shape(self) -> tuple[int, ...]:
+        return self.layout.user_shape
+
+    def __getattr__(self, name: str) -> Any:
+        if name in ("filter", "__setstate__", "__getstate__") or name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self.filter, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        """The compiled record is frozen; any other attribute is the filter's state (e.g. ``particles``)."""
+        if name in _RECORD_FIELDS:
+            if name in self.__dict__:
+                raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r} of a CompiledFilter")
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.filter, name, value)
+
+    def _user(self, est: Estimate) -> Estimate:
+        lay = self.layout
+        if lay.user_shape == (lay.links, lay.dim):
+            return est
+        return dataclasses.replace(est, state=lay.to_user(est.state), particles=lay.to_user(est.particles))
+
+    def init(self, prior: Prior | None = None) -> Estimate:
+        """Start the filter: from ``prior`` (a :class:`Prior` in the state's shape), or by drawing from
+        the model's first-slice density (e.g. ``model.density("x[0,l]", ...)``) when none is given."""
+        lay = self.layout
+        if prior is None:
+            if self.prior_density is None:
+                first = f"{self.roles.state}[0{',' + self.roles.plate if self.roles.plate else ''}]"
+                raise CompileError(f"{self.model}: init needs a Prior(mean, std) of shape {list(lay.user_shape)}, or a "
+                                   f"first-slice density on the model, e.g. model.density({first!r}, ...)")
+            if not isinstance(self.filter, JointStateFilter):
+                raise CompileError(f"backend {self.backend!r} starts from a Prior(mean, std)")
+            f = self.filter
+            f.generator.manual_seed(f.seed)
+            dist = self.prior_density.distribution()
+            x = sample_from(dist, f.generator, (f.n,))
+            if tuple(x.shape[1:]) != lay.user_shape:
+                raise CompileError(f"{self.prior_density.family}: draws have shape {list(x.shape[1:])}, the state {list(lay.user_shape)}")
+            return self._user(f.start(lay.to_internal(x.to(f.dtype))))
+        if not isinstance(prior, Prior):
+            raise TypeError(f"init needs an inference.base.Prior(mean, std), got {type(prior).__name__}")
+        if tuple(prior.mean.shape) != lay.user_shape:
+            raise ValueError(f"prior must be {list(lay.user_shape)} (the state's shape), got {list(prior.mean.shape)}")
+        if lay.user_shape != (lay.links, lay.dim):
+            prior = Prior(lay.to_internal(prior.mean, "prior mean"), lay.to_internal(prior.std, "prior std"))
+        return self._user(self.filter.init(prior))
+
+    def step(self, observation: Any = None, objects: Any = None, **kwargs: Any) -> Estimate:
+        """One filter step: weigh the new slice by ``observation`` (the observation's shape, or None) and ``objects``."""
+        return self._user(self.filter.step(observation, objects, **kwargs))
+
+    def close(self) -> None:
+        close = getattr(self.filter, "close", None)
+        if close is not None:
+            close()
+
+    def __enter__(self) -> CompiledFilter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+_RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(CompiledFilter))
+
+
+def _layout(model: DBN, roles: ModelRoles, fs: SliceFactors, geometry: SnakeGeometry | None) -> StateLayout:
+    plate = model.plates[roles.plate] if roles.plate else None
+    declared = fs.dynamics.event_shape
+    snake = any(isinstance(f.density, SnakeInput) for f in fs.inputs)
+    if declared is not None:
+        event = declared
+    elif snake and plate is not None:
+        event = (2,)
+    elif snake or isinstance(fs.dynamics.density, RandomWalk) and plate is None and geometry is not None:
+        if geometry is None:
+            raise CompileError(f"{model.name}: a joint state without a plate of links needs geometry=SnakeGeometry(...)")
+        event = (geometry.n_joints, 2)
+    elif isinstance(fs.dynamics.density, RandomWalk) and not isinstance(fs.dynamics.density.sigma, float):
+        event = (len(fs.dynamics.density.sigma),)
+    else:
+        event = ()
+    return StateLayout.of(plate, tuple(event))
+
+
+def _observation_shape(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout) -> tuple[int, ...] | None:
+    if fs.observation is None:
+        return None
+    if fs.observation.form == "toolkit":  # the snake measurements observe the state's own shape
+        return (layout.links, layout.dim)
+    plate = model.variables[roles.observation].plate  # type: ignore[index]
+    event = fs.observation.event_shape or ()
+    return ((model.plates[plate],) if plate else ()) + tuple(event)
+
 
 
 def compile_filter(
     model: DBN | str,
     backend: Backend = "sis",
     particles: int = 300,
-    rounds: int = 3,
+    rounds: int = 1,
     resampler: str = "systematic",
     ess_threshold: float = 0.5,
     seed: int = 0,
@@ -184,36 +376,38 @@ def compile_filter(
     geometry: SnakeGeometry | None = None,
     dynamics: RandomWalk | None = None,
     proposal: RandomWalk | None = None,
-    measurement: str = "bhattacharyya",
-    params: dict[str, Any] | None = None,
+    measurement: str | None = None,
+    params: Mapping[str, Any] | None = None,
     check: bool = True,
     workers: Literal["batched", "processes", "ray"] = "batched",
     densities: dict[str, Any] | None = None,
     fused: bool | str = False,
     messages: str = "auto",
     message_samples: int = 128,
-) -> JointStateFilter | DistributedFilter:
-    """Build a filter for ``model`` (a DBN, or a thesis model key such as ``"cenbc"``).
+) -> CompiledFilter:
+    """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
 
     Refuses, with the claim and the witness path, a model whose graph breaks a property the
-    backend needs. ``params`` overrides density parameters (``sigma_a``, ``sigma_r``,
-    ``alpha_r``, ``sigma_m``, ``sigma_o``, ``sigma_c``, ``radius``). For ``distributed``,
-    ``workers="processes"`` runs worker processes (one per core, each hosting a group of links),
-    ``workers="ray"`` one Ray actor per link
-    (``pgm-snake[cluster]``; a local Ray unless ``RAY_ADDRESS`` names a cluster); close either with
-    ``.close()``.
-    ``densities`` replaces the analytic factor of the new slice named ``"input"`` or
-    ``"observation"`` by any callable ``(x_new [N, L, D], x_old, observation [L, D] | None,
-    objects | None) -> log-factor [N]``, e.g. a learned ``torch.nn.Module`` (``sis`` and
-    ``decoupled``); the graph still decides which factors there are. ``fused`` (``sis`` and
-    ``decoupled``) runs the whole step as one program (:mod:`inference.fused`): ``"native"`` as C
-    built on first use, ``"compiled"`` through :func:`torch.compile`, ``"eager"`` in plain torch,
-    ``True`` the native form where it can be built (else the compiled one; the MNSF of
-    ``decoupled`` has the native form only); a model whose factors are not all analytic is refused.
+    backend needs, and names any family the backend needs that has no density. ``rounds`` is the
+    ``J`` of Table 3.1 (re-weightings per step; the controllers run 3; 1 is the standard
+    filter). ``params`` overrides density parameters by name (``sigma_a``, ``sigma_o``, or a user
+    density's own), checked by each density's parameter set; ``geometry`` is the snake
+    densities' kinematic model. ``dynamics`` / ``proposal`` replace the state's transition /
+    proposal by a random walk, ``measurement`` (``"gaussian"`` (5.2.3) or ``"bhattacharyya"``
+    (3.15)) the snake observation. For ``distributed``, ``workers="processes"`` runs worker
+    processes (one per core, each hosting a group of links), ``workers="ray"`` one Ray actor per
+    link (``pgm-snake[cluster]``; a local Ray unless ``RAY_ADDRESS`` names a cluster); close
+    either with ``.close()``. ``densities`` replaces the factor of the new slice named
+    ``"input"`` or ``"observation"`` by a callable ``(x_new [N, L, D], x_old, observation [L, D] |
+    None, objects | None) -> log-factor [N]``, e.g. a learned ``torch.nn.Module`` (``sis`` and
+    ``decoupled``). ``fused`` (``sis`` and ``decoupled``) runs the whole step as one program
+    (:mod:`inference.fused`): ``"native"`` as C, ``"compiled"`` through :func:`torch.compile`,
+    ``"eager"`` in plain torch, ``True`` the native form where it can be built (else the compiled
+    one; the MNSF of ``decoupled`` has the native form only); only the snake densities have one.
     ``messages`` (``distributed``) picks how the inter-link messages (5.17) are computed:
     ``"exact"``, ``"subsample"`` (``message_samples`` sending particles), ``"gaussian"``, or
     ``"auto"`` (exact while links x particles^2 <= 2e6, e.g. 8 links x 500, Gaussian above);
-    ``filter.factors`` says which.
+    ``.factors`` says which.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -226,7 +420,7 @@ def compile_filter(
     if fused is not False and backend == "distributed":
         raise CompileError("fused steps exist for the sis and decoupled backends, not 'distributed'")
     if densities and backend == "distributed":
-        raise CompileError("the distributed backend's per-link factors cannot be replaced yet; use sis or decoupled")
+        raise CompileError("the distributed backend's per-link factors cannot be replaced by callables; attach densities to the model")
     for kind, fn in densities.items():
         if not callable(fn):
             raise CompileError(f"densities[{kind!r}] must be callable (x_new, x_old, observation, objects) -> [N], got {type(fn).__name__}")
@@ -241,13 +435,13 @@ def compile_filter(
         positive_int("rounds", rounds)
     except ValueError as err:
         raise CompileError(str(err)) from None
-    if measurement not in ("bhattacharyya", "gaussian"):
+    if measurement not in (None, "bhattacharyya", "gaussian"):
         raise CompileError(f"measurement must be 'bhattacharyya' (3.15) or 'gaussian' (5.2.3), got {measurement!r}")
-    p = {"sigma_a": 2.0, "sigma_r": 0.15, "alpha_r": 1.05, "sigma_m": 0.5, "sigma_o": 0.1, "sigma_c": 0.1, "radius": 0.3}
-    try:
-        p.update(check_density_params(params))
-    except ValueError as err:
-        raise CompileError(str(err)) from None
+    if geometry is not None and not isinstance(geometry, SnakeGeometry):
+        raise CompileError(f"geometry must be a models.kinematics.SnakeGeometry, got {type(geometry).__name__}")
+    for what, rw in (("dynamics", dynamics), ("proposal", proposal)):
+        if rw is not None and not isinstance(rw, RandomWalk):
+            raise CompileError(f"{what}= takes a models.densities.RandomWalk; attach any other density to the model")
     roles = model_roles(model)
     if backend == "distributed":
         if roles.plate is None:
@@ -261,91 +455,184 @@ def compile_filter(
     if check:
         view = model.decompose(roles.plate) if backend == "distributed" else model
         checked = _check(view, required_claims(roles, backend), backend)
-    factors = _slice_factors(model, roles)
-    dynamics = dynamics or RandomWalk(0.05)
-    proposal = proposal or dynamics
-    L = model.plates[roles.plate] if roles.plate else 1
-    if roles.plate is None and geometry is None:
-        raise CompileError(f"{model.name}: a joint state without a plate of links needs geometry=SnakeGeometry(...)")
-    geometry = geometry or SnakeGeometry(n_joints=L)
-    if roles.plate is None:
-        L = geometry.n_joints
-    described: list[str] = []
+    fs = slice_factors(model, roles)
+    # the overrides: a random walk, a named snake measurement; then the parameters by name
+    if dynamics is not None:
+        fs = dataclasses.replace(fs, dynamics=_replace_density(fs.dynamics, dynamics))
+    if proposal is not None:
+        fs = dataclasses.replace(fs, proposal=dataclasses.replace(_replace_density(fs.dynamics, proposal), kind="proposal"))
+    if measurement is not None and fs.observation is not None:
+        if fs.observation.form != "toolkit":
+            raise CompileError(f"measurement= names a snake measurement; {model.name}'s observation {fs.observation.family} "
+                               f"has its own density")
+        obs = GaussianObservation() if measurement == "gaussian" else BhattacharyyaMeasurement()
+        fs = dataclasses.replace(fs, observation=_replace_density(fs.observation, obs))
+    fs = _apply_params(model, fs, params)
+    snake_inputs = [f for f in fs.inputs if isinstance(f.density, SnakeInput)]
+    if snake_inputs:
+        geometry = geometry or snake_inputs[0].density.geometry
+        if geometry is None:
+            if roles.plate is None:
+                raise CompileError(f"{model.name}: a joint state without a plate of links needs geometry=SnakeGeometry(...)")
+            geometry = SnakeGeometry(n_joints=model.plates[roles.plate])
+        fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(geometry=geometry))
+                                                  if isinstance(f.density, SnakeInput) else f for f in fs.inputs))
+    layout = _layout(model, roles, fs, geometry)
+    if snake_inputs and geometry is not None and geometry.n_joints != layout.links:
+        raise CompileError(f"{model.name}: the geometry has {geometry.n_joints} joints, the state {layout.links} links")
+    obs_shape = _observation_shape(model, roles, fs, layout)
+    parameters = {f.family: f.params for f in fs.all()}
     if backend == "distributed":
-        g = model.unroll(1)
-        x = roles.state
-        members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == x}
-        neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
-                                          if g.attributes(u)["variable"] == x)) for m, n in members.items()}
-        if workers not in ("batched", "processes", "ray"):
-            raise CompileError(f"workers must be 'batched', 'processes' or 'ray', got {workers!r}")
-        try:
-            scheme = message_scheme_for(messages, particles, L)
-        except ValueError as err:
-            raise CompileError(str(err)) from None
-        common = dict(messages=scheme, message_samples=message_samples,
-                      sigma_o=p["sigma_o"], sigma_c=p["sigma_c"], geometry=geometry if roles.inputs else None,
-                      sigma_a=p["sigma_a"], sigma_r=p["sigma_r"], alpha_r=p["alpha_r"], radius=p["radius"],
-                      resampler=resampler, ess_threshold=ess_threshold, dtype=dtype)
-        if workers == "processes":
-            from inference.workers import ProcessDistributedFilter
-
-            f = ProcessDistributedFilter(particles, neighbours, proposal, seed=seed, **common)
-        elif workers == "ray":
-            from inference.ray_workers import RayDistributedFilter, ray_available
-
-            ok, why = ray_available()
-            if not ok:
-                raise CompileError(f"workers='ray': {why}")
-            f = RayDistributedFilter(particles, neighbours, proposal, seed=seed, **common)
-        else:
-            f = DistributedFilter(particles, neighbours, proposal, seed=seed, device=device, **common)
-        for kind, text in factors:
-            described.append({
-                "dynamics": f"dynamics {text} / proposal: per link, the proposal is the dynamics",
-                "coupling": "inter-link likelihood p(x^j | x^i) (5.9), messages from the neighbours A(i) (5.17): "
-                            + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",
-                               "subsample": f"{message_samples} sending particles drawn by weight (subsample), O(L N M)"}[scheme],
-                "input": f"environmental input {text} per link (5.19)-(5.20)",
-                "observation": f"observation {text} (5.2.3)",
-            }[kind])
+        f, described = _distributed(model, roles, fs, layout, particles, resampler, ess_threshold, seed, device, dtype,
+                                    workers, messages, message_samples)
     else:
-        terms: list[WeightTerm] = []
-        for kind, text in factors:
-            if kind == "dynamics":
-                if proposal is dynamics:
-                    described.append(f"dynamics {text} / proposal f({text[2:]} = 1 (the proposal is the dynamics)")
-                else:
-                    terms.append(WeightTerm(f"dynamics {text}", lambda xn, xo, o, s: dynamics.log_prob(xn, xo), every_round=False))
-                    terms.append(WeightTerm(f"proposal f{text[1:]}", lambda xn, xo, o, s: proposal.log_prob(xn, xo), -1.0, False))
-                    described.append(f"dynamics {text} / proposal f{text[1:]}")
-            elif kind == "coupling":
-                described.append(f"{text}: inside the joint state" + (" and the MNSF link-constraint (4.15)" if backend == "decoupled" else ""))
-            elif kind in densities:
-                terms.append(WeightTerm(f"{kind} {text} (given)", densities.pop(kind)))
-                described.append(f"{kind} {text}: {type(terms[-1].fn).__name__} (given)")
-            elif kind == "input":
-                mnsf = MNSF(geometry, p["radius"], p["sigma_c"], p["sigma_r"], p["alpha_r"]) if backend == "decoupled" else None
-                terms.append(WeightTerm(f"input {text}", InputInfluence(geometry, p["sigma_a"], p["sigma_r"], p["alpha_r"], p["radius"], mnsf)))
-                if mnsf is None:
-                    described.append(f"input influence {text} (3.12)-(3.14)")
-                else:
-                    described.append(f"input influence {text}: target (3.13) and the MNSF (4.19)")
-            elif kind == "observation":
-                terms.append(WeightTerm(f"measurement {text}", Measurement(measurement, p["sigma_m"], p["sigma_o"])))
-                described.append(f"measurement {text} ({'3.15' if measurement == 'bhattacharyya' else '5.2.3'})")
-        if densities:
-            raise CompileError(f"{model.name} has no {' or '.join(sorted(densities))} factor to replace")
+        f, described = _joint(model, roles, fs, layout, obs_shape, backend, particles, rounds, resampler, ess_threshold,
+                              seed, device, dtype, densities, fused)
+    return CompiledFilter(f, backend, model.name, tuple(described), tuple(checked), roles, parameters,
+                          geometry if snake_inputs else None, layout, obs_shape, fs.prior)
+
+
+def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout, obs_shape: tuple[int, ...] | None,
+           backend: str, particles: int, rounds: int, resampler: str, ess_threshold: float, seed: int,
+           device: str | torch.device, dtype: torch.dtype, densities: dict[str, Any], fused: bool | str):
+    """The sis / decoupled filter over the joint state, its weight terms from the slice's factors."""
+    x, q = roles.state, roles.observation
+    terms: list[WeightTerm] = []
+    described: list[str] = []
+    dyn_text = f"p({x}[t+1] | {x}[t])"
+
+    def sampler(f: Factor):
+        if f.form == "toolkit":
+            if not isinstance(f.density, RandomWalk):
+                raise CompileError(f"{f.family}: the filters draw from a random walk or a distribution, not {type(f.density).__name__}")
+            return f.density
         try:
-            f = JointStateFilter(particles, L, terms, proposal, rounds=rounds, resampler=resampler,
-                                 ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype, name=backend,
-                                 fused=fused)
-        except ValueError as e:
-            if fused is False:
-                raise
-            raise CompileError(str(e)) from None
-    f.factors = described  # type: ignore[attr-defined]
-    f.checked_claims = checked  # type: ignore[attr-defined]
-    f.roles = roles  # type: ignore[attr-defined]
-    f.geometry = geometry  # type: ignore[attr-defined]
-    return f
+            return FactorProposal(f, x, layout, layout.event_shape)
+        except FamilyError as err:
+            raise CompileError(str(err)) from None
+
+    def term(f: Factor, event: tuple[int, ...] | None = None):
+        try:
+            return FactorTerm(f, x, q, roles.inputs, layout, event)
+        except FamilyError as err:
+            raise CompileError(str(err)) from None
+
+    prop_factor = fs.proposal or fs.dynamics
+    proposal = sampler(prop_factor)
+    if fs.proposal is None:
+        described.append(f"dynamics {dyn_text} / proposal f({x}[t+1] | {x}[t]) = 1 (the proposal is the dynamics)")
+    else:
+        dyn = fs.dynamics.density if fs.dynamics.form == "toolkit" else term(fs.dynamics, layout.event_shape)
+        prop = proposal
+        terms.append(WeightTerm(f"dynamics {dyn_text}", lambda xn, xo, o, s: dyn.log_prob(xn, xo), every_round=False))
+        terms.append(WeightTerm(f"proposal f{dyn_text[1:]}", lambda xn, xo, o, s: prop.log_prob(xn, xo), -1.0, False))
+        described.append(f"dynamics {dyn_text} / proposal f{dyn_text[1:]}")
+    for f in fs.inputs:
+        o = f.child.name  # type: ignore[union-attr]
+        s = roles.input_offset
+        text = f"p({o}[t{'+' + str(s) if s else ''}] | {', '.join(str(p) for p in f.parents)})"
+        if "input" in densities:
+            fn = densities.pop("input")
+            terms.append(WeightTerm(f"input {text} (given)", fn))
+            described.append(f"input {text}: {type(fn).__name__} (given)")
+        elif isinstance(f.density, SnakeInput):
+            p = f.density
+            mnsf = MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach) if backend == "decoupled" else None
+            terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf)))
+            described.append(f"input influence {text} " + ("(3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)"))
+        else:
+            if backend == "decoupled":
+                raise CompileError(f"the decoupled backend's MNSF (4.19) is built on the snake input density; "
+                                   f"{f.family} has {f.describe().split(': ', 1)[1]}")
+            terms.append(WeightTerm(f"input {text}", term(f)))
+            described.append(f"input {f.describe()}")
+    if fs.observation is not None:
+        f = fs.observation
+        text = f"p({q}[t+1] | {x}[t+1])"
+        if "observation" in densities:
+            fn = densities.pop("observation")
+            terms.append(WeightTerm(f"observation {text} (given)", fn))
+            described.append(f"observation {text}: {type(fn).__name__} (given)")
+        elif isinstance(f.density, (GaussianObservation, BhattacharyyaMeasurement)):
+            terms.append(WeightTerm(f"measurement {text}", Measurement(f.density)))
+            described.append(f"measurement {text} {f.density.label}")
+        else:
+            terms.append(WeightTerm(f"observation {text}", term(f, f.event_shape or ())))
+            described.append(f"observation {f.describe()}")
+    for f in fs.lines:
+        terms.append(WeightTerm(f"potential {f.family}", term(f)))
+        described.append(f"{f.describe()} on the new slice's lines (a factor of the slice, docs/design.md)")
+    if densities:
+        raise CompileError(f"{model.name} has no {' or '.join(sorted(densities))} factor to replace")
+    try:
+        filt = JointStateFilter(particles, layout.links, terms, proposal, rounds=rounds, resampler=resampler,
+                                ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype, name=backend,
+                                fused=fused, state_dim=layout.dim, observation_shape=obs_shape)
+    except ValueError as e:
+        raise CompileError(str(e)) from None
+    return filt, described
+
+
+def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout, particles: int, resampler: str,
+                 ess_threshold: float, seed: int, device: str | torch.device, dtype: torch.dtype, workers: str,
+                 messages: str, message_samples: int):
+    """DisBC's per-link filters: the per-link forms of the toolkit densities the model carries."""
+    def need(f: Factor | None, cls: type, what: str) -> Any:
+        if f is None:
+            return None
+        if not isinstance(f.density, cls):
+            raise CompileError(f"the distributed backend evaluates the {what} per link in closed form with "
+                               f"{cls.__name__}; {f.family} has {f.describe().split(': ', 1)[1]}")
+        return f.density
+
+    dyn = need(fs.dynamics, RandomWalk, "transition")
+    if fs.proposal is not None:
+        raise CompileError("the distributed backend's proposal is each link's dynamics; drop the proposal or use sis")
+    obs = need(fs.observation, GaussianObservation, "observation")
+    inp = None
+    for f in fs.inputs:
+        inp = need(f, SnakeInput, "environmental input")
+    couplings = {f.density.sigma_c for f in fs.lines if need(f, GaussianCoupling, "inter-link likelihood") is not None}
+    if len(couplings) > 1:
+        raise CompileError(f"the distributed backend takes one inter-link likelihood; {model.name} has sigma_c {sorted(couplings)}")
+    g = model.unroll(1)
+    members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == roles.state}
+    neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
+                                      if g.attributes(u)["variable"] == roles.state)) for m, n in members.items()}
+    if workers not in ("batched", "processes", "ray"):
+        raise CompileError(f"workers must be 'batched', 'processes' or 'ray', got {workers!r}")
+    try:
+        scheme = message_scheme_for(messages, particles, layout.links)
+    except ValueError as err:
+        raise CompileError(str(err)) from None
+    sigma_c = couplings.pop() if couplings else GaussianCoupling().sigma_c
+    snake = inp if inp is not None else SnakeInput()
+    common = dict(messages=scheme, message_samples=message_samples, coupling=bool(fs.lines),
+                  sigma_o=obs.sigma_o if obs is not None else GaussianObservation().sigma_o, sigma_c=sigma_c,
+                  geometry=snake.geometry if inp is not None else None,
+                  sigma_a=snake.sigma_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius,
+                  resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim)
+    if workers == "processes":
+        from inference.workers import ProcessDistributedFilter
+
+        f = ProcessDistributedFilter(particles, neighbours, dyn, seed=seed, **common)
+    elif workers == "ray":
+        from inference.ray_workers import RayDistributedFilter, ray_available
+
+        ok, why = ray_available()
+        if not ok:
+            raise CompileError(f"workers='ray': {why}")
+        f = RayDistributedFilter(particles, neighbours, dyn, seed=seed, **common)
+    else:
+        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, **common)
+    x = roles.state
+    described = [f"dynamics p({x}[t+1] | {x}[t]) / proposal: per link, the proposal is the dynamics"]
+    if fs.lines:
+        described.append("inter-link likelihood p(x^j | x^i) (5.9), messages from the neighbours A(i) (5.17): "
+                         + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",
+                            "subsample": f"{message_samples} sending particles drawn by weight (subsample), O(L N M)"}[scheme])
+    for fi in fs.inputs:
+        described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)".replace("p(", "p(", 1))
+    if fs.observation is not None:
+        described.append(f"observation p({roles.observation}[t] | {x}[t]) (5.2.3)")
+    return f, described

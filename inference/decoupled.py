@@ -70,8 +70,7 @@ class MNSF:
     ``[links, K]`` mask of objects near each link; ``last_groups`` keeps the step's grouping.
     """
 
-    def __init__(self, geometry: SnakeGeometry, radius: float = 0.3, sigma_c: float = 0.1, sigma_r: float = 0.15,
-                 alpha_r: float = 1.05, reach: float = 0.3):
+    def __init__(self, geometry: SnakeGeometry, radius: float, sigma_c: float, sigma_r: float, alpha_r: float, reach: float):
         self.geometry, self.radius = geometry, radius
         self.sigma_c, self.sigma_r, self.alpha_r, self.reach = sigma_c, sigma_r, alpha_r, reach
         self.last_groups: list[InteractionGroup] = []

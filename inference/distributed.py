@@ -41,6 +41,7 @@ from inference.resampling import effective_sample_size, get_resampler, normalise
 from models.densities import (
     RandomWalk,
     attraction_log_factor,
+    default_density_params,
     gaussian_observation,
     inter_link_log_kernel,
     near_obstacles,
@@ -52,10 +53,11 @@ __all__ = ["DistributedFilter", "message", "subsampled_message", "gaussian_messa
            "MESSAGE_ERRORS", "message_scheme_for"]
 
 MESSAGE_SCHEMES = ("exact", "subsample", "gaussian")
+_D = default_density_params()  # the engine's defaults are the densities' (models.densities), written there once
 _CACHE_ELEMENTS = 2**19  # floats per temporary block of the subsampled messages (2 MiB)
 #: ``messages="auto"`` takes the exact messages while links x particles^2 stays within this
 AUTO_EXACT_BUDGET = 2_000_000
-#: the total-variation bound each scheme is tested to (L = 8 links, N <= 1000, sigma_c = 0.1,
+#: the total-variation bound each scheme is tested to (L = 8 links, N <= 1000, sigma_c = sigma_o = 0.1,
 #: clouds of std 0.05-0.2 rad, subsample with M = 128); exact is the reference
 MESSAGE_ERRORS = {"subsample": 0.06, "gaussian": 0.04}
 
@@ -124,14 +126,14 @@ class DistributedFilter:
         n_particles: int,
         neighbours: dict[int, tuple[int, ...]],
         proposal: RandomWalk,
-        sigma_o: float = 0.1,
-        sigma_c: float = 0.1,
+        sigma_o: float = _D["sigma_o"],
+        sigma_c: float = _D["sigma_c"],
         coupling: bool = True,
         geometry: SnakeGeometry | None = None,
-        sigma_a: float = 2.0,
-        sigma_r: float = 0.15,
-        alpha_r: float = 1.05,
-        radius: float = 0.3,
+        sigma_a: float = _D["sigma_a"],
+        sigma_r: float = _D["sigma_r"],
+        alpha_r: float = _D["alpha_r"],
+        radius: float = _D["radius"],
         resampler: str = "systematic",
         ess_threshold: float = 0.5,
         seed: int = 0,

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import torch
 
 from inference.base import Surroundings
+from models.densities import default_density_params
 from models.kinematics import SnakeGeometry
 
 __all__ = ["FusedPlan", "FusedStep", "NearPairs", "fusable", "layout_matrix", "PAIR_BLOCK"]
@@ -37,6 +38,7 @@ __all__ = ["FusedPlan", "FusedStep", "NearPairs", "fusable", "layout_matrix", "P
 PAIR_BLOCK = 8  # near pairs are padded to a multiple of this (and to at least this many)
 _FAR = 1.0e4  # m: a padding pair's obstacle distance; exp(-min(d^2/sigma^2, 60)) / alpha leaves 1.0 exactly
 _MAX_EXP = 60.0  # the clamp of models.densities
+_D = default_density_params()
 
 
 @dataclass(frozen=True)
@@ -51,16 +53,18 @@ class FusedPlan:
     stratified: bool
     sigma: tuple[float, ...]  # proposal = dynamics: random-walk scale per component
     geometry: SnakeGeometry | None  # None: no input factor
-    sigma_a: float = 2.0
-    sigma_r: float = 0.15
-    alpha_r: float = 1.05
+    # the densities' parameters; the defaults are the parameter sets' (models.densities), used
+    # only where the plan has no such factor
+    sigma_a: float = _D["sigma_a"]
+    sigma_r: float = _D["sigma_r"]
+    alpha_r: float = _D["alpha_r"]
     measurement: str | None = None  # "bhattacharyya" | "gaussian" | None
-    sigma_m: float = 0.5
-    sigma_o: float = 0.1
+    sigma_m: float = _D["sigma_m"]
+    sigma_o: float = _D["sigma_o"]
     particle_var: float = 0.01  # the Bhattacharyya variances of (3.15), equal (models.densities.shape_likelihood)
     mnsf: bool = False  # the obstacle factor is DecBC's MNSF (4.19): the native form only
-    sigma_c: float = 0.1
-    reach: float = 0.3
+    sigma_c: float = _D["sigma_c"]
+    reach: float = _D["reach"]
 
 
 def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, str]:

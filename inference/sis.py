@@ -60,12 +60,14 @@ class JointStateFilter:
         state_dim: int = 2,
         name: str = "sis",
         fused: bool | str = False,
+        observation_shape: tuple[int, ...] | None = None,
     ) -> None:
         for what, value in (("particles", n_particles), ("links", n_links), ("rounds", rounds), ("state_dim", state_dim)):
             positive_int(what, value)
         if not 0.0 <= ess_threshold <= 1.0:
             raise ValueError(f"ess_threshold must be in [0, 1], got {ess_threshold}")
         self.n, self.L, self.D = n_particles, n_links, state_dim
+        self.observation_shape = (n_links, state_dim) if observation_shape is None else tuple(observation_shape)
         self.terms, self.proposal = list(terms), proposal
         self.rounds, self.ess_threshold = rounds, ess_threshold
         self.resample = get_resampler(resampler)
@@ -102,7 +104,8 @@ class JointStateFilter:
             geometry=None if inp is None else inp.geometry,
             **({} if inp is None else dict(sigma_a=inp.sigma_a, sigma_r=inp.sigma_r, alpha_r=inp.alpha_r)),
             **({} if inp is None or inp.mnsf is None else dict(mnsf=True, sigma_c=inp.mnsf.sigma_c, reach=inp.mnsf.reach)),
-            **({} if meas is None else dict(measurement=meas.kind, sigma_m=meas.sigma_m, sigma_o=meas.sigma_o)),
+            **({} if meas is None else dict(measurement=meas.kind, **({"sigma_m": meas.sigma_m} if meas.kind == "bhattacharyya"
+                                                                     else {"sigma_o": meas.sigma_o}))),
         )
         if plan.geometry is not None and plan.geometry.n_joints != self.L:
             raise ValueError(f"{self.name}: cannot fuse: the geometry has {plan.geometry.n_joints} joints, the state {self.L} links")
@@ -132,6 +135,18 @@ class JointStateFilter:
         self.degenerate_steps = 0
         return self._estimate(self.particles, self.log_weights, False, False)
 
+    def start(self, particles: torch.Tensor) -> Estimate:
+        """Start from given particles ``[N, L, D]`` (e.g. drawn from a first-slice density with this
+        filter's generator, seeded by the caller); weights uniform."""
+        if tuple(particles.shape) != (self.n, self.L, self.D):
+            raise ValueError(f"particles must be [{self.n}, {self.L}, {self.D}], got {list(particles.shape)}")
+        if not bool(torch.isfinite(particles).all()):
+            raise ValueError("the initial particles hold NaN or inf")
+        self.particles = particles.to(self.device, self.dtype)
+        self.log_weights = torch.full((self.n,), -math.log(self.n), device=self.device, dtype=self.dtype)
+        self.degenerate_steps = 0
+        return self._estimate(self.particles, self.log_weights, False, False)
+
     def _estimate(self, x: torch.Tensor, log_w: torch.Tensor, resampled: bool, recovered: bool,
                   w: torch.Tensor | None = None, ess: float | None = None, **info) -> Estimate:
         """``log_w`` normalised; ``w = exp(log_w)`` and the ESS when the caller has them already."""
@@ -152,8 +167,8 @@ class JointStateFilter:
             raise RuntimeError(f"{self.name}: call init(prior) before step()")
         if observation is not None:
             observation = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
-            if observation.shape != (self.L, self.D):
-                raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(observation.shape)}")
+            if tuple(observation.shape) != self.observation_shape:
+                raise ValueError(f"observation must be {list(self.observation_shape)}, got {list(observation.shape)}")
             if not math.isfinite(float(observation.sum())):  # one reduction: any NaN or inf makes the sum so
                 observation = None  # a lost reading: weight by the other factors only
         objects = checked_objects(objects)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 
 from inference.base import Surroundings
-from models.densities import gaussian_observation, near_obstacles, obstacle_repulsion, shape_likelihood, target_attraction
+from models.densities import BhattacharyyaMeasurement, GaussianObservation, near_obstacles, obstacle_repulsion, target_attraction
 from models.kinematics import SnakeGeometry, predict_links, travel_heading
 
 __all__ = ["InputInfluence", "Measurement"]
@@ -66,15 +66,18 @@ class InputInfluence:
 
 
 class Measurement:
-    """``p(Q_t | X)``: the Bhattacharyya likelihood (3.15) or the Gaussian (5.2.3); a missing
-    observation contributes nothing."""
+    """``p(Q_t | X)``: the snake observation density the model carries, the Bhattacharyya
+    likelihood (3.15) or the Gaussian (5.2.3); a missing observation contributes nothing."""
 
-    def __init__(self, kind: str, sigma_m: float, sigma_o: float):
-        self.kind, self.sigma_m, self.sigma_o = kind, sigma_m, sigma_o
+    def __init__(self, density: GaussianObservation | BhattacharyyaMeasurement):
+        if not isinstance(density, (GaussianObservation, BhattacharyyaMeasurement)):
+            raise TypeError(f"Measurement takes a GaussianObservation or a BhattacharyyaMeasurement, got {type(density).__name__}")
+        self.density = density
+        self.kind = "gaussian" if isinstance(density, GaussianObservation) else "bhattacharyya"
+        self.sigma_m = getattr(density, "sigma_m", None)
+        self.sigma_o = getattr(density, "sigma_o", None)
 
     def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
         if q is None:
             return torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
-        if self.kind == "bhattacharyya":
-            return shape_likelihood(xn, q, self.sigma_m)
-        return gaussian_observation(xn, q, self.sigma_o)
+        return self.density.log_prob(q, xn)

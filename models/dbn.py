@@ -36,6 +36,7 @@ import networkx as nx
 from models.chain_graph import ChainGraph
 from models.claims import ClaimInstance, ClaimResult, as_claim, instance_tests, resolve
 from models.errors import ClaimError, GraphError, ModelSpecError, UnknownNodeError
+from models.factors import Factor
 from models.notation import EdgeTemplate, IndexItem, Ref, parse_edge, parse_set
 from models.transforms import cluster as cluster_graph
 from models.transforms import decompose_link
@@ -213,6 +214,7 @@ class DBN(TemporalModel):
         self._vars: dict[str, Variable] = {}
         self._templates: list[EdgeTemplate] = []
         self._cache: dict[int, ChainGraph] = {}
+        self._factors: dict[tuple[str, str], Factor] = {}
 
     # -- declaration
     @property
@@ -269,7 +271,67 @@ class DBN(TemporalModel):
         out = DBN(plates={**self._plates, **sizes}, name=name or self.name)
         for v in self._vars.values():
             out.declare(v.name, plate=v.plate, role=v.role, static=not v.timed)
-        return out.add(*self.edges)
+        out.add(*self.edges)
+        for f in self._factors.values():  # re-checked against the resized graph
+            out._attach(f.kind, f.text, f.density if f.form != "log_density" else None,
+                        f.density if f.form == "log_density" else None,
+                        None if f.form == "toolkit" else f.params, f.event_shape, f.label)
+        return out
+
+    # -- densities (the factor layer, models.factors)
+    def density(self, family: str, density: Any = None, *, log_density: Any = None, params: Any = None,
+                event_shape: Any = None, label: str = "") -> DBN:
+        """Attach a density to ``family``, written as the model is (``"x[t+1,l] | x[t,l]"``,
+        ``"q[t,l] | x[t,l]"``, ``"o[t] | x[t+1], x[t]"``): a toolkit density
+        (:mod:`models.densities`), a builder ``(*parents, params) -> torch.distributions.Distribution``,
+        or ``log_density=(value, *parents, params) -> tensor`` with ``event_shape``. ``params`` is a
+        :class:`models.parameters.ParameterSet` or a mapping of numbers; ``label`` an equation
+        number. The family must be the child's family in the graph (:class:`FamilyError` names what
+        differs). A state's ``event_shape`` (default ``()``: one number per member) is declared
+        on its transition. Replaces an earlier density of the same family; returns the model."""
+        return self._attach("density", family, density, log_density, params, event_shape, label)
+
+    def potential(self, line: str, log_potential: Any, *, params: Any = None, label: str = "") -> DBN:
+        """Attach a log-potential ``(a, b, params) -> tensor`` to the lines ``line`` (``"x[t,l] -- x[t,l+1]"``):
+        a factor of the slice the line lies in (``docs/design.md``: lines as factors)."""
+        return self._attach("potential", line, log_potential, None, params, None, label)
+
+    def proposal(self, family: str, density: Any, *, params: Any = None, label: str = "") -> DBN:
+        """Attach a proposal ``f(x[t+1] | ...)`` for the state's transition: the filters draw from it
+        and divide by it (without one they draw from the dynamics: the bootstrap filter)."""
+        return self._attach("proposal", family, density, None, params, None, label)
+
+    def _attach(self, kind: str, text: str, density: Any, log_density: Any, params: Any, event_shape: Any, label: str) -> DBN:
+        from models.factors import make_factor
+
+        f = make_factor(self, kind, text, density, log_density, params, event_shape, label)  # type: ignore[arg-type]
+        key = (kind, f.family if kind != "proposal" else str(f.child))
+        if kind == "density":  # one density per child template: x[t+1,l] | ... replaces x[t,l] | ... written otherwise
+            key = (kind, self._child_key(f))
+        self._factors[key] = f
+        return self
+
+    @staticmethod
+    def _child_key(f: Factor) -> str:
+        """One density per child template: ``x[t+1,l] | x[t,l]`` and ``x[t,l] | x[t-1,l]`` are one
+        family; a first-slice density ``x[0,l]`` and a member written literally are others."""
+        from models.factors import _literal_time
+
+        assert f.child is not None
+        lit = _literal_time(f.child)
+        member = str(f.child.indices[1]) if len(f.child.indices) == 2 and f.child.indices[1].is_literal else "*"
+        return f"{f.child.name}@{'rel' if lit is None else lit}:{member}"
+
+    @property
+    def factors(self) -> tuple[Factor, ...]:
+        """The attached densities, potentials and proposals, in the order they were attached."""
+        return tuple(self._factors.values())
+
+    def without_densities(self, name: str | None = None) -> DBN:
+        """A copy of the structure with no densities attached."""
+        out = self.resized(name=name)
+        out._factors.clear()
+        return out
 
     def add(self, *edges: str) -> DBN:
         """Add edge templates such as ``"x[t] -> x[t+1]"`` or ``"x[t,l] -- x[t,l+1]"``.

@@ -19,13 +19,16 @@ torch.Size([4])
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 from torch.distributions import Normal
+
+from models.parameters import ParameterSet, param
 
 __all__ = [
     "RandomWalk",
@@ -46,32 +49,114 @@ __all__ = [
     "normal_log_prob",
     "DENSITY_PARAMETERS",
     "check_density_params",
+    "default_density_params",
+    "SnakeInput",
+    "GaussianObservation",
+    "BhattacharyyaMeasurement",
+    "GaussianCoupling",
+    "THESIS_DENSITIES",
+    "SIGMA_C",
 ]
 
-#: every density parameter a filter can be given: name -> (unit, what it is, its lower bound, whether
-#: the bound itself is allowed). alpha_r = 1 is allowed: touching an obstacle then has weight 0, which
-#: the degeneracy rule (inference.base) handles; above 1 keeps the factor positive.
-DENSITY_PARAMETERS: dict[str, tuple[str, str, float, bool]] = {
-    "sigma_a": ("m", "target attraction length (3.13)", 0.0, False),
-    "sigma_r": ("m", "obstacle repulsion length (3.14)", 0.0, False),
-    "alpha_r": ("1", "obstacle repulsion scale (3.14)", 1.0, True),
-    "radius": ("m", "distance within which an obstacle counts as near a link (Section 3.2.1)", 0.0, False),
-    "sigma_m": ("1", "scale of the Bhattacharyya measurement (3.15)", 0.0, False),
-    "sigma_o": ("rad", "std of the Gaussian observation (Section 5.2.3)", 0.0, False),
-    "sigma_c": ("rad", "std of the link coupling (4.15) and the inter-link likelihood (5.9)", 0.0, False),
-}
+#: the coupling std (rad) of neighbouring links' states: the MNSF's link constraint (4.15) and
+#: DisBC's inter-link likelihood (5.9) are the same Gaussian, so they share this one default
+SIGMA_C = 0.1
+
+
+@dataclass(frozen=True)
+class SnakeInput(ParameterSet):
+    """The environmental input density of the snake models, on links predicted from the state:
+    target attraction (3.13)/(5.19) and obstacle repulsion (3.14)/(5.20) over the obstacles within
+    ``radius`` of a link; the decoupled backend replaces the repulsion by the MNSF (4.15)-(4.19),
+    whose link constraint has std ``sigma_c`` and whose stimulus propagation acts within ``reach``. ``geometry`` is the kinematic model
+    (:class:`models.kinematics.SnakeGeometry`; ``compile(geometry=...)`` supplies it)."""
+
+    sigma_a: float = param(0.2, "m", "target attraction length (3.13)", low=0.0)
+    sigma_r: float = param(0.15, "m", "obstacle repulsion length (3.14)", low=0.0)
+    alpha_r: float = param(1.001, "1", "obstacle repulsion scale (3.14); 1 allows weight 0 at contact",
+                           low=1.0, inclusive=True)
+    radius: float = param(0.5, "m", "distance within which an obstacle counts as near a link (Section 3.2.1)", low=0.0)
+    sigma_c: float = param(SIGMA_C, "rad", "std of the MNSF's link constraint (4.15)", low=0.0)
+    reach: float = param(0.3, "m", "gap over which the MNSF's stimulus propagation tightens the coupling (4.15)", low=0.0)
+    geometry: Any = field(default=None, metadata={"numeric": False})
+    label = "(3.12)-(3.14)"
+
+
+@dataclass(frozen=True)
+class GaussianObservation(ParameterSet):
+    """Section 5.2.3: ``q ~ N(x, sigma_o^2)`` per component (the measurement every controller runs)."""
+
+    sigma_o: float = param(0.3, "rad", "std of the Gaussian observation (Section 5.2.3)", low=0.0)
+    label = "(5.2.3)"
+
+    def log_prob(self, q: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """``q`` ``[L, D]``, ``x`` ``[N, L, D]`` -> ``[N]``."""
+        return gaussian_observation(x, q, self.sigma_o)
+
+
+@dataclass(frozen=True)
+class BhattacharyyaMeasurement(ParameterSet):
+    """(3.15): ``log p(Q | X) = -d_m^2 / sigma_m^2`` with the Bhattacharyya distance ``d_m`` of the
+    predicted and observed shapes (:func:`shape_likelihood`)."""
+
+    sigma_m: float = param(0.5, "1", "scale of the Bhattacharyya measurement (3.15)", low=0.0)
+    label = "(3.15)"
+
+    def log_prob(self, q: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        return shape_likelihood(x, q, self.sigma_m)
+
+
+@dataclass(frozen=True)
+class GaussianCoupling(ParameterSet):
+    """(5.9) as a potential on the lines between links: ``log N(x^j; x^i, sigma_c^2)`` summed over
+    the components (:func:`inter_link_likelihood`); DisBC's messages (5.17) integrate it."""
+
+    sigma_c: float = param(SIGMA_C, "rad", "std of the inter-link likelihood (5.9)", low=0.0)
+    label = "(5.9)"
+
+    def log_prob(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
+        return inter_link_likelihood(x_j, x_i, self.sigma_c)
+
+
+#: the toolkit's density classes whose parameters a filter can be given by name
+THESIS_DENSITIES: tuple[type[ParameterSet], ...] = (SnakeInput, GaussianObservation, BhattacharyyaMeasurement, GaussianCoupling)
+
+
+def _catalogue() -> dict[str, tuple[str, str, float, bool, type]]:
+    out: dict[str, tuple[str, str, float, bool, type]] = {}
+    for cls in THESIS_DENSITIES:
+        for f in dataclasses.fields(cls):
+            if f.metadata.get("numeric", True) and f.name not in out:
+                m = f.metadata
+                out[f.name] = (m["unit"], m["doc"], m["low"], m["inclusive"], cls)
+    return out
+
+
+#: every density parameter a thesis filter can be given by name: name -> (unit, what it is, its lower
+#: bound, whether the bound itself is allowed, the density class it belongs to); derived from the
+#: parameter sets above, which hold the defaults and the one validation
+DENSITY_PARAMETERS: dict[str, tuple[str, str, float, bool, type]] = _catalogue()
+
+
+def default_density_params() -> dict[str, float]:
+    """Every parameter of :data:`DENSITY_PARAMETERS` at its default (from its parameter set).
+
+    >>> default_density_params()["sigma_a"], default_density_params()["sigma_c"]
+    (0.2, 0.1)
+    """
+    return {name: getattr(cls(), name) for name, (*_, cls) in DENSITY_PARAMETERS.items()}
 
 
 def check_density_params(params: Mapping[str, Any] | None) -> dict[str, float]:
-    """Check density parameters (names from :data:`DENSITY_PARAMETERS`, finite numbers above
-    their bounds); returns them as floats, or raises ``ValueError`` naming the parameter.
+    """Check density parameters by name (from :data:`DENSITY_PARAMETERS`) with the validation of the
+    parameter set each belongs to; returns them as floats, or raises ``ValueError`` naming the parameter.
 
     >>> check_density_params({"sigma_a": 0.3})
     {'sigma_a': 0.3}
     >>> check_density_params({"alpha_r": 0.5})
     Traceback (most recent call last):
     ...
-    ValueError: density parameter alpha_r must be a finite number, at least 1; got 0.5 (obstacle repulsion scale (3.14))
+    ValueError: SnakeInput parameter alpha_r must be a finite number, at least 1; got 0.5 (obstacle repulsion scale (3.14); 1 allows weight 0 at contact)
     """
     if params is None:
         return {}
@@ -81,12 +166,10 @@ def check_density_params(params: Mapping[str, Any] | None) -> dict[str, float]:
     for name, value in params.items():
         if name not in DENSITY_PARAMETERS:
             raise ValueError(f"unknown density parameter {name!r}; known: {', '.join(DENSITY_PARAMETERS)}")
-        _, what, low, inclusive = DENSITY_PARAMETERS[name]
-        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if not (number and (value >= low if inclusive else value > low)):
-            bound = "positive" if low == 0 and not inclusive else f"{'at least' if inclusive else 'above'} {low:g}"
-            raise ValueError(f"density parameter {name} must be a finite number, {bound}; got {value!r} ({what})")
-        out[name] = float(value)
+        if isinstance(value, (tuple, list)):  # one number per parameter here, not one per component
+            raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
+        cls = DENSITY_PARAMETERS[name][-1]
+        out[name] = getattr(cls(**{name: value}), name)
     return out
 
 
@@ -103,11 +186,12 @@ def normal_log_prob(value: torch.Tensor, loc: torch.Tensor, scale: float | torch
 
 
 @dataclass(frozen=True)
-class RandomWalk:
+class RandomWalk(ParameterSet):
     """Gaussian random-walk dynamics and proposal, (3.11) and Section 5.2.4:
-    ``x_{t+1} = x_t + N(0, sigma^2)`` per component (rad)."""
+    ``x_{t+1} = x_t + N(0, sigma^2)`` per component (rad); ``sigma`` one number or one per component."""
 
-    sigma: float | tuple[float, ...] = 0.05
+    sigma: float | tuple[float, ...] = param(0.05, "rad", "random-walk std per step", low=0.0)
+    label = "(3.11)"
 
     def _scale(self, like: torch.Tensor) -> torch.Tensor:
         return torch.as_tensor(self.sigma, dtype=like.dtype, device=like.device)
@@ -131,7 +215,7 @@ def bhattacharyya_gaussian(mu1: torch.Tensor, var1: torch.Tensor, mu2: torch.Ten
     return ((mu1 - mu2) ** 2 / (8 * v) + 0.5 * torch.log(v / torch.sqrt(var1 * var2))).sum(-1)
 
 
-def shape_likelihood(x: torch.Tensor, q: torch.Tensor, sigma_m: float = 0.5, particle_var: float = 0.01,
+def shape_likelihood(x: torch.Tensor, q: torch.Tensor, sigma_m: float, particle_var: float = 0.01,
                      observation_var: float = 0.01) -> torch.Tensor:
     """(3.15): ``log p(Q | X) = -d_m^2 / sigma_m^2`` with ``d_m`` the Bhattacharyya distance between
     the predicted shape ``N(x, particle_var)`` and the observed ``N(q, observation_var)``, summed
@@ -146,14 +230,14 @@ def shape_likelihood(x: torch.Tensor, q: torch.Tensor, sigma_m: float = 0.5, par
     return -(d**2) / sigma_m**2
 
 
-def gaussian_observation(x: torch.Tensor, q: torch.Tensor, sigma_o: float = 0.1, event_dims: int = 2) -> torch.Tensor:
+def gaussian_observation(x: torch.Tensor, q: torch.Tensor, sigma_o: float, event_dims: int = 2) -> torch.Tensor:
     """Section 5.2.3: ``q ~ N(x, sigma_o^2)`` per component, summed over the last ``event_dims``
     axes (``[N, L, D] -> [N]`` with 2; per-link ``[L, N, D]`` with ``q`` ``[L, 1, D]`` and 1)."""
     lp = normal_log_prob(q, x, float(sigma_o))
     return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 
-def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_a: float = 2.0) -> torch.Tensor:
+def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_a: float) -> torch.Tensor:
     """(3.13)/(5.19): ``log p(O_a | X) = -d_a^2 / sigma_a^2`` with ``d_a`` the predicted head's
     distance to the target (m). ``link_xy``: ``[N, links, 2]`` predicted; ``target``: ``[2]`` or None
     (no target: a flat density, zeros)."""
@@ -197,7 +281,7 @@ def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.
 
 
 def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, mask: torch.Tensor,
-                       sigma_r: float = 0.15, alpha_r: float = 1.05,
+                       sigma_r: float, alpha_r: float,
                        pairs: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     """(3.14)/(5.20): ``sum over links l and near obstacles k of log(1 - exp(-d_lk^2 / sigma_r^2) / alpha_r)``
     with ``d_lk`` the predicted link's distance to obstacle ``k``'s edge (m); ``alpha_r > 1`` keeps
@@ -216,14 +300,14 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
 
 
 # ------------------------------------------------------------------ MNSF terms (4.15), (4.19)
-def link_constraint(v_next: torch.Tensor, v: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
+def link_constraint(v_next: torch.Tensor, v: torch.Tensor, sigma_c: float) -> torch.Tensor:
     """(4.15) "link-constraint" ``p(v^{l+1} | v^l)``: the state increments of neighbouring links are
     Gaussian-coupled, ``v^{l+1} ~ N(v^l, sigma_c^2)``. Increments ``[N, D]`` -> ``[N]``."""
     return normal_log_prob(v_next, v, float(sigma_c)).sum(-1)
 
 
-def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.Tensor, sigma_c: float = 0.1,
-                         reach: float = 0.3) -> torch.Tensor:
+def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.Tensor, sigma_c: float,
+                         reach: float) -> torch.Tensor:
     """(4.15) "stimulus-propagation" ``p(v^{l+1} | v^l, o^k)``: near the object the coupling tightens,
     ``v^{l+1} ~ N(v^l, sigma_c^2 (1 + gap / reach) / 2)`` with ``gap`` the next link's distance to the
     object's edge (m): the stimulus propagates along the body where the object presses."""
@@ -231,15 +315,15 @@ def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.
     return normal_log_prob(v_next, v, scale.unsqueeze(-1)).sum(-1)
 
 
-def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float, sigma_r: float = 0.15,
-                         alpha_r: float = 1.05) -> torch.Tensor:
+def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float, sigma_r: float,
+                         alpha_r: float) -> torch.Tensor:
     """(4.15) "object-link-stimulus" ``p(o^k | v^0)``: a kernel on the relative pose of Fig. 4.5 —
     the (3.14) repulsion of the first link touching the object, from its predicted centre
     ``link_xy`` ``[N, 2]``."""
     return repulsion_log_factor(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, sigma_r, alpha_r)
 
 
-def inter_link_likelihood(x_j: torch.Tensor, x_i: torch.Tensor, sigma_c: float = 0.1) -> torch.Tensor:
+def inter_link_likelihood(x_j: torch.Tensor, x_i: torch.Tensor, sigma_c: float) -> torch.Tensor:
     """(5.9) inter-link likelihood ``p(x^j | x^i)``: Gaussian coupling of neighbouring links' states,
     ``x^j ~ N(x^i, sigma_c^2)``; broadcasts over leading axes, sums the last."""
     diff = x_j - x_i

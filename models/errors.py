@@ -10,6 +10,7 @@ __all__ = [
     "ConflictingEdgeError",
     "PartiallyDirectedCycleError",
     "ModelSpecError",
+    "FamilyError",
     "ClaimSyntaxError",
     "ClaimError",
 ]
@@ -52,6 +53,11 @@ class PartiallyDirectedCycleError(GraphError):
 
 class ModelSpecError(GraphError):
     """A malformed DBN declaration (edge template, plate, role, cluster)."""
+
+
+class FamilyError(ModelSpecError):
+    """A density attached to a family (or a potential to a line) that the graph does not have,
+    or that is malformed; the message names the family."""
 
 
 class ClaimError(GraphError):

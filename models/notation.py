@@ -44,6 +44,7 @@ __all__ = [
     "parse_ref",
     "parse_set",
     "parse_edge",
+    "parse_family",
 ]
 
 _TOKEN_RE = re.compile(
@@ -366,6 +367,35 @@ def parse_set(text: str) -> tuple[Ref, ...]:
     refs = p.set(("end",))
     p.end()
     return refs
+
+
+def parse_family(text: str) -> Prob:
+    """Parse a family ``child | parent, ...`` (or ``p(child | parents)``), as densities are attached
+    to a model: one child, any number of parents.
+
+    >>> str(parse_family("x[t+1,l] | x[t,l]"))
+    'p(x[t+1,l] | x[t,l])'
+    >>> parse_family("x[t], y[t] | z[t]")
+    Traceback (most recent call last):
+    ...
+    models.errors.ClaimSyntaxError: a density is attached to one child; found 2 before '|' at position 0:
+      x[t], y[t] | z[t]
+      ^
+    """
+    p = _Parser(text)
+    if p.tok.kind == "name" and p.tok.value in ("p", "f") and p.peek().kind == "(":
+        prob = p.prob()
+        p.end()
+    else:
+        head = p.set(("|", "end"))
+        given: tuple[Ref, ...] = ()
+        if p.accept("|"):
+            given = p.set(("end",))
+        p.end()
+        prob = Prob(head, given)
+    if len(prob.head) != 1:
+        raise ClaimSyntaxError(f"a density is attached to one child; found {len(prob.head)} before '|'", text, prob.head[0].pos)
+    return prob
 
 
 def parse_edge(text: str) -> EdgeTemplate:

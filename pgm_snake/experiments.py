@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from inference.compile import CompiledFilter
 from pgm_snake.controllers import CONTROLLERS, make_controller
 from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
@@ -76,9 +77,12 @@ def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
     elif hasattr(controller, "params"):
         out["params"] = dict(controller.params)
     filt = getattr(controller, "filter", None)
-    if filt is not None and hasattr(filt, "factors"):
+    if isinstance(filt, CompiledFilter):
         out["weight_update"] = list(filt.factors)
         out["checked_claims"] = list(filt.checked_claims)
+        out["densities"] = {family: {"density": type(p).__name__, **{k: v for k, v in p.as_dict().items()
+                                                                      if isinstance(v, (int, float, tuple))}}
+                            for family, p in filt.parameters.items()}
     return out
 
 

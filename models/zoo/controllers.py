@@ -10,6 +10,9 @@ step, so:
   step, and the decoupled backend groups them at run time, Section 4.2);
 - ``disbc``: Fig. 5.1 with its plate of links resized to the robot's joints.
 
+Each carries the snake densities (:func:`models.zoo.snake.attach_snake_densities`) with the
+Gaussian observation of Section 5.2.3, which every controller runs.
+
 >>> m = controller_model("disbc", n_joints=8)
 >>> m.plates
 {'l': 8}
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 from models.dbn import DBN
 from models.errors import ModelSpecError
+from models.zoo.snake import attach_snake_densities
 from models.zoo.thesis import thesis_model
 
 __all__ = ["CONTROLLER_MODELS", "controller_model"]
@@ -34,10 +38,10 @@ def controller_model(name: str, n_joints: int) -> DBN:
         raise ModelSpecError(f"unknown controller model {name!r}; known: {', '.join(CONTROLLER_MODELS)}")
     if not (isinstance(n_joints, int) and n_joints >= 2):
         raise ModelSpecError(f"n_joints must be an integer >= 2, got {n_joints!r}")
-    if name == "cenbc":
-        return thesis_model("cenbc")  # type: ignore[return-value]
+    if name == "cenbc":  # every controller runs the Gaussian observation of Section 5.2.3
+        return attach_snake_densities(thesis_model("cenbc"), "gaussian")  # type: ignore[arg-type]
     if name == "decbc":
         dbn = DBN(roles={"Q": "observed", "O": "input"}, name="DecBC (Fig. 4.2a, clustered)")
-        return dbn.add("X[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t+1]", "X[t+1] -> O[t+1]")
+        return attach_snake_densities(dbn.add("X[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t+1]", "X[t+1] -> O[t+1]"))
     base = thesis_model("disbc-full")
     return base.resized(l=n_joints, name=f"DisBC (Fig. 5.1, {n_joints} links)")  # type: ignore[union-attr]

@@ -28,6 +28,7 @@ from typing import Literal
 
 from models.dbn import DBN, TemporalModel
 from models.errors import ModelSpecError
+from models.zoo.snake import attach_snake_densities
 
 __all__ = ["READINGS", "Reading", "ModelSpec", "THESIS_MODELS", "thesis_model", "DECBC_INTERACTIONS"]
 
@@ -68,7 +69,8 @@ def _cenbc(reading: Reading) -> DBN:
     dbn.add("X[t] -> X[t+1]", "X[t] -> Q[t]")
     if reading == "figure":
         return dbn.add("O[t] -> X[t+1]")
-    return dbn.add("X[t] -> O[t]", "X[t+1] -> O[t]")
+    # chapter 3's densities: the measurement is the Bhattacharyya one (3.15)
+    return attach_snake_densities(dbn.add("X[t] -> O[t]", "X[t+1] -> O[t]"), "bhattacharyya")
 
 
 def _decbc_full(reading: Reading) -> DBN:
@@ -99,7 +101,7 @@ def _disbc_full(reading: Reading) -> DBN:
     dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
     if reading == "figure":
         return dbn.add("o[t,l] -> x[t+1,l]")
-    return dbn.add("x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+    return attach_snake_densities(dbn.add("x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]"), "gaussian")
 
 
 def _disbc_link(reading: Reading) -> TemporalModel:

@@ -21,9 +21,9 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
-from models.densities import RandomWalk, check_density_params
+from models.densities import RandomWalk, check_density_params, default_density_params
 from models.kinematics import SnakeGeometry
-from models.zoo import controller_model
+from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
@@ -40,9 +40,9 @@ BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
 #: and the couplings sigma_c (rad) of the MNSF (4.15) and of DisBC's inter-link likelihood (5.9).
 #: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller; the
 #: lengths are for the ACM-R5 (0.201 m links) and scale with another robot's link length
-#: (:func:`scaled_params`).
-DEFAULT_PARAMS: dict[str, float] = {"sigma_a": 0.2, "sigma_o": 0.3, "sigma_r": 0.15, "alpha_r": 1.001, "radius": 0.5,
-                                    "sigma_c": 0.1, "sigma_m": 0.5}
+#: (:func:`scaled_params`). The values are the densities' defaults (:mod:`models.densities`,
+#: their one home), read from there.
+DEFAULT_PARAMS: dict[str, float] = {k: v for k, v in default_density_params().items() if k != "reach"}
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class BayesianSettings:
     particles: int = 300
     rounds: int = 3
     update_period: float = 0.1  # s
-    dynamics_sigma: tuple[float, float] = (0.02, 0.04)  # random walk per step (rad): amplitude, offset
+    dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma  # random walk per step (rad): amplitude, offset
     prior_std: tuple[float, float] = (0.05, 0.05)
     measurement: str = "gaussian"
     params: dict[str, Any] = field(default_factory=dict)

@@ -10,7 +10,7 @@ from inference import CompileError, DistributedFilter, Prior, Surroundings, grou
 from models import DBN
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry
-from models.zoo import thesis_model
+from models.zoo import attach_snake_densities, controller_model, thesis_model
 
 
 def prior(L, D=2):
@@ -25,9 +25,10 @@ def surroundings(L, obstacles=(), radii=(), target=None):
 
 
 def test_decoupled_without_interacting_objects_equals_sis_with_a_flat_input_density():
-    model = thesis_model("decbc-full")
-    sis = inference.compile(model, backend="sis", particles=200, seed=4)
-    dec = inference.compile(model, backend="decoupled", particles=200, seed=4)
+    model = controller_model("decbc", 6)
+    geo = SnakeGeometry(n_joints=6)
+    sis = inference.compile(model, backend="sis", particles=200, seed=4, geometry=geo)
+    dec = inference.compile(model, backend="decoupled", particles=200, seed=4, geometry=geo)
     for f in (sis, dec):
         f.init(prior(6))
     far = surroundings(6, obstacles=[(50.0, 50.0)], radii=[0.1])  # no object within reach: flat
@@ -50,7 +51,8 @@ def test_grouping_reproduces_section_4_2():
 
 
 def test_mnsf_groups_objects_near_the_robot():
-    dec = inference.compile(thesis_model("decbc-full"), backend="decoupled", particles=64, seed=0)
+    dec = inference.compile(controller_model("decbc", 6), backend="decoupled", particles=64, seed=0,
+                            geometry=SnakeGeometry(n_joints=6), params={"radius": 0.3})
     dec.init(prior(6))
     # obstacles beside links 1 and 4-5 (state indices 0 and 3-4) and one far away
     s = surroundings(6, obstacles=[(-0.2, 0.25), (-0.9, 0.25), (-0.9, -0.3), (9.0, 9.0)], radii=[0.05, 0.05, 0.05, 0.05])

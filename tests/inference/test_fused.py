@@ -15,12 +15,15 @@ from inference.fused import FusedStep, layout_matrix
 from inference.native import NativeKernelUnavailable, load_kernel
 from models import DBN
 from models.densities import RandomWalk
+from models.zoo import attach_snake_densities
 from models.kinematics import SnakeGeometry
 
 
 def snake_model(L):
     dbn = DBN(plates={"l": L}, roles={"q": "observed", "o": "input"}, name=f"snake-{L}")
-    return dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]", "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+    # no lines between the links: a potential on them has no fused form (the fused step is CenBC's)
+    dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+    return attach_snake_densities(dbn)
 
 
 def scene(L, K=12, seed=0, target=(3.0, 0.5), time=0.37):
@@ -43,9 +46,9 @@ def native_available():
 needs_native = pytest.mark.skipif(not native_available(), reason="no C compiler to build the native step")
 
 
-def make(fused, L=6, n=300, backend="sis", **kw):
+def make(fused, L=6, n=300, backend="sis", rounds=3, **kw):
     f = inference.compile(snake_model(L), backend=backend, particles=n, geometry=SnakeGeometry(n_joints=L), check=False,
-                          fused=fused, seed=3, **kw)
+                          fused=fused, seed=3, rounds=rounds, **kw)
     f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
     return f
 
@@ -81,12 +84,13 @@ def fused_log_factor(f, x_old, q, s):
 
 def assert_agree(ea, eb, a, b):
     """Same step up to floating-point order: the same estimate and weights, and nearly all the same
-    ancestors (a resampling point that falls within rounding of a CDF step may pick a neighbour)."""
+    ancestors (a resampling point that falls within rounding of a CDF step may pick a neighbour, and
+    its descendants follow it: at N = 2000 over three steps of J = 3 rounds about 4 % differ)."""
     torch.testing.assert_close(ea.state, eb.state, atol=2e-3, rtol=2e-3)
     assert ea.ess == pytest.approx(eb.ess, rel=2e-2)
     assert (ea.resampled, ea.recovered) == (eb.resampled, eb.recovered)
     same = torch.isclose(ea.particles, eb.particles, atol=1e-5, rtol=1e-5).all(dim=(1, 2))
-    assert same.float().mean() > 0.97
+    assert same.float().mean() > 0.95
     assert torch.equal(torch.isfinite(ea.log_weights), torch.isfinite(eb.log_weights))
     assert a.degenerate_steps == b.degenerate_steps
 

@@ -11,7 +11,8 @@ import inference
 from inference import CompileError, DistributedFilter, Prior, Surroundings
 from inference.distributed import message
 from models.densities import RandomWalk
-from models.zoo import thesis_model
+from models.kinematics import SnakeGeometry
+from models.zoo import controller_model, thesis_model
 from pgm_snake.controllers import ControllerError, make_controller
 
 
@@ -70,7 +71,9 @@ def test_every_backend_and_fast_form_refuses_a_prior_changed_to_inf_after_it_was
             load_kernel()
         except NativeKernelUnavailable as e:
             pytest.skip(f"the native step cannot be built here: {e}")
-    f = inference.compile(thesis_model("disbc-full"), backend=backend, particles=20, fused=fused)
+    # the fused steps are CenBC's and DecBC's: their models (no lines between links)
+    model = thesis_model("disbc-full") if backend == "distributed" else controller_model("cenbc" if backend == "sis" else "decbc", 3)
+    f = inference.compile(model, backend=backend, particles=20, fused=fused, geometry=SnakeGeometry(n_joints=3))
     prior = Prior(torch.zeros(3, 2), torch.full((3, 2), 0.1))
     prior.std[1, 0] = math.inf  # tensors are mutable; init checks again
     with pytest.raises(ValueError, match="std must be finite"):

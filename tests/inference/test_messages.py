@@ -28,7 +28,7 @@ NEIGHBOURS = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L
 
 def link_weights(n, spread, seed, schemes, samples=128):
     """Each scheme's normalised link weights [L, N] after one step from the same particles."""
-    filters = {m: DistributedFilter(n, NEIGHBOURS, RandomWalk(0.05), sigma_c=0.1, messages=m, message_samples=samples,
+    filters = {m: DistributedFilter(n, NEIGHBOURS, RandomWalk(0.05), sigma_c=0.1, sigma_o=0.1, messages=m, message_samples=samples,
                                     seed=seed) for m in ("exact", *schemes)}
     g = torch.Generator().manual_seed(seed)
     mean = 0.3 + 0.1 * torch.randn(L, 2, generator=g)

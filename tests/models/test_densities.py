@@ -40,11 +40,11 @@ def test_repulsion_dense_and_gathered_paths_agree_and_only_near_obstacles_count(
     xy = torch.randn(40, 9, 2, generator=g)
     obstacles, radii = torch.randn(20, 2, generator=g), torch.full((20,), 0.05)
     mask = near_obstacles(xy[0], obstacles, radii, 0.8)
-    dense = obstacle_repulsion(xy, obstacles, radii, mask)
-    gathered = obstacle_repulsion(xy, obstacles, radii, mask, pairs=mask.nonzero(as_tuple=True))
+    dense = obstacle_repulsion(xy, obstacles, radii, mask, 0.15, 1.05)
+    gathered = obstacle_repulsion(xy, obstacles, radii, mask, 0.15, 1.05, pairs=mask.nonzero(as_tuple=True))
     torch.testing.assert_close(dense, gathered, atol=1e-5, rtol=1e-5)
     none = torch.zeros_like(mask)
-    assert torch.equal(obstacle_repulsion(xy, obstacles, radii, none), torch.zeros(40))
+    assert torch.equal(obstacle_repulsion(xy, obstacles, radii, none, 0.15, 1.05), torch.zeros(40))
     assert torch.all(dense <= 0)
 
 
