@@ -10,7 +10,7 @@ from inference import CompileError, DistributedFilter, Prior, Surroundings, grou
 from models import DBN
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry
-from models.zoo import attach_snake_densities, controller_model, thesis_model
+from models.zoo import controller_model, thesis_model
 
 
 def prior(L, D=2):

@@ -15,8 +15,8 @@ from inference.fused import FusedStep, layout_matrix
 from inference.native import NativeKernelUnavailable, load_kernel
 from models import DBN
 from models.densities import RandomWalk
-from models.zoo import attach_snake_densities
 from models.kinematics import SnakeGeometry
+from models.zoo import attach_snake_densities
 
 
 def snake_model(L):
