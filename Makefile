@@ -10,7 +10,7 @@ export JUPYTER_PLATFORM_DIRS ?= 1
 
 .PHONY: demo test verify bench reproduce lint clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py inference/kernels/sis_step.c
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev]" 2>&1 | { grep -v "is ignored: it is neither a file nor a directory" || true; }
 	$(PY) -c "import models, inference, robots, pgm_snake, torch, pyro, mujoco, networkx"

@@ -6,8 +6,9 @@ state (2 components) follows a random walk, x[t+1,l] = x[t,l] + N(0, sigma_d^2);
 observed, q[t,l] ~ N(x[t,l], sigma_o^2); and each line between neighbouring links is the
 coupling N(x[t,l+1]; x[t,l], sigma_c^2) of (5.9), taken as an observation of their difference
 (zero, with variance sigma_c^2), which is what the joint-state filter weighs by and what the
-exact filter conditions on. ``sis`` runs the joint state ``[N, L, 2]`` with that weight (one
-round, the proposal the dynamics); ``distributed`` runs DisBC's per-link filters with their
+exact filter conditions on. Both filters compile from the one model with these densities
+attached: ``sis`` runs the joint state ``[N, L, 2]`` (one round, the proposal the dynamics, the
+lines' potential a factor of the slice); ``distributed`` runs DisBC's per-link filters with their
 messages (5.17) (the default scheme: exact while links x particles^2 <= 2e6, Gaussian above).
 
 For L = 4 ... 64 and several sample sizes, the error is the root mean square over links, steps
@@ -38,7 +39,7 @@ import torch  # noqa: E402
 import inference  # noqa: E402
 from inference import Prior  # noqa: E402
 from models import DBN  # noqa: E402
-from models.densities import RandomWalk, gaussian_observation, inter_link_likelihood  # noqa: E402
+from models.densities import GaussianCoupling, GaussianObservation, RandomWalk  # noqa: E402
 from pgm_snake.files import write_bytes_atomic, write_text_atomic  # noqa: E402
 
 torch.set_num_threads(1)
@@ -48,17 +49,12 @@ DISBC_SIZES = (30, 100, 300, 1000, 3000)
 
 
 def chain_model(L: int) -> DBN:
+    """The chain with its densities attached: both backends compile from it."""
     dbn = DBN(plates={"l": L}, roles={"q": "observed"}, name=f"chain-{L}")
-    return dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
-
-
-class ChainWeight(torch.nn.Module):
-    """The joint-state filter's weight on this model: the links' observations (5.2.3) and the
-    lines' coupling (5.9), the same densities DisBC's backend uses."""
-
-    def forward(self, x_new, x_old, q, objects):
-        out = gaussian_observation(x_new, q, SIGMA_O) if q is not None else torch.zeros(x_new.shape[0])
-        return out + inter_link_likelihood(x_new[:, 1:, :], x_new[:, :-1, :], SIGMA_C).sum(-1)
+    dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
+    dbn.density("x[t+1,l] | x[t,l]", RandomWalk(SIGMA_D), event_shape=(D,))
+    dbn.density("q[t,l] | x[t,l]", GaussianObservation(sigma_o=SIGMA_O))
+    return dbn.potential("x[t,l] -- x[t,l+1]", GaussianCoupling(sigma_c=SIGMA_C))
 
 
 def kalman(qs: np.ndarray, m0: np.ndarray, s0: float) -> tuple[np.ndarray, np.ndarray]:
@@ -91,13 +87,7 @@ def data(L: int, T: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run(backend: str, L: int, n: int, qs: np.ndarray, prior: Prior, seed: int) -> tuple[np.ndarray, list[float]]:
-    model = chain_model(L)
-    if backend == "sis":
-        f = inference.compile(model, backend="sis", particles=n, rounds=1, seed=seed, check=False,
-                              dynamics=RandomWalk(SIGMA_D), densities={"observation": ChainWeight()})
-    else:
-        f = inference.compile(model, backend="distributed", particles=n, seed=seed, check=False,
-                              dynamics=RandomWalk(SIGMA_D), params={"sigma_o": SIGMA_O, "sigma_c": SIGMA_C})
+    f = inference.compile(chain_model(L), backend=backend, particles=n, rounds=1, seed=seed, check=False)
     f.init(prior)
     out, times = [], []
     for q in qs:

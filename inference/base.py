@@ -19,7 +19,8 @@ __all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_ob
 
 @dataclass(frozen=True)
 class Prior:
-    """A Gaussian prior over the shape state, ``mean`` and ``std`` of shape ``[L, D]`` (rad)."""
+    """A Gaussian prior over the state, ``mean`` and ``std`` of the state's shape (``[L, D]`` for the
+    snake models' shape state, in rad; a compiled filter's ``state_shape`` for any model)."""
 
     mean: torch.Tensor
     std: torch.Tensor
@@ -31,9 +32,9 @@ class Prior:
                 try:
                     object.__setattr__(self, name, torch.as_tensor(value, dtype=torch.float32))
                 except (TypeError, ValueError, RuntimeError) as err:
-                    raise ValueError(f"prior {name} must be an [L, D] array of numbers: {err}") from None
-        if self.mean.shape != self.std.shape or self.mean.dim() != 2:
-            raise ValueError(f"prior mean and std must both be [L, D], got {tuple(self.mean.shape)} and {tuple(self.std.shape)}")
+                    raise ValueError(f"prior {name} must be an array of numbers: {err}") from None
+        if self.mean.shape != self.std.shape:
+            raise ValueError(f"prior mean and std must have one shape, got {tuple(self.mean.shape)} and {tuple(self.std.shape)}")
         if not bool(torch.isfinite(self.mean).all()):
             raise ValueError("prior mean must be finite (no NaN or inf)")
         if not bool((torch.isfinite(self.std) & (self.std >= 0)).all()):

@@ -42,6 +42,7 @@ from models.densities import (
     BhattacharyyaMeasurement,
     GaussianCoupling,
     GaussianObservation,
+    HeadInput,
     RandomWalk,
     SnakeInput,
 )
@@ -263,6 +264,7 @@ class CompiledFilter:
     layout: StateLayout
     observation_shape: tuple[int, ...] | None
     prior_density: Factor | None = None
+    observation_form: str | None = None
 
     @property
     def state_shape(self) -> tuple[int, ...]:
@@ -286,6 +288,9 @@ class CompiledFilter:
         lay = self.layout
         if lay.user_shape == (lay.links, lay.dim):
             return est
+        if self.backend == "distributed":  # per link: particles [L, N, D] -> [L, N, *event]
+            x = est.particles
+            return dataclasses.replace(est, state=lay.to_user(est.state), particles=x.reshape(*x.shape[:2], *lay.event_shape))
         return dataclasses.replace(est, state=lay.to_user(est.state), particles=lay.to_user(est.particles))
 
     def init(self, prior: Prior | None = None) -> Estimate:
@@ -316,7 +321,19 @@ class CompiledFilter:
 
     def step(self, observation: Any = None, objects: Any = None, **kwargs: Any) -> Estimate:
         """One filter step: weigh the new slice by ``observation`` (the observation's shape, or None) and ``objects``."""
+        lay = self.layout
+        if observation is not None and self.internal_observation and lay.user_shape != (lay.links, lay.dim):
+            observation = torch.as_tensor(observation)
+            if tuple(observation.shape) != lay.user_shape:
+                raise ValueError(f"observation must be {list(lay.user_shape)}, got {list(observation.shape)}")
+            observation = observation.reshape(lay.links, lay.dim)
         return self._user(self.filter.step(observation, objects, **kwargs))
+
+    @property
+    def internal_observation(self) -> bool:
+        """Whether the observation density reads the filter's own ``[L, D]`` layout (the toolkit's
+        snake observations, and every distributed one), so that a step reshapes the user's."""
+        return self.backend == "distributed" or (self.observation_form == "toolkit")
 
     def close(self) -> None:
         close = getattr(self.filter, "close", None)
@@ -329,6 +346,9 @@ class CompiledFilter:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+
+#: the toolkit's input densities that predict the body with a kinematic model (compile's ``geometry``)
+_GEOMETRIC = (SnakeInput, HeadInput)
 
 _RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(CompiledFilter))
 
@@ -468,7 +488,7 @@ def compile_filter(
         obs = GaussianObservation() if measurement == "gaussian" else BhattacharyyaMeasurement()
         fs = dataclasses.replace(fs, observation=_replace_density(fs.observation, obs))
     fs = _apply_params(model, fs, params)
-    snake_inputs = [f for f in fs.inputs if isinstance(f.density, SnakeInput)]
+    snake_inputs = [f for f in fs.inputs if isinstance(f.density, _GEOMETRIC)]
     if snake_inputs:
         geometry = geometry or snake_inputs[0].density.geometry
         if geometry is None:
@@ -476,9 +496,9 @@ def compile_filter(
                 raise CompileError(f"{model.name}: a joint state without a plate of links needs geometry=SnakeGeometry(...)")
             geometry = SnakeGeometry(n_joints=model.plates[roles.plate])
         fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(geometry=geometry))
-                                                  if isinstance(f.density, SnakeInput) else f for f in fs.inputs))
+                                                  if isinstance(f.density, _GEOMETRIC) else f for f in fs.inputs))
     layout = _layout(model, roles, fs, geometry)
-    if snake_inputs and geometry is not None and geometry.n_joints != layout.links:
+    if any(isinstance(f.density, SnakeInput) for f in fs.inputs) and geometry is not None and geometry.n_joints != layout.links:
         raise CompileError(f"{model.name}: the geometry has {geometry.n_joints} joints, the state {layout.links} links")
     obs_shape = _observation_shape(model, roles, fs, layout)
     parameters = {f.family: f.params for f in fs.all()}
@@ -488,8 +508,11 @@ def compile_filter(
     else:
         f, described = _joint(model, roles, fs, layout, obs_shape, backend, particles, rounds, resampler, ess_threshold,
                               seed, device, dtype, densities, fused)
+    user_obs = layout.user_shape if fs.observation is not None and (backend == "distributed" or fs.observation.form == "toolkit") \
+        else obs_shape
     return CompiledFilter(f, backend, model.name, tuple(described), tuple(checked), roles, parameters,
-                          geometry if snake_inputs else None, layout, obs_shape, fs.prior)
+                          geometry if snake_inputs else None, layout, user_obs, fs.prior,
+                          None if fs.observation is None else fs.observation.form)
 
 
 def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout, obs_shape: tuple[int, ...] | None,
@@ -522,9 +545,13 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
     if fs.proposal is None:
         described.append(f"dynamics {dyn_text} / proposal f({x}[t+1] | {x}[t]) = 1 (the proposal is the dynamics)")
     else:
-        dyn = fs.dynamics.density if fs.dynamics.form == "toolkit" else term(fs.dynamics, layout.event_shape)
+        if fs.dynamics.form == "toolkit":
+            dyn_density = fs.dynamics.density
+            dyn = lambda xn, xo, o, s: dyn_density.log_prob(xn, xo)  # noqa: E731
+        else:
+            dyn = term(fs.dynamics, layout.event_shape)
         prop = proposal
-        terms.append(WeightTerm(f"dynamics {dyn_text}", lambda xn, xo, o, s: dyn.log_prob(xn, xo), every_round=False))
+        terms.append(WeightTerm(f"dynamics {dyn_text}", dyn, every_round=False))
         terms.append(WeightTerm(f"proposal f{dyn_text[1:]}", lambda xn, xo, o, s: prop.log_prob(xn, xo), -1.0, False))
         described.append(f"dynamics {dyn_text} / proposal f{dyn_text[1:]}")
     for f in fs.inputs:

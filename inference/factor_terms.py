@@ -49,15 +49,14 @@ class StateLayout:
 
     def to_user(self, x: torch.Tensor) -> torch.Tensor:
         """``[N, L, D]`` (or ``[L, D]``) -> the model's shape."""
-        lead = x.shape[:-2]
-        return x.reshape(*lead, *self.user_shape)
+        return x.reshape(tuple(x.shape[:-2]) + self.user_shape)
 
     def to_internal(self, x: torch.Tensor, what: str = "state") -> torch.Tensor:
         """The model's shape (with any leading axes) -> ``[..., L, D]``."""
         shape = self.user_shape
         if tuple(x.shape[x.dim() - len(shape):]) != shape:
             raise ValueError(f"{what} must end in shape {list(shape)}, got {list(x.shape)}")
-        return x.reshape(*x.shape[: x.dim() - len(shape)], self.links, self.dim)
+        return x.reshape(tuple(x.shape[: x.dim() - len(shape)]) + (self.links, self.dim))
 
 
 def sample_from(dist: Distribution, generator: torch.Generator, sample_shape: tuple[int, ...] = ()) -> torch.Tensor:

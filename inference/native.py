@@ -1,25 +1,25 @@
-"""The fused SIS step as native code: ``inference/kernels/sis_step.c``, built on first use.
+"""The fused SIS step as native code: ``inference/kernels/sis_step.c``, built when pgm-snake is installed.
 
 The C source is the step of :mod:`inference.fused` written as plain loops over particles (no
-per-operation overhead, the transcendental functions vectorised by glibc's libmvec). It is
-compiled once per machine with the system C compiler (``$CC``, else ``cc`` or ``gcc``) into a
-cache folder (``$PGM_SNAKE_CACHE``, else ``~/.cache/pgm-snake``), keyed by the source, the flags
-and the CPU, and loaded with :mod:`ctypes`. It runs on the CPU in float32; the random numbers
-still come from the filter's ``torch.Generator``.
+per-operation overhead, the transcendental functions vectorised by glibc's libmvec). ``pip
+install`` (``make test`` / ``make demo``) compiles it once, with ``-O3 -march=native``, into the
+optional extension ``inference._sis_step`` (``setup.py``); this module loads that library with
+:mod:`ctypes` and checks that it was built from the source beside it (the source's digest is
+compiled in). It runs on the CPU in float32; the random numbers still come from the filter's
+``torch.Generator``. Nothing is compiled at run time.
 
-Without a C compiler :func:`load_kernel` raises :class:`NativeKernelUnavailable`, which says so;
-``fused=True`` then uses the compiled torch program instead.
+Where the install could not build it (no C compiler, no libmvec), :func:`load_kernel` raises
+:class:`NativeKernelUnavailable`, which says so; ``fused=True`` then uses the compiled torch
+program instead. Its numbers are checked against the generic step at random values of every
+parameter (``tests/inference/test_fused.py``).
 """
 
 from __future__ import annotations
 
 import ctypes
 import hashlib
-import os
+import importlib.util
 import platform
-import shutil
-import subprocess
-import tempfile
 from functools import lru_cache
 from pathlib import Path
 
@@ -28,11 +28,10 @@ import torch
 from inference.base import Surroundings
 from inference.fused import FusedPlan, NearPairs
 
-__all__ = ["NativeKernelUnavailable", "NativeStep", "load_kernel", "kernel_source"]
+__all__ = ["NativeKernelUnavailable", "NativeStep", "load_kernel", "kernel_source", "library_path", "source_digest"]
 
 _SOURCE = Path(__file__).with_name("kernels") / "sis_step.c"
-_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared")
-_LIBS = ("-lmvec", "-lm")
+_EXTENSION = "inference._sis_step"
 _ABI = 2
 
 
@@ -60,59 +59,39 @@ def kernel_source() -> str:
     return _SOURCE.read_text()
 
 
-def _cache_dir() -> Path:
-    root = os.environ.get("PGM_SNAKE_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "pgm-snake")
-    return Path(root) / "kernels"
+def source_digest() -> str:
+    """The first 16 hex digits of the C source's SHA-256 (what ``setup.py`` compiles into the library)."""
+    return hashlib.sha256(_SOURCE.read_bytes()).hexdigest()[:16]
 
 
-def _cpu_key() -> str:
-    """What ``-march=native`` depends on: the CPU's model and flags."""
-    try:
-        info = Path("/proc/cpuinfo").read_text()
-        lines = [ln for ln in info.splitlines() if ln.startswith(("model name", "flags"))][:2]
-    except OSError:
-        lines = []
-    return "\n".join(lines) or platform.processor() or platform.machine()
+def library_path() -> Path | None:
+    """Where the install put the native step (None when it was not built)."""
+    spec = importlib.util.find_spec(_EXTENSION)
+    return Path(spec.origin) if spec is not None and spec.origin else None
 
 
-def _compiler() -> str:
-    for cand in (os.environ.get("CC"), "cc", "gcc"):
-        if cand and shutil.which(cand):
-            return cand
-    raise NativeKernelUnavailable("no C compiler found (set $CC, or install gcc) to build inference/kernels/sis_step.c")
+_REBUILD = "reinstall pgm-snake with a C compiler and glibc's libmvec present (`pip install -e .`, or `make test`)"
 
 
 @lru_cache(maxsize=1)
 def load_kernel() -> ctypes.CDLL:
-    """Build (once per machine) and load the native step; raises :class:`NativeKernelUnavailable`."""
+    """Load the native step the install built; raises :class:`NativeKernelUnavailable` saying why not."""
     if platform.system() != "Linux":
         raise NativeKernelUnavailable(f"the native step is built for Linux with glibc's libmvec, not {platform.system()}")
-    cc = _compiler()
-    src = kernel_source()
-    key = hashlib.sha256("\0".join([src, cc, *_FLAGS, *_LIBS, _cpu_key()]).encode()).hexdigest()[:16]
-    lib_path = _cache_dir() / f"sis_step-{key}.so"
-    if not lib_path.exists():
-        try:
-            lib_path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(suffix=".so", dir=lib_path.parent)
-        except OSError as e:
-            raise NativeKernelUnavailable(f"cannot write the kernel cache {lib_path.parent} ({e}); set $PGM_SNAKE_CACHE") from None
-        os.close(fd)
-        cmd = [cc, *_FLAGS, str(_SOURCE), "-o", tmp, *_LIBS]
-        try:
-            done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-            if done.returncode != 0:
-                raise NativeKernelUnavailable(f"building the native step failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
-            os.replace(tmp, lib_path)  # atomic: a concurrent build never leaves half a library
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+    lib_path = library_path()
+    if lib_path is None:
+        raise NativeKernelUnavailable(f"the native step was not built when pgm-snake was installed; {_REBUILD}")
     try:
         lib = ctypes.CDLL(str(lib_path))
     except OSError as e:
-        raise NativeKernelUnavailable(f"loading {lib_path} failed: {e}") from None
+        raise NativeKernelUnavailable(f"loading {lib_path} failed: {e}; {_REBUILD}") from None
     if lib.pgm_sis_abi() != _ABI:
-        raise NativeKernelUnavailable(f"{lib_path} has ABI {lib.pgm_sis_abi()}, expected {_ABI}")
+        raise NativeKernelUnavailable(f"{lib_path} has ABI {lib.pgm_sis_abi()}, expected {_ABI}; {_REBUILD}")
+    lib.pgm_sis_source_digest.restype = ctypes.c_char_p
+    built = lib.pgm_sis_source_digest().decode()
+    if built != source_digest():
+        raise NativeKernelUnavailable(f"{lib_path} was built from another version of {_SOURCE.name} "
+                                      f"(digest {built}, the source's {source_digest()}); {_REBUILD}")
     P = ctypes.c_void_p
     lib.pgm_sis_step.restype = ctypes.c_int32
     lib.pgm_sis_step.argtypes = [ctypes.POINTER(_Plan), P, P, P, P, P, ctypes.c_int32, P, ctypes.c_int32, P,

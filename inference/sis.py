@@ -9,8 +9,8 @@ when the ESS falls under ``ess_threshold * N``); predict with the weighted mean.
 The decoupled backend (DecBC) is this filter with the MNSF as its input term.
 
 When every factor is an analytic one, the same step also exists fused into one program
-(:mod:`inference.fused`): ``fused="native"`` runs it as C built on first use (CPU, float32,
-:mod:`inference.native`), ``fused="compiled"`` through ``torch.compile``, ``fused="eager"`` as
+(:mod:`inference.fused`): ``fused="native"`` runs it as C built when pgm-snake is installed
+(CPU, float32, :mod:`inference.native`), ``fused="compiled"`` through ``torch.compile``, ``fused="eager"`` as
 plain torch; ``fused=True`` takes the native form where it can be built, else the compiled one.
 """
 

@@ -28,6 +28,7 @@ from typing import Any
 import torch
 from torch.distributions import Normal
 
+from models.kinematics import predict_links, travel_heading
 from models.parameters import ParameterSet, param
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "check_density_params",
     "default_density_params",
     "SnakeInput",
+    "HeadInput",
     "GaussianObservation",
     "BhattacharyyaMeasurement",
     "GaussianCoupling",
@@ -116,6 +118,33 @@ class GaussianCoupling(ParameterSet):
 
     def log_prob(self, x_i: torch.Tensor, x_j: torch.Tensor) -> torch.Tensor:
         return inter_link_likelihood(x_j, x_i, self.sigma_c)
+
+
+@dataclass(frozen=True)
+class HeadInput(ParameterSet):
+    """The baselines' input density on the head joint's shape (BF, PFC: Section 4.3.1): the body
+    predicted with every joint taking the head's shape, its head attracted to the target (3.13);
+    with ``avoid_obstacles`` (PFC) also the (3.14) repulsion of the head link from the obstacles
+    within ``radius`` of it. ``objects`` are the step's surroundings, the state ``[N, 1, 2]``."""
+
+    sigma_a: float = param(SnakeInput().sigma_a, "m", "target attraction length (3.13)", low=0.0)
+    sigma_r: float = param(SnakeInput().sigma_r, "m", "obstacle repulsion length (3.14)", low=0.0)
+    alpha_r: float = param(SnakeInput().alpha_r, "1", "obstacle repulsion scale (3.14)", low=1.0, inclusive=True)
+    radius: float = param(SnakeInput().radius, "m", "distance within which an obstacle counts as near the head", low=0.0)
+    avoid_obstacles: bool = field(default=False, metadata={"numeric": False})
+    geometry: Any = field(default=None, metadata={"numeric": False})
+    label = "(3.13)-(3.14) on the head"
+
+    def log_prob(self, objects: Any, x_new: torch.Tensor, x_old: torch.Tensor) -> torch.Tensor:
+        if objects is None:
+            return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device)
+        full = x_new.expand(-1, self.geometry.n_joints, -1)  # the followers take the head's shape
+        xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry)
+        out = target_attraction(xy, objects.target, self.sigma_a)
+        if self.avoid_obstacles and objects.obstacles.numel():
+            mask = near_obstacles(objects.link_xy[:1], objects.obstacles, objects.radii, self.radius)
+            out = out + obstacle_repulsion(xy[:, :1], objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r)
+        return out
 
 
 #: the toolkit's density classes whose parameters a filter can be given by name

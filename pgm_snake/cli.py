@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a density parameter, e.g. sigma_a=0.3 (repeatable)")
     p.add_argument("--out", default=None, help="run folder (default runs/<controller>-<scene>-<robot>-seed<seed>)")
     p.add_argument("--fused", action="store_true",
-                   help="cenbc, decbc: run the filter's fused step (native C built on first use; cenbc falls back to torch.compile)")
+                   help="cenbc, decbc: run the filter's fused step (native C built at install; cenbc falls back to torch.compile)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
     hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")

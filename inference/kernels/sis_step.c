@@ -53,6 +53,12 @@ int64_t pgm_sis_work_floats(const Plan *p) { /* x', incr, lw, w; then input_fact
 int64_t pgm_sis_work_ints(const Plan *p) { return 3 * (int64_t)p->n; }
 int32_t pgm_sis_abi(void) { return 2; }
 
+/* the first 16 hex digits of this file's SHA-256, put in by the build (setup.py) */
+#ifndef PGM_SIS_SOURCE_DIGEST
+#define PGM_SIS_SOURCE_DIGEST "unknown"
+#endif
+const char *pgm_sis_source_digest(void) { return PGM_SIS_SOURCE_DIGEST; }
+
 /* (3.14) for one (link, obstacle) pair: log(1 - exp(-min(d^2 / sigma_r^2, top)) / alpha_r), d the
  * distance from the link centre (ex, ey from the obstacle's centre) to the obstacle's edge */
 static inline float repulsion(float ex, float ey, float r, float inv_s2, float inv_alpha, float top)

@@ -23,11 +23,12 @@ True
 from __future__ import annotations
 
 from models.dbn import DBN
+from models.densities import GaussianObservation, HeadInput, RandomWalk
 from models.errors import ModelSpecError
 from models.zoo.snake import attach_snake_densities
 from models.zoo.thesis import thesis_model
 
-__all__ = ["CONTROLLER_MODELS", "controller_model"]
+__all__ = ["CONTROLLER_MODELS", "controller_model", "head_filter_model"]
 
 CONTROLLER_MODELS = ("cenbc", "decbc", "disbc")
 
@@ -45,3 +46,18 @@ def controller_model(name: str, n_joints: int) -> DBN:
         return attach_snake_densities(dbn.add("X[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t+1]", "X[t+1] -> O[t+1]"))
     base = thesis_model("disbc-full")
     return base.resized(l=n_joints, name=f"DisBC (Fig. 5.1, {n_joints} links)")  # type: ignore[union-attr]
+
+
+def head_filter_model(avoid_obstacles: bool, dynamics: RandomWalk) -> DBN:
+    """The baselines' model (BF, PFC; Section 4.3.1): CenBC's graph (Fig. 3.1) over the head joint's
+    shape ``[1, 2]`` alone, with the head input density (:class:`models.densities.HeadInput`;
+    PFC's avoids obstacles) and the Gaussian observation of Section 5.2.3.
+
+    >>> [f.describe() for f in head_filter_model(True, RandomWalk((0.02, 0.04))).factors][2]
+    'density O[t] | X[t+1], X[t]: HeadInput (3.13)-(3.14) on the head'
+    """
+    dbn = DBN(roles={"Q": "observed", "O": "input"}, name="PFC head filter" if avoid_obstacles else "BF head filter")
+    dbn.add("X[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t]", "X[t+1] -> O[t]")
+    dbn.density("X[t+1] | X[t]", dynamics, event_shape=(1, 2))
+    dbn.density("Q[t] | X[t]", GaussianObservation())
+    return dbn.density("O[t] | X[t+1], X[t]", HeadInput(avoid_obstacles=avoid_obstacles))

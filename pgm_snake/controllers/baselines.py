@@ -19,10 +19,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from inference.base import Prior, Surroundings, positive_int
-from inference.sis import JointStateFilter, WeightTerm
-from models.densities import RandomWalk, check_density_params, gaussian_observation, near_obstacles, obstacle_repulsion, target_attraction
-from models.kinematics import predict_links, travel_heading
+from inference.base import Prior, positive_int
+from inference.compile import compile_filter
+from models.densities import RandomWalk, check_density_params
+from models.kinematics import travel_heading
+from models.zoo import SNAKE_DYNAMICS, head_filter_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, geometry_for, scaled_params, surroundings_from
 from pgm_snake.controllers.shape import ShapeFitter
@@ -101,7 +102,7 @@ class HeadFilterController(GaitController):
     shape ``[N, 1, 2]``, the other joints following it."""
 
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
-                 dynamics_sigma: tuple[float, float] = (0.02, 0.04), params: dict[str, Any] | None = None,
+                 dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma, params: dict[str, Any] | None = None,
                  gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0):
         super().__init__(gait)
         try:
@@ -117,30 +118,13 @@ class HeadFilterController(GaitController):
             raise ControllerError(f"{name}: {err}") from None
         self.params = {**DEFAULT_PARAMS, **self.user_params}
 
-    def _head_input(self, x: torch.Tensor, _old: torch.Tensor, _q, s: Surroundings | None) -> torch.Tensor:
-        if s is None:
-            return torch.zeros(x.shape[0])
-        full = x.expand(-1, self.n_joints, -1)  # the followers take the head's shape
-        xy = predict_links(full, s.link_xy[0], travel_heading(s.link_yaw), s.time, self.geometry)
-        out = target_attraction(xy, s.target, self.params["sigma_a"])
-        if self.avoid and s.obstacles.numel():
-            head = xy[:, :1]
-            mask = near_obstacles(s.link_xy[:1], s.obstacles, s.radii, self.params["radius"])
-            out = out + obstacle_repulsion(head, s.obstacles, s.radii, mask, self.params["sigma_r"], self.params["alpha_r"])
-        return out
-
-    def _measurement(self, x: torch.Tensor, _old, q: torch.Tensor | None, _s) -> torch.Tensor:
-        if q is None:
-            return torch.zeros(x.shape[0])
-        return gaussian_observation(x, q, self.params["sigma_o"])
-
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
         self.geometry = geometry_for(robot, self.gait, self.horizon)
         self.params = {**scaled_params(self.geometry), **self.user_params}
-        terms = [WeightTerm("input p(O | x_head)", self._head_input), WeightTerm("measurement p(q_head | x_head)", self._measurement)]
-        self.filter = JointStateFilter(self.particles, 1, terms, RandomWalk(tuple(self.dynamics_sigma)), rounds=3, seed=self.seed,
-                                       name=self.name)
+        model = head_filter_model(self.avoid, RandomWalk(tuple(self.dynamics_sigma)))
+        self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,
+                                     params=self.params)
         self.filter.init(Prior(torch.tensor([[self.gait.amplitude, 0.0]]), torch.tensor([[0.05, 0.05]])))
         self.fitter = ShapeFitter(robot.n_joints, omega=self.gait.omega)
         self.fitter.add(observation.time, observation.joint_angles)

@@ -7,9 +7,9 @@ import pyro.distributions as dist
 import torch
 from pyro.infer import SMCFilter
 
+import inference
 from inference.base import Prior
-from inference.sis import JointStateFilter, WeightTerm
-from models.densities import RandomWalk, gaussian_observation
+from tests.inference.test_sis_kalman import random_walk_model
 
 S, R, P0 = 0.1, 0.2, 0.3
 
@@ -51,8 +51,7 @@ def test_sis_and_pyro_smcfilter_agree():
     pyro.set_rng_seed(0)
     smc = SMCFilter(RandomWalkModel(L * D), BootstrapGuide(), num_particles=N, max_plate_nesting=0)
     smc.init(initial=torch.zeros(L * D))
-    obs_term = WeightTerm("observation", lambda xn, xo, o, s: gaussian_observation(xn, o, sigma_o=R))
-    ours = JointStateFilter(N, L, [obs_term], RandomWalk(S), rounds=1, ess_threshold=0.5, seed=0)
+    ours = inference.compile(random_walk_model(L, S, R), particles=N, rounds=1, ess_threshold=0.5, seed=0)
     ours.init(Prior(torch.zeros(L, D), torch.full((L, D), P0)))
     for y in ys:
         y = torch.tensor(y, dtype=torch.float32)

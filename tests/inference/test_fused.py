@@ -4,7 +4,9 @@ particles, in every case the step distinguishes (no target, no obstacles, no or 
 observation, the Gaussian measurement, stratified resampling, a per-component proposal scale,
 degenerate weights)."""
 
+import ctypes
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -43,7 +45,7 @@ def native_available():
         return False
 
 
-needs_native = pytest.mark.skipif(not native_available(), reason="no C compiler to build the native step")
+needs_native = pytest.mark.skipif(not native_available(), reason="the install could not build the native step (no C compiler)")
 
 
 def make(fused, L=6, n=300, backend="sis", rounds=3, **kw):
@@ -255,54 +257,42 @@ def test_fused_refuses_what_it_cannot_fuse_and_says_why():
         make("fast")
 
 
-def test_without_a_compiler_native_is_refused_and_true_falls_back(monkeypatch, tmp_path):
+def test_without_the_installed_library_native_is_refused_and_true_falls_back(monkeypatch):
     import inference.native as native
 
-    monkeypatch.setenv("CC", "no-such-compiler")
-    monkeypatch.setenv("PATH", str(tmp_path))  # neither cc nor gcc
-    monkeypatch.setenv("PGM_SNAKE_CACHE", str(tmp_path))
+    monkeypatch.setattr(native, "library_path", lambda: None)  # an install without a C compiler
     native.load_kernel.cache_clear()
     try:
-        with pytest.raises(CompileError, match="no C compiler"):
+        with pytest.raises(CompileError, match="not built when pgm-snake was installed"):
             make("native")
         f = make(True)
-        assert isinstance(f.fused, FusedStep) and "no C compiler" in f.fused_fallback
+        assert isinstance(f.fused, FusedStep) and "not built when pgm-snake was installed" in f.fused_fallback
     finally:
         native.load_kernel.cache_clear()
 
 
 @needs_native
-def test_an_unwritable_kernel_cache_is_named(monkeypatch, tmp_path):
+def test_a_library_built_from_another_source_is_refused(monkeypatch):
     import inference.native as native
 
-    blocker = tmp_path / "file"
-    blocker.write_text("not a folder")
-    monkeypatch.setenv("PGM_SNAKE_CACHE", str(blocker))
+    monkeypatch.setattr(native, "source_digest", lambda: "0123456789abcdef")  # the source changed since the install
     native.load_kernel.cache_clear()
     try:
-        with pytest.raises(CompileError, match="cannot write the kernel cache"):
+        with pytest.raises(CompileError, match="built from another version of sis_step.c"):
             make("native")
     finally:
         native.load_kernel.cache_clear()
 
 
 @needs_native
-def test_native_kernel_is_built_once_into_the_cache(monkeypatch, tmp_path):
+def test_the_native_step_is_the_library_the_install_built():
     import inference.native as native
 
-    monkeypatch.setenv("PGM_SNAKE_CACHE", str(tmp_path))
-    native.load_kernel.cache_clear()
-    try:
-        native.load_kernel()
-        built = list((tmp_path / "kernels").glob("sis_step-*.so"))
-        assert len(built) == 1
-        mtime = built[0].stat().st_mtime_ns
-        native.load_kernel.cache_clear()
-        native.load_kernel()
-        assert built[0].stat().st_mtime_ns == mtime  # loaded, not rebuilt
-        assert not list((tmp_path / "kernels").glob("*.so.*")) and len(list((tmp_path / "kernels").iterdir())) == 1
-    finally:
-        native.load_kernel.cache_clear()
+    path = native.library_path()
+    assert path is not None and path.parent == Path(native.__file__).parent and path.name.startswith("_sis_step")
+    lib = native.load_kernel()
+    lib.pgm_sis_source_digest.restype = ctypes.c_char_p
+    assert lib.pgm_sis_source_digest().decode() == native.source_digest()
 
 
 @needs_native
@@ -321,7 +311,7 @@ from hypothesis import strategies as st  # noqa: E402
 _params = st.fixed_dictionaries({
     "sigma_a": st.floats(0.05, 3.0), "sigma_r": st.floats(0.03, 0.5), "alpha_r": st.floats(1.0005, 3.0),
     "radius": st.floats(0.05, 1.0), "sigma_m": st.floats(0.1, 2.0), "sigma_o": st.floats(0.03, 1.0),
-    "sigma_c": st.floats(0.03, 0.5),
+    "sigma_c": st.floats(0.03, 0.5), "reach": st.floats(0.05, 1.0),
 })
 _geometry = st.builds(lambda link, omega, beta, speed, turn, horizon: SnakeGeometry(
     n_joints=6, link_length=link, omega=omega, beta=beta, speed_gain=speed, turn_gain=turn, horizon=horizon),

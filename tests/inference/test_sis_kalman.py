@@ -1,11 +1,20 @@
-"""SIS against the exact answer: a Kalman filter on a linear-Gaussian state-space model."""
+"""SIS against the exact answer: a Kalman filter on a linear-Gaussian state-space model, the
+filter compiled from a declared model with the toolkit's densities attached."""
 
 import numpy as np
 import torch
 
+import inference
 from inference.base import Prior
-from inference.sis import JointStateFilter, WeightTerm
-from models.densities import RandomWalk, gaussian_observation
+from models import DBN
+from models.densities import GaussianObservation, RandomWalk
+
+
+def random_walk_model(L: int, s: float, r: float) -> DBN:
+    """Two numbers per link, a random walk observed with Gaussian noise; no lines between links."""
+    dbn = DBN(plates={"l": L}, roles={"q": "observed"}, name="random walk").add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]")
+    dbn.density("x[t+1,l] | x[t,l]", RandomWalk(s), event_shape=(2,))
+    return dbn.density("q[t,l] | x[t,l]", GaussianObservation(sigma_o=r))
 
 
 def kalman(q, m0, p0, s2, r2):
@@ -34,8 +43,7 @@ def test_sis_matches_kalman_mean_and_variance_at_every_step():
     m0, p0 = np.zeros((L, D)), np.full((L, D), 0.3**2)
     km, kv = kalman(q, m0, p0, s**2, r**2)
 
-    obs_term = WeightTerm("observation p(q | x)", lambda xn, xo, o, objs: gaussian_observation(xn, o, sigma_o=r))
-    f = JointStateFilter(N, L, [obs_term], RandomWalk(s), rounds=1, ess_threshold=0.5, seed=0, dtype=torch.float64)
+    f = inference.compile(random_walk_model(L, s, r), particles=N, rounds=1, ess_threshold=0.5, seed=0, dtype=torch.float64)
     f.init(Prior(torch.zeros(L, D, dtype=torch.float64), torch.full((L, D), 0.3, dtype=torch.float64)))
     for t in range(T):
         est = f.step(torch.tensor(q[t]))
