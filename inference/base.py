@@ -147,6 +147,5 @@ def guard_log_weights(before: torch.Tensor, after: torch.Tensor, dim: int = -1) 
     inf = float("-inf")
     after = torch.nan_to_num(after, nan=inf, posinf=inf, neginf=inf)  # one op: NaN and +inf become -inf
     dead = torch.isneginf(after).all(dim=dim)
-    if bool(dead.any()):
-        after = torch.where(dead.unsqueeze(dim), before, after)
-    return after, dead
+    # without a data-dependent branch, so that the fused step (torch.compile, one graph) calls it too
+    return torch.where(dead.unsqueeze(dim), before, after), dead

@@ -29,15 +29,15 @@ from dataclasses import dataclass
 
 import torch
 
-from inference.base import Surroundings
-from models.densities import default_density_params
-from models.kinematics import SnakeGeometry
+from inference.base import Surroundings, guard_log_weights
+from inference.resampling import inverse_cdf, normalise_log_weights, systematic_points
+from models.densities import attraction_log_factor, default_density_params, gaussian_observation, repulsion_log_factor, shape_likelihood
+from models.kinematics import SnakeGeometry, layout_matrix, link_centres, predicted_pose, travel_heading
 
 __all__ = ["FusedPlan", "FusedStep", "NearPairs", "fusable", "layout_matrix", "PAIR_BLOCK"]
 
 PAIR_BLOCK = 8  # near pairs are padded to a multiple of this (and to at least this many)
 _FAR = 1.0e4  # m: a padding pair's obstacle distance; exp(-min(d^2/sigma^2, 60)) / alpha leaves 1.0 exactly
-_MAX_EXP = 60.0  # the clamp of models.densities
 _D = default_density_params()
 
 
@@ -95,110 +95,65 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
     return parts, ""
 
 
-def layout_matrix(n_joints: int, dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu") -> torch.Tensor:
-    """``M`` ``[L+1, L+1]``: link centres relative to the head from the link directions ``d``,
-    ``centre_i = head - (l/2) sum_k d_k M[k, i]`` (``= head - (l/2)(2 S_i - d_i - d_0)``).
-
-    >>> layout_matrix(2).tolist()
-    [[0.0, 1.0, 1.0], [0.0, 1.0, 2.0], [0.0, 0.0, 1.0]]
-    """
-    L = n_joints
-    M = 2.0 * torch.triu(torch.ones(L + 1, L + 1, dtype=torch.float64))  # 2 S_i
-    M -= torch.eye(L + 1, dtype=torch.float64)  # - d_i
-    M[0, :] -= 1.0  # - d_0
-    return M.to(device=device, dtype=dtype)
-
-
 def _log_factor(plan: FusedPlan, x_new: torch.Tensor, q: torch.Tensor, scalars: torch.Tensor,
                 pair_cols: torch.Tensor, pairs: torch.Tensor) -> torch.Tensor:
-    """The log-factors of the new slice ``[N]``: input influence (3.13)-(3.14) and measurement."""
-    n, L, D = plan.n, plan.links, plan.dim
+    """The log-factors of the new slice ``[N]``: input influence (3.13)-(3.14) and measurement, from
+    the one definition of each (:mod:`models.densities`, :mod:`models.kinematics`)."""
+    n = plan.n
     incr = torch.zeros(n, dtype=x_new.dtype, device=x_new.device)
     if plan.geometry is not None:
         geo = plan.geometry
-        h = geo.horizon
-        yaw = scalars[7:]
-        # predicted geometry, as models.kinematics.predict_links
-        heading = torch.atan2(torch.sin(yaw).mean(), torch.cos(yaw).mean())
-        amp, off = x_new[..., 0], x_new[..., 1]  # [N, L]
-        mean_amp, mean_off = amp.mean(dim=1), off.mean(dim=1)
-        phases = torch.arange(1, L + 1, dtype=x_new.dtype, device=x_new.device) * geo.phase_lag
-        theta = amp * torch.sin(phases + geo.omega * (scalars[2] + h)) + off  # joint angles [N, L]
-        rel = torch.cat([torch.zeros_like(theta[:, :1]), torch.cumsum(theta, dim=1)], dim=1)  # [N, L+1]
-        new_heading = heading - (geo.turn_gain * h) * mean_off
-        link_heading = rel + (new_heading - rel.mean(dim=1))[:, None]
-        mid = heading - (0.5 * geo.turn_gain * h) * mean_off
-        step = (geo.speed_gain * h) * mean_amp
-        head_x, head_y = scalars[0] + step * torch.cos(mid), scalars[1] + step * torch.sin(mid)  # [N]
-        # (3.13) target attraction on the predicted head
+        phases = torch.arange(1, plan.links + 1, dtype=x_new.dtype, device=x_new.device) * geo.phase_lag
+        head_x, head_y, link_heading = predicted_pose(x_new, (scalars[0], scalars[1]), scalars[7], scalars[2], geo, phases)
         dtx, dty = head_x - scalars[3], head_y - scalars[4]
-        incr = incr + scalars[6] * (dtx * dtx + dty * dty) * (-1.0 / plan.sigma_a**2)
-        # the near links' centres, head - (l/2) d M[:, i]: one product with the pairs' columns of M
-        trig = torch.cat([torch.cos(link_heading), torch.sin(link_heading)])  # [2N, L+1]
-        rel_xy = torch.mm(trig, pair_cols)  # [2N, P]
-        half = 0.5 * geo.link_length
-        px = (head_x[:, None] - pairs[0]) - half * rel_xy[:n]
-        py = (head_y[:, None] - pairs[1]) - half * rel_xy[n:]
-        # (3.14) obstacle repulsion over the near (link, obstacle) pairs
-        gap = torch.clamp(torch.sqrt(px * px + py * py) - pairs[2], min=0.0)
-        arg = torch.clamp(gap * gap * (1.0 / plan.sigma_r**2), max=_MAX_EXP)
-        incr = incr + torch.log(1.0 - torch.exp(-arg) * (1.0 / plan.alpha_r)).sum(dim=1)
-    if plan.measurement is not None:
-        diff = (x_new - q).reshape(n, -1)
-        ss = (diff * diff).sum(dim=1)
-        if plan.measurement == "bhattacharyya":  # (3.15), equal variances: d = |x - q|^2 / (8 v)
-            dm = ss * (1.0 / (8.0 * plan.particle_var))
-            incr = incr - scalars[5] * (dm * dm) * (1.0 / plan.sigma_m**2)
-        else:  # (5.2.3)
-            const = L * D * (math.log(plan.sigma_o) + 0.5 * math.log(2 * math.pi))
-            incr = incr - scalars[5] * (ss * (0.5 / plan.sigma_o**2) + const)
+        incr = incr + scalars[6] * attraction_log_factor(dtx * dtx + dty * dty, plan.sigma_a)
+        # the near links' centres: the layout's columns for the near (link, obstacle) pairs, one product
+        centres = link_centres(head_x, head_y, link_heading, geo, pair_cols)  # [N, P, 2]
+        px, py = centres[..., 0] - pairs[0], centres[..., 1] - pairs[1]
+        incr = incr + repulsion_log_factor(torch.sqrt(px * px + py * py) - pairs[2], plan.sigma_r, plan.alpha_r).sum(dim=1)
+    if plan.measurement == "bhattacharyya":
+        incr = incr + scalars[5] * shape_likelihood(x_new, q, plan.sigma_m, plan.particle_var, plan.particle_var)
+    elif plan.measurement == "gaussian":
+        incr = incr + scalars[5] * gaussian_observation(x_new, q, plan.sigma_o)
     return incr
 
 
 def _step(plan: FusedPlan, x: torch.Tensor, log_w: torch.Tensor, noise: torch.Tensor, offsets: torch.Tensor,
           q: torch.Tensor, scalars: torch.Tensor, pair_cols: torch.Tensor, pairs: torch.Tensor):
-    """The step, as a function of tensors only.
+    """The step, as a function of tensors only, built from the generic step's pieces (the degeneracy
+    rule of :mod:`inference.base`, the inverse-CDF rule of :mod:`inference.resampling`).
 
     ``noise`` ``[N, L, D]`` standard normals for the proposal, ``offsets`` ``[rounds, 1]``
     (systematic) or ``[rounds, N]`` (stratified) uniforms for the resampling; ``scalars``: head x,
-    head y, gait time, target x, target y, observation on (0/1), target on (0/1), then the link
-    yaws; ``pair_cols`` ``[L+1, P]`` the column of :func:`layout_matrix` for each near (link,
-    obstacle) pair's link and ``pairs`` ``[3, P]`` its obstacle's x, y and radius (padded).
+    head y, gait time, target x, target y, observation on (0/1), target on (0/1), the direction of
+    travel; ``pair_cols`` ``[L+1, P]`` the column of :func:`models.kinematics.layout_matrix` for each
+    near (link, obstacle) pair's link and ``pairs`` ``[3, P]`` its obstacle's x, y and radius (padded).
     Returns (state, ess, particles, log-weights, next particles, next log-weights, dead rounds).
     """
     n, L, D = plan.n, plan.links, plan.dim
     sigma = torch.tensor(plan.sigma, dtype=x.dtype, device=x.device) if len(plan.sigma) > 1 else plan.sigma[0]
     x_new = noise * sigma + x  # (3.11): the proposal is the dynamics
     incr = _log_factor(plan, x_new, q, scalars, pair_cols, pairs)
-    # the degeneracy rule of inference.base: NaN and +inf count as -inf
-    incr = torch.nan_to_num(incr, nan=-math.inf, posinf=-math.inf, neginf=-math.inf)
-    grid = torch.arange(n, dtype=x.dtype, device=x.device) * (1.0 / n)
     ancestors = torch.arange(n, device=x.device)
     base = log_w
     dead_rounds = torch.zeros((), dtype=torch.long, device=x.device)
+    uniform = torch.full_like(log_w, -math.log(n))
     for j in range(plan.rounds):
-        new = base + (incr[ancestors] if j else incr)
-        dead = torch.isneginf(new).all()
+        lw, dead = guard_log_weights(base, base + (incr[ancestors] if j else incr))
         dead_rounds = dead_rounds + dead.long()
-        lw = torch.where(dead, base, new)
-        top = lw.max()
-        w = torch.exp(lw - top)
-        cdf = torch.cumsum(w, dim=0)
-        total = cdf[-1]
-        u = (grid + offsets[j] * (1.0 / n)) * total
-        idx = torch.searchsorted(cdf, u, right=True).clamp(max=n - 1)
+        lw = normalise_log_weights(lw)
+        w = torch.exp(lw)
+        idx = inverse_cdf(w, systematic_points(n, offsets[j], w))
         if j < plan.rounds - 1:
             ancestors = ancestors[idx]
-            base = torch.zeros_like(log_w)  # uniform after resampling (normalised below)
-    w_norm = w / total
-    log_norm = (lw - top) - torch.log(total)
+            base = uniform  # uniform after resampling
     particles = x_new[ancestors]
-    state = (w_norm[:, None] * particles.reshape(n, -1)).sum(dim=0).reshape(L, D)
-    ess = 1.0 / (w_norm * w_norm).sum()
+    state = (w[:, None] * particles.reshape(n, -1)).sum(dim=0).reshape(L, D)
+    ess = 1.0 / (w * w).sum()
     resample = ess < plan.ess_threshold * n
     next_x = torch.where(resample, particles[idx], particles)
-    next_lw = torch.where(resample, torch.full_like(log_norm, -math.log(n)), log_norm)
-    return state, ess, particles, log_norm, next_x, next_lw, dead_rounds
+    next_lw = torch.where(resample, uniform, lw)
+    return state, ess, particles, lw, next_x, next_lw, dead_rounds
 
 
 class NearPairs:
@@ -279,11 +234,10 @@ class FusedStep(NearPairs):
             hx, hy = s.link_xy[0].tolist()
             tx, ty = (0.0, 0.0) if s.target is None else s.target.tolist()
             scalars = torch.tensor([hx, hy, float(s.time), tx, ty, float(observation is not None),
-                                    float(s.target is not None), *s.link_yaw.tolist()], dtype=self.dtype, device=self.device)
+                                    float(s.target is not None), travel_heading(s.link_yaw)], dtype=self.dtype, device=self.device)
             pairs = self._pairs(s)
         else:  # no objects: the input factor is flat (zero log-factor)
-            scalars = torch.tensor([0.0] * 5 + [float(observation is not None), 0.0] + [0.0] * (plan.links + 1),
-                                   dtype=self.dtype, device=self.device)
+            scalars = torch.tensor([0.0] * 5 + [float(observation is not None), 0.0, 0.0], dtype=self.dtype, device=self.device)
             pairs = self._no_pairs
         return (q, scalars, *pairs)
 

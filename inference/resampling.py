@@ -18,7 +18,7 @@ from functools import lru_cache
 
 import torch
 
-__all__ = ["systematic", "stratified", "multinomial", "residual", "RESAMPLERS", "get_resampler",
+__all__ = ["systematic", "stratified", "inverse_cdf", "systematic_points", "multinomial", "residual", "RESAMPLERS", "get_resampler",
            "effective_sample_size", "normalise_log_weights"]
 
 Resampler = Callable[[torch.Tensor, torch.Generator], torch.Tensor]
@@ -30,10 +30,26 @@ def _check(weights: torch.Tensor) -> int:
     return weights.numel()
 
 
-def _inverse_cdf(weights: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+def inverse_cdf(weights: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """The ancestors of points ``u`` in [0, 1): the first index whose cumulative weight (normalised;
+    ``weights`` need not sum to 1) exceeds each point. The one rule every scheme and the fused step use."""
     cdf = torch.cumsum(weights, 0)
     cdf = cdf / cdf[-1]
-    return torch.searchsorted(cdf, u, right=True).clamp_(max=weights.numel() - 1)
+    return torch.searchsorted(cdf, u, right=True).clamp(max=weights.shape[0] - 1)
+
+
+_inverse_cdf = inverse_cdf
+
+
+def systematic_points(n: int, offset: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """``k / n + offset / n`` for ``k = 0..n-1``: systematic resampling's points from one uniform
+    ``offset`` (stratified resampling's when ``offset`` holds ``n`` uniforms); the same numbers as
+    :func:`systematic` draws (which keeps the grid made once per size).
+
+    >>> systematic_points(4, torch.tensor(0.5), torch.zeros(1)).tolist()
+    [0.125, 0.375, 0.625, 0.875]
+    """
+    return torch.arange(n, dtype=like.dtype, device=like.device) / n + offset / n
 
 
 def systematic(weights: torch.Tensor, generator: torch.Generator) -> torch.Tensor:

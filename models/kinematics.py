@@ -34,7 +34,8 @@ from functools import lru_cache
 
 import torch
 
-__all__ = ["SnakeGeometry", "predict_links", "predict_head", "predict_link_local", "travel_heading"]
+__all__ = ["SnakeGeometry", "predict_links", "predicted_pose", "link_centres", "layout_matrix", "predict_head", "predict_link_local",
+           "travel_heading"]
 
 
 @dataclass(frozen=True)
@@ -63,29 +64,65 @@ def travel_heading(link_yaw: torch.Tensor) -> float:
     return float(torch.atan2(torch.sin(link_yaw).mean(), torch.cos(link_yaw).mean()))
 
 
-def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: float, geo: SnakeGeometry) -> torch.Tensor:
-    """Predicted link-centre positions ``[N, n_joints + 1, 2]`` for shape particles ``x`` ``[N, L, 2]``
-    (``L = n_joints``; the last axis is amplitude, offset), from the current head centre and the
-    direction of travel ``heading`` (rad, see :func:`travel_heading`)."""
+def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: float | torch.Tensor, t: float | torch.Tensor,
+                   geo: SnakeGeometry, phases: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The body ``geo.horizon`` seconds ahead for shape particles ``x`` ``[N, L, 2]``: the predicted
+    head centre (x ``[N]``, y ``[N]``) and the link headings ``[N, L+1]``. The head moves
+    ``speed_gain * h * mean(A)`` along the mean of the current and the new heading, which turns by
+    ``turn_gain * h * mean(gamma)``; the joint angles are the serpenoid's at ``t + h``. ``phases``
+    (``l * beta``) may be given ready-made (the fused step does)."""
     amp, off = x[..., 0], x[..., 1]
     h = geo.horizon
     means = x.mean(dim=1)  # [N, 2]: one reduction for both parameters
     new_heading = heading - (geo.turn_gain * h) * means[:, 1]  # [N]
     mid = 0.5 * (heading + new_heading)
     step = (geo.speed_gain * h) * means[:, 0]
-    wave = torch.sin(_phases(geo.n_joints, geo.phase_lag, x.dtype, x.device) + geo.omega * (t + h))  # [L]
+    if phases is None:
+        phases = _phases(geo.n_joints, geo.phase_lag, x.dtype, x.device)
+    wave = torch.sin(phases + geo.omega * (t + h))  # [L]
     theta = torch.addcmul(off, amp, wave)  # amp * wave + off, [N, L]
     relative = torch.nn.functional.pad(torch.cumsum(theta, dim=-1), (1, 0))  # [N, L+1], link 0 at 0
     link_heading = (new_heading[:, None] - relative.mean(dim=-1, keepdim=True)) + relative
-    # centre_i = head - half * sum_{k<i} (d_k + d_{k+1}) = head - half * (2 S_i - d_i - d_0), S the
-    # inclusive cumulative sum of the link directions d: no concatenation, one cumsum per axis
+    return head_xy[0] + step * torch.cos(mid), head_xy[1] + step * torch.sin(mid), link_heading
+
+
+def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch.Tensor, geo: SnakeGeometry,
+                 columns: torch.Tensor | None = None) -> torch.Tensor:
+    """The link layout: ``centre_i = head - (l/2) sum_{k<i} (d_k + d_{k+1}) = head - (l/2)(2 S_i - d_i - d_0)``
+    with ``d`` the link directions and ``S`` their inclusive cumulative sum. ``[N, L+1, 2]`` for all
+    links, or, with ``columns`` (those of :func:`layout_matrix` for some links, ``[L+1, P]``), the
+    ``P`` chosen links' centres ``[N, P, 2]`` from one matrix product."""
     half = 0.5 * geo.link_length
     out = []
-    for trig, head0 in ((torch.cos, head_xy[0]), (torch.sin, head_xy[1])):
+    for trig, head in ((torch.cos, head_x), (torch.sin, head_y)):
         d = trig(link_heading)
-        centre = head0 + step * trig(mid)  # the head's predicted centre, [N]
-        out.append(centre[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
+        if columns is None:  # no concatenation, one cumsum per axis
+            out.append(head[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
+        else:
+            out.append(head[:, None] - half * torch.mm(d, columns))
     return torch.stack(out, dim=-1)
+
+
+def layout_matrix(n_joints: int, dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu") -> torch.Tensor:
+    """``M`` ``[L+1, L+1]`` with ``2 S_i - d_i - d_0 = sum_k d_k M[k, i]``: the layout of
+    :func:`link_centres` as a matrix.
+
+    >>> layout_matrix(2).tolist()
+    [[0.0, 1.0, 1.0], [0.0, 1.0, 2.0], [0.0, 0.0, 1.0]]
+    """
+    L = n_joints
+    M = 2.0 * torch.triu(torch.ones(L + 1, L + 1, dtype=torch.float64))  # 2 S_i
+    M -= torch.eye(L + 1, dtype=torch.float64)  # - d_i
+    M[0, :] -= 1.0  # - d_0
+    return M.to(device=device, dtype=dtype)
+
+
+def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: float, geo: SnakeGeometry) -> torch.Tensor:
+    """Predicted link-centre positions ``[N, n_joints + 1, 2]`` for shape particles ``x`` ``[N, L, 2]``
+    (``L = n_joints``; the last axis is amplitude, offset), from the current head centre and the
+    direction of travel ``heading`` (rad, see :func:`travel_heading`): :func:`predicted_pose`, then
+    :func:`link_centres`."""
+    return link_centres(*predicted_pose(x, head_xy, heading, t, geo), geo)
 
 
 def predict_head(x: torch.Tensor, head_xy: torch.Tensor, heading: float, geo: SnakeGeometry) -> torch.Tensor:
