@@ -15,6 +15,7 @@ link count, J=3 rounds (Pyro's SMCFilter does its one weighting per step).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -37,9 +38,18 @@ from torch.profiler import ProfilerActivity, profile  # noqa: E402
 
 import inference  # noqa: E402
 from inference import Prior, Surroundings  # noqa: E402
-from inference.distributed import DistributedFilter  # noqa: E402
 from models import DBN  # noqa: E402
-from models.densities import RandomWalk, near_obstacles, obstacle_repulsion, shape_likelihood, target_attraction  # noqa: E402
+from models.densities import (  # noqa: E402
+    BhattacharyyaMeasurement,
+    GaussianCoupling,
+    GaussianObservation,
+    RandomWalk,
+    SnakeInput,
+    near_obstacles,
+    obstacle_repulsion,
+    shape_likelihood,
+    target_attraction,
+)
 from models.kinematics import SnakeGeometry, predict_links  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
@@ -47,9 +57,36 @@ torch.set_num_threads(1)
 SIGMA, SIGMA_M, SIGMA_A, SIGMA_R, ALPHA_R, RADIUS = 0.05, 0.5, 2.0, 0.15, 1.05, 0.3
 
 
-def snake_model(L: int) -> DBN:
+def snake_model(L: int, lines: bool = False) -> DBN:
+    """The benchmark's model with its densities attached (the peers use the same): CenBC's joint state
+    (no lines between links) for sis and decoupled; with ``lines`` DisBC's chain, whose lines carry
+    the inter-link likelihood (5.9)."""
     dbn = DBN(plates={"l": L}, roles={"q": "observed", "o": "input"}, name=f"snake-{L}")
-    return dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]", "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+    dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
+    if lines:
+        dbn.add("x[t,l] -- x[t,l+1]").potential("x[t,l] -- x[t,l+1]", GaussianCoupling())
+        dbn.density("q[t,l] | x[t,l]", GaussianObservation())  # DisBC's per-link measurement (5.2.3)
+    else:
+        dbn.density("q[t,l] | x[t,l]", BhattacharyyaMeasurement(sigma_m=SIGMA_M))
+    dbn.density("x[t+1,l] | x[t,l]", RandomWalk(SIGMA), event_shape=(2,))
+    return dbn.density("o[t,l] | x[t+1,l], x[t,l]", SnakeInput(sigma_a=SIGMA_A, sigma_r=SIGMA_R, alpha_r=ALPHA_R, radius=RADIUS))
+
+
+def native_build_seconds() -> float | None:
+    """What building the native step costs at install: the C source compiled with the install's flags (s)."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        return None
+    src = Path(__file__).resolve().parents[1] / "inference" / "kernels" / "sis_step.c"
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        done = subprocess.run([cc, "-O3", "-march=native", "-fno-math-errno", "-fPIC", "-shared", str(src), "-o",
+                               str(Path(tmp) / "k.so"), "-lmvec", "-lm"], capture_output=True)
+        return time.perf_counter() - t0 if done.returncode == 0 else None
 
 
 def scene(L: int, K: int = 20, seed: int = 0) -> Surroundings:
@@ -180,6 +217,21 @@ class PyroGuide:
         pyro.sample(f"x_{self.t}", pdist.Normal(state["x"], SIGMA).to_event(2))
 
 
+@contextlib.contextmanager
+def quiet_stderr():
+    """The profiler's C++ log lines (and its allocator warnings) go to file descriptor 2: silenced
+    while it runs, so that the benchmark prints its tables only."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
 def peak_step_bytes(step, numpy_peer: bool = False) -> int:
     """Peak memory one step allocates beyond what it started with (bytes): torch's allocations from
     the profiler's memory events (a running sum of allocations and frees in time order), numpy's
@@ -192,7 +244,7 @@ def peak_step_bytes(step, numpy_peer: bool = False) -> int:
         peak = tracemalloc.get_traced_memory()[1] - base
         tracemalloc.stop()
         return peak
-    with profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
+    with quiet_stderr(), profile(activities=[ProfilerActivity.CPU], profile_memory=True) as prof:
         step()
     events = sorted((e.time_range.start if e.name == "[memory]" else e.time_range.end,
                      e.cpu_memory_usage if e.name == "[memory]" else e.self_cpu_memory_usage) for e in prof.events())
@@ -211,9 +263,10 @@ def bench_config(n: int, L: int, steps: int) -> dict:
     row: dict[str, object] = {"N": n, "L": L}
     model = snake_model(L)
     peers, memory = {}, {}
-    for name, backend, fused in (("sis", "sis", False), ("sis_native", "sis", "native"), ("sis_compiled", "sis", "compiled"),
-                                 ("decoupled", "decoupled", False), ("decoupled_native", "decoupled", "native")):
-        f = inference.compile(model, backend=backend, particles=n, rounds=3, geometry=geo, check=False, fused=fused)
+    for name, backend, fused, rounds in (("sis", "sis", False, 3), ("sis_j1", "sis", False, 1), ("sis_native", "sis", "native", 3),
+                                         ("sis_compiled", "sis", "compiled", 3), ("decoupled", "decoupled", False, 3),
+                                         ("decoupled_native", "decoupled", "native", 3)):
+        f = inference.compile(model, backend=backend, particles=n, rounds=rounds, geometry=geo, check=False, fused=fused)
         f.init(prior)
         t0 = time.perf_counter()
         f.step(q, s)  # the compiled step compiles on its first call
@@ -230,7 +283,7 @@ def bench_config(n: int, L: int, steps: int) -> dict:
     peers["pyro_smc"] = lambda: smc.step(q)
     memory["pyro_smc"] = peak_step_bytes(peers["pyro_smc"])
     row.update(timed_together(peers, steps))  # the peers in turns
-    dist_f = inference.compile(model, backend="distributed", particles=n, geometry=geo, check=False)
+    dist_f = inference.compile(snake_model(L, lines=True), backend="distributed", particles=n, geometry=geo, check=False)
     dist_f.init(prior)
     dist_steps = steps if n * L <= 500 * 64 else 2  # O(L N^2) messages
     row["distributed"] = timed(lambda: dist_f.step(q, s), dist_steps)
@@ -246,7 +299,7 @@ def main() -> int:
     args = ap.parse_args()
     steps = 10 if args.quick else 40
     rows = []
-    cols = ("sis", "sis_native", "sis_compiled", "decoupled", "decoupled_native", "distributed", "numpy_sis", "pyro_smc")
+    cols = ("sis", "sis_j1", "sis_native", "sis_compiled", "decoupled", "decoupled_native", "distributed", "numpy_sis", "pyro_smc")
     print(f"{'N':>5} {'L':>3} | " + " ".join(f"{c:>13}" for c in cols) + " | pyro/native numpy/native pyro/sis"
           "   (median ms, p90 ms)")
     for n in (100, 500, 5000):
@@ -262,7 +315,8 @@ def main() -> int:
     # distributed scaling with L at N=100 per link
     sizes = {}
     for L in (8, 16, 32, 64):  # the sizes in turns too, so that a slow spell does not fall on one of them
-        f = inference.compile(snake_model(L), backend="distributed", particles=100, geometry=SnakeGeometry(n_joints=L), check=False)
+        f = inference.compile(snake_model(L, lines=True), backend="distributed", particles=100, geometry=SnakeGeometry(n_joints=L),
+                              check=False)
         f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
         sizes[L] = lambda f=f, L=L: f.step(torch.full((L, 2), 0.3), scene(L))  # new surroundings every step, as in a run
     scaling = {L: ms for L, (ms, _) in timed_together(sizes, steps).items()}
@@ -271,8 +325,11 @@ def main() -> int:
     # memory of the [L, N, N'] messages at N=1000, L=64
     L, n = 64, 1000
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    chain = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
-    big = DistributedFilter(n, chain, RandomWalk(SIGMA), seed=0)
+    chain = DBN(plates={"l": L}, roles={"q": "observed"}, name="chain").add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]",
+                                                                             "x[t,l] -- x[t,l+1]")
+    chain.density("x[t+1,l] | x[t,l]", RandomWalk(SIGMA), event_shape=(2,)).density("q[t,l] | x[t,l]", GaussianObservation())
+    big = inference.compile(chain.potential("x[t,l] -- x[t,l+1]", GaussianCoupling()), backend="distributed", particles=n,
+                            messages="exact", check=False)
     big.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
     t0 = time.perf_counter()
     big.step(torch.full((L, 2), 0.3))
@@ -291,12 +348,25 @@ def main() -> int:
     generic = {k.replace("sis_vs", "generic_sis_vs"): r[p][0] / r["sis"][0]
                for k, r, p in (("sis_vs_pyro_N500_L8", r500, "pyro_smc"), ("sis_vs_numpy_N500_L8", r500, "numpy_sis"),
                                ("sis_vs_pyro_N5000_L64", r5000, "pyro_smc"))}
+    generic["generic_sis_j1_vs_pyro_N500_L8"] = r500["pyro_smc"][0] / r500["sis_j1"][0]
     print("goals (SIS, native fused step): >= 5x Pyro at N=500,L=8: {:.2f}x; >= 2x numpy: {:.2f}x; >= 2x Pyro at "
           "N=5000,L=64: {:.2f}x; distributed L=64/L=8 <= 8: {:.2f}".format(*goals.values()))
-    print("the generic (unfused) SIS step: {:.2f}x Pyro, {:.2f}x numpy at N=500,L=8; {:.2f}x Pyro at N=5000,L=64".format(*generic.values()))
+    print("the generic (unfused) SIS step, J=3: {:.2f}x Pyro, {:.2f}x numpy at N=500,L=8; {:.2f}x Pyro at N=5000,L=64; "
+          "J=1 (one weighting, Pyro's algorithm; goal >= 2x): {:.2f}x Pyro at N=500,L=8".format(*generic.values()))
     goals.update(generic)
+    build = native_build_seconds()
+    forms = [("sis (generic)", "none", "CPU or any torch device"),
+             ("sis native", f"C compiled at install: {build:.1f} s" if build is not None else "not built (no C compiler)",
+              "CPU, float32 (Linux, glibc libmvec)"),
+             ("sis compiled", f"torch.compile on the first step: {r500['sis_compiled_first_step_s']:.1f} s (N=500, L=8)",
+              "CPU here; a GPU device is untested (none lent)"),
+             ("decoupled native", "the same C library", "CPU, float32")]
+    print("\n| form | cost to build | where it runs |\n|---|---|---|")
+    for form, cost, where in forms:
+        print(f"| {form} | {cost} | {where} |")
     out = {"rows": rows, "distributed_scaling_ms": scaling, "big_distributed": {"step_ms": big_ms, "peak_message_bytes": big.peak_message_bytes,
-           "max_rss_growth_mib": (rss1 - rss0) / 1024}, "goals": goals, "threads": torch.get_num_threads()}
+           "max_rss_growth_mib": (rss1 - rss0) / 1024}, "goals": goals, "threads": torch.get_num_threads(),
+           "native_build_s": build}
     print(f"wrote {write_text_atomic(Path(__file__).parent / 'results' / 'filters.json', json.dumps(out, indent=1))}")
     return 0
 

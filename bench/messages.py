@@ -30,20 +30,34 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
+import inference  # noqa: E402
 from inference.base import Prior, Surroundings  # noqa: E402
-from inference.distributed import DistributedFilter  # noqa: E402
 from inference.resampling import normalise_log_weights  # noqa: E402
-from models.densities import RandomWalk  # noqa: E402
+from models import DBN  # noqa: E402
+from models.densities import GaussianCoupling, GaussianObservation, RandomWalk, SnakeInput  # noqa: E402
+from models.kinematics import SnakeGeometry  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
 torch.set_num_threads(1)
 SCHEMES = (("exact", 0), ("subsample", 128), ("subsample", 512), ("gaussian", 0))
 
 
+def chain(L: int, inputs: bool = False) -> DBN:
+    """L links in a chain with the benchmark's densities: random walk 0.05 rad, the Gaussian
+    observation (sigma_o = 0.1), the inter-link likelihood (5.9) (sigma_c = 0.1) and, with
+    ``inputs``, the snake input density."""
+    dbn = DBN(plates={"l": L}, roles={"q": "observed", **({"o": "input"} if inputs else {})}, name=f"chain-{L}")
+    dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
+    dbn.density("x[t+1,l] | x[t,l]", RandomWalk(0.05), event_shape=(2,))
+    dbn.density("q[t,l] | x[t,l]", GaussianObservation(sigma_o=0.1)).potential("x[t,l] -- x[t,l+1]", GaussianCoupling(sigma_c=0.1))
+    if inputs:
+        dbn.add("x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]").density("o[t,l] | x[t+1,l], x[t,l]", SnakeInput())
+    return dbn
+
+
 def run_size(L: int, n: int, repeat: int) -> list[dict]:
-    neighbours = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
-    filters = {(m, k): DistributedFilter(n, neighbours, RandomWalk(0.05), sigma_c=0.1, messages=m, message_samples=max(k, 1))
-               for m, k in SCHEMES}
+    filters = {(m, k): inference.compile(chain(L), backend="distributed", particles=n, messages=m, message_samples=max(k, 1),
+                                         check=False) for m, k in SCHEMES}
     g = torch.Generator().manual_seed(0)
     mean = 0.3 + 0.1 * torch.randn(L, 2, generator=g)
     for f in filters.values():
@@ -73,16 +87,13 @@ def run_size(L: int, n: int, repeat: int) -> list[dict]:
 
 def step_times(L: int, n: int, repeat: int, schemes: tuple[str, ...]) -> dict[str, float]:
     """Median seconds per whole step for each scheme, the schemes taking their steps in turns."""
-    from models.kinematics import SnakeGeometry
-
-    neighbours = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
     g = torch.Generator().manual_seed(0)
     obstacles = torch.stack([-0.2 * L * torch.rand(20, generator=g), 0.3 * (torch.rand(20, generator=g) - 0.5)], dim=1)
     xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(L + 1)])
     s = Surroundings(xy, torch.zeros(L + 1), 0.0, torch.tensor([3.0, 0.5]), obstacles, torch.full((20,), 0.05))
     q = torch.full((L, 2), 0.3)
-    filters = {m: DistributedFilter(n, neighbours, RandomWalk(0.05), sigma_c=0.1, messages=m, geometry=SnakeGeometry(n_joints=L))
-               for m in schemes}
+    filters = {m: inference.compile(chain(L, inputs=True), backend="distributed", particles=n, messages=m,
+                                    geometry=SnakeGeometry(n_joints=L), check=False) for m in schemes}
     times: dict[str, list[float]] = {m: [] for m in schemes}
     for f in filters.values():
         f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
@@ -116,20 +127,18 @@ def process_mode(L: int, n: int, repeat: int) -> dict[str, float]:
     """At L links, N particles: the batched filter in this process against the worker processes
     (one per core, exact messages) and, where Ray is installed, against Ray actors (one per link,
     exact and Gaussian messages), steps taken in turns."""
-    from inference.ray_workers import RayDistributedFilter, ray_available
-    from inference.workers import ProcessDistributedFilter
+    from inference.ray_workers import ray_available
 
-    neighbours = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < L) for i in range(L)}
     prior = Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1))
     q = torch.full((L, 2), 0.3)
     out: dict[str, float] = {"L": L, "N": n, "cores": os.cpu_count() or 1}
-    modes = [("processes", ProcessDistributedFilter, "exact")]
+    modes = [("processes", "exact")]
     if ray_available()[0]:
-        modes += [("ray", RayDistributedFilter, "exact"), ("ray", RayDistributedFilter, "gaussian")]
-    for name, cls, scheme in modes:
-        batched = DistributedFilter(n, neighbours, RandomWalk(0.05), messages=scheme)
+        modes += [("ray", "exact"), ("ray", "gaussian")]
+    for name, scheme in modes:
+        batched = inference.compile(chain(L), backend="distributed", particles=n, messages=scheme, check=False)
         batched.init(prior)
-        with cls(n, neighbours, RandomWalk(0.05), messages=scheme, timeout=300) as other:
+        with inference.compile(chain(L), backend="distributed", particles=n, messages=scheme, check=False, workers=name) as other:
             other.init(prior)
             t_batched, t_other = _in_turns(batched, other, q, repeat)
         key = "processes" if name == "processes" else f"ray_{scheme}"

@@ -11,8 +11,14 @@ from __future__ import annotations
 import torch
 
 from inference.base import Surroundings
-from models.densities import BhattacharyyaMeasurement, GaussianObservation, near_obstacles, obstacle_repulsion, target_attraction
-from models.kinematics import SnakeGeometry, predict_links, travel_heading
+from models.densities import (
+    BhattacharyyaMeasurement,
+    GaussianObservation,
+    attraction_log_factor,
+    near_obstacles,
+    obstacle_repulsion_xy,
+)
+from models.kinematics import SnakeGeometry, link_centres, predicted_pose, travel_heading
 
 __all__ = ["InputInfluence", "Measurement"]
 
@@ -54,14 +60,20 @@ class InputInfluence:
         if s.link_xy.shape[0] != xn.shape[1] + 1:
             raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has {xn.shape[1]} joints "
                              f"({xn.shape[1] + 1} links)")
-        xy = predict_links(xn, s.link_xy[0], self.heading(s), s.time, self.geometry)
-        out = target_attraction(xy, s.target, self.sigma_a)
+        geo = self.geometry
+        hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo)
+        if s.target is None:
+            out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
+        else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
+            dx, dy = hx - s.target[0], hy - s.target[1]
+            out = attraction_log_factor(dx * dx + dy * dy, self.sigma_a)
         if s.obstacles.numel():
             mask = self.mask(s)
             if self.mnsf is not None:
-                out = out + self.mnsf.evaluate(xn, xo, xy, s, mask)
+                out = out + self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask)
             elif self._pairs[0].numel():
-                out = out + obstacle_repulsion(xy, s.obstacles, s.radii, mask, self.sigma_r, self.alpha_r, self._pairs)
+                cx, cy = link_centres(hx, hy, heading, geo, stacked=False)  # x and y apart: contiguous gathers
+                out = out + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)
         return out
 
 

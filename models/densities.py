@@ -38,6 +38,7 @@ __all__ = [
     "gaussian_observation",
     "target_attraction",
     "obstacle_repulsion",
+    "obstacle_repulsion_xy",
     "attraction_log_factor",
     "repulsion_log_factor",
     "near_obstacles",
@@ -293,10 +294,13 @@ def repulsion_log_factor(distance: torch.Tensor, sigma_r: float, alpha_r: float)
     tensor([-0.6931,  0.0000])
     """
     d = torch.clamp(distance, min=0.0)
-    arg = torch.clamp(d * d * (1.0 / sigma_r**2), max=_MAX_EXP)
-    # log(1 - u) with u <= 1 / alpha_r: torch's log is vectorised where log1p is not, and the
-    # absolute error for tiny u (~1e-7) does not matter in a log-weight
-    return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r))
+    if d.requires_grad:
+        arg = torch.clamp(d * d * (1.0 / sigma_r**2), max=_MAX_EXP)
+        # log(1 - u) with u <= 1 / alpha_r: torch's log is vectorised where log1p is not, and the
+        # absolute error for tiny u (~1e-7) does not matter in a log-weight
+        return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r))
+    # the same arithmetic in place (no temporaries; the hot path of every filter step)
+    return d.mul_(d).mul_(1.0 / sigma_r**2).clamp_(max=_MAX_EXP).neg_().exp_().mul_(1.0 / alpha_r).neg_().add_(1.0).log_()
 
 
 def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:
@@ -316,15 +320,22 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
     with ``d_lk`` the predicted link's distance to obstacle ``k``'s edge (m); ``alpha_r > 1`` keeps
     the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
     :func:`near_obstacles` (or its ``nonzero`` pairs, precomputed, as ``pairs``)."""
-    n = link_xy.shape[0]
     li, ki = pairs if pairs is not None else mask.nonzero(as_tuple=True)
+    return obstacle_repulsion_xy(link_xy[..., 0], link_xy[..., 1], obstacles, radii, (li, ki), sigma_r, alpha_r)
+
+
+def obstacle_repulsion_xy(link_x: torch.Tensor, link_y: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor,
+                          pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float, alpha_r: float) -> torch.Tensor:
+    """:func:`obstacle_repulsion` on the links' predicted x and y ``[N, links]`` apart (contiguous, as
+    :func:`models.kinematics.link_centres` makes them with ``stacked=False``), over the near
+    (link, obstacle) ``pairs``."""
+    n = link_x.shape[0]
+    li, ki = pairs
     if obstacles.numel() == 0 or li.numel() == 0:
-        return torch.zeros(n, dtype=link_xy.dtype, device=link_xy.device)
+        return torch.zeros(n, dtype=link_x.dtype, device=link_x.device)
     # only the near pairs: the transcendental functions dominate, so never evaluate the others
-    # x and y gathered apart: index_select over the links of an [N, links, 2] tensor, and a sum
-    # over its axis of 2, are both slow on CPU
-    dx = link_xy[..., 0].index_select(1, li) - obstacles[:, 0].index_select(0, ki)  # [N, P]
-    dy = link_xy[..., 1].index_select(1, li) - obstacles[:, 1].index_select(0, ki)
+    dx = link_x.index_select(1, li) - obstacles[:, 0].index_select(0, ki)  # [N, P]
+    dy = link_y.index_select(1, li) - obstacles[:, 1].index_select(0, ki)
     return repulsion_log_factor(torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki), sigma_r, alpha_r).sum(-1)
 
 

@@ -257,7 +257,7 @@ def resolve_family(model: DBN, text: str, proposal: bool = False) -> tuple[Ref, 
     cvar = variables[child.name]
     csize = plates[cvar.plate] if cvar.plate else None
     t, T = _window(model, (child, *parents))
-    g = model.unroll(T)
+    g = model._graph(T, {})  # not unroll(): a role given for a variable still without edges is no concern here
 
     def name(ref: Ref, m: int | None) -> str | None:
         var = variables[ref.name]
@@ -331,7 +331,7 @@ def resolve_line(model: DBN, text: str) -> tuple[Ref, Ref, tuple[tuple[int, int]
     variables, plates = model.variables, model.plates
     va, vb = variables[a.name], variables[b.name]
     t, T = _window(model, (a, b))
-    g = model.unroll(T)
+    g = model._graph(T, {})  # not unroll(): a role given for a variable still without edges is no concern here
     sa = plates[va.plate] if va.plate else None
     sb = plates[vb.plate] if vb.plate else None
     base = sa or sb

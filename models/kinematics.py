@@ -87,11 +87,12 @@ def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: floa
 
 
 def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch.Tensor, geo: SnakeGeometry,
-                 columns: torch.Tensor | None = None) -> torch.Tensor:
+                 columns: torch.Tensor | None = None, stacked: bool = True) -> torch.Tensor | list[torch.Tensor]:
     """The link layout: ``centre_i = head - (l/2) sum_{k<i} (d_k + d_{k+1}) = head - (l/2)(2 S_i - d_i - d_0)``
     with ``d`` the link directions and ``S`` their inclusive cumulative sum. ``[N, L+1, 2]`` for all
     links, or, with ``columns`` (those of :func:`layout_matrix` for some links, ``[L+1, P]``), the
-    ``P`` chosen links' centres ``[N, P, 2]`` from one matrix product."""
+    ``P`` chosen links' centres ``[N, P, 2]`` from one matrix product; ``stacked=False`` gives x and
+    y apart (two contiguous ``[N, L+1]``)."""
     half = 0.5 * geo.link_length
     out = []
     for trig, head in ((torch.cos, head_x), (torch.sin, head_y)):
@@ -100,7 +101,7 @@ def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch
             out.append(head[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
         else:
             out.append(head[:, None] - half * torch.mm(d, columns))
-    return torch.stack(out, dim=-1)
+    return torch.stack(out, dim=-1) if stacked else out
 
 
 def layout_matrix(n_joints: int, dtype: torch.dtype = torch.float32, device: torch.device | str = "cpu") -> torch.Tensor:

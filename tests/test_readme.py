@@ -22,3 +22,17 @@ def test_readme_example_runs_and_prints_what_it_claims():
 def test_readme_shows_the_two_commands():
     text = README.read_text(encoding="utf-8")
     assert "make demo" in text and "make test" in text
+
+
+def test_every_python_example_in_the_readme_runs():
+    """Not only the first: each block runs in a fresh namespace (the filters' example compiles a
+    user's model and steps it)."""
+    text = README.read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) >= 3
+    for i, code in enumerate(blocks):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            exec(compile(code, f"{README}:block{i}", "exec"), {})
+        if "torch.Size([4])" in code:
+            assert "torch.Size([4])" in out.getvalue()
