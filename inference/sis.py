@@ -195,9 +195,15 @@ class JointStateFilter:
             incr = value if incr is None else incr + value
         if incr is None:
             incr = torch.zeros_like(log_w)
+        # the degeneracy rule (inference.base.guard_log_weights), with NaN and +inf turned to -inf once
+        # for all rounds: log_w is never NaN or +inf, so log_w + incr then needs no cleaning, and
+        # resampling only re-indexes incr (the same numbers as guarding every round)
+        neg_inf = float("-inf")
+        incr = torch.nan_to_num(incr, nan=neg_inf, posinf=neg_inf, neginf=neg_inf)
         for j in range(self.rounds):
-            new_w, dead = guard_log_weights(log_w, log_w + incr)
-            if bool(dead):
+            new_w = log_w + incr
+            if bool(torch.isneginf(new_w).all()):  # no particle left: this weighting is dropped
+                new_w = log_w
                 recovered = True
                 self.degenerate_steps += 1
             log_w = normalise_log_weights(new_w)

@@ -334,9 +334,13 @@ def obstacle_repulsion_xy(link_x: torch.Tensor, link_y: torch.Tensor, obstacles:
     if obstacles.numel() == 0 or li.numel() == 0:
         return torch.zeros(n, dtype=link_x.dtype, device=link_x.device)
     # only the near pairs: the transcendental functions dominate, so never evaluate the others
-    dx = link_x.index_select(1, li) - obstacles[:, 0].index_select(0, ki)  # [N, P]
-    dy = link_y.index_select(1, li) - obstacles[:, 1].index_select(0, ki)
-    return repulsion_log_factor(torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki), sigma_r, alpha_r).sum(-1)
+    dx = link_x.index_select(1, li).sub_(obstacles[:, 0].index_select(0, ki))  # [N, P]
+    dy = link_y.index_select(1, li).sub_(obstacles[:, 1].index_select(0, ki))
+    if dx.requires_grad or dy.requires_grad:
+        gap = torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki)
+    else:  # the same arithmetic in place (the hot path of every filter step)
+        gap = dx.mul_(dx).add_(dy.mul_(dy)).sqrt_().sub_(radii.index_select(0, ki))
+    return repulsion_log_factor(gap, sigma_r, alpha_r).sum(-1)
 
 
 # ------------------------------------------------------------------ MNSF terms (4.15), (4.19)

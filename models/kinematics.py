@@ -97,7 +97,9 @@ def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch
     out = []
     for trig, head in ((torch.cos, head_x), (torch.sin, head_y)):
         d = trig(link_heading)
-        if columns is None:  # no concatenation, one cumsum per axis
+        if columns is None and not d.requires_grad:  # no concatenation, one cumsum per axis, the rest in place
+            out.append(torch.cumsum(d, dim=-1).mul_(2.0).sub_(d).sub_(d[:, :1]).mul_(half).neg_().add_(head[:, None]))
+        elif columns is None:
             out.append(head[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
         else:
             out.append(head[:, None] - half * torch.mm(d, columns))
