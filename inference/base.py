@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import torch
 
-__all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_objects", "checked_prior", "positive_int"]
+__all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_objects", "checked_prior", "positive_int",
+           "factor_spread"]
 
 
 @dataclass(frozen=True)
@@ -149,3 +150,21 @@ def guard_log_weights(before: torch.Tensor, after: torch.Tensor, dim: int = -1) 
     dead = torch.isneginf(after).all(dim=dim)
     # without a data-dependent branch, so that the fused step (torch.compile, one graph) calls it too
     return torch.where(dead.unsqueeze(dim), before, after), dead
+
+
+def factor_spread(log_factor: torch.Tensor) -> float:
+    """How much a factor moves the weights: the spread over particles (the last axis) of its
+    log-values, ``max - min`` over the finite ones, in nats; for per-link factors ``[L, N]`` the
+    largest link's. A factor whose spread stays near 0 does not change the weights at all.
+
+    >>> factor_spread(torch.tensor([0.0, -0.5, float("-inf"), -2.0]))
+    2.0
+    >>> factor_spread(torch.tensor([[0.0, -0.1], [1.0, 3.0]]))
+    2.0
+    """
+    finite = torch.isfinite(log_factor)
+    big = torch.finfo(log_factor.dtype).max
+    hi = torch.where(finite, log_factor, -big).amax(-1)
+    lo = torch.where(finite, log_factor, big).amin(-1)
+    spread = torch.where(finite.sum(-1) > 1, hi - lo, torch.zeros_like(hi))
+    return float(spread.max())

@@ -36,7 +36,7 @@ from collections.abc import Iterable
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, positive_int
+from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, factor_spread, guard_log_weights, positive_int
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from models.densities import (
     RandomWalk,
@@ -190,6 +190,7 @@ class DistributedFilter:
         self.log_weights: torch.Tensor | None = None
         self.degenerate_steps = 0
         self.peak_message_bytes = 0
+        self.record_factors = False  # True: estimates carry info["factor_spread"] (inference.base.factor_spread)
 
     def _randn(self, shape: tuple[int, ...]) -> torch.Tensor:
         return torch.stack([torch.randn(shape, generator=g, device=self.device, dtype=self.dtype) for g in self.generators])
@@ -281,8 +282,10 @@ class DistributedFilter:
         else:
             aim = xy
         terms = []
+        self.last_input_parts = {}
         if objects.target is not None:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
+            self.last_input_parts["target"] = terms[-1]
         if objects.obstacles.numel():
             near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
             if bool(near.any()) and self.combine == "product":
@@ -290,6 +293,7 @@ class DistributedFilter:
                 gap = torch.linalg.vector_norm(xy[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
                 rep = repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
                 terms.append(torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device).index_add_(0, li, rep))
+                self.last_input_parts["obstacles"] = terms[-1]
             elif bool(near.any()):  # combine="sum": a sum over the link's near objects
                 rep = repulsion_log_factor(torch.cdist(xy, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r)  # [L, N, K]
                 rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
@@ -339,7 +343,8 @@ class DistributedFilter:
         x_new, prev, obs_lp = self._pending
         if objects is not None:
             objects = objects.to(self.device, self.dtype)
-        incr = obs_lp + messages + self._inputs(x_new, objects)
+        inputs = self._inputs(x_new, objects)
+        incr = obs_lp + messages + inputs
         log_w, dead = guard_log_weights(prev, prev + incr, dim=-1)
         self.degenerate_steps += int(dead.sum())
         log_w = normalise_log_weights(log_w)
@@ -353,5 +358,10 @@ class DistributedFilter:
                 x_new[i] = x_new[i, idx]
                 log_w[i] = -math.log(self.n)
         self.particles, self.log_weights = x_new, log_w
+        info = estimate.info
+        if self.record_factors:  # per factor, the largest link's spread over its particles (nats)
+            spreads = {"observation": factor_spread(obs_lp), "messages": factor_spread(messages), "input": factor_spread(inputs)}
+            spreads.update({f"input_{part}": factor_spread(v) for part, v in getattr(self, "last_input_parts", {}).items()})
+            info = {**info, "factor_spread": spreads}
         return Estimate(estimate.state, estimate.ess, estimate.particles, estimate.log_weights, bool(low),
-                        estimate.recovered, estimate.info)
+                        estimate.recovered, info)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, positive_int
+from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, factor_spread, guard_log_weights, positive_int
 from inference.resampling import get_resampler, normalise_log_weights
 from models.densities import RandomWalk
 
@@ -80,6 +80,9 @@ class JointStateFilter:
         self.degenerate_steps = 0
         self._uniform: torch.Tensor | None = None
         self.fused_fallback: str | None = None
+        #: with True, each estimate's ``info["factor_spread"]`` holds every factor's spread over the
+        #: particles (:func:`inference.base.factor_spread`, nats per weighting; generic step only)
+        self.record_factors = False
         self.fused = self._fused_step(fused)
 
     def _fused_step(self, fused: bool | str):
@@ -189,10 +192,16 @@ class JointStateFilter:
         # The factors depend on the particles only, and resampling only re-indexes them, so they
         # are evaluated once and re-indexed in later rounds (the same numbers Table 3.1 recomputes).
         incr = None
+        spreads: dict[str, float] = {}
         for term in repeated:
             value = term.fn(x_new, x_old, observation, objects)
             value = value if term.sign == 1.0 else term.sign * value
             incr = value if incr is None else incr + value
+            if self.record_factors:
+                kind = term.name.split(" ", 1)[0]
+                spreads[kind] = factor_spread(value)
+                for part, v in getattr(term.fn, "last_parts", {}).items():  # e.g. the input's target and obstacles
+                    spreads[f"{kind}_{part}"] = factor_spread(v)
         if incr is None:
             incr = torch.zeros_like(log_w)
         # the degeneracy rule (inference.base.guard_log_weights), with NaN and +inf turned to -inf once
@@ -211,7 +220,8 @@ class JointStateFilter:
             last = j == self.rounds - 1
             ess = float(1.0 / (w * w).sum()) if last else 0.0
             if last:
-                estimate = self._estimate(x_new, log_w, resampled, recovered, w=w, ess=ess)
+                estimate = self._estimate(x_new, log_w, resampled, recovered, w=w, ess=ess,
+                                          **({"factor_spread": spreads} if self.record_factors else {}))
             if not last or ess < self.ess_threshold * self.n:
                 # every factor is evaluated already: only the new particles and their factors move
                 log_w, x_new, incr = self._resample(w, x_new, incr)

@@ -32,6 +32,8 @@ class InputInfluence:
                  mnsf=None):
         self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
         self.mnsf = mnsf
+        #: the last call's parts (``"target"``, ``"obstacles"``: log-factors ``[N]``), for the factor spreads
+        self.last_parts: dict[str, torch.Tensor] = {}
         self._mask_for: Surroundings | None = None
         self._mask: torch.Tensor | None = None
         self._heading_for: Surroundings | None = None
@@ -67,13 +69,18 @@ class InputInfluence:
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
             dx, dy = hx - s.target[0], hy - s.target[1]
             out = attraction_log_factor(dx * dx + dy * dy, self.sigma_a)
+        self.last_parts = {"target": out}
         if s.obstacles.numel():
             mask = self.mask(s)
+            rep = None
             if self.mnsf is not None:
-                out = out + self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask)
+                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask)
             elif self._pairs[0].numel():
                 cx, cy = link_centres(hx, hy, heading, geo, stacked=False)  # x and y apart: contiguous gathers
-                out = out + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)
+                rep = obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)
+            if rep is not None:
+                out = out + rep
+                self.last_parts["obstacles"] = rep
         return out
 
 

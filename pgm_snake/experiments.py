@@ -118,7 +118,8 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
             config = _config(spec, controller, seconds)
             metrics = _metrics(sim, stats, controller, compute_metrics)
             if folder is not None:
-                write_run(folder, sim, metrics, config, complete=True, shapes=controller.history)
+                write_run(folder, sim, metrics, config, complete=True, shapes=controller.history,
+                          spreads=getattr(controller, "factor_spreads", None))
         except KeyboardInterrupt as stop:  # in the loop or while its results are written: a valid partial folder
             if folder is not None:
                 with deferred_signals():
@@ -144,7 +145,33 @@ def _metrics(sim, stats: LoopStats, controller, compute_metrics, reference: bool
     m["filter_updates"] = getattr(controller, "updates", 0)
     filt = getattr(controller, "filter", None)
     m["degenerate_steps"] = int(getattr(filt, "degenerate_steps", 0)) if filt is not None else 0
+    m.update(spread_metrics(getattr(controller, "factor_spreads", None)))
     return m
+
+
+#: a factor whose spread over the particles stays under this (nats) barely moves the weights
+SPREAD_THRESHOLD = 0.1
+
+
+def spread_metrics(spreads: Sequence[tuple[float, dict[str, float]]] | None) -> dict[str, float]:
+    """Per factor of the filter's weight update, over the run's updates: the median, 90th
+    percentile and largest spread over the particles (nats, :func:`inference.base.factor_spread`)
+    and the share of updates in which it exceeded :data:`SPREAD_THRESHOLD`.
+
+    >>> spread_metrics([(0.0, {"input": 0.0}), (0.1, {"input": 0.5})])["spread_input_over_0.1"]
+    0.5
+    """
+    if not spreads:
+        return {}
+    kinds = sorted({k for _, d in spreads for k in d})
+    out: dict[str, float] = {}
+    for k in kinds:
+        v = np.array([d[k] for _, d in spreads if k in d], dtype=float)
+        out[f"spread_{k}_median"] = float(np.median(v))
+        out[f"spread_{k}_p90"] = float(np.percentile(v, 90))
+        out[f"spread_{k}_max"] = float(v.max())
+        out[f"spread_{k}_over_{SPREAD_THRESHOLD:g}"] = float(np.mean(v > SPREAD_THRESHOLD))
+    return out
 
 
 def _run_quiet(spec: RunSpec) -> dict[str, Any]:

@@ -60,11 +60,13 @@ def _png(fig) -> bytes:
 
 
 def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, config: dict, complete: bool,
-              shapes: list[tuple[float, np.ndarray]] | None = None, plots: bool = True) -> Path:
+              shapes: list[tuple[float, np.ndarray]] | None = None, plots: bool = True,
+              spreads: list[tuple[float, dict[str, float]]] | None = None) -> Path:
     """Write the run folder (see the module docstring), ``config.json`` last; ``shapes`` (the
     controller's shape state over time) adds ``shape.png`` and ``shape_time``/``shape`` arrays;
     ``plots=False`` (an interrupted run, which must end at once) draws no PNGs and stores
-    ``trajectory.npz`` uncompressed."""
+    ``trajectory.npz`` uncompressed. ``spreads`` (each filter update's factor spreads over the
+    particles) adds ``factor_spread.png`` and the arrays ``spread_time`` and ``spread_<factor>``."""
     folder.mkdir(parents=True, exist_ok=True)
     if metrics is not None:
         payload = metrics if isinstance(metrics, dict) else metrics.as_dict()
@@ -73,16 +75,45 @@ def write_run(folder: Path, sim: SnakeSim, metrics: RunMetrics | dict | None, co
     if shapes:
         arrays["shape_time"] = np.array([t for t, _ in shapes])
         arrays["shape"] = np.stack([s for _, s in shapes])
+    if spreads:
+        arrays["spread_time"] = np.array([t for t, _ in spreads])
+        for kind in sorted({k for _, d in spreads for k in d}):
+            arrays[f"spread_{kind}"] = np.array([d.get(kind, np.nan) for _, d in spreads])
     if arrays:
         buf = io.BytesIO()
         (np.savez_compressed if plots else np.savez)(buf, **arrays)  # an interrupted run is not kept waiting
         write_bytes_atomic(folder / "trajectory.npz", buf.getvalue())
     if plots and "time" in arrays:
         _plot_run(folder, sim, arrays, config, shapes)
+        if spreads:
+            _plot_spreads(folder, arrays, config)
     elif not plots:
         config = {**config, "plots": "not drawn: the run was interrupted (trajectory.npz holds the data)"}
     write_text_atomic(folder / "config.json", json.dumps({**config, "complete": complete}, indent=1))
     return folder
+
+
+def _plot_spreads(folder: Path, arrays: dict[str, np.ndarray], config: dict) -> None:
+    """``factor_spread.png``: each factor's spread over the particles at every filter update (nats);
+    a factor that stays near zero does not move the weights."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3))
+    t = arrays["spread_time"]
+    for key in sorted(k for k in arrays if k.startswith("spread_") and k != "spread_time"):
+        ax.plot(t, np.maximum(arrays[key], 1e-6), lw=0.8, label=key.removeprefix("spread_"))
+    ax.axhline(0.1, color="0.6", lw=0.6, ls="--")
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("spread over particles (nats)")
+    ax.set_title(f"{config.get('controller', '')}: how much each factor moves the weights")
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    write_bytes_atomic(folder / "factor_spread.png", _png(fig))
+    plt.close(fig)
 
 
 def _plot_run(folder: Path, sim: SnakeSim, arrays: dict[str, np.ndarray], config: dict,

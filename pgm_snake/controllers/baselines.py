@@ -125,6 +125,8 @@ class HeadFilterController(GaitController):
         model = head_filter_model(self.avoid, RandomWalk(tuple(self.dynamics_sigma)))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,
                                      params=self.params)
+        self.filter.record_factors = True
+        self.factor_spreads: list[tuple[float, dict[str, float]]] = []
         self.filter.init(Prior(torch.tensor([[self.gait.amplitude, 0.0]]), torch.tensor([[0.05, 0.05]])))
         self.fitter = ShapeFitter(robot.n_joints, omega=self.gait.omega)
         self.fitter.add(observation.time, observation.joint_angles)
@@ -152,6 +154,8 @@ class HeadFilterController(GaitController):
         est = self.filter.step(q_head, surroundings_from(observation))
         self.last_estimate = est
         self.updates += 1
+        if "factor_spread" in est.info:
+            self.factor_spreads.append((observation.time, est.info["factor_spread"]))
         self.head_history.append((observation.time, est.state[0].numpy().astype(float)))
         t = observation.time
         self.shape = np.stack([self._head_at(t - l * self.lag) for l in range(self.n_joints)])

@@ -155,6 +155,8 @@ class BayesianController(GaitController):
                                          measurement=s.measurement, params=self.density_params(geometry), device=self.device,
                                          fused=s.fused)
             self._params = self.density_params(geometry)
+        self.filter.record_factors = True  # each update's factor spreads (the generic step records them)
+        self.factor_spreads: list[tuple[float, dict[str, float]]] = []
         L = robot.n_joints
         prior = Prior(torch.as_tensor(self.shape, dtype=torch.float32),
                       torch.as_tensor(np.tile(s.prior_std, (L, 1)), dtype=torch.float32))
@@ -175,6 +177,8 @@ class BayesianController(GaitController):
         est = self.filter.step(None if q is None else torch.as_tensor(q, dtype=torch.float32), surroundings_from(observation))
         self.last_estimate = est
         self.updates += 1
+        if "factor_spread" in est.info:
+            self.factor_spreads.append((observation.time, est.info["factor_spread"]))
         if self.record:
             self.estimates.append((observation.time, est.particles.detach().cpu().clone(), est.log_weights.detach().cpu().clone()))
         self.shape = est.state.detach().cpu().numpy().astype(float)
