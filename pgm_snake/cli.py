@@ -169,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["local", "ray"], default="local",
                    help="local processes (default) or Ray tasks on RAY_ADDRESS's cluster or a local Ray ([cluster] extra)")
     p.add_argument("--out", default=None, help="folder for runs.json, summary.json, table.md (default runs/compare-<scene>)")
+    p.add_argument("--ablate", action="store_true",
+                   help="also run every controller with the obstacles hidden from it, and report collisions seen / hidden")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     from pgm_snake.reproduce import EXPERIMENTS
@@ -487,12 +489,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     check_output_folder(folder)
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
-                          progress=not args.no_progress, engine=args.engine)
+                          progress=not args.no_progress, engine=args.engine, ablate=args.ablate)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130
     print(f"{', '.join(args.controllers)} on {args.scene} with {args.robot}, {args.seeds} seeds (mean ± 95 % CI)")
     print(format_table(rows, markdown=False))
+    if args.ablate:
+        from pgm_snake.experiments import format_ablation
+
+        print("\nobstacle ablation (the controllers with the obstacles hidden from them):")
+        print(format_ablation(rows))
     print(f"wrote {folder}/: table.md summary.json runs.json, and each run in runs/")
     return 0
 

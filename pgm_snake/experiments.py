@@ -55,11 +55,39 @@ class RunSpec:
     particles: int | None = None
     params: dict[str, float] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
+    hide_obstacles: bool = False  # the ablation: the physics keeps the obstacles, the controller never sees them
 
     def label(self) -> str:
         """A name for the run's folder, safe as one path component (``decbc-peg-array-acm-r5-seed0``)."""
         n = f"n{self.particles}" if self.particles else ""
-        return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"seed{self.seed}")
+        return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"seed{self.seed}",
+                         "obstacles-hidden" if self.hide_obstacles else "")
+
+
+class ObstaclesHidden:
+    """A controller that sees every observation without its obstacles (the robot and the physics
+    keep them): the ablation that shows whether a controller's obstacle terms change what it does.
+    Everything else is the wrapped controller's."""
+
+    def __init__(self, controller: Any):
+        self.controller = controller
+
+    @staticmethod
+    def _hidden(obs: Any) -> Any:
+        from dataclasses import replace
+
+        return replace(obs, objects=tuple(o for o in obs.objects if o.kind != "obstacle"))
+
+    def reset(self, robot: Any, observation: Any) -> None:
+        self.controller.reset(robot, self._hidden(observation))
+
+    def act(self, observation: Any) -> Any:
+        return self.controller.act(self._hidden(observation))
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "controller":
+            raise AttributeError(name)
+        return getattr(self.controller, name)
 
 
 def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
@@ -112,6 +140,8 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         if controller is None:
             controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
                                          **spec.settings)
+        if spec.hide_obstacles:
+            controller = ObstaclesHidden(controller)
         stats = LoopStats()
         try:
             run_loop(sim, controller, seconds, reset_seed=spec.seed, progress=progress, stats=stats, on_step=on_step)
@@ -362,26 +392,81 @@ def format_table(rows: Sequence[dict[str, Any]], by: str = "controller", markdow
 
 def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 10, robot: str = "acm-r5",
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
-            progress: bool = True, engine: str = "local") -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            progress: bool = True, engine: str = "local", ablate: bool = False) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
-    kept in ``out/runs/`` as it completes, and a comparison started again resumes from them."""
+    kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
+
+    With ``ablate``, every controller also runs each seed with the obstacles hidden from it
+    (:class:`ObstaclesHidden`); its row then gains ``collisions_seen_over_hidden``, the ratio of its
+    mean collisions seeing the obstacles to those with them hidden, with a 95 % bootstrap
+    interval over the seeds (:func:`collision_ratio`), and ``table.md`` a second table of them."""
     for c in controllers:
         make_controller(c, particles=particles if c not in ("serpenoid", "scc") else None)  # fail early on bad names
     folder = check_output_folder(out) if out is not None else None
-    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None)
-             for c in controllers for seed in range(seeds)]
+    hidden = (False, True) if ablate else (False,)
+    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None, hide_obstacles=h)
+             for c in controllers for h in hidden for seed in range(seeds)]
     runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None, engine=engine)
     for spec, r in zip(specs, runs, strict=True):
         r["controller"] = spec.controller
         r["seed"] = spec.seed
-    rows = summarise(runs)
+        r["obstacles_hidden"] = spec.hide_obstacles
+    seen = [r for r in runs if not r["obstacles_hidden"]]
+    rows = summarise(seen)
+    if ablate:
+        for row in rows:
+            c = row["controller"]
+            a = {r["seed"]: r.get("unexpected_collisions") for r in seen if r["controller"] == c}
+            b = {r["seed"]: r.get("unexpected_collisions") for r in runs if r["obstacles_hidden"] and r["controller"] == c}
+            blind = summarise([r for r in runs if r["obstacles_hidden"] and r["controller"] == c])[0]
+            row["obstacles_hidden"] = {m: blind[m] for m, _, _ in METRICS}
+            row["collisions_seen_over_hidden"] = collision_ratio([a[k] for k in sorted(a)], [b[k] for k in sorted(a)])
     if folder is not None:
         write_text_atomic(folder / "runs.json", json.dumps(runs, indent=1))
         write_text_atomic(folder / "summary.json", json.dumps(rows, indent=1))
         header = f"{', '.join(controllers)} on {scene} with {robot}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
-        write_text_atomic(folder / "table.md", header + format_table(rows) + "\n")
+        text = header + format_table(rows) + "\n"
+        if ablate:
+            text += "\nThe obstacle ablation: each controller with the obstacles hidden from it (the physics keeps them)\n\n"
+            text += format_ablation(rows) + "\n"
+        write_text_atomic(folder / "table.md", text)
     return runs, rows
+
+
+def collision_ratio(seen: Sequence[float | None], hidden: Sequence[float | None], draws: int = 4000,
+                    seed: int = 0) -> dict[str, float]:
+    """``mean(seen) / mean(hidden)`` collisions over paired seeds, with a 95 % percentile bootstrap
+    interval (the seeds resampled together); ``nan`` where the hidden runs have no collision.
+
+    >>> r = collision_ratio([1, 0, 1, 0], [2, 2, 2, 2])
+    >>> r["ratio"], r["low"] <= r["ratio"] <= r["high"]
+    (0.25, True)
+    """
+    pairs = np.array([(a, b) for a, b in zip(seen, hidden, strict=True) if a is not None and b is not None], dtype=float)
+    if len(pairs) == 0 or pairs[:, 1].sum() == 0:
+        return {"ratio": math.nan, "low": math.nan, "high": math.nan, "n": len(pairs)}
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(pairs), (draws, len(pairs)))
+    num, den = pairs[idx, 0].sum(1), pairs[idx, 1].sum(1)
+    boot = np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)
+    low, high = np.nanpercentile(boot, [2.5, 97.5])
+    return {"ratio": float(pairs[:, 0].sum() / pairs[:, 1].sum()), "low": float(low), "high": float(high), "n": len(pairs)}
+
+
+def format_ablation(rows: Sequence[dict[str, Any]]) -> str:
+    """The ablation rows as a markdown table: collisions and success seeing / with the obstacles
+    hidden, and the collision ratio with its interval."""
+    out = ["| controller | collisions seen | collisions hidden | seen / hidden (95 % CI) | success seen | success hidden |",
+           "|---|---|---|---|---|---|"]
+    for row in rows:
+        if "collisions_seen_over_hidden" not in row:
+            continue
+        r, h = row["collisions_seen_over_hidden"], row["obstacles_hidden"]
+        ratio = "-" if math.isnan(r["ratio"]) else f"{r['ratio']:.2f} ({r['low']:.2f}-{r['high']:.2f})"
+        out.append(f"| {row['controller']} | {row['unexpected_collisions']['mean']:.1f} | {h['unexpected_collisions']['mean']:.1f} "
+                   f"| {ratio} | {row['success']['mean']:.0%} | {h['success']['mean']:.0%} |")
+    return "\n".join(out)
 
 
 def default_jobs() -> int:
