@@ -404,6 +404,7 @@ def compile_filter(
     fused: bool | str = False,
     messages: str = "auto",
     message_samples: int = 128,
+    near: str | None = None,
 ) -> CompiledFilter:
     """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
 
@@ -427,7 +428,8 @@ def compile_filter(
     ``messages`` (``distributed``) picks how the inter-link messages (5.17) are computed:
     ``"exact"``, ``"subsample"`` (``message_samples`` sending particles), ``"gaussian"``, or
     ``"auto"`` (exact while links x particles^2 <= 2e6, e.g. 8 links x 500, Gaussian above);
-    ``.factors`` says which.
+    ``.factors`` says which. ``near`` (``"current"`` or ``"predicted"``) sets where the snake
+    input densities look for the obstacles near a link (their ``near`` field; Section 3.2.1).
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -488,6 +490,12 @@ def compile_filter(
         obs = GaussianObservation() if measurement == "gaussian" else BhattacharyyaMeasurement()
         fs = dataclasses.replace(fs, observation=_replace_density(fs.observation, obs))
     fs = _apply_params(model, fs, params)
+    if near is not None:
+        try:
+            fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(near=near))
+                                                      if isinstance(f.density, _GEOMETRIC) else f for f in fs.inputs))
+        except ValueError as err:
+            raise CompileError(str(err)) from None
     snake_inputs = [f for f in fs.inputs if isinstance(f.density, _GEOMETRIC)]
     if snake_inputs:
         geometry = geometry or snake_inputs[0].density.geometry
@@ -565,7 +573,8 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         elif isinstance(f.density, SnakeInput):
             p = f.density
             mnsf = MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach) if backend == "decoupled" else None
-            terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf)))
+            terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
+                                                                    near=p.near, near_margin=p.near_margin)))
             described.append(f"input influence {text} " + ("(3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)"))
         else:
             if backend == "decoupled":
@@ -637,7 +646,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     common = dict(messages=scheme, message_samples=message_samples, coupling=bool(fs.lines),
                   sigma_o=obs.sigma_o if obs is not None else GaussianObservation().sigma_o, sigma_c=sigma_c,
                   geometry=snake.geometry if inp is not None else None,
-                  sigma_a=snake.sigma_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius,
+                  sigma_a=snake.sigma_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius, near=snake.near,
                   resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim)
     if workers == "processes":
         from inference.workers import ProcessDistributedFilter

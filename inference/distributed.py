@@ -41,10 +41,12 @@ from inference.resampling import effective_sample_size, get_resampler, normalise
 from models.densities import (
     RandomWalk,
     attraction_log_factor,
+    check_near,
     default_density_params,
     gaussian_observation,
     inter_link_log_kernel,
     near_obstacles,
+    near_predicted_obstacles,
     repulsion_log_factor,
 )
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
@@ -147,6 +149,7 @@ class DistributedFilter:
         link_index: list[int] | None = None,
         messages: str = "auto",
         message_samples: int = 128,
+        near: str = "current",
     ) -> None:
         positive_int("particles", n_particles)
         positive_int("state_dim", state_dim)
@@ -155,6 +158,8 @@ class DistributedFilter:
         if predictor not in ("body", "local"):
             raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")
         self.predictor = predictor
+        check_near("DistributedFilter", near)
+        self.near = near
         # which of the robot's joints these links are (a worker process hosts one): joint i drives link i+1
         self.link_index = torch.tensor(link_index if link_index is not None else range(len(neighbours)), dtype=torch.long)
         if combine not in ("product", "sum"):
@@ -287,7 +292,10 @@ class DistributedFilter:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
             self.last_input_parts["target"] = terms[-1]
         if objects.obstacles.numel():
-            near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
+            if self.near == "predicted":  # around the links the particles predict (the neighbours of X_{t+1})
+                near = near_predicted_obstacles(xy.transpose(0, 1), objects.obstacles, objects.radii, self.radius)
+            else:
+                near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
             if bool(near.any()) and self.combine == "product":
                 li, ki = near.nonzero(as_tuple=True)  # only the near (link, obstacle) pairs: [P, N]
                 gap = torch.linalg.vector_norm(xy[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]

@@ -164,16 +164,19 @@ class NearPairs:
     input_term = None
     plan: FusedPlan
     _pairs_for: Surroundings | None = None
+    _pairs_x: torch.Tensor | None = None
 
     def _format(self, found: tuple[torch.Tensor, ...] | None):
         raise NotImplementedError
 
-    def _pairs(self, s: Surroundings):
-        if s is self._pairs_for:
+    def _pairs(self, s: Surroundings, x_old: torch.Tensor | None = None):
+        predicted = getattr(self.input_term, "near", "current") == "predicted"
+        if s is self._pairs_for and (not predicted or x_old is self._pairs_x):
             return self._pairs_cache
+        self._pairs_x = x_old
         found = None
         if s.obstacles.numel():
-            li, ki = self.input_term.near_pairs(s)
+            li, ki = self.input_term.near_pairs(s, x_old)
             if li.numel():
                 if s.link_xy.shape[0] != self.plan.links + 1:
                     raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has "
@@ -221,11 +224,13 @@ class FusedStep(NearPairs):
     def _format(self, found: tuple[torch.Tensor, ...] | None) -> tuple[torch.Tensor, torch.Tensor]:
         return self._no_pairs if found is None else self._pad(*([t] for t in found))
 
-    def log_factor(self, x_new: torch.Tensor, observation: torch.Tensor | None, objects: Surroundings | None) -> torch.Tensor:
-        """The new slice's log-factors ``[N]`` for particles ``x_new``, uncompiled (for checks)."""
-        return _log_factor(self.plan, x_new, *self._inputs(observation, objects))
+    def log_factor(self, x_new: torch.Tensor, observation: torch.Tensor | None, objects: Surroundings | None,
+                   x_old: torch.Tensor | None = None) -> torch.Tensor:
+        """The new slice's log-factors ``[N]`` for particles ``x_new`` (drawn from ``x_old``), uncompiled (for checks)."""
+        return _log_factor(self.plan, x_new, *self._inputs(observation, objects, x_old))
 
-    def _inputs(self, observation: torch.Tensor | None, objects: Surroundings | None) -> tuple[torch.Tensor, ...]:
+    def _inputs(self, observation: torch.Tensor | None, objects: Surroundings | None,
+                x_old: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
         """(observation, scalars, pair columns, pairs) of :func:`_step`."""
         plan = self.plan
         q = self._zeros_q if observation is None else observation
@@ -235,7 +240,7 @@ class FusedStep(NearPairs):
             tx, ty = (0.0, 0.0) if s.target is None else s.target.tolist()
             scalars = torch.tensor([hx, hy, float(s.time), tx, ty, float(observation is not None),
                                     float(s.target is not None), travel_heading(s.link_yaw)], dtype=self.dtype, device=self.device)
-            pairs = self._pairs(s)
+            pairs = self._pairs(s, x_old)
         else:  # no objects: the input factor is flat (zero log-factor)
             scalars = torch.tensor([0.0] * 5 + [float(observation is not None), 0.0, 0.0], dtype=self.dtype, device=self.device)
             pairs = self._no_pairs
@@ -245,4 +250,4 @@ class FusedStep(NearPairs):
                  observation: torch.Tensor | None, objects: Surroundings | None):
         noise = torch.randn(x.shape, generator=generator, dtype=self.dtype, device=self.device)
         offsets = torch.rand(self._offsets, generator=generator, dtype=self.dtype, device=self.device)
-        return self._fn(x, log_w, noise, offsets, *self._inputs(observation, objects))
+        return self._fn(x, log_w, noise, offsets, *self._inputs(observation, objects, x))

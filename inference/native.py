@@ -140,7 +140,7 @@ class NativeStep(NearPairs):
         m = self.plan.n * self.plan.links * self.plan.dim
         return self._ws[:m].reshape(self.plan.n, self.plan.links, self.plan.dim).clone(), self._ws[m: m + self.plan.n].clone()
 
-    def _groups(self, s: Surroundings):
+    def _groups(self, s: Surroundings, x_old: torch.Tensor | None = None):
         """The MNSF's groups for this step as a ``_Groups`` (None: no interacting object), from
         :meth:`inference.decoupled.MNSF.groups_for` (which also sets its ``last_groups``)."""
         mnsf = self.input_term.mnsf
@@ -150,7 +150,7 @@ class NativeStep(NearPairs):
         if s.link_xy.shape[0] != self.plan.links + 1:
             raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has "
                              f"{self.plan.links} joints ({self.plan.links + 1} links)")
-        groups, objs, first, pair_obj, pair_a, pair_b, _ = mnsf.groups_for(self.input_term.mask(s), self.plan.links)
+        groups, objs, first, pair_obj, pair_a, pair_b, _ = mnsf.groups_for(self.input_term.mask(s, x_old), self.plan.links)
         if not groups:
             return None
         starts = [0]
@@ -189,9 +189,9 @@ class NativeStep(NearPairs):
             tx, ty = (0.0, 0.0) if s.target is None else s.target.tolist()
             yaw = s.link_yaw.to(torch.float32).contiguous()
             if plan.mnsf:
-                pairs, groups = self._no_pairs, self._groups(s)
+                pairs, groups = self._no_pairs, self._groups(s, x)
             else:
-                pairs, groups = self._pairs(s), None
+                pairs, groups = self._pairs(s, x), None
             t_on = float(s.target is not None)
             clock = float(s.time)
         else:

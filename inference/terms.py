@@ -16,6 +16,7 @@ from models.densities import (
     GaussianObservation,
     attraction_log_factor,
     near_obstacles,
+    near_predicted_obstacles,
     obstacle_repulsion_xy,
 )
 from models.kinematics import SnakeGeometry, link_centres, predicted_pose, travel_heading
@@ -29,9 +30,11 @@ class InputInfluence:
     obstacle factor by the multi-neural-stimulus function (4.19)."""
 
     def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
-                 mnsf=None):
+                 mnsf=None, near: str = "current", near_margin: float = 0.0):
         self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
         self.mnsf = mnsf
+        self.near, self.near_margin = near, near_margin
+        self._mask_x: torch.Tensor | None = None
         #: the last call's parts (``"target"``, ``"obstacles"``: log-factors ``[N]``), for the factor spreads
         self.last_parts: dict[str, torch.Tensor] = {}
         self._mask_for: Surroundings | None = None
@@ -44,16 +47,27 @@ class InputInfluence:
             self._heading, self._heading_for = travel_heading(s.link_yaw), s
         return self._heading
 
-    def mask(self, s: Surroundings) -> torch.Tensor:
-        if self._mask_for is not s:
-            self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
+    def mask(self, s: Surroundings, x_old: torch.Tensor | None = None) -> torch.Tensor:
+        """``[links, K]``: the obstacles near each link, around the links' current centres
+        (``near="current"``) or within ``radius + near_margin`` of the links the previous particles
+        ``x_old`` predict (``near="predicted"``: the proposal then moves them by less than the
+        margin; every form of the step computes this same set before it draws). Computed once per
+        surroundings (and particles)."""
+        if self.near == "predicted" and x_old is None:
+            raise ValueError("the predicted near set needs the previous particles")
+        if self._mask_for is not s or (self.near == "predicted" and self._mask_x is not x_old):
+            if self.near == "predicted":
+                xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, self.geometry), self.geometry)
+                self._mask = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
+            else:
+                self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
             self._pairs = self._mask.nonzero(as_tuple=True)
-            self._mask_for = s
+            self._mask_for, self._mask_x = s, x_old
         return self._mask
 
-    def near_pairs(self, s: Surroundings) -> tuple[torch.Tensor, torch.Tensor]:
-        """(link, obstacle) index pairs of :meth:`mask` (computed once per surroundings)."""
-        self.mask(s)
+    def near_pairs(self, s: Surroundings, x_old: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(link, obstacle) index pairs of :meth:`mask`."""
+        self.mask(s, x_old)
         return self._pairs
 
     def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s: Surroundings | None) -> torch.Tensor:
@@ -71,7 +85,7 @@ class InputInfluence:
             out = attraction_log_factor(dx * dx + dy * dy, self.sigma_a)
         self.last_parts = {"target": out}
         if s.obstacles.numel():
-            mask = self.mask(s)
+            mask = self.mask(s, xo)
             rep = None
             if self.mnsf is not None:
                 rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask)

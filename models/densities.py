@@ -42,6 +42,8 @@ __all__ = [
     "attraction_log_factor",
     "repulsion_log_factor",
     "near_obstacles",
+    "near_predicted_obstacles",
+    "NEAR_MODES",
     "link_constraint",
     "stimulus_propagation",
     "object_link_stimulus",
@@ -60,6 +62,17 @@ __all__ = [
     "THESIS_DENSITIES",
     "SIGMA_C",
 ]
+
+#: where the obstacles that count as near a link are looked for (Section 3.2.1, "we only consider
+#: neighbouring obstacles"): around the links' current centres, or around the links the particles
+#: predict (the neighbours of the sample X_{t+1})
+NEAR_MODES = ("current", "predicted")
+
+
+def check_near(owner: str, near: object) -> None:
+    if near not in NEAR_MODES:
+        raise ValueError(f"{owner} parameter near must be one of {', '.join(NEAR_MODES)}, got {near!r}")
+
 
 #: the coupling std (rad) of neighbouring links' states: the MNSF's link constraint (4.15) and
 #: DisBC's inter-link likelihood (5.9) are the same Gaussian, so they share this one default
@@ -81,8 +94,15 @@ class SnakeInput(ParameterSet):
     radius: float = param(0.5, "m", "distance within which an obstacle counts as near a link (Section 3.2.1)", low=0.0)
     sigma_c: float = param(SIGMA_C, "rad", "std of the MNSF's link constraint (4.15)", low=0.0)
     reach: float = param(0.3, "m", "gap over which the MNSF's stimulus propagation tightens the coupling (4.15)", low=0.0)
+    near_margin: float = param(0.1, "m", "with near='predicted': how far beyond radius the previous particles' predicted "
+                               "links may lie (the proposal moves them)", low=0.0, inclusive=True)
+    near: str = field(default="current", metadata={"numeric": False})
     geometry: Any = field(default=None, metadata={"numeric": False})
     label = "(3.12)-(3.14)"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_near(type(self).__name__, self.near)
 
 
 @dataclass(frozen=True)
@@ -132,9 +152,16 @@ class HeadInput(ParameterSet):
     sigma_r: float = param(SnakeInput().sigma_r, "m", "obstacle repulsion length (3.14)", low=0.0)
     alpha_r: float = param(SnakeInput().alpha_r, "1", "obstacle repulsion scale (3.14)", low=1.0, inclusive=True)
     radius: float = param(SnakeInput().radius, "m", "distance within which an obstacle counts as near the head", low=0.0)
+    near_margin: float = param(SnakeInput().near_margin, "m", "with near='predicted': the margin beyond radius", low=0.0,
+                               inclusive=True)
     avoid_obstacles: bool = field(default=False, metadata={"numeric": False})
+    near: str = field(default="current", metadata={"numeric": False})
     geometry: Any = field(default=None, metadata={"numeric": False})
     label = "(3.13)-(3.14) on the head"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_near(type(self).__name__, self.near)
 
     def log_prob(self, objects: Any, x_new: torch.Tensor, x_old: torch.Tensor) -> torch.Tensor:
         if objects is None:
@@ -143,7 +170,10 @@ class HeadInput(ParameterSet):
         xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry)
         out = target_attraction(xy, objects.target, self.sigma_a)
         if self.avoid_obstacles and objects.obstacles.numel():
-            mask = near_obstacles(objects.link_xy[:1], objects.obstacles, objects.radii, self.radius)
+            if self.near == "predicted":  # the obstacles near any particle's predicted head
+                mask = near_predicted_obstacles(xy[:, :1], objects.obstacles, objects.radii, self.radius + self.near_margin)
+            else:
+                mask = near_obstacles(objects.link_xy[:1], objects.obstacles, objects.radii, self.radius)
             out = out + obstacle_repulsion(xy[:, :1], objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r)
         return out
 
@@ -311,6 +341,27 @@ def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.
         return torch.zeros(link_xy.shape[0], 0, dtype=torch.bool, device=link_xy.device)
     gap = torch.cdist(link_xy, obstacles) - radii[None, :]
     return gap <= radius
+
+
+def near_predicted_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:
+    """``[links, K]`` mask of the obstacles whose edge lies within ``radius`` of *some* particle's
+    predicted centre of each link (``link_xy`` ``[N, links, 2]``): the union over the particles of
+    their neighbours. (3.14) is then evaluated on these pairs for every particle; for a particle
+    whose own link is farther than ``radius`` the factor is at most ``exp(-radius^2 / sigma_r^2) /
+    alpha_r`` from 1 (1.5e-5 at the defaults), so this equals the per-particle neighbour set to
+    within that."""
+    links = link_xy.shape[1]
+    if obstacles.numel() == 0:
+        return torch.zeros(links, 0, dtype=torch.bool, device=link_xy.device)
+    lo = link_xy.reshape(-1, 2).amin(0) - radius - radii.max()
+    hi = link_xy.reshape(-1, 2).amax(0) + radius + radii.max()
+    inside = ((obstacles >= lo) & (obstacles <= hi)).all(-1)  # a box around every predicted link first
+    mask = torch.zeros(links, obstacles.shape[0], dtype=torch.bool, device=link_xy.device)
+    k = inside.nonzero().flatten()
+    if k.numel():
+        gap = torch.cdist(link_xy.transpose(0, 1), obstacles[k][None].expand(links, -1, -1)).amin(1) - radii[k]  # [links, K']
+        mask[:, k] = gap <= radius
+    return mask
 
 
 def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, mask: torch.Tensor,

@@ -171,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder for runs.json, summary.json, table.md (default runs/compare-<scene>)")
     p.add_argument("--ablate", action="store_true",
                    help="also run every controller with the obstacles hidden from it, and report collisions seen / hidden")
+    p.add_argument("--near", choices=["current", "predicted"], default=None,
+                   help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     from pgm_snake.reproduce import EXPERIMENTS
@@ -489,7 +491,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     check_output_folder(folder)
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
-                          progress=not args.no_progress, engine=args.engine, ablate=args.ablate)
+                          progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
+                          settings={"near": args.near} if args.near else None)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130

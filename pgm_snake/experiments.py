@@ -392,7 +392,8 @@ def format_table(rows: Sequence[dict[str, Any]], by: str = "controller", markdow
 
 def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 10, robot: str = "acm-r5",
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
-            progress: bool = True, engine: str = "local", ablate: bool = False) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            progress: bool = True, engine: str = "local", ablate: bool = False,
+            settings: dict[str, Any] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
@@ -400,12 +401,16 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     With ``ablate``, every controller also runs each seed with the obstacles hidden from it
     (:class:`ObstaclesHidden`); its row then gains ``collisions_seen_over_hidden``, the ratio of its
     mean collisions seeing the obstacles to those with them hidden, with a 95 % bootstrap
-    interval over the seeds (:func:`collision_ratio`), and ``table.md`` a second table of them."""
-    for c in controllers:
-        make_controller(c, particles=particles if c not in ("serpenoid", "scc") else None)  # fail early on bad names
+    interval over the seeds (:func:`collision_ratio`), and ``table.md`` a second table of them.
+    ``settings`` go to every filter controller (e.g. ``{"near": "predicted"}``)."""
+    filters = ("bf", "pfc", "cenbc", "decbc", "disbc")
+    settings = dict(settings or {})
+    for c in controllers:  # fail early on bad names and settings
+        make_controller(c, particles=particles if c not in ("serpenoid", "scc") else None, **(settings if c in filters else {}))
     folder = check_output_folder(out) if out is not None else None
     hidden = (False, True) if ablate else (False,)
-    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None, hide_obstacles=h)
+    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None, hide_obstacles=h,
+                     settings=settings if c in filters else {})
              for c in controllers for h in hidden for seed in range(seeds)]
     runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None, engine=engine)
     for spec, r in zip(specs, runs, strict=True):

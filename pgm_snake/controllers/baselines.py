@@ -21,7 +21,7 @@ import torch
 
 from inference.base import Prior, positive_int
 from inference.compile import compile_filter
-from models.densities import RandomWalk, check_density_params
+from models.densities import NEAR_MODES, RandomWalk, check_density_params
 from models.kinematics import travel_heading
 from models.zoo import SNAKE_DYNAMICS, head_filter_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
@@ -103,7 +103,7 @@ class HeadFilterController(GaitController):
 
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
                  dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma, params: dict[str, Any] | None = None,
-                 gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0):
+                 gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0, near: str = "current"):
         super().__init__(gait)
         try:
             positive_int("particles", particles)
@@ -112,6 +112,9 @@ class HeadFilterController(GaitController):
         self.name = name
         self.particles, self.avoid, self.update_period = particles, avoid_obstacles, update_period
         self.dynamics_sigma, self.seed, self.horizon = dynamics_sigma, seed, horizon
+        if near not in NEAR_MODES:
+            raise ControllerError(f"{name}: near must be one of {', '.join(NEAR_MODES)}, got {near!r}")
+        self.near = near
         try:
             self.user_params = check_density_params(params)
         except ValueError as err:
@@ -124,7 +127,7 @@ class HeadFilterController(GaitController):
         self.params = {**scaled_params(self.geometry), **self.user_params}
         model = head_filter_model(self.avoid, RandomWalk(tuple(self.dynamics_sigma)))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,
-                                     params=self.params)
+                                     params=self.params, near=self.near)
         self.filter.record_factors = True
         self.factor_spreads: list[tuple[float, dict[str, float]]] = []
         self.filter.init(Prior(torch.tensor([[self.gait.amplitude, 0.0]]), torch.tensor([[0.05, 0.05]])))

@@ -21,7 +21,7 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
-from models.densities import RandomWalk, check_density_params, default_density_params
+from models.densities import NEAR_MODES, RandomWalk, check_density_params, default_density_params
 from models.kinematics import SnakeGeometry
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
@@ -60,6 +60,7 @@ class BayesianSettings:
     horizon: float = 1.0  # s: how far ahead the kinematic model predicts the links
     seed: int = 0
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
+    near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
 
     def __post_init__(self) -> None:
         try:
@@ -71,6 +72,8 @@ class BayesianSettings:
             raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
         if self.fused not in (False, True, "native", "compiled", "eager"):
             raise ControllerError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {self.fused!r}")
+        if self.near not in NEAR_MODES:
+            raise ControllerError(f"near must be one of {', '.join(NEAR_MODES)}, got {self.near!r}")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -153,7 +156,7 @@ class BayesianController(GaitController):
             self.filter = compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
                                          seed=s.seed, geometry=geometry, dynamics=RandomWalk(tuple(s.dynamics_sigma)),
                                          measurement=s.measurement, params=self.density_params(geometry), device=self.device,
-                                         fused=s.fused)
+                                         fused=s.fused, near=s.near)
             self._params = self.density_params(geometry)
         self.filter.record_factors = True  # each update's factor spreads (the generic step records them)
         self.factor_spreads: list[tuple[float, dict[str, float]]] = []
