@@ -44,6 +44,7 @@ from models.densities import (
     GaussianObservation,
     HeadInput,
     RandomWalk,
+    ReflectedRandomWalk,
     SnakeInput,
 )
 from models.errors import FamilyError, GraphError
@@ -361,11 +362,11 @@ def _layout(model: DBN, roles: ModelRoles, fs: SliceFactors, geometry: SnakeGeom
         event = declared
     elif snake and plate is not None:
         event = (2,)
-    elif snake or isinstance(fs.dynamics.density, RandomWalk) and plate is None and geometry is not None:
+    elif snake or isinstance(fs.dynamics.density, (RandomWalk, ReflectedRandomWalk)) and plate is None and geometry is not None:
         if geometry is None:
             raise CompileError(f"{model.name}: a joint state without a plate of links needs geometry=SnakeGeometry(...)")
         event = (geometry.n_joints, 2)
-    elif isinstance(fs.dynamics.density, RandomWalk) and not isinstance(fs.dynamics.density.sigma, float):
+    elif isinstance(fs.dynamics.density, (RandomWalk, ReflectedRandomWalk)) and not isinstance(fs.dynamics.density.sigma, float):
         event = (len(fs.dynamics.density.sigma),)
     else:
         event = ()
@@ -394,8 +395,8 @@ def compile_filter(
     device: str | torch.device = "cpu",
     dtype: torch.dtype = torch.float32,
     geometry: SnakeGeometry | None = None,
-    dynamics: RandomWalk | None = None,
-    proposal: RandomWalk | None = None,
+    dynamics: RandomWalk | ReflectedRandomWalk | None = None,
+    proposal: RandomWalk | ReflectedRandomWalk | None = None,
     measurement: str | None = None,
     params: Mapping[str, Any] | None = None,
     check: bool = True,
@@ -462,8 +463,9 @@ def compile_filter(
     if geometry is not None and not isinstance(geometry, SnakeGeometry):
         raise CompileError(f"geometry must be a models.kinematics.SnakeGeometry, got {type(geometry).__name__}")
     for what, rw in (("dynamics", dynamics), ("proposal", proposal)):
-        if rw is not None and not isinstance(rw, RandomWalk):
-            raise CompileError(f"{what}= takes a models.densities.RandomWalk; attach any other density to the model")
+        if rw is not None and not isinstance(rw, (RandomWalk, ReflectedRandomWalk)):
+            raise CompileError(f"{what}= takes a models.densities.RandomWalk or ReflectedRandomWalk; attach any other density "
+                               f"to the model")
     roles = model_roles(model)
     if backend == "distributed":
         if roles.plate is None:
@@ -534,7 +536,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
 
     def sampler(f: Factor):
         if f.form == "toolkit":
-            if not isinstance(f.density, RandomWalk):
+            if not isinstance(f.density, (RandomWalk, ReflectedRandomWalk)):
                 raise CompileError(f"{f.family}: the filters draw from a random walk or a distribution, not {type(f.density).__name__}")
             return f.density
         try:
@@ -617,11 +619,12 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
         if f is None:
             return None
         if not isinstance(f.density, cls):
+            names = " or ".join(c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,)))
             raise CompileError(f"the distributed backend evaluates the {what} per link in closed form with "
-                               f"{cls.__name__}; {f.family} has {f.describe().split(': ', 1)[1]}")
+                               f"{names}; {f.family} has {f.describe().split(': ', 1)[1]}")
         return f.density
 
-    dyn = need(fs.dynamics, RandomWalk, "transition")
+    dyn = need(fs.dynamics, (RandomWalk, ReflectedRandomWalk), "transition")
     if fs.proposal is not None:
         raise CompileError("the distributed backend's proposal is each link's dynamics; drop the proposal or use sis")
     obs = need(fs.observation, GaussianObservation, "observation")

@@ -332,6 +332,8 @@ class DistributedFilter:
             raise RuntimeError("distributed: call init(prior) before step()")
         x_old = self.particles
         x_new = x_old + self._randn((self.n, self.D)) * torch.as_tensor(self.proposal.sigma, dtype=self.dtype, device=self.device)
+        if hasattr(self.proposal, "fold"):  # a reflected random walk: kept inside its box
+            x_new = self.proposal.fold(x_new)
         if observation is not None:
             q = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
             if q.shape != (self.L, self.D):

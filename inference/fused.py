@@ -80,6 +80,8 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
     parts: dict = {}
     if resampler not in (systematic, stratified):
         return None, f"resampler {getattr(resampler, '__name__', resampler)!r} (fused: systematic or stratified)"
+    if hasattr(proposal, "fold"):
+        return None, f"the proposal {type(proposal).__name__} reflects at bounds (no fused form yet)"
     sigma = proposal.sigma
     if not isinstance(sigma, (int, float)) and len(tuple(sigma)) not in (1, dim):
         return None, f"proposal sigma {sigma!r} does not match the state dimension {dim}"

@@ -33,6 +33,7 @@ from models.parameters import ParameterSet, param
 
 __all__ = [
     "RandomWalk",
+    "ReflectedRandomWalk",
     "bhattacharyya_gaussian",
     "shape_likelihood",
     "gaussian_observation",
@@ -265,6 +266,57 @@ class RandomWalk(ParameterSet):
     def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, event_dims: int = 2) -> torch.Tensor:
         """Summed over the last ``event_dims`` axes (2 for ``[N, L, D]``, 1 for per-link ``[L, N, D]``)."""
         lp = Normal(x_old, self._scale(x_old)).log_prob(x_new)
+        return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
+
+
+@dataclass(frozen=True)
+class ReflectedRandomWalk(ParameterSet):
+    """The random walk (3.11) kept inside a box: each component ``x + N(0, sigma^2)`` reflected at
+    its bounds ``[low, high]`` (rad), so that the particles stay in the range the gait can command
+    (issue 12: the amplitude otherwise drifts past the gait's cap). Its density is the sum of the
+    Gaussian's reflected images; as both dynamics and proposal it cancels from the weights.
+
+    >>> rw = ReflectedRandomWalk((0.1, 0.1), (0.2, -0.5), (0.6, 0.5))
+    >>> [round(v, 4) for v in rw.fold(torch.tensor([0.7, -0.6])).tolist()]
+    [0.5, -0.4]
+    """
+
+    sigma: tuple[float, ...] = param((0.02, 0.04), "rad", "random-walk std per step, per component", low=0.0)
+    low: tuple[float, ...] = param((0.2, -0.5), "rad", "lower bound per component")
+    high: tuple[float, ...] = param((0.6, 0.5), "rad", "upper bound per component")
+    label = "(3.11), reflected"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not (len(self.sigma) == len(self.low) == len(self.high)) or any(h <= lo for lo, h in zip(self.low, self.high, strict=True)):
+            raise ValueError(f"ReflectedRandomWalk needs one sigma, low and high per component with low < high; got "
+                             f"{self.sigma}, {self.low}, {self.high}")
+
+    def _box(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        lo = torch.as_tensor(self.low, dtype=like.dtype, device=like.device)
+        return lo, torch.as_tensor(self.high, dtype=like.dtype, device=like.device) - lo
+
+    def fold(self, y: torch.Tensor) -> torch.Tensor:
+        """``y`` reflected into the box, per component (any number of reflections)."""
+        lo, width = self._box(y)
+        z = torch.remainder(y - lo, 2 * width)
+        return lo + torch.where(z > width, 2 * width - z, z)
+
+    def sample(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+        return self.fold(x + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device))
+
+    def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, event_dims: int = 2, images: int = 3) -> torch.Tensor:
+        """The reflected walk's log-density (the Gaussian's images at ``2 k w +- (x_old - low)``,
+        ``|k| <= images``), summed over the last ``event_dims`` axes."""
+        lo, width = self._box(x_old)
+        s = torch.as_tensor(self.sigma, dtype=x_old.dtype, device=x_old.device)
+        terms = []
+        for k in range(-images, images + 1):
+            for sign in (1.0, -1.0):
+                centre = lo + 2 * k * width + sign * (x_old - lo)
+                terms.append(normal_log_prob(x_new, centre, s))
+        lp = torch.logsumexp(torch.stack(terms), dim=0)
         return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 

@@ -23,7 +23,7 @@ True
 from __future__ import annotations
 
 from models.dbn import DBN
-from models.densities import GaussianObservation, HeadInput, RandomWalk
+from models.densities import GaussianObservation, HeadInput, RandomWalk, ReflectedRandomWalk
 from models.errors import ModelSpecError
 from models.zoo.snake import attach_snake_densities
 from models.zoo.thesis import thesis_model
@@ -48,7 +48,7 @@ def controller_model(name: str, n_joints: int) -> DBN:
     return base.resized(l=n_joints, name=f"DisBC (Fig. 5.1, {n_joints} links)")  # type: ignore[union-attr]
 
 
-def head_filter_model(avoid_obstacles: bool, dynamics: RandomWalk) -> DBN:
+def head_filter_model(avoid_obstacles: bool, dynamics: RandomWalk | ReflectedRandomWalk) -> DBN:
     """The baselines' model (BF, PFC; Section 4.3.1): CenBC's graph (Fig. 3.1) over the head joint's
     shape ``[1, 2]`` alone, with the head input density (:class:`models.densities.HeadInput`;
     PFC's avoids obstacles) and the Gaussian observation of Section 5.2.3.

@@ -21,14 +21,15 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
-from models.densities import NEAR_MODES, RandomWalk, check_density_params, default_density_params
+from models.densities import NEAR_MODES, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
 from models.kinematics import SnakeGeometry
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
-__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from", "BAYESIAN"]
+__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
+           "BAYESIAN", "gait_dynamics"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -61,6 +62,7 @@ class BayesianSettings:
     seed: int = 0
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
     near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
+    reflect: bool = False  # keep the particles inside the gait's range (a reflected random walk, issue 12)
 
     def __post_init__(self) -> None:
         try:
@@ -98,6 +100,14 @@ def geometry_for(robot: Robot, gait: GaitSettings, horizon: float) -> SnakeGeome
     link = float(link) if link else base.link_length
     return SnakeGeometry(n_joints=robot.n_joints, link_length=link, omega=gait.omega, beta=gait.beta, horizon=horizon,
                          speed_gain=base.speed_gain * link / base.link_length)
+
+
+def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool) -> RandomWalk | ReflectedRandomWalk:
+    """The shape state's random walk; with ``reflect`` kept inside the range the gait commands
+    (amplitude ``[min_amplitude, max_amplitude]``, offset ``[-max_offset, max_offset]``)."""
+    if not reflect:
+        return RandomWalk(tuple(sigma))
+    return ReflectedRandomWalk(tuple(sigma), (gait.min_amplitude, -gait.max_offset), (gait.max_amplitude, gait.max_offset))
 
 
 def surroundings_from(obs: Observation) -> Surroundings:
@@ -154,7 +164,7 @@ class BayesianController(GaitController):
             self.close()
             model = controller_model(self.name, robot.n_joints)
             self.filter = compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
-                                         seed=s.seed, geometry=geometry, dynamics=RandomWalk(tuple(s.dynamics_sigma)),
+                                         seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
                                          measurement=s.measurement, params=self.density_params(geometry), device=self.device,
                                          fused=s.fused, near=s.near)
             self._params = self.density_params(geometry)
