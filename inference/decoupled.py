@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
-from models.densities import link_constraint, repulsion_log_factor, stimulus_propagation
+from models.densities import link_constraint, object_link_stimulus, stimulus_propagation
 from models.kinematics import SnakeGeometry
 
 __all__ = ["InteractionGroup", "group_interactions", "MNSF"]
@@ -125,7 +125,7 @@ class MNSF:
         objs, first, member = objs.to(dev), first.to(dev), member.to(dev)
         centres, radii = objects.obstacles[objs], objects.radii[objs]  # [K']
         # the object-link stimulus of each group's first link (4.15): the (3.14) kernel, [N, K']
-        term = repulsion_log_factor(torch.linalg.vector_norm(xy[:, first, :] - centres, dim=-1) - radii, self.sigma_r, self.alpha_r)
+        term = object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r)
         if pair_obj.numel():
             pair_obj, pair_a, pair_b = pair_obj.to(dev), pair_a.to(dev), pair_b.to(dev)
             v = x_new - x_old

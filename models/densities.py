@@ -462,11 +462,11 @@ def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.
     return normal_log_prob(v_next, v, scale.unsqueeze(-1)).sum(-1)
 
 
-def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float, sigma_r: float,
+def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float | torch.Tensor, sigma_r: float,
                          alpha_r: float) -> torch.Tensor:
     """(4.15) "object-link-stimulus" ``p(o^k | v^0)``: a kernel on the relative pose of Fig. 4.5 —
     the (3.14) repulsion of the first link touching the object, from its predicted centre
-    ``link_xy`` ``[N, 2]``."""
+    ``link_xy`` ``[N, 2]`` (or ``[N, K, 2]`` against ``K`` objects ``[K, 2]`` of radii ``[K]``: the MNSF)."""
     return repulsion_log_factor(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, sigma_r, alpha_r)
 
 

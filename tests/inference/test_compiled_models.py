@@ -344,3 +344,18 @@ def test_densities_survive_resizing_and_are_checked_against_the_new_graph():
     assert f.state_shape == (7,)
     pot = next(x for x in big.factors if x.kind == "potential")
     assert len(pot.pairs) == 6
+
+
+def test_pyro_distributions_attach_as_densities_too():
+    """Pyro's distributions are torch distributions: the stochastic-volatility model written with
+    them compiles and gives the torch version's numbers (same seed, same draws)."""
+    dbn = DBN(roles={"y": "observed"}, name="stochastic volatility (pyro)").add("x[t] -> x[t+1]", "x[t] -> y[t]")
+    dbn.density("x[t+1] | x[t]", lambda x, p: pdist.Normal(p.mu + p.phi * (x - p.mu), p.sigma),
+                params={"mu": MU, "phi": PHI, "sigma": SIGMA})
+    dbn.density("y[t] | x[t]", lambda x, p: pdist.Normal(torch.zeros_like(x), torch.exp(x / 2)))
+    a, b = inference.compile(dbn, particles=500, seed=3), inference.compile(sv_model(), particles=500, seed=3)
+    for f in (a, b):
+        f.init(Prior(torch.tensor(MU), torch.tensor(0.5)))
+    for y in (0.3, -1.2, 0.05):
+        ea, eb = a.step(torch.tensor(y)), b.step(torch.tensor(y))
+        torch.testing.assert_close(ea.state, eb.state)
