@@ -27,18 +27,22 @@ def main() -> int:
     ap.add_argument("--horizons", default="0.4,0.7,1.0")
     ap.add_argument("--controllers", default="pfc,cenbc,decbc,disbc")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--reflect", action="store_true", help="the particles kept inside the gait's range (ReflectedRandomWalk)")
+    ap.add_argument("--near", default="current,predicted", help="near sets to try (default current,predicted)")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "results"))
     args = ap.parse_args()
     controllers = args.controllers.split(",")
     rows = []
-    for near in ("current", "predicted"):
+    tag = "-reflect" if args.reflect else ""
+    for near in args.near.split(","):
         for h in (float(v) for v in args.horizons.split(",")):
-            folder = Path("runs") / f"interaction-{args.scene}-{near}-h{h:g}"
+            folder = Path("runs") / f"interaction-{args.scene}-{near}-h{h:g}{tag}"
+            settings = {"near": near, "horizon": h, **({"reflect": True} if args.reflect else {})}
             _, summary = compare(controllers, args.scene, args.seeds, jobs=args.jobs, out=folder, progress=False,
-                                 ablate=True, settings={"near": near, "horizon": h})
+                                 ablate=True, settings=settings)
             for r in summary:
                 ratio = r["collisions_seen_over_hidden"]
-                rows.append({"near": near, "horizon": h, "controller": r["controller"], "ratio": ratio,
+                rows.append({"near": near, "horizon": h, "reflect": args.reflect, "controller": r["controller"], "ratio": ratio,
                              "collisions_seen": r["unexpected_collisions"]["mean"],
                              "collisions_hidden": r["obstacles_hidden"]["unexpected_collisions"]["mean"],
                              "success_seen": r["success"]["mean"], "success_hidden": r["obstacles_hidden"]["success"]["mean"]})
@@ -46,7 +50,8 @@ def main() -> int:
                       f"({ratio['low']:.2f}-{ratio['high']:.2f}) collisions {rows[-1]['collisions_seen']:.1f} / "
                       f"{rows[-1]['collisions_hidden']:.1f}, success {rows[-1]['success_seen']:.0%} / {rows[-1]['success_hidden']:.0%}",
                       flush=True)
-    lines = [f"# Interaction settings on {args.scene} (a training scene), {args.seeds} seeds each\n",
+    lines = [f"# Interaction settings on {args.scene} (a training scene), {args.seeds} seeds each"
+             f"{', particles kept in the gait range (reflected walk)' if args.reflect else ''}\n",
              "Collisions seeing the obstacles over collisions with them hidden (the physics keeps them), 95 % bootstrap "
              "interval over the paired seeds; success seen / hidden. `python bench/interaction.py` wrote this.\n",
              "| near set | horizon (s) | controller | seen / hidden (95 % CI) | collisions seen | collisions hidden | success seen | success hidden |",
@@ -56,9 +61,9 @@ def main() -> int:
         lines.append(f"| {r['near']} | {r['horizon']:g} | {r['controller']} | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
                      f"{r['collisions_seen']:.1f} | {r['collisions_hidden']:.1f} | {r['success_seen']:.0%} | {r['success_hidden']:.0%} |")
     out = Path(args.out)
-    write_text_atomic(out / "interaction-sweep.md", "\n".join(lines) + "\n")
-    write_text_atomic(out / "interaction-sweep.json", json.dumps(rows, indent=1))
-    print(f"wrote {out / 'interaction-sweep.md'}")
+    write_text_atomic(out / f"interaction-sweep{tag}.md", "\n".join(lines) + "\n")
+    write_text_atomic(out / f"interaction-sweep{tag}.json", json.dumps(rows, indent=1))
+    print(f"wrote {out / f'interaction-sweep{tag}.md'}")
     return 0
 
 
