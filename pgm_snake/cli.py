@@ -93,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--markdown", metavar="PATH", help="also write the table as Markdown to PATH")
     p.add_argument("--json", metavar="PATH", help="also write the rows as JSON to PATH")
 
+    p = sub.add_parser("derive", help="check a derivation step by step on a thesis model (numerically, with counterexamples)")
+    p.add_argument("model", choices=sorted(THESIS_MODELS), metavar="MODEL", help="a thesis model key (pgm-snake models lists them)")
+    p.add_argument("file", help="the derivation: one step per line, '=' or '∝' (or ∝_{vars}) between them, '#' notes")
+    p.add_argument("--reading", choices=["figure", "derivation"], default="derivation")
+    p.add_argument("--t", type=int, default=None, help="the slice t stands for (default 1)")
+    p.add_argument("--draws", type=_positive(int), default=3, help="random distributions per step (default 3)")
+
     p = sub.add_parser("check", help="check one claim on a thesis model")
     p.add_argument("model", choices=sorted(THESIS_MODELS), metavar="MODEL", help="a thesis model key")
     p.add_argument("claim", help="e.g. 'p(X[t+1] | X[0:t]) = p(X[t+1] | X[t])'")
@@ -293,6 +300,22 @@ def _cmd_check(args: argparse.Namespace) -> int:
                    "fails_at": [dict(b) for b in result.failing],
                    "witness": None if w is None else {"path": list(w.path), "text": str(w)}}
         print(f"wrote {write_text_atomic(args.json, json.dumps(payload, indent=1))}")
+    return 0 if result.holds else 1
+
+
+def _cmd_derive(args: argparse.Namespace) -> int:
+    from models.derivation import check_derivation
+    from models.zoo import thesis_model
+
+    path = Path(args.file)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise SystemExit(f"pgm-snake derive: cannot read {path}: {err.strerror or err}") from None
+    model = thesis_model(args.model, args.reading)
+    result = check_derivation(model, text, draws=args.draws, **({"t": args.t} if args.t is not None else {}))
+    print(f"{model.name} ({args.reading} reading): {path}")
+    print(result)
     return 0 if result.holds else 1
 
 
@@ -540,7 +563,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     from pgm_snake.controllers import ControllerError
     from robots.errors import RobotError
 
-    commands = {"verify": _cmd_verify, "check": _cmd_check, "models": _cmd_models, "simulate": _cmd_simulate,
+    commands = {"verify": _cmd_verify, "check": _cmd_check, "derive": _cmd_derive, "models": _cmd_models, "simulate": _cmd_simulate,
                 "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate,
                 "calibrate": _cmd_calibrate}
     try:

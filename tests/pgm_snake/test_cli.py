@@ -165,3 +165,16 @@ def test_calibrate_records_the_straight_pose(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
     cal = Calibration.load(tmp_path / "cal.json")
     assert abs(cal.offsets[1] - 23 * 2 * math.pi / 4096) < 1e-9 and all(abs(o) < 0.01 for o in cal.offsets[2:])
+
+
+def test_derive_checks_a_derivation_file_and_exits_1_when_a_step_fails(tmp_path, capsys):
+    from pgm_snake.cli import main
+
+    good = tmp_path / "good.txt"
+    good.write_text("p(X[t+1] | Q[1:t])\n= sum_{X[t]} (p(X[t+1] | X[t]) p(X[t] | Q[1:t]))   # (3.4)\n")
+    assert main(["derive", "cenbc", str(good)]) == 0
+    assert "holds" in capsys.readouterr().out
+    bad = tmp_path / "bad.txt"
+    bad.write_text("p(X[t+1] | Q[1:t])\n= sum_{X[t]} (p(X[t+1] | X[t]) p(X[t] | Q[1:t-1]))\n")
+    assert main(["derive", "cenbc", str(bad)]) == 1
+    assert "fails at" in capsys.readouterr().out

@@ -1,0 +1,115 @@
+"""Derivations checked step by step (the numeric method): textbook derivations hold, and each
+mutation of them fails with a counterexample that names an assignment and the two values."""
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from models import DBN
+from models.chain_graph import ChainGraph
+from models.derivation import MAX_VARIABLES, check_derivation, parse_derivation
+from models.errors import ClaimError, ClaimSyntaxError
+
+
+def hmm() -> DBN:
+    return DBN(roles={"y": "observed"}, name="HMM").add("x[t] -> x[t+1]", "x[t] -> y[t]")
+
+
+FORWARD = """
+  p(x[t+1] | y[0:t+1])
+  ∝_{x[t+1]} p(y[t+1] | x[t+1]) p(x[t+1] | y[0:t])                             # Bayes' rule
+  = p(y[t+1] | x[t+1]) sum_{x[t]} (p(x[t+1] | x[t]) p(x[t] | y[0:t]))         # marginalisation, Markov
+"""
+
+
+def test_the_hmm_forward_recursion_holds():
+    r = check_derivation(hmm(), FORWARD, t=2)
+    assert r.holds and len(r.steps) == 2 and r.variables == 8
+
+
+@pytest.mark.parametrize("mutation, what", [
+    ("p(x[t] | y[0:t])", "p(x[t] | y[0:t-1])"),               # a conditioning variable dropped
+    ("p(x[t+1] | x[t])", "p(x[t+1] | x[t-1])"),               # a time index shifted
+    ("p(y[t+1] | x[t+1]) sum", "p(y[t+1] | x[t+1]) p(y[t+1] | x[t+1]) sum"),  # a factor duplicated
+])
+def test_each_mutation_of_the_forward_recursion_fails_with_a_counterexample(mutation, what):
+    r = check_derivation(hmm(), FORWARD.replace(mutation, what), t=2)
+    assert not r.holds
+    bad = next(s for s in r.steps if not s.holds)
+    assert bad.counterexample and bad.values and bad.values[0] != pytest.approx(bad.values[1])
+    assert "fails at" in str(bad)
+
+
+def test_bayes_rule_holds_and_the_swapped_quotient_fails():
+    bayes = "p(x[t] | y[t])\n= p(y[t] | x[t]) p(x[t]) / p(y[t])"
+    assert check_derivation(hmm(), bayes, t=1).holds
+    swapped = "p(x[t] | y[t])\n= p(y[t]) / (p(y[t] | x[t]) p(x[t]))"
+    assert not check_derivation(hmm(), swapped, t=1).holds
+
+
+def test_the_particle_filter_weight_recursion_holds_and_its_mutation_fails():
+    pf = """
+      p(x[0:t+1] | y[0:t+1])
+      ∝_{x[0:t+1]} p(x[0:t] | y[0:t]) p(x[t+1] | x[t]) p(y[t+1] | x[t+1])
+    """
+    assert check_derivation(hmm(), pf, t=2).holds
+    assert not check_derivation(hmm(), pf.replace("p(y[t+1] | x[t+1])", "p(y[t+1] | x[t])"), t=2).holds
+
+
+def test_the_lwf_factorisation_of_a_small_chain_graph():
+    g = ChainGraph(directed=[("a", "b"), ("d", "c")], undirected=[("b", "c")])
+    assert check_derivation(g, "p(a, b, c, d)\n= p(a) p(d) p(b, c | a, d)").holds
+    r = check_derivation(g, "p(a, b, c, d)\n= p(a) p(d) p(b | a) p(c | d)")  # the line's coupling ignored
+    assert not r.holds and set(r.steps[0].counterexample) == {"a", "b", "c", "d"}
+
+
+def test_proportional_in_named_variables_only():
+    # p(x | y) is proportional to p(y | x) p(x) as a function of x, not as a function of y
+    assert check_derivation(hmm(), "p(x[t] | y[t])\n∝_{x[t]} p(y[t] | x[t]) p(x[t])", t=1).holds
+    r = check_derivation(hmm(), "p(x[t] | y[t])\n∝_{y[t]} p(y[t] | x[t]) p(x[t])", t=1)
+    assert not r.holds and "ratio" in r.steps[0].detail
+
+
+def test_a_constant_and_an_integral():
+    assert check_derivation(hmm(), "p(x[t+1])\n= int p(x[t+1] | x[t]) p(x[t]) d x[t]", t=1).holds
+    assert check_derivation(hmm(), "k_c p(x[t])\n∝ p(x[t])", t=1).holds
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.data())
+def test_on_random_chain_graphs_the_lwf_factorisation_holds_and_dropping_a_parent_fails(data):
+    n = data.draw(st.integers(3, 7))
+    comp = data.draw(st.lists(st.integers(0, 3), min_size=n, max_size=n))  # each node's chain component (ordered)
+    names = [f"v{i}" for i in range(n)]
+    directed, undirected = [], []
+    for i in range(n):
+        for j in range(n):
+            if comp[i] < comp[j] and data.draw(st.booleans()):
+                directed.append((names[i], names[j]))
+            elif comp[i] == comp[j] and i < j and data.draw(st.booleans()):
+                undirected.append((names[i], names[j]))
+    g = ChainGraph(nodes=names, directed=directed, undirected=undirected)
+    factors = []
+    for c in g.chain_components():
+        pa = sorted({p for v in c for p in g.parents(v)} - set(c))
+        factors.append((sorted(c), pa))
+    rhs = " ".join(f"p({', '.join(c)} | {', '.join(pa)})" if pa else f"p({', '.join(c)})" for c, pa in factors)
+    assert check_derivation(g, f"p({', '.join(names)})\n= {rhs}").holds
+    with_parents = [(c, pa) for c, pa in factors if pa]
+    if with_parents:
+        c, pa = with_parents[0]
+        dropped = rhs.replace(f"p({', '.join(c)} | {', '.join(pa)})",
+                              f"p({', '.join(c)} | {', '.join(pa[1:])})" if len(pa) > 1 else f"p({', '.join(c)})")
+        assert not check_derivation(g, f"p({', '.join(names)})\n= {dropped}").holds
+
+
+def test_malformed_steps_and_large_unrollings_are_refused():
+    with pytest.raises(ClaimSyntaxError, match="expected"):
+        parse_derivation("p(x[t] | y[t])\n= p(y[t] | x[t]")
+    with pytest.raises(ClaimSyntaxError, match="'=' or '∝'"):
+        parse_derivation("p(x[t])\np(x[t])")
+    with pytest.raises(ClaimError, match="at least two lines"):
+        parse_derivation("p(x[t])")
+    big = DBN(plates={"l": 4}).add("x[t,l] -> x[t+1,l]")
+    with pytest.raises(ClaimError, match=f"limited to {MAX_VARIABLES}"):
+        check_derivation(big, "p(x[t+5,1])\n= p(x[t+5,1])", t=1)
