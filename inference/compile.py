@@ -550,6 +550,12 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         except FamilyError as err:
             raise CompileError(str(err)) from None
 
+    def given(kind: str, text: str) -> None:
+        """A callable the caller passed in place of the model's factor ``kind`` (``densities=``)."""
+        fn = densities.pop(kind)
+        terms.append(WeightTerm(f"{kind} {text} (given)", fn))
+        described.append(f"{kind} {text}: {type(fn).__name__} (given)")
+
     prop_factor = fs.proposal or fs.dynamics
     proposal = sampler(prop_factor)
     if fs.proposal is None:
@@ -569,15 +575,13 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         s = roles.input_offset
         text = f"p({o}[t{'+' + str(s) if s else ''}] | {', '.join(str(p) for p in f.parents)})"
         if "input" in densities:
-            fn = densities.pop("input")
-            terms.append(WeightTerm(f"input {text} (given)", fn))
-            described.append(f"input {text}: {type(fn).__name__} (given)")
+            given("input", text)
         elif isinstance(f.density, SnakeInput):
             p = f.density
             mnsf = MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach) if backend == "decoupled" else None
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
                                                                     near=p.near, near_margin=p.near_margin)))
-            described.append(f"input influence {text} " + ("(3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)"))
+            described.append(f"input influence {text}" + (" (3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)"))
         else:
             if backend == "decoupled":
                 raise CompileError(f"the decoupled backend's MNSF (4.19) is built on the snake input density; "
@@ -588,9 +592,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         f = fs.observation
         text = f"p({q}[t+1] | {x}[t+1])"
         if "observation" in densities:
-            fn = densities.pop("observation")
-            terms.append(WeightTerm(f"observation {text} (given)", fn))
-            described.append(f"observation {text}: {type(fn).__name__} (given)")
+            given("observation", text)
         elif isinstance(f.density, (GaussianObservation, BhattacharyyaMeasurement)):
             terms.append(WeightTerm(f"measurement {text}", Measurement(f.density)))
             described.append(f"measurement {text} {f.density.label}")

@@ -14,3 +14,14 @@ def assert_same_steps(batched, other, objects, links: int, steps: int = 3, seed:
         torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
         torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
     return a, b
+
+
+def native_available() -> bool:
+    """Whether the install built the native step (``inference.native``)."""
+    from inference.native import NativeKernelUnavailable, load_kernel
+
+    try:
+        load_kernel()
+        return True
+    except NativeKernelUnavailable:
+        return False

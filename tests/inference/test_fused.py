@@ -14,11 +14,11 @@ import torch
 import inference
 from inference import CompileError, Prior, Surroundings
 from inference.fused import FusedStep, layout_matrix
-from inference.native import NativeKernelUnavailable, load_kernel
 from models import DBN
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry
 from models.zoo import attach_snake_densities
+from tests.inference.modes import native_available
 
 
 def snake_model(L):
@@ -37,12 +37,6 @@ def scene(L, K=12, seed=0, target=(3.0, 0.5), time=0.37):
                         torch.full((K,), 0.05))
 
 
-def native_available():
-    try:
-        load_kernel()
-        return True
-    except NativeKernelUnavailable:
-        return False
 
 
 needs_native = pytest.mark.skipif(not native_available(), reason="the install could not build the native step (no C compiler)")

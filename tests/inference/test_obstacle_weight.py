@@ -10,10 +10,10 @@ import torch
 
 import inference
 from inference import Prior, Surroundings
-from inference.native import NativeKernelUnavailable, load_kernel
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry, predict_link_local, predict_links
 from models.zoo import controller_model
+from tests.inference.modes import native_available
 
 L, N = 6, 64
 GEO = SnakeGeometry(n_joints=L, horizon=1.0)
@@ -22,12 +22,6 @@ CLEAR = torch.tensor([0.6, -0.3])  # the same amplitude, turning the other way
 BODY = torch.stack([torch.tensor([-GEO.link_length * i, 0.0]) for i in range(L + 1)])
 
 
-def native_available():
-    try:
-        load_kernel()
-        return True
-    except NativeKernelUnavailable:
-        return False
 
 
 def joint_particles():
