@@ -14,8 +14,16 @@ semantics: ``p = prod over chain components tau of p(tau | pa(tau))``, each a no
 Gibbs density over the moral graph of ``tau`` and its parents), evaluates both sides for every
 assignment of their free variables, and reports the assignment and the two values where they
 differ: a counterexample a reader can check by hand. A step that holds for every draw is
-reported as holding numerically. (The structural method of the issue, which names the
-independence each rewrite needs, is not built yet.)
+reported as holding numerically.
+
+Beside it, the structural method (:func:`_structural`) recognises the common rewrites and says
+what each needs of the graph: factors reordered; one density's conditioning set changed
+(``p(A | B)`` to ``p(A | C)`` needs ``A`` independent of the difference given the common part,
+checked by separation, with the witness path when it fails); under ``∝``, densities dropped
+that do not involve the variables named; a density duplicated, dropped once or moved between
+numerator and denominator (wrong). Where it recognises the step, the two verdicts must agree
+(``StepResult.agree``; a hypothesis test checks it on random chain graphs). Other rewrites
+(Bayes' rule, the chain rule, marginalisation) have the numeric verdict only.
 
 >>> from models.dbn import DBN
 >>> hmm = DBN(roles={"y": "observed"}).add("x[t] -> x[t+1]", "x[t] -> y[t]")
@@ -33,7 +41,7 @@ from __future__ import annotations
 import re
 import zlib
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -400,14 +408,24 @@ class StepResult:
     counterexample: dict[str, int] | None = None
     values: tuple[float, float] | None = None
     detail: str = ""
+    structural: Structural | None = None  # None: a rewrite the structural method does not recognise
+
+    @property
+    def agree(self) -> bool | None:
+        """Whether the two methods agree (None where the structural one has no verdict)."""
+        return None if self.structural is None else self.structural.holds == self.holds
 
     def __str__(self) -> str:
         head = f"step {self.index + 1} ({self.relation}{', ' + self.note if self.note else ''}): "
         if self.holds:
-            return head + "holds for every distribution drawn"
-        assign = ", ".join(f"{k}={v}" for k, v in (self.counterexample or {}).items())
-        vals = f": left {self.values[0]:.6g}, right {self.values[1]:.6g}" if self.values else ""
-        return head + f"fails at {assign or 'the empty assignment'}{vals}{' (' + self.detail + ')' if self.detail else ''}"
+            text = head + "holds for every distribution drawn"
+        else:
+            assign = ", ".join(f"{k}={v}" for k, v in (self.counterexample or {}).items())
+            vals = f": left {self.values[0]:.6g}, right {self.values[1]:.6g}" if self.values else ""
+            text = head + f"fails at {assign or 'the empty assignment'}{vals}{' (' + self.detail + ')' if self.detail else ''}"
+        if self.structural is not None:
+            text += f"\n      structurally: {self.structural}"
+        return text
 
 
 @dataclass(frozen=True)
@@ -426,6 +444,103 @@ class DerivationResult:
         lines = [f"{'holds' if self.holds else 'fails'}: {len(self.steps)} steps checked numerically at {where or 'no symbols'} "
                  f"({self.variables} binary variables, {self.draws} random distributions)"]
         return "\n".join([*lines, *(f"  {s}" for s in self.steps)])
+
+
+@dataclass(frozen=True)
+class Structural:
+    """The structural verdict on a step: the rewrite recognised, the independences it needs (as
+    claims on the unrolled nodes), whether the graph grants them, and the witness of one it does not."""
+
+    rewrite: str
+    needs: tuple[str, ...]
+    holds: bool
+    witness: str = ""
+
+    def __str__(self) -> str:
+        needs = "; ".join(self.needs) if self.needs else "nothing"
+        verdict = "holds" if self.holds else f"fails{': ' + self.witness if self.witness else ''}"
+        return f"{self.rewrite}, needs {needs}: {verdict}"
+
+
+def _flat(e: Expr, sign: int = 1) -> list[tuple[int, Expr]] | None:
+    """A product/quotient of densities and constants as (exponent, term) pairs; None if it holds a sum."""
+    if e.kind in ("p", "const", "num"):
+        return [(sign, e)]
+    if e.kind == "prod":
+        out: list[tuple[int, Expr]] = []
+        for a in e.args:
+            part = _flat(a, sign)
+            if part is None:
+                return None
+            out += part
+        return out
+    if e.kind == "div":
+        num, den = _flat(e.args[0], sign), _flat(e.args[1], -sign)
+        return None if num is None or den is None else num + den
+    return None
+
+
+def _p(k: tuple) -> str:
+    return f"p({', '.join(k[2])} | {', '.join(k[3])})" if k[3] else f"p({', '.join(k[2])})"
+
+
+def _structural(g: ChainGraph, ev: _Evaluator, before: Expr, after: Expr, relation: str,
+                propto: tuple[str, ...]) -> Structural | None:
+    """The rewrites recognised: terms reordered; one density's conditioning set changed (it needs
+    the head independent of the difference given the common part); under ``∝``, factors dropped
+    that do not involve the variables named; a density duplicated, dropped once, or moved between
+    numerator and denominator (wrong, unless it is identically 1)."""
+    fa, fb = _flat(before), _flat(after)
+    if fa is None or fb is None:
+        return None
+
+    def key(item: tuple[int, Expr]) -> tuple:
+        sign, e = item
+        if e.kind == "p":
+            return (sign, "p", tuple(sorted(ev.nodes_of(e.head))), tuple(sorted(ev.nodes_of(e.given))))
+        return (sign, e.kind, e.name, e.value)
+
+    one = lambda k: k[1] == "num" and k[3] == 1.0  # noqa: E731 - a factor 1 changes nothing
+    ka, kb = [key(t) for t in fa if not one(key(t))], [key(t) for t in fb if not one(key(t))]
+    only_a, only_b = list(ka), list(kb)
+    for k in ka:
+        if k in only_b:
+            only_b.remove(k)
+            only_a.remove(k)
+    if not only_a and not only_b:
+        return Structural("the same factors", (), True)
+    if relation == "∝" and not only_b:  # factors dropped: each must be free of the variables it is proportional in
+        vary = set(propto) if propto else {v for k in ka if k[1] == "p" for v in (*k[2], *k[3])}
+        bad = [k for k in only_a if k[1] == "p" and vary & {*k[2], *k[3]}]
+        what = "; ".join(f"{_p(k)} free of {', '.join(sorted(vary))}" for k in only_a if k[1] == "p")
+        return Structural("factors dropped under ∝", (what,) if what else (), not bad,
+                          "" if not bad else f"{_p(bad[0])} depends on them")
+    if relation == "=" and not only_a and len(only_b) == 1 and only_b[0] in ka and only_b[0][1] == "p" \
+            and not set(only_b[0][2]) <= set(only_b[0][3]):
+        return Structural(f"{_p(only_b[0])} duplicated", (), False, "a density that is not identically 1 appears once more")
+    if relation == "=" and not only_b and len(only_a) == 1 and only_a[0] in kb and only_a[0][1] == "p":
+        return Structural(f"{_p(only_a[0])} dropped once", (), False, "a density that is not identically 1 appears once less")
+    if len(only_a) == 1 and len(only_b) == 1 and only_a[0][1:] == only_b[0][1:] and only_a[0][0] != only_b[0][0] \
+            and only_a[0][1] == "p" and not set(only_a[0][2]) <= set(only_a[0][3]):
+        return Structural(f"{_p(only_a[0])} moved between numerator and denominator", (), False,
+                          "the two sides then differ by its square")
+    if len(only_a) == 1 and len(only_b) == 1 and only_a[0][1] == only_b[0][1] == "p" and only_a[0][0] == only_b[0][0] \
+            and only_a[0][2] == only_b[0][2]:
+        head, b, c = only_a[0][2], set(only_a[0][3]), set(only_b[0][3])
+        common = sorted(b & c)
+        needs, holds, witness = [], True, ""
+        for extra in (sorted(b - c), sorted(c - b)):
+            if not extra:
+                continue
+            claim = f"{', '.join(head)} _||_ {', '.join(extra)} | {', '.join(common)}" if common else f"{', '.join(head)} _||_ {', '.join(extra)}"
+            needs.append(claim)
+            if not g.separated(list(head), extra, common):
+                holds = False
+                w = g.witness(list(head), extra, common)
+                witness = witness or f"{claim} fails: {w}"
+        return Structural(f"p({', '.join(head)} | ...) conditioned on {', '.join(sorted(c)) or 'nothing'} instead of "
+                          f"{', '.join(sorted(b)) or 'nothing'}", tuple(needs), holds, witness)
+    return None
 
 
 def _compare(relation: str, left: _Factor, right: _Factor, propto_in: tuple[str, ...], rtol: float
@@ -493,10 +608,15 @@ def check_derivation(model: Any, steps: str | Iterable[str] | list[Step], draws:
             if not ok:
                 results[i] = False
                 out[i] = StepResult(i, nxt.relation, str(parsed[i].expr), str(nxt.expr), nxt.note, False, cex, vals, detail)
+    ev = _Evaluator(g, dict(bindings), list(g.nodes), np.ones((1,)), {}, text)  # names only: the structural method
     for i in range(len(parsed) - 1):
+        nxt = parsed[i + 1]
+        propto = tuple(ev.nodes_of(nxt.propto_in)) if nxt.propto_in else ()
+        structural = _structural(g, ev, parsed[i].expr, nxt.expr, nxt.relation, propto)
         if out[i] is None:
-            nxt = parsed[i + 1]
-            out[i] = StepResult(i, nxt.relation, str(parsed[i].expr), str(nxt.expr), nxt.note, True)
+            out[i] = StepResult(i, nxt.relation, str(parsed[i].expr), str(nxt.expr), nxt.note, True, structural=structural)
+        else:
+            out[i] = replace(out[i], structural=structural)  # type: ignore[arg-type]
     return DerivationResult(tuple(out), dict(bindings), len(g.nodes), draws)  # type: ignore[arg-type]
 
 

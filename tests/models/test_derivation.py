@@ -113,3 +113,74 @@ def test_malformed_steps_and_large_unrollings_are_refused():
     big = DBN(plates={"l": 4}).add("x[t,l] -> x[t+1,l]")
     with pytest.raises(ClaimError, match=f"limited to {MAX_VARIABLES}"):
         check_derivation(big, "p(x[t+5,1])\n= p(x[t+5,1])", t=1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_on_random_chain_graphs_the_structural_and_numeric_methods_agree(data):
+    """A step that changes one density's conditioning set: the structural method asks the graph for
+    the independence it needs, the numeric one evaluates both sides; they must agree."""
+    n = data.draw(st.integers(3, 7))
+    comp = data.draw(st.lists(st.integers(0, 3), min_size=n, max_size=n))
+    names = [f"v{i}" for i in range(n)]
+    directed = [(names[i], names[j]) for i in range(n) for j in range(n) if comp[i] < comp[j] and data.draw(st.booleans())]
+    undirected = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if comp[i] == comp[j] and data.draw(st.booleans())]
+    g = ChainGraph(nodes=names, directed=directed, undirected=undirected)
+    head = data.draw(st.sampled_from(names))
+    others = [v for v in names if v != head]
+    b = data.draw(st.lists(st.sampled_from(others), min_size=1, max_size=len(others), unique=True))
+    c = data.draw(st.lists(st.sampled_from(b), max_size=len(b) - 1, unique=True))
+    step = f"p({head} | {', '.join(b)})\n= " + (f"p({head} | {', '.join(c)})" if c else f"p({head})")
+    r = check_derivation(g, step, draws=3)
+    (s,) = r.steps
+    assert s.structural is not None and s.agree, (step, str(r))
+
+
+def test_the_structural_method_names_the_independence_and_its_witness():
+    r = check_derivation(hmm(), "p(x[t+1] | y[0:t])\n= p(x[t+1] | y[t])", t=2)
+    (s,) = r.steps
+    assert not s.holds and s.structural is not None and not s.structural.holds and s.agree
+    assert "x[3] _||_ y[0], y[1] | y[2]" in s.structural.needs[0] and "<-" in s.structural.witness
+    ok = check_derivation(hmm(), "p(x[t+1] | x[0:t], y[0:t])\n= p(x[t+1] | x[t])", t=2)
+    assert ok.holds and ok.steps[0].structural.holds and ok.steps[0].agree
+    dropped = check_derivation(hmm(), "p(y[t] | x[t]) p(x[t]) / p(y[t])\n∝_{x[t]} p(y[t] | x[t]) p(x[t])", t=1)
+    assert dropped.steps[0].structural.rewrite == "factors dropped under ∝" and dropped.steps[0].agree
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.data())
+def test_mutations_of_the_lwf_factorisation_are_detected_by_both_methods(data):
+    """On random chain graphs: the LWF factorisation p(V) = prod p(tau | pa(tau)) with one
+    density's conditioning variable dropped, one density duplicated, or one moved to the
+    denominator; the numeric and structural verdicts agree on every case, and the last two fail."""
+    n = data.draw(st.integers(3, 6))
+    comp = data.draw(st.lists(st.integers(0, 2), min_size=n, max_size=n))
+    names = [f"v{i}" for i in range(n)]
+    directed = [(names[i], names[j]) for i in range(n) for j in range(n) if comp[i] < comp[j] and data.draw(st.booleans())]
+    undirected = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if comp[i] == comp[j] and data.draw(st.booleans())]
+    g = ChainGraph(nodes=names, directed=directed, undirected=undirected)
+    terms = []
+    for c in g.chain_components():
+        pa = sorted({p for v in c for p in g.parents(v)} - set(c))
+        terms.append(f"p({', '.join(sorted(c))} | {', '.join(pa)})" if pa else f"p({', '.join(sorted(c))})")
+    k = data.draw(st.integers(0, len(terms) - 1))
+    kind = data.draw(st.sampled_from(["drop a conditioning variable", "duplicate", "to the denominator"]))
+    mutated = list(terms)
+    if kind == "drop a conditioning variable":
+        if "|" not in terms[k]:
+            return
+        head, given_ = terms[k][2:-1].split(" | ")
+        rest = given_.split(", ")[1:]
+        mutated[k] = f"p({head} | {', '.join(rest)})" if rest else f"p({head})"
+        rhs = " ".join(mutated)
+    elif kind == "duplicate":
+        rhs = " ".join(mutated + [terms[k]])
+    else:
+        rhs = " ".join(t for i, t in enumerate(mutated) if i != k) + f" / {terms[k]}" if len(terms) > 1 else f"1 / {terms[k]}"
+    # the factorisation, then the mutated product: the second step is the mutation
+    r = check_derivation(g, f"p({', '.join(names)})\n= {' '.join(terms)}\n= {rhs}")
+    assert r.steps[0].holds
+    s = r.steps[1]
+    assert s.structural is not None and s.agree, (kind, rhs, str(r))
+    if kind != "drop a conditioning variable":
+        assert not s.holds
