@@ -211,9 +211,19 @@ class _Parser:
             self.i += 1
             start = self.tok[2]
             j = self.i
-            while self.toks[j][0] != "end" and self.toks[j][1] not in (")",):
+            while True:  # references: a name, its bracket, then ", name[...]" again
+                if self.toks[j][0] != "name":
+                    break
                 j += 1
-            over = self._set(self.text[start:self.toks[j][2]], start)
+                if self.toks[j][1] == "[":
+                    while self.toks[j][0] != "end" and self.toks[j][1] != "]":
+                        j += 1
+                    j += 1
+                if self.toks[j][1] != ",":
+                    break
+                j += 1
+            end = self.toks[j][2]
+            over = self._set(self.text[start:end], start)
             self.i = j
             return Expr("sum", (body,), over=over)
         if value == "(":

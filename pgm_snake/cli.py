@@ -255,7 +255,10 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     shown = [r for r in rows if not r.holds] if args.failing else rows
     print(to_text(shown, of=rows))
     if args.markdown:
-        path = write_text_atomic(args.markdown, to_markdown(rows, decompositions() if not args.model else ()))
+        from models.zoo.chains import check_chains
+
+        path = write_text_atomic(args.markdown, to_markdown(rows, decompositions() if not args.model else (),
+                                                            check_chains() if not args.model else ()))
         print(f"wrote {path}")
     if args.json:
         payload = [

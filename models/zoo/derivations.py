@@ -240,8 +240,10 @@ def _md_escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[DecompositionRow] = ()) -> str:
-    """The verification table as Markdown."""
+def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[DecompositionRow] = (),
+                chains: Sequence = ()) -> str:
+    """The verification table as Markdown; ``chains`` (:func:`models.zoo.chains.check_chains`) adds
+    the derivation chains checked step by step."""
     n_fail = sum(not r.holds for r in rows)
     lines = [
         "# The thesis's Markov properties, verified",
@@ -268,6 +270,22 @@ def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[Deco
         lines += ["", "## Decompositions", "", "| claim | reading | result |", "|---|---|---|"]
         for d in decomposition_rows:
             lines.append(f"| {d.claim} | {d.reading} | {_md_escape(str(d.coverage))} |")
+    if chains:
+        lines += ["", "## Derivation chains, step by step", "",
+                  "Each step of the chain checked on random positive distributions of binary variables that",
+                  "factorize over the model (numerically, `models.derivation`), and structurally where the",
+                  "rewrite is one the structural method recognises. Encoded so far: chapters 3 and 4; chapters",
+                  "5-7 are not.", ""]
+        for chain, reading, result in chains:
+            lines += [f"### {chain.equations} {chain.title}: {chain.model}, {reading} reading, t = {chain.t}", "",
+                      "| step | equation | verdict | structurally |", "|---|---|---|---|"]
+            for s in result.steps:
+                verdict = "holds" if s.holds else "**fails** at " + ", ".join(f"{k}={v}" for k, v in (s.counterexample or {}).items())
+                lines.append(f"| {s.index + 1} | {_md_escape(s.note)} | {verdict} | "
+                             f"{_md_escape(str(s.structural)) if s.structural else 'not a rewrite it recognises'} |")
+            lines.append("")
+        while lines and lines[-1] == "":
+            lines.pop()
     return "\n".join(lines) + "\n"
 
 

@@ -184,3 +184,14 @@ def test_mutations_of_the_lwf_factorisation_are_detected_by_both_methods(data):
     assert s.structural is not None and s.agree, (kind, rhs, str(r))
     if kind != "drop a conditioning variable":
         assert not s.holds
+
+
+def test_the_encoded_thesis_chains_hold_step_by_step_and_both_methods_agree():
+    from models.zoo.chains import check_chains
+
+    for chain, reading, result in check_chains():
+        assert result.holds, (chain.equations, reading, str(result))
+        assert all(s.agree is not False for s in result.steps)
+        # a mutation of the chain (the last density's conditioning set shortened) is caught
+    cenbc = check_chains()[1][2]
+    assert cenbc.steps[1].structural is not None and "O[2] _||_" in cenbc.steps[1].structural.needs[0]

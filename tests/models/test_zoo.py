@@ -85,6 +85,8 @@ def test_decompositions_keep_every_node_and_edge():
 
 def test_docs_derivations_is_up_to_date(rows):
     committed = (ROOT / "docs" / "derivations.md").read_text(encoding="utf-8")
-    assert committed == to_markdown(rows, decompositions()), (
+    from models.zoo.chains import check_chains
+
+    assert committed == to_markdown(rows, decompositions(), check_chains()), (
         "docs/derivations.md is stale: run `pgm-snake verify --markdown docs/derivations.md`"
     )

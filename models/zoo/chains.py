@@ -1,0 +1,58 @@
+"""The thesis's derivation chains, encoded step by step on the model each cites, and checked by
+:mod:`models.derivation` (issue 17). The verdicts go to ``docs/derivations.md`` (``pgm-snake
+verify --markdown``), which a test keeps current.
+
+Encoded so far: chapter 3's posterior (3.3)-(3.8) on CenBC (Fig. 3.1) and chapter 4's
+(4.2)-(4.9) on the clustered DecBC model (Fig. 4.2a), both readings. Chapters 5-7 are not
+encoded yet.
+"""
+
+# ruff: noqa: E501 - a derivation is one step per line, as the thesis prints it
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from models.derivation import DerivationResult, check_derivation
+from models.zoo.thesis import THESIS_MODELS
+
+__all__ = ["ThesisChain", "THESIS_CHAINS", "check_chains"]
+
+
+@dataclass(frozen=True)
+class ThesisChain:
+    equations: str
+    model: str
+    title: str
+    text: str
+    t: int = 2
+
+
+THESIS_CHAINS: tuple[ThesisChain, ...] = (
+    ThesisChain("(3.3)-(3.8)", "cenbc", "CenBC's joint posterior", """
+p(O[0:t], X[0:t+1] | Q[1:t])
+= p(O[t] | O[0:t-1], X[0:t+1], Q[1:t]) p(O[0:t-1], X[0:t+1] | Q[1:t])            # (3.3) the chain rule
+= p(O[t] | X[t+1], X[t]) p(O[0:t-1], X[0:t+1] | Q[1:t])                          # (3.4) by (3.2a)
+= p(O[t] | X[t+1], X[t]) p(Q[t] | O[0:t-1], X[0:t+1], Q[1:t-1]) p(O[0:t-1], X[0:t+1] | Q[1:t-1]) / p(Q[t] | Q[1:t-1])   # (3.5) Bayes' rule
+= p(O[t] | X[t+1], X[t]) p(Q[t] | X[t]) p(X[t+1] | O[0:t-1], X[0:t]) p(O[0:t-1], X[0:t] | Q[1:t-1]) / p(Q[t] | Q[1:t-1])   # (3.6) by (3.2b), and X[t+1] independent of Q[1:t-1] given O[0:t-1], X[0:t] (not stated)
+= p(O[t] | X[t+1], X[t]) p(Q[t] | X[t]) p(X[t+1] | X[t]) p(O[0:t-1], X[0:t] | Q[1:t-1]) / p(Q[t] | Q[1:t-1])   # (3.7) by (3.2c)
+∝_{O[0:t], X[0:t+1]} p(O[t] | X[t+1], X[t]) p(Q[t] | X[t]) p(X[t+1] | X[t]) p(O[0:t-1], X[0:t] | Q[1:t-1])   # (3.8) the denominator is free of the states
+"""),
+    ThesisChain("(4.2)-(4.9)", "decbc-clustered", "DecBC's marginal posterior", """
+p(X[0:t+1] | Q[1:t])
+= int p(O[0:t+1], X[0:t+1] | Q[1:t]) d O[0:t+1]                                                   # (4.2)
+= int p(O[t+1] | X[t+1], X[t]) p(O[0:t], X[0:t+1] | Q[1:t]) d O[0:t+1]                            # (4.3) by (4.1a)
+= int p(O[t+1] | X[t+1], X[t]) p(Q[t] | X[t]) p(O[0:t], X[0:t+1] | Q[1:t-1]) / p(Q[t] | Q[1:t-1]) d O[0:t+1]   # (4.4) Bayes' rule, (4.1b)
+= int p(O[t+1] | X[t+1], X[t]) p(Q[t] | X[t]) p(X[t+1] | X[t]) p(O[0:t], X[0:t] | Q[1:t-1]) / p(Q[t] | Q[1:t-1]) d O[0:t+1]   # (4.5)-(4.6) by (4.1c)
+= (int p(O[t+1] | X[t+1], X[t]) d O[t+1]) p(Q[t] | X[t]) p(X[t+1] | X[t]) (int p(O[0:t], X[0:t] | Q[1:t-1]) d O[0:t]) / p(Q[t] | Q[1:t-1])   # (4.9) the integral separates
+"""),
+)
+
+
+def check_chains(draws: int = 3) -> list[tuple[ThesisChain, str, DerivationResult]]:
+    """Every chain on its model in both readings: (chain, reading, result)."""
+    out = []
+    for chain in THESIS_CHAINS:
+        for reading in ("figure", "derivation"):
+            model = THESIS_MODELS[chain.model](reading)
+            out.append((chain, reading, check_derivation(model, chain.text, draws=draws, t=chain.t)))
+    return out
