@@ -11,6 +11,8 @@ True
 >>> g.separated("a", "c", "d")
 False
 >>> print(g.witness("a", "c", "d"))
+a -> b <- c
+>>> print(g.witness("a", "c", "b"))
 a ~ c  (married: parents of the chain component {b, d})
 """
 

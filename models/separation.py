@@ -268,7 +268,8 @@ class Witness:
 
 def witness(g: ChainGraph, x: NodeArg, y: NodeArg, z: NodeArg = ()) -> Witness | None:
     """A shortest path from ``x`` to ``y`` avoiding ``z`` in the moral graph of the anterior
-    set of ``x | y | z``, or ``None`` when ``z`` separates them.
+    set of ``x | y | z``, or ``None`` when ``z`` separates them. A path along the graph's own
+    edges is preferred: one through married parents only when no such path connects.
 
     Each step says whether it is an arrow, a line, or an edge added by marrying parents.
 
@@ -282,8 +283,15 @@ def witness(g: ChainGraph, x: NodeArg, y: NodeArg, z: NodeArg = ()) -> Witness |
     if not xs or not ys:
         return None
     an = _anterior(g, (*xs, *ys, *zs))
+    # a path along the graph's own edges says more than one through married parents: look for one
+    # first, and marry the parents only when none connects
+    return _search(g, xs, ys, set(zs), an, marry=False) or _search(g, xs, ys, set(zs), an, marry=True)
+
+
+def _search(g: ChainGraph, xs, ys, blocked: set[str], an, marry: bool) -> Witness | None:
+    """Breadth-first from ``xs`` to ``ys`` in the anterior set, avoiding ``blocked``; with ``marry``
+    also across the married parents of each anterior chain component (the moral graph)."""
     prev: dict[str, tuple[str, str, int] | None] = dict.fromkeys(xs)  # node -> (from, kind, component or -1)
-    blocked = set(zs)
     queue = list(xs)
     married: set[int] = set()  # each component's parents are married in once: near-linear in the graph's size
     ne, pa, ch = g._ne, g._pa, g._ch
@@ -295,6 +303,8 @@ def witness(g: ChainGraph, x: NodeArg, y: NodeArg, z: NodeArg = ()) -> Witness |
                     if u in ys:
                         return _trace(g, prev, u)
                     queue.append(u)
+        if not marry:
+            continue
         for ci in g._child_components[v]:
             if ci in married or g._raw_components[ci][0] not in an:
                 continue

@@ -15,7 +15,7 @@ def test_readme_example_runs_and_prints_what_it_claims():
     with contextlib.redirect_stdout(out):
         exec(compile(code, str(README), "exec"), {})
     lines = out.getvalue().splitlines()
-    assert lines[0].startswith("fails for l = 2, t = 1..6: q[1,1] <- x[1,1] <- x[0,1] ~ x[0,3] -> x[1,3] -> q[1,3]")
+    assert lines[0].startswith("fails for l = 2, t = 1..6: q[1,1] <- x[1,1] <- x[0,1] -- x[0,2] -- x[0,3] -> x[1,3] -> q[1,3]")
     assert lines[1] == "holds for l = 1..3, t = 1..6"
 
 

@@ -140,7 +140,9 @@ def test_node_or_set_arguments_and_empty_sets():
 
 def test_witness_prefers_real_edges_and_reports_marriages():
     g = ChainGraph(directed=[("a", "c"), ("b", "c"), ("c", "d")])
-    w = witness(g, "a", "b", "d")
+    w = witness(g, "a", "b", "d")  # the graph's own edges connect: that path, not the marriage
+    assert w.path == ("a", "c", "b") and not w.married_edges
+    w = witness(g, "a", "b", "c")  # only the marriage connects
     assert w.path == ("a", "b") and w.married_edges[0].via == frozenset({"c"})
     assert "married" in str(w)
     assert str(witness(g, "a", "d")) == "a -> c -> d"

@@ -56,10 +56,12 @@ def test_disbc_properties_hold_per_link_but_not_on_the_full_model(rows):
         for reading in READINGS:
             assert _row(rows, eq, "disbc-link", reading).holds
             assert not _row(rows, eq, "disbc-full", reading).holds
-    # (5.6)-(5.7) fails on the full model only for the middle link, through married parents.
+    # (5.6)-(5.7) fails on the full model only for the middle link: through the lines between the
+    # links one slice earlier (a path of the graph's own edges, preferred to one through married parents)
     r = _row(rows, "(5.6)-(5.7)", "disbc-full", "derivation")
     assert r.fails_at == "l = 2, t = 1..6"
-    assert r.result.witness.married_edges
+    w = r.result.witness
+    assert not w.married_edges and any(e.kind == "--" for e in w.edges)
 
 
 def test_figure_and_derivation_readings_differ_for_objects(rows):
