@@ -72,8 +72,20 @@ DERIVATION_CLAIMS: tuple[DerivationClaim, ...] = (
         ("decbc-full",), "object groups K1={1}, K2={2}, K3={3,4,5} independent given the states",
     ),
     DerivationClaim(
+        "(4.12)", "p(o[t+1,1] | x[t+1], x[t]) = p(o[t+1,1] | x[t+1,1], x[t,1])", ("decbc-full",),
+        "a group depends only on the links it touches, L(K1)={1}",
+    ),
+    DerivationClaim(
+        "(4.12)", "p(o[t+1,2] | x[t+1], x[t]) = p(o[t+1,2] | x[t+1,3], x[t,3])", ("decbc-full",),
+        "a group depends only on the links it touches, L(K2)={3}",
+    ),
+    DerivationClaim(
         "(4.12)", "p(o[t+1,3:5] | x[t+1], x[t]) = p(o[t+1,3:5] | x[t+1,4:6], x[t,4:6])", ("decbc-full",),
         "a group depends only on the links it touches, L(K3)={4,5,6}",
+    ),
+    DerivationClaim(
+        "(4.15) premise", "x[t+1,5] _||_ x[t+1,1:3] | x[t+1,4], x[t]", ("decbc-full",),
+        "used, not stated: the links' states form a Markov chain along the body (at link 4; the others alike)",
     ),
     DerivationClaim(
         "(4.12)", "p(O3[t+1] | XL1[t:t+1], XL2[t:t+1], XL3[t:t+1], x[t:t+1]) = p(O3[t+1] | XL3[t:t+1])",
@@ -137,6 +149,7 @@ DERIVATION_CLAIMS: tuple[DerivationClaim, ...] = (
         f"p(x[t,l], {_qa('t-1')}, a[t-1,l], o[t-1,l] | x[t-1,l]) = "
         f"p({_qa('t-1')} | x[t-1,l]) p(o[t-1,l] | x[t-1,l]) p(x[t,l], a[t-1,l] | x[t-1,l])",
         ("dcrl-full", "dcrl-link", "dcrl-lcm"), times=LATE_TIMES,
+        note="a correction: the printed (7.4) writes p(q[t-1]^{i,A(i)} | x[t-1]^i) twice; checked with it once",
     ),
     DerivationClaim(
         "(7.7)", "p(q[t,l-1], q[t,l+1] | x[t,l]) = p(q[t,l-1] | x[t,l]) p(q[t,l+1] | x[t,l])",
@@ -240,6 +253,11 @@ def _md_escape(text: str) -> str:
     return text.replace("|", "\\|")
 
 
+#: models the zoo checks beyond the ones the thesis cites for its claims: the full chain graphs of
+#: Chapters 5-7 (the thesis derives on the per-link, coach and agent models)
+BEYOND_THE_THESIS = frozenset({"disbc-full", "ccrl-full", "dcrl-full"})
+
+
 def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[DecompositionRow] = (),
                 chains: Sequence = ()) -> str:
     """The verification table as Markdown; ``chains`` (:func:`models.zoo.chains.check_chains`) adds
@@ -258,12 +276,16 @@ def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[Deco
         "",
         f"{len(rows)} checks, {len(rows) - n_fail} hold, {n_fail} fail.",
         "",
-        "| equation | claim | model | reading | holds | fails at | witness path | note |",
-        "|---|---|---|---|---|---|---|---|",
+        "The *model* column says whether the thesis cites that model for the claim or the zoo checks",
+        "it beyond the thesis (the full chain graphs of DisBC, CCRL and DCRL).",
+        "",
+        "| equation | claim | model | cited | reading | holds | fails at | witness path | note |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        cited = "beyond the thesis" if r.model in BEYOND_THE_THESIS else "cited"
         lines.append(
-            f"| {r.equation} | `{_md_escape(r.claim)}` | {r.model} ({r.figure}) | {r.reading} | "
+            f"| {r.equation} | `{_md_escape(r.claim)}` | {r.model} ({r.figure}) | {cited} | {r.reading} | "
             f"{'yes' if r.holds else '**no**'} | {r.fails_at} | {_md_escape(r.witness)} | {_md_escape(r.note)} |"
         )
     if decomposition_rows:

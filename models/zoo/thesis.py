@@ -129,6 +129,8 @@ def _dcrl_full(reading: Reading) -> DBN:
     dbn = DBN(plates={"l": 3}, roles=roles, name="DCRL (Figs. 7.2a, 7.3)")
     dbn.add("x[t,l] -> x[t+1,l]", "a[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
     dbn.add("q[t,l] -> s[t,l]", "o[t,l] -> s[t,l]", "s[t,l] -> a[t,l]", "s[t,l] -> r[t,l]", "a[t,l] -> r[t,l]")
+    # (7.1): the agent state holds the angle phi^{A(i)} to the adjacent links, measured from their observations
+    dbn.add("q[t,l-1] -> s[t,l]", "q[t,l+1] -> s[t,l]")
     return dbn.add("o[t,l] -> x[t,l]" if reading == "figure" else "x[t,l] -> o[t,l]")
 
 

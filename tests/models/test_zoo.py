@@ -92,3 +92,17 @@ def test_docs_derivations_is_up_to_date(rows):
     assert committed == to_markdown(rows, decompositions(), check_chains()), (
         "docs/derivations.md is stale: run `pgm-snake verify --markdown docs/derivations.md`"
     )
+
+
+def test_zoo_corrections_of_the_review(rows):
+    """(7.1): the DCRL agent state sees the adjacent links; (4.12) checked for every object group;
+    the premise of (4.15) listed; (7.4) says it is a correction of the printed factorisation."""
+    from models.zoo import thesis_model
+
+    g = thesis_model("dcrl-full").unroll(2)
+    assert {"q[1,1]", "q[1,2]", "q[1,3]", "o[1,2]"} <= set(g.parents("s[1,2]"))
+    groups = [r for r in rows if r.equation == "(4.12)" and r.model == "decbc-full" and r.reading == "derivation"]
+    assert len(groups) == 3 and all(r.holds for r in groups)
+    premise = [r for r in rows if r.equation == "(4.15) premise"]
+    assert premise and _row(rows, "(4.15) premise", "decbc-full", "derivation").holds
+    assert "correction" in _row(rows, "(7.4)", "dcrl-lcm", "derivation").note
