@@ -1,6 +1,6 @@
-"""Benchmark (issue 17): checking one derivation step numerically on unrollings of 8 to 20 binary
-variables (the limit), the HMM forward recursion on a chain of two-member slices, one run.
-Goal: a step over 20 binary variables in under 1 s; a larger unrolling refused with its size.
+"""Benchmark (issue 17): checking one derivation step numerically on unrollings of 10 to 22 binary
+variables (22 is the limit), the HMM forward recursion, one run. Goal: a step over 20 binary
+variables in under 1 s; an unrolling over the limit refused with the size it would need.
 
     python bench/derivation.py
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from models import DBN  # noqa: E402
-from models.derivation import MAX_VARIABLES, check_derivation  # noqa: E402
+from models.derivation import check_derivation  # noqa: E402
 from models.errors import ClaimError  # noqa: E402
 
 STEP = """
@@ -28,7 +28,7 @@ def main() -> int:
     hmm = DBN(roles={"y": "observed"}, name="HMM").add("x[t] -> x[t+1]", "x[t] -> y[t]")
     print(f"{'binary variables':>17} {'s per step (1 draw)':>20}")
     worst = 0.0
-    for t in range(3, 9):  # 2 (t + 2) variables: 10 .. 20
+    for t in range(3, 10):  # 2 (t + 2) variables: 10 .. 22
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
@@ -36,13 +36,13 @@ def main() -> int:
             times.append(time.perf_counter() - t0)
         assert r.holds
         med = statistics.median(times)
-        worst = max(worst, med) if r.variables == MAX_VARIABLES else worst
+        worst = max(worst, med) if r.variables == 20 else worst
         print(f"{r.variables:>17} {med:>20.3f}")
     try:
-        check_derivation(hmm, STEP, draws=1, t=9)
+        check_derivation(hmm, STEP, draws=1, t=10)
     except ClaimError as err:
-        print(f"t=9: refused: {err}")
-    print(f"goal: a step over {MAX_VARIABLES} binary variables in under 1 s: {worst:.3f} s: {'met' if worst < 1 else 'NOT met'}")
+        print(f"t=10: refused: {err}")
+    print(f"goal: a step over 20 binary variables in under 1 s: {worst:.3f} s: {'met' if worst < 1 else 'NOT met'}")
     return 0
 
 

@@ -54,8 +54,9 @@ from models.notation import Ref, parse_set
 __all__ = ["MAX_VARIABLES", "Step", "StepResult", "DerivationResult", "parse_derivation", "check_derivation",
            "random_factorizing_joint"]
 
-#: the largest unrolling checked numerically: 2^20 joint values
-MAX_VARIABLES = 20
+#: the largest unrolling checked numerically: 2^22 joint values (32 MiB); a step over 20 binary
+#: variables takes about 0.06 s a draw, over 22 about 0.3 s (bench/derivation.py)
+MAX_VARIABLES = 22
 
 _TOKEN = re.compile(r"""
     (?P<ws>\s+)
@@ -600,7 +601,8 @@ def check_derivation(model: Any, steps: str | Iterable[str] | list[Step], draws:
                 for e in (item.start, item.stop):
                     if e is not None:
                         latest = max(latest, e.evaluate(dict(bindings)) if (e.symbol is None or e.symbol in bindings) else 0)
-        g = model.unroll(latest + 1)
+        required = model._required() if hasattr(model, "_required") else {}  # a per-link view needs its link
+        g = model.unroll(latest + 1, **{k: bindings[k] for k in required if k in bindings})
     rng = np.random.default_rng(seed)
     results = [True] * (len(parsed) - 1)
     out: list[StepResult | None] = [None] * (len(parsed) - 1)

@@ -2,15 +2,18 @@
 :mod:`models.derivation` (issue 17). The verdicts go to ``docs/derivations.md`` (``pgm-snake
 verify --markdown``), which a test keeps current.
 
-Encoded so far: chapter 3's posterior (3.3)-(3.8) on CenBC (Fig. 3.1) and chapter 4's
-(4.2)-(4.9) on the clustered DecBC model (Fig. 4.2a), both readings. Chapters 5-7 are not
-encoded yet.
+Encoded so far: chapter 3's posterior (3.3)-(3.8) on CenBC (Fig. 3.1), chapter 4's
+(4.2)-(4.9) on the clustered DecBC model (Fig. 4.2a), and chapter 5's (5.1)-(5.5) (as printed,
+and corrected: the printed (5.1) and (5.2) are wrong) and (5.6)-(5.9) on the per-link DisBC
+model (Fig. 5.2), both readings. Chapter 5's is checked at t = 1 (where q[1:t-1] is empty): t = 2
+would need 28 binary variables. Chapters 6-7 are not encoded yet.
 """
 
 # ruff: noqa: E501 - a derivation is one step per line, as the thesis prints it
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 from models.derivation import DerivationResult, check_derivation
 from models.zoo.thesis import THESIS_MODELS
@@ -45,14 +48,35 @@ p(X[0:t+1] | Q[1:t])
 = int p(O[t+1] | X[t+1], X[t]) p(Q[t] | X[t]) p(X[t+1] | X[t]) p(O[0:t], X[0:t] | Q[1:t-1]) / p(Q[t] | Q[1:t-1]) d O[0:t+1]   # (4.5)-(4.6) by (4.1c)
 = (int p(O[t+1] | X[t+1], X[t]) d O[t+1]) p(Q[t] | X[t]) p(X[t+1] | X[t]) (int p(O[0:t], X[0:t] | Q[1:t-1]) d O[0:t]) / p(Q[t] | Q[1:t-1])   # (4.9) the integral separates
 """),
+    ThesisChain("(5.1)-(5.5)", "disbc-link", "DisBC's per-link posterior, as printed", "\n" + """p(o[0:t,l], x[0:t+1,l] | q[1:t,l], q[1:t,l-1], q[1:t,l+1])
+= p(o[t,l] | o[0:t-1,l], x[0:t+1,l], q[1:t,l], q[1:t,l-1], q[1:t,l+1]) p(o[0:t-1,l], x[0:t+1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[1:t,l], q[1:t,l-1], q[1:t,l+1])   # (5.1) as printed
+= p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | o[0:t-1,l], x[0:t+1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) p(o[0:t-1,l], x[0:t+1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[1:t,l] | q[1:t,l-1], q[1:t,l+1])   # (5.2) as printed, by (5.2)
+= p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(o[0:t-1,l], x[0:t+1,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[t,l], q[t,l-1], q[t,l+1] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.3) by (5.3)
+= p(o[t,l] | x[t+1,l], x[t,l]) p(x[t+1,l] | o[0:t-1,l], x[0:t,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[t,l], q[t,l-1], q[t,l+1] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.4) the chain rule
+∝_{o[0:t,l], x[0:t+1,l]} p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(x[t+1,l] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.5) by (5.5), c_t
+""", t=1),
+    ThesisChain("(5.1)-(5.5)", "disbc-link", "DisBC's per-link posterior, corrected (the form the toolkit uses)", "\n" + """p(o[0:t,l], x[0:t+1,l] | q[1:t,l], q[1:t,l-1], q[1:t,l+1])
+= p(o[t,l] | o[0:t-1,l], x[0:t+1,l], q[1:t,l], q[1:t,l-1], q[1:t,l+1]) p(o[0:t-1,l], x[0:t+1,l], q[1:t,l], q[1:t,l-1], q[1:t,l+1]) / p(q[1:t,l], q[1:t,l-1], q[1:t,l+1])   # (5.1) corrected: the numerator has q[1:t]
+= p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | o[0:t-1,l], x[0:t+1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) p(o[0:t-1,l], x[0:t+1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[1:t,l], q[1:t,l-1], q[1:t,l+1])   # (5.2) corrected: the denominator is p(q[1:t], q^A[1:t]); by (5.2)
+= p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(o[0:t-1,l], x[0:t+1,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[t,l], q[t,l-1], q[t,l+1] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.3) by (5.3)
+= p(o[t,l] | x[t+1,l], x[t,l]) p(x[t+1,l] | o[0:t-1,l], x[0:t,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[t,l], q[t,l-1], q[t,l+1] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.4) the chain rule
+∝_{o[0:t,l], x[0:t+1,l]} p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(x[t+1,l] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.5) by (5.5), c_t
+""", t=1),
+    ThesisChain("(5.6)-(5.9)", "disbc-link", "DisBC's observation likelihood and the inter-link likelihood", "\n" + """p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l])
+= p(q[t,l] | x[t,l]) p(q[t,l-1], q[t,l+1] | x[t,l])                                              # (5.6)
+= p(q[t,l] | x[t,l]) p(q[t,l-1] | x[t,l]) p(q[t,l+1] | x[t,l])                                   # (5.7)
+= p(q[t,l] | x[t,l]) (int p(q[t,l-1] | x[t,l], x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l], x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (5.8)
+= p(q[t,l] | x[t,l]) (int p(q[t,l-1] | x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (5.9) by (5.9)
+""", t=1),
 )
 
 
-def check_chains(draws: int = 3) -> list[tuple[ThesisChain, str, DerivationResult]]:
-    """Every chain on its model in both readings: (chain, reading, result)."""
+@lru_cache(maxsize=4)
+def check_chains(draws: int = 3) -> tuple[tuple[ThesisChain, str, DerivationResult], ...]:
+    """Every chain on its model in both readings: (chain, reading, result); computed once."""
     out = []
     for chain in THESIS_CHAINS:
         for reading in ("figure", "derivation"):
             model = THESIS_MODELS[chain.model](reading)
             out.append((chain, reading, check_derivation(model, chain.text, draws=draws, t=chain.t)))
-    return out
+    return tuple(out)

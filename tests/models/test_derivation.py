@@ -190,8 +190,10 @@ def test_the_encoded_thesis_chains_hold_step_by_step_and_both_methods_agree():
     from models.zoo.chains import check_chains
 
     for chain, reading, result in check_chains():
-        assert result.holds, (chain.equations, reading, str(result))
         assert all(s.agree is not False for s in result.steps)
-        # a mutation of the chain (the last density's conditioning set shortened) is caught
+        if "as printed" in chain.title:  # the printed (5.1) and (5.2) are wrong: found
+            assert [s.holds for s in result.steps][:2] == [False, False], (reading, str(result))
+        else:
+            assert result.holds, (chain.equations, reading, str(result))
     cenbc = check_chains()[1][2]
     assert cenbc.steps[1].structural is not None and "O[2] _||_" in cenbc.steps[1].structural.needs[0]
