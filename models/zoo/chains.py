@@ -5,8 +5,10 @@ verify --markdown``), which a test keeps current.
 Encoded so far: chapter 3's posterior (3.3)-(3.8) on CenBC (Fig. 3.1), chapter 4's
 (4.2)-(4.9) on the clustered DecBC model (Fig. 4.2a), and chapter 5's (5.1)-(5.5) (as printed,
 and corrected: the printed (5.1) and (5.2) are wrong) and (5.6)-(5.9) on the per-link DisBC
-model (Fig. 5.2), both readings. Chapter 5's is checked at t = 1 (where q[1:t-1] is empty): t = 2
-would need 28 binary variables. Chapters 6-7 are not encoded yet.
+model (Fig. 5.2), and chapter 6's (6.2)-(6.6) on the CCRL coach model (Fig. 6.2), both
+readings. Chapter 5's is checked at t = 1 (where q[1:t-1] is empty): t = 2 would need 28 binary
+variables. Chapter 7's (7.2)-(7.6) is not encoded: the per-link coach model at t = 2 already has
+24 binary variables, over the numeric limit.
 """
 
 # ruff: noqa: E501 - a derivation is one step per line, as the thesis prints it
@@ -68,6 +70,13 @@ p(X[0:t+1] | Q[1:t])
 = p(q[t,l] | x[t,l]) (int p(q[t,l-1] | x[t,l], x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l], x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (5.8)
 = p(q[t,l] | x[t,l]) (int p(q[t,l-1] | x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (5.9) by (5.9)
 """, t=1),
+    ThesisChain("(6.2)-(6.6)", "ccrl-coach", "CCRL's coach posterior", "\n" + """p(x[0:t] | q[1:t-1], a[1:t-1], o[1:t-1])
+= p(x[t], q[t-1], a[t-1], o[t-1] | x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) p(x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) / p(q[1:t-1], a[1:t-1], o[1:t-1])   # (6.2) Bayes' rule
+= p(x[t], q[t-1], a[t-1], o[t-1] | x[t-1]) p(x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) / p(q[1:t-1], a[1:t-1], o[1:t-1])   # (6.3) by (6.3)
+= p(q[t-1] | x[t-1]) p(o[t-1] | x[t-1]) p(x[t], a[t-1] | x[t-1]) p(x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) / p(q[1:t-1], a[1:t-1], o[1:t-1])   # (6.4) by (6.4)
+= p(q[t-1] | x[t-1]) p(o[t-1] | x[t-1]) p(x[t], a[t-1] | x[t-1]) p(x[0:t-1] | q[1:t-2], a[1:t-2], o[1:t-2]) / p(q[t-1], a[t-1], o[t-1] | q[1:t-2], a[1:t-2], o[1:t-2])   # (6.5)
+∝_{x[0:t]} p(q[t-1] | x[t-1]) p(o[t-1] | x[t-1]) p(x[t], a[t-1] | x[t-1]) p(x[0:t-1] | q[1:t-2], a[1:t-2], o[1:t-2])   # (6.6) k_c
+""", t=3),
 )
 
 

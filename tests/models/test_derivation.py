@@ -193,7 +193,9 @@ def test_the_encoded_thesis_chains_hold_step_by_step_and_both_methods_agree():
         assert all(s.agree is not False for s in result.steps)
         if "as printed" in chain.title:  # the printed (5.1) and (5.2) are wrong: found
             assert [s.holds for s in result.steps][:2] == [False, False], (reading, str(result))
-        else:
+        elif reading == "derivation" or chain.equations != "(6.2)-(6.6)":
             assert result.holds, (chain.equations, reading, str(result))
+        else:  # objects drawn as causes of the coach state: (6.3) fails, as the claims table says
+            assert [s.holds for s in result.steps] == [True, False, True, True, True]
     cenbc = check_chains()[1][2]
     assert cenbc.steps[1].structural is not None and "O[2] _||_" in cenbc.steps[1].structural.needs[0]
