@@ -17,13 +17,15 @@ differ: a counterexample a reader can check by hand. A step that holds for every
 reported as holding numerically.
 
 Beside it, the structural method (:func:`_structural`) recognises the common rewrites and says
-what each needs of the graph: factors reordered; one density's conditioning set changed
+what each needs of the graph: identities that need nothing (both sides the same product of joint
+probabilities once ``p(H | G) = P(H, G) / P(G)`` and each sum that is a marginal are written out:
+the chain rule, Bayes' rule, marginalisation); one density's conditioning set changed
 (``p(A | B)`` to ``p(A | C)`` needs ``A`` independent of the difference given the common part,
 checked by separation, with the witness path when it fails); under ``∝``, densities dropped
 that do not involve the variables named; a density duplicated, dropped once or moved between
 numerator and denominator (wrong). Where it recognises the step, the two verdicts must agree
-(``StepResult.agree``; a hypothesis test checks it on random chain graphs). Other rewrites
-(Bayes' rule, the chain rule, marginalisation) have the numeric verdict only.
+(``StepResult.agree``; hypothesis tests check it on random chain graphs). A sum that needs an
+independence (the prediction step ``sum_x p(x' | x) p(x | y)``) has the numeric verdict only.
 
 >>> from models.dbn import DBN
 >>> hmm = DBN(roles={"y": "observed"}).add("x[t] -> x[t+1]", "x[t] -> y[t]")
@@ -491,6 +493,62 @@ def _flat(e: Expr, sign: int = 1) -> list[tuple[int, Expr]] | None:
     return None
 
 
+def _has_sum(e: Expr) -> bool:
+    return e.kind == "sum" or any(_has_sum(a) for a in e.args)
+
+
+def _same_terms(fa: list, fb: list, ev: _Evaluator) -> bool:
+    def key(item: tuple[int, Expr]) -> tuple:
+        sign, e = item
+        if e.kind == "p":
+            return (sign, tuple(sorted(ev.nodes_of(e.head))), tuple(sorted(ev.nodes_of(e.given))))
+        return (sign, e.kind, e.name, e.value)
+    return sorted(map(key, fa)) == sorted(map(key, fb))
+
+
+def _joint_form(e: Expr, ev: _Evaluator) -> dict | None:
+    """``e`` as a product of joint probabilities: ``{frozenset of nodes, or a constant: exponent}``
+    (zero exponents dropped). A sum is carried out where it is a marginal: the factors that mention
+    the summed variables must combine into one joint ``P(S)`` with ``S`` holding them (it becomes
+    ``P(S minus them)``); otherwise None (the sum needs an independence: the numeric method judges it)."""
+    def add(a: dict, b: dict, sign: int = 1) -> dict:
+        out = dict(a)
+        for k, v in b.items():
+            out[k] = out.get(k, 0) + sign * v
+        return {k: v for k, v in out.items() if v}
+
+    if e.kind == "p":
+        head, given = set(ev.nodes_of(e.head)), set(ev.nodes_of(e.given))
+        out: dict = {frozenset(head | given): 1}
+        return add(out, {frozenset(given): 1}, -1) if given else out
+    if e.kind == "const":
+        return {("const", e.name): 1}
+    if e.kind == "num":
+        return {} if e.value == 1.0 else {("num", e.value): 1}
+    if e.kind in ("prod", "div"):
+        parts = [_joint_form(a, ev) for a in e.args]
+        if any(part is None for part in parts):
+            return None
+        if e.kind == "div":
+            return add(parts[0], parts[1], -1)  # type: ignore[arg-type]
+        total: dict = {}
+        for part in parts:
+            total = add(total, part)  # type: ignore[arg-type]
+        return total
+    body = _joint_form(e.args[0], ev)
+    if body is None:
+        return None
+    over = frozenset(ev.nodes_of(e.over))
+    touching = {k: v for k, v in body.items() if isinstance(k, frozenset) and k & over}
+    if len(touching) != 1:
+        return None
+    ((joint, power),) = touching.items()
+    if power != 1 or not over <= joint:
+        return None
+    rest = {k: v for k, v in body.items() if k != joint}
+    return add(rest, {joint - over: 1}) if joint - over else rest
+
+
 def _p(k: tuple) -> str:
     return f"p({', '.join(k[2])} | {', '.join(k[3])})" if k[3] else f"p({', '.join(k[2])})"
 
@@ -501,7 +559,16 @@ def _structural(g: ChainGraph, ev: _Evaluator, before: Expr, after: Expr, relati
     the head independent of the difference given the common part); under ``∝``, factors dropped
     that do not involve the variables named; a density duplicated, dropped once, or moved between
     numerator and denominator (wrong, unless it is identically 1)."""
+    # the definition of conditional probability: p(H | G) = P(H, G) / P(G). Both sides as products
+    # of joint probabilities (sums carried out where they are marginals); the same on both sides:
+    # an identity, whatever the graph (the chain rule, Bayes' rule, marginalisation)
+    ja, jb = _joint_form(before, ev), _joint_form(after, ev)
     fa, fb = _flat(before), _flat(after)
+    if ja is not None and ja == jb:
+        if fa is not None and fb is not None and _same_terms(fa, fb, ev):
+            return Structural("the same factors", (), True)
+        what = "marginalisation" if _has_sum(before) or _has_sum(after) else "the chain rule / Bayes' rule"
+        return Structural(f"{what}: the same joint probabilities on both sides", (), True)
     if fa is None or fb is None:
         return None
 

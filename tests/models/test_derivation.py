@@ -199,3 +199,31 @@ def test_the_encoded_thesis_chains_hold_step_by_step_and_both_methods_agree():
             assert [s.holds for s in result.steps] == [True, False, True, True, True]
     cenbc = check_chains()[1][2]
     assert cenbc.steps[1].structural is not None and "O[2] _||_" in cenbc.steps[1].structural.needs[0]
+
+
+def test_bayes_rule_the_chain_rule_and_marginalisation_are_recognised_structurally():
+    cases = {
+        "p(x[t] | y[t])\n= p(y[t] | x[t]) p(x[t]) / p(y[t])": "the chain rule / Bayes' rule",
+        "p(x[t], y[t], x[t+1])\n= p(x[t+1] | x[t], y[t]) p(y[t] | x[t]) p(x[t])": "the chain rule / Bayes' rule",
+        "p(x[t+1])\n= int p(x[t+1] | x[t]) p(x[t]) d x[t]": "marginalisation",
+        "p(x[t])\n= sum_{y[t]} p(x[t], y[t])": "marginalisation",
+    }
+    for text, rewrite in cases.items():
+        (s,) = check_derivation(hmm(), text, t=1).steps
+        assert s.holds and s.structural is not None and s.structural.rewrite.startswith(rewrite) and s.agree, text
+    # a step that needs an independence: the Chapman-Kolmogorov step with a conditioning set
+    (s,) = check_derivation(hmm(), "p(x[t+1] | y[t])\n= sum_{x[t]} (p(x[t+1] | x[t]) p(x[t] | y[t]))", t=1).steps
+    assert s.holds and s.structural is None  # judged numerically only
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_any_chain_rule_order_is_an_identity_for_both_methods(data):
+    n = data.draw(st.integers(2, 6))
+    names = [f"v{i}" for i in range(n)]
+    edges = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if data.draw(st.booleans())]
+    g = ChainGraph(nodes=names, directed=edges)
+    order = data.draw(st.permutations(names))
+    rhs = " ".join(f"p({v} | {', '.join(order[:k])})" if k else f"p({v})" for k, v in enumerate(order))
+    (s,) = check_derivation(g, f"p({', '.join(names)})\n= {rhs}").steps
+    assert s.holds and s.structural is not None and s.structural.holds and s.agree
