@@ -1,5 +1,5 @@
-"""Benchmark (issue 17): checking one derivation step numerically on unrollings of 10 to 22 binary
-variables (22 is the limit), the HMM forward recursion, one run. Goal: a step over 20 binary
+"""Benchmark (issue 17): checking one derivation step numerically on unrollings of 10 to 24 binary
+variables (24 is the limit), the HMM forward recursion, one run. Goal: a step over 20 binary
 variables in under 1 s; an unrolling over the limit refused with the size it would need.
 
     python bench/derivation.py
@@ -28,7 +28,7 @@ def main() -> int:
     hmm = DBN(roles={"y": "observed"}, name="HMM").add("x[t] -> x[t+1]", "x[t] -> y[t]")
     print(f"{'binary variables':>17} {'s per step (1 draw)':>20}")
     worst = 0.0
-    for t in range(3, 10):  # 2 (t + 2) variables: 10 .. 22
+    for t in range(3, 11):  # 2 (t + 2) variables: 10 .. 24
         times = []
         for _ in range(3):
             t0 = time.perf_counter()
@@ -39,9 +39,9 @@ def main() -> int:
         worst = max(worst, med) if r.variables == 20 else worst
         print(f"{r.variables:>17} {med:>20.3f}")
     try:
-        check_derivation(hmm, STEP, draws=1, t=10)
+        check_derivation(hmm, STEP, draws=1, t=11)
     except ClaimError as err:
-        print(f"t=10: refused: {err}")
+        print(f"t=11: refused: {err}")
     print(f"goal: a step over 20 binary variables in under 1 s: {worst:.3f} s: {'met' if worst < 1 else 'NOT met'}")
     return 0
 

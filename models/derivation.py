@@ -56,9 +56,9 @@ from models.notation import Ref, parse_set
 __all__ = ["MAX_VARIABLES", "Step", "StepResult", "DerivationResult", "parse_derivation", "check_derivation",
            "random_factorizing_joint"]
 
-#: the largest unrolling checked numerically: 2^22 joint values (32 MiB); a step over 20 binary
-#: variables takes about 0.06 s a draw, over 22 about 0.3 s (bench/derivation.py)
-MAX_VARIABLES = 22
+#: the largest unrolling checked numerically: 2^24 joint values (128 MiB); a step over 20 binary
+#: variables takes about 0.06 s a draw, over 22 about 0.3 s, over 24 about 1.5 s (bench/derivation.py)
+MAX_VARIABLES = 24
 
 _TOKEN = re.compile(r"""
     (?P<ws>\s+)

@@ -6,9 +6,10 @@ Encoded so far: chapter 3's posterior (3.3)-(3.8) on CenBC (Fig. 3.1), chapter 4
 (4.2)-(4.9) on the clustered DecBC model (Fig. 4.2a), and chapter 5's (5.1)-(5.5) (as printed,
 and corrected: the printed (5.1) and (5.2) are wrong) and (5.6)-(5.9) on the per-link DisBC
 model (Fig. 5.2), and chapter 6's (6.2)-(6.6) on the CCRL coach model (Fig. 6.2), both
-readings. Chapter 5's is checked at t = 1 (where q[1:t-1] is empty): t = 2 would need 28 binary
-variables. Chapter 7's (7.2)-(7.6) is not encoded: the per-link coach model at t = 2 already has
-24 binary variables, over the numeric limit.
+readings, and chapter 7's (7.2)-(7.6) (as printed, where (7.4) repeats a factor, and corrected)
+and (7.7)-(7.9) on the DCRL link coach model (Fig. 7.4a). Chapter 5's is checked at t = 1 (where
+q[1:t-1] is empty): t = 2 would need 28 binary variables. Chapter 7's posterior at t = 2 has 24,
+the numeric limit, and is checked on one random distribution per step.
 """
 
 # ruff: noqa: E501 - a derivation is one step per line, as the thesis prints it
@@ -30,6 +31,7 @@ class ThesisChain:
     title: str
     text: str
     t: int = 2
+    draws: int = 3  # random distributions per step (1 for the unrollings near the numeric limit)
 
 
 THESIS_CHAINS: tuple[ThesisChain, ...] = (
@@ -70,6 +72,24 @@ p(X[0:t+1] | Q[1:t])
 = p(q[t,l] | x[t,l]) (int p(q[t,l-1] | x[t,l], x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l], x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (5.8)
 = p(q[t,l] | x[t,l]) (int p(q[t,l-1] | x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (5.9) by (5.9)
 """, t=1),
+    ThesisChain("(7.2)-(7.4)", "dcrl-lcm", "DCRL's link coach posterior, as printed", "\n" + """p(x[0:t,l] | a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])
+= p(x[t,l], q[t-1,l], q[t-1,l-1], q[t-1,l+1], a[t-1,l], o[t-1,l] | x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) p(x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (7.2) Bayes' rule
+= p(x[t,l], q[t-1,l], q[t-1,l-1], q[t-1,l+1], a[t-1,l], o[t-1,l] | x[t-1,l]) p(x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (7.3) by (7.3)
+= p(q[t-1,l], q[t-1,l-1], q[t-1,l+1] | x[t-1,l]) p(o[t-1,l] | x[t-1,l]) p(x[t,l], a[t-1,l] | x[t-1,l]) p(q[t-1,l], q[t-1,l-1], q[t-1,l+1] | x[t-1,l]) p(x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (7.4) as printed: p(q | x) twice
+""", t=2, draws=1),
+    ThesisChain("(7.2)-(7.6)", "dcrl-lcm", "DCRL's link coach posterior, corrected (the form the toolkit uses)", "\n" + """p(x[0:t,l] | a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])
+= p(x[t,l], q[t-1,l], q[t-1,l-1], q[t-1,l+1], a[t-1,l], o[t-1,l] | x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) p(x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (7.2) Bayes' rule
+= p(x[t,l], q[t-1,l], q[t-1,l-1], q[t-1,l+1], a[t-1,l], o[t-1,l] | x[t-1,l]) p(x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (7.3) by (7.3)
+= p(q[t-1,l], q[t-1,l-1], q[t-1,l+1] | x[t-1,l]) p(o[t-1,l] | x[t-1,l]) p(x[t,l], a[t-1,l] | x[t-1,l]) p(x[0:t-1,l], a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(a[1:t-1,l], o[1:t-1,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (7.4) corrected: p(q | x) once; by (7.4)
+= p(q[t-1,l], q[t-1,l-1], q[t-1,l+1] | x[t-1,l]) p(o[t-1,l] | x[t-1,l]) p(x[t,l], a[t-1,l] | x[t-1,l]) p(x[0:t-1,l] | a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1]) / p(q[t-1,l], q[t-1,l-1], q[t-1,l+1], a[t-1,l], o[t-1,l] | a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1])   # (7.5) corrected
+∝_{x[0:t,l]} p(q[t-1,l], q[t-1,l-1], q[t-1,l+1] | x[t-1,l]) p(o[t-1,l] | x[t-1,l]) p(x[t,l], a[t-1,l] | x[t-1,l]) p(x[0:t-1,l] | a[1:t-2,l], o[1:t-2,l], q[1:t-2,l], q[1:t-2,l-1], q[1:t-2,l+1])   # (7.6) corrected, k_c
+""",
+                t=2, draws=1),
+    ThesisChain("(7.7)-(7.9)", "dcrl-lcm", "DCRL's neighbours' observations", "\n" + """p(q[t,l-1], q[t,l+1] | x[t,l])
+= p(q[t,l-1] | x[t,l]) p(q[t,l+1] | x[t,l])                                                      # (7.7) by (7.7)
+= (int p(q[t,l-1] | x[t,l], x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l], x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (7.8)
+= (int p(q[t,l-1] | x[t,l-1]) p(x[t,l-1] | x[t,l]) d x[t,l-1]) (int p(q[t,l+1] | x[t,l+1]) p(x[t,l+1] | x[t,l]) d x[t,l+1])   # (7.9) by (7.9)
+""", t=1),
     ThesisChain("(6.2)-(6.6)", "ccrl-coach", "CCRL's coach posterior", "\n" + """p(x[0:t] | q[1:t-1], a[1:t-1], o[1:t-1])
 = p(x[t], q[t-1], a[t-1], o[t-1] | x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) p(x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) / p(q[1:t-1], a[1:t-1], o[1:t-1])   # (6.2) Bayes' rule
 = p(x[t], q[t-1], a[t-1], o[t-1] | x[t-1]) p(x[0:t-1], q[1:t-2], a[1:t-2], o[1:t-2]) / p(q[1:t-1], a[1:t-1], o[1:t-1])   # (6.3) by (6.3)
@@ -87,5 +107,5 @@ def check_chains(draws: int = 3) -> tuple[tuple[ThesisChain, str, DerivationResu
     for chain in THESIS_CHAINS:
         for reading in ("figure", "derivation"):
             model = THESIS_MODELS[chain.model](reading)
-            out.append((chain, reading, check_derivation(model, chain.text, draws=draws, t=chain.t)))
+            out.append((chain, reading, check_derivation(model, chain.text, draws=min(draws, chain.draws), t=chain.t)))
     return tuple(out)

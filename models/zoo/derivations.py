@@ -296,9 +296,8 @@ def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[Deco
         lines += ["", "## Derivation chains, step by step", "",
                   "Each step of the chain checked on random positive distributions of binary variables that",
                   "factorize over the model (numerically, `models.derivation`), and structurally where the",
-                  "rewrite is one the structural method recognises. Encoded so far: chapters 3-6",
-                  "(`models/zoo/chains.py`); chapter 7 is not (its models are over the numeric limit). In a",
-                  "chain as printed, a step after a wrong",
+                  "rewrite is one the structural method recognises. Encoded: chapters 3-7",
+                  "(`models/zoo/chains.py`). In a chain as printed, a step after a wrong",
                   "line fails because it starts from that line; the corrected chain shows the right steps.", ""]
         for chain, reading, result in chains:
             lines += [f"### {chain.equations} {chain.title}: {chain.model}, {reading} reading, t = {chain.t}", "",

@@ -191,12 +191,18 @@ def test_the_encoded_thesis_chains_hold_step_by_step_and_both_methods_agree():
 
     for chain, reading, result in check_chains():
         assert all(s.agree is not False for s in result.steps)
-        if "as printed" in chain.title:  # the printed (5.1) and (5.2) are wrong: found
-            assert [s.holds for s in result.steps][:2] == [False, False], (reading, str(result))
-        elif reading == "derivation" or chain.equations != "(6.2)-(6.6)":
+        verdicts = [s.holds for s in result.steps]
+        coach = chain.equations in ("(6.2)-(6.6)", "(7.2)-(7.6)", "(7.2)-(7.4)")
+        if reading == "figure" and coach:  # objects drawn as causes of the coach state: (6.3)/(7.3) fail, as in the table
+            assert verdicts[1] is False, (chain.equations, str(result))
+        if "as printed" in chain.title and chain.equations.startswith("(5"):  # the printed (5.1), (5.2) are wrong
+            assert verdicts[:2] == [False, False], (reading, str(result))
+        elif "as printed" in chain.title:  # the printed (7.4) repeats p(q | x)
+            assert verdicts[-1] is False, (reading, str(result))
+        elif not (reading == "figure" and coach):
             assert result.holds, (chain.equations, reading, str(result))
-        else:  # objects drawn as causes of the coach state: (6.3) fails, as the claims table says
-            assert [s.holds for s in result.steps] == [True, False, True, True, True]
+        else:
+            assert verdicts[:1] + verdicts[2:] == [True] * (len(verdicts) - 1)
     cenbc = check_chains()[1][2]
     assert cenbc.steps[1].structural is not None and "O[2] _||_" in cenbc.steps[1].structural.needs[0]
 
