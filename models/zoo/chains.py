@@ -4,7 +4,7 @@ verify --markdown``), which a test keeps current.
 
 Encoded so far: chapter 3's posterior (3.3)-(3.8) on CenBC (Fig. 3.1), chapter 4's
 (4.2)-(4.9) on the clustered DecBC model (Fig. 4.2a), and chapter 5's (5.1)-(5.5) (as printed,
-and corrected: the printed (5.1) and (5.2) are wrong) and (5.6)-(5.9) on the per-link DisBC
+and corrected: the printed (5.1) and (5.2) are wrong), (5.6)-(5.9) and (5.11)-(5.14) on the per-link DisBC
 model (Fig. 5.2), and chapter 6's (6.2)-(6.6) on the CCRL coach model (Fig. 6.2), both
 readings, and chapter 7's (7.2)-(7.6) (as printed, where (7.4) repeats a factor, and corrected)
 and (7.7)-(7.9) on the DCRL link coach model (Fig. 7.4a). Chapter 5's is checked at t = 1 (where
@@ -65,6 +65,12 @@ p(X[0:t+1] | Q[1:t])
 = p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(o[0:t-1,l], x[0:t+1,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[t,l], q[t,l-1], q[t,l+1] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.3) by (5.3)
 = p(o[t,l] | x[t+1,l], x[t,l]) p(x[t+1,l] | o[0:t-1,l], x[0:t,l], q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) / p(q[t,l], q[t,l-1], q[t,l+1] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.4) the chain rule
 ∝_{o[0:t,l], x[0:t+1,l]} p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(x[t+1,l] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.5) by (5.5), c_t
+""", t=1),
+    ThesisChain("(5.11)-(5.14)", "disbc-link", "DisBC's marginal per-link posterior", "\n" + """p(x[0:t+1,l] | q[1:t,l], q[1:t,l-1], q[1:t,l+1])
+= int p(o[0:t,l], x[0:t+1,l] | q[1:t,l], q[1:t,l-1], q[1:t,l+1]) d o[0:t,l]   # (5.11) marginalisation
+∝_{x[0:t+1,l]} int p(o[t,l] | x[t+1,l], x[t,l]) p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(x[t+1,l] | x[t,l]) p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) d o[0:t,l]   # (5.12) by (5.5) (and (5.6)-(5.9) for the likelihood)
+= p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(x[t+1,l] | x[t,l]) (int p(o[t,l] | x[t+1,l], x[t,l]) d o[t,l]) (int p(o[0:t-1,l], x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1]) d o[0:t-1,l])   # (5.13) by (5.13)
+= p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l]) p(x[t+1,l] | x[t,l]) (int p(o[t,l] | x[t+1,l], x[t,l]) d o[t,l]) p(x[0:t,l] | q[1:t-1,l], q[1:t-1,l-1], q[1:t-1,l+1])   # (5.14)
 """, t=1),
     ThesisChain("(5.6)-(5.9)", "disbc-link", "DisBC's observation likelihood and the inter-link likelihood", "\n" + """p(q[t,l], q[t,l-1], q[t,l+1] | x[t,l])
 = p(q[t,l] | x[t,l]) p(q[t,l-1], q[t,l+1] | x[t,l])                                              # (5.6)
