@@ -11,6 +11,17 @@ from models.derivation import MAX_VARIABLES, check_derivation, parse_derivation
 from models.errors import ClaimError, ClaimSyntaxError
 
 
+def random_chain_graph(data, most: int = 7, components: int = 4) -> ChainGraph:
+    """A random chain graph: nodes v0.. in ordered chain components, arrows only from earlier
+    components to later ones, lines only inside a component (so never a partially directed cycle)."""
+    n = data.draw(st.integers(3, most))
+    comp = data.draw(st.lists(st.integers(0, components - 1), min_size=n, max_size=n))
+    names = [f"v{i}" for i in range(n)]
+    directed = [(names[i], names[j]) for i in range(n) for j in range(n) if comp[i] < comp[j] and data.draw(st.booleans())]
+    undirected = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if comp[i] == comp[j] and data.draw(st.booleans())]
+    return ChainGraph(nodes=names, directed=directed, undirected=undirected)
+
+
 def hmm() -> DBN:
     return DBN(roles={"y": "observed"}, name="HMM").add("x[t] -> x[t+1]", "x[t] -> y[t]")
 
@@ -78,17 +89,8 @@ def test_a_constant_and_an_integral():
 @settings(max_examples=30, deadline=None)
 @given(st.data())
 def test_on_random_chain_graphs_the_lwf_factorisation_holds_and_dropping_a_parent_fails(data):
-    n = data.draw(st.integers(3, 7))
-    comp = data.draw(st.lists(st.integers(0, 3), min_size=n, max_size=n))  # each node's chain component (ordered)
-    names = [f"v{i}" for i in range(n)]
-    directed, undirected = [], []
-    for i in range(n):
-        for j in range(n):
-            if comp[i] < comp[j] and data.draw(st.booleans()):
-                directed.append((names[i], names[j]))
-            elif comp[i] == comp[j] and i < j and data.draw(st.booleans()):
-                undirected.append((names[i], names[j]))
-    g = ChainGraph(nodes=names, directed=directed, undirected=undirected)
+    g = random_chain_graph(data)
+    names = list(g.nodes)
     factors = []
     for c in g.chain_components():
         pa = sorted({p for v in c for p in g.parents(v)} - set(c))
@@ -120,12 +122,8 @@ def test_malformed_steps_and_large_unrollings_are_refused():
 def test_on_random_chain_graphs_the_structural_and_numeric_methods_agree(data):
     """A step that changes one density's conditioning set: the structural method asks the graph for
     the independence it needs, the numeric one evaluates both sides; they must agree."""
-    n = data.draw(st.integers(3, 7))
-    comp = data.draw(st.lists(st.integers(0, 3), min_size=n, max_size=n))
-    names = [f"v{i}" for i in range(n)]
-    directed = [(names[i], names[j]) for i in range(n) for j in range(n) if comp[i] < comp[j] and data.draw(st.booleans())]
-    undirected = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if comp[i] == comp[j] and data.draw(st.booleans())]
-    g = ChainGraph(nodes=names, directed=directed, undirected=undirected)
+    g = random_chain_graph(data)
+    names = list(g.nodes)
     head = data.draw(st.sampled_from(names))
     others = [v for v in names if v != head]
     b = data.draw(st.lists(st.sampled_from(others), min_size=1, max_size=len(others), unique=True))
@@ -153,12 +151,8 @@ def test_mutations_of_the_lwf_factorisation_are_detected_by_both_methods(data):
     """On random chain graphs: the LWF factorisation p(V) = prod p(tau | pa(tau)) with one
     density's conditioning variable dropped, one density duplicated, or one moved to the
     denominator; the numeric and structural verdicts agree on every case, and the last two fail."""
-    n = data.draw(st.integers(3, 6))
-    comp = data.draw(st.lists(st.integers(0, 2), min_size=n, max_size=n))
-    names = [f"v{i}" for i in range(n)]
-    directed = [(names[i], names[j]) for i in range(n) for j in range(n) if comp[i] < comp[j] and data.draw(st.booleans())]
-    undirected = [(names[i], names[j]) for i in range(n) for j in range(i + 1, n) if comp[i] == comp[j] and data.draw(st.booleans())]
-    g = ChainGraph(nodes=names, directed=directed, undirected=undirected)
+    g = random_chain_graph(data, most=6, components=3)
+    names = list(g.nodes)
     terms = []
     for c in g.chain_components():
         pa = sorted({p for v in c for p in g.parents(v)} - set(c))
