@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml setup.py inference/kernels/sis_step.c
 demo: $(STAMP)
 	$(VENV)/bin/pgm-snake verify --failing --markdown runs/demo/derivations.md
 	$(VENV)/bin/pgm-snake run --controller decbc --robot acm-r5 --scene peg-array --particles 300 --seed 2 --out runs/demo/decbc-peg-array
-	@echo "plots and metrics: runs/demo/decbc-peg-array/ (top_view.png, joints.png, shape.png, metrics.json)"
+	@echo "plots and metrics: runs/demo/decbc-peg-array/ (top_view.png, joints.png, shape.png, factor_spread.png, metrics.json)"
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -384,7 +384,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"  success {m.success}; time to target {tt}; gait cycles {m.gait_cycles:.1f}; unexpected collisions {m.unexpected_collisions}")
     print(f"  path {m.path_length:.2f} m, head speed {m.mean_head_speed:.2f} m/s, RMSE to reference "
           f"{m.rmse_to_reference:.3f} m, energy {m.energy:.1f} J, peak torque {m.peak_abs_torque:.2f} N m")
-    print(f"wrote {folder}/: config.json metrics.json trajectory.npz top_view.png joints.png")
+    print(f"wrote {folder}/: {' '.join(sorted(p.name for p in Path(folder).iterdir() if p.is_file()))}")
     return 0
 
 
@@ -418,7 +418,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"unexpected collisions {m['unexpected_collisions']}; path {m['path_length']:.2f} m")
     print(f"  compute {m['compute_ms_mean']:.3f} ms/step mean, {m['compute_ms_max']:.2f} ms max; late steps {m['late']}; "
           f"rejected commands {m['rejected']}; clamped {m['clamped']}")
-    print(f"wrote {folder}/: config.json metrics.json trajectory.npz top_view.png joints.png shape.png")
+    if "spread_input_obstacles_median" in m:  # how much the obstacle term moved the weights (issue 12)
+        print(f"  factor spreads (nats, median over updates): target {m.get('spread_input_target_median', 0.0):.3g}, "
+              f"obstacles {m['spread_input_obstacles_median']:.3g}")
+    print(f"wrote {folder}/: {' '.join(sorted(p.name for p in Path(folder).iterdir() if p.is_file()))}")
     return 0
 
 
