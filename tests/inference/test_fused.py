@@ -72,7 +72,7 @@ def fused_log_factor(f, x_old, q, s):
         g = f.generator.get_state()
         x_new = f.proposal.sample(x_old, f.generator)
         f.generator.set_state(g)
-        return x_new, f.fused.log_factor(x_new, q, s)
+        return x_new, f.fused.log_factor(x_new, q, s, x_old)
     f.particles = x_old
     f.step(q, s)
     return f.fused.last_log_factor()
@@ -318,11 +318,11 @@ _dynamics = st.one_of(st.floats(0.005, 0.2).map(RandomWalk),
 @pytest.mark.parametrize("form", FORMS)
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(params=_params, geometry=_geometry, dynamics=_dynamics, measurement=st.sampled_from(["gaussian", "bhattacharyya"]),
-       seed=st.integers(0, 2**16))
-def test_fused_sis_equals_the_generic_step_at_random_parameters(form, params, geometry, dynamics, measurement, seed):
+       near=st.sampled_from(["current", "predicted"]), margin=st.floats(0.0, 0.5), seed=st.integers(0, 2**16))
+def test_fused_sis_equals_the_generic_step_at_random_parameters(form, params, geometry, dynamics, measurement, near, margin, seed):
     """Every parameter of every density the fused step evaluates, drawn at random (a form that
-    ignored one, e.g. a constant sigma_o in the kernel, fails here)."""
-    kw = dict(params=params, geometry=geometry, dynamics=dynamics, measurement=measurement)
+    ignored one, e.g. a constant sigma_o in the kernel, fails here), with either near set."""
+    kw = dict(params={**params, "near_margin": margin}, geometry=geometry, dynamics=dynamics, measurement=measurement, near=near)
     generic = inference.compile(snake_model(6), backend="sis", particles=200, check=False, seed=seed, **kw)
     fused = inference.compile(snake_model(6), backend="sis", particles=200, check=False, seed=seed, fused=form, **kw)
     for f in (generic, fused):
