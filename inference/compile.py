@@ -355,19 +355,22 @@ _RECORD_FIELDS = frozenset(f.name for f in dataclasses.fields(CompiledFilter))
 
 
 def _layout(model: DBN, roles: ModelRoles, fs: SliceFactors, geometry: SnakeGeometry | None) -> StateLayout:
+    """The state's layout: its event shape as declared on the transition; else the snake shape,
+    ``(A, gamma)`` per link or ``[joints, 2]`` for a joint state (from the geometry); else one
+    number per random-walk component; else a scalar."""
     plate = model.plates[roles.plate] if roles.plate else None
-    declared = fs.dynamics.event_shape
+    walk = fs.dynamics.density if isinstance(fs.dynamics.density, (RandomWalk, ReflectedRandomWalk)) else None
     snake = any(isinstance(f.density, SnakeInput) for f in fs.inputs)
-    if declared is not None:
-        event = declared
+    if fs.dynamics.event_shape is not None:
+        event: tuple[int, ...] = fs.dynamics.event_shape
     elif snake and plate is not None:
         event = (2,)
-    elif snake or isinstance(fs.dynamics.density, (RandomWalk, ReflectedRandomWalk)) and plate is None and geometry is not None:
+    elif plate is None and (snake or (walk is not None and geometry is not None)):
         if geometry is None:
             raise CompileError(f"{model.name}: a joint state without a plate of links needs geometry=SnakeGeometry(...)")
         event = (geometry.n_joints, 2)
-    elif isinstance(fs.dynamics.density, (RandomWalk, ReflectedRandomWalk)) and not isinstance(fs.dynamics.density.sigma, float):
-        event = (len(fs.dynamics.density.sigma),)
+    elif walk is not None and not isinstance(walk.sigma, float):
+        event = (len(walk.sigma),)
     else:
         event = ()
     return StateLayout.of(plate, tuple(event))
@@ -673,7 +676,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                          + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",
                             "subsample": f"{message_samples} sending particles drawn by weight (subsample), O(L N M)"}[scheme])
     for fi in fs.inputs:
-        described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)".replace("p(", "p(", 1))
+        described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)")
     if fs.observation is not None:
         described.append(f"observation p({roles.observation}[t] | {x}[t]) (5.2.3)")
     return f, described

@@ -131,9 +131,7 @@ class Factor:
             return self.density.log_prob(value, *parents)
         if self.form == "distribution":
             return self.distribution(*parents).log_prob(value)
-        if self.form == "log_density":
-            return self.density(value, *parents, self.params)
-        return self.density(value, *parents, self.params)  # a potential: (a, b, params)
+        return self.density(value, *parents, self.params)  # a log-density, or a potential (a, b, params)
 
 
 def make_factor(model: DBN, kind: FactorKind, text: str, density: Any, log_density: Any, params: Any,
