@@ -111,13 +111,15 @@ class TemporalModel:
 
         return draw_chain_graph(self.unroll(T, **bindings), ax=ax, title=self.name)
 
-    def check_derivation(self, steps: str | Iterable[str], draws: int = 3, seed: int = 0, **bindings: int) -> Any:
-        """Check every step of a derivation (one step per line, ``=`` or ``∝`` between them) on
-        random positive distributions that factorize over this model (:mod:`models.derivation`);
+    def check_derivation(self, steps: str | Iterable[str], draws: int = 3, seed: int = 0, proposal: Any = None,
+                         **bindings: int) -> Any:
+        """Check every step of a derivation (one step per line, ``=``, ``∝`` or ``≈`` between them)
+        on random positive distributions that factorize over this model (:mod:`models.derivation`;
+        ``f(...)`` densities over ``proposal``, default this model with its observations cut off);
         the result names, for a step that fails, an assignment and the values of both sides."""
         from models.derivation import check_derivation
 
-        return check_derivation(self, steps, draws=draws, seed=seed, **bindings)
+        return check_derivation(self, steps, draws=draws, seed=seed, proposal=proposal, **bindings)
 
     def check(
         self,

@@ -88,6 +88,14 @@ DERIVATION_CLAIMS: tuple[DerivationClaim, ...] = (
         "used, not stated: the links' states form a Markov chain along the body (at link 4; the others alike)",
     ),
     DerivationClaim(
+        "(4.15)", "v[t,3] _||_ v[t,1] | v[t,2]", ("decbc-stimulus",),
+        "the link constraint p(v^(l+1) | v^l): the increments a Markov chain without the object",
+    ),
+    DerivationClaim(
+        "(4.15)", "v[t,3] _||_ v[t,1] | v[t,2], o[t]", ("decbc-stimulus",),
+        "the stimulus propagation p(v^(l+1) | v^l, o): a Markov chain given the object",
+    ),
+    DerivationClaim(
         "(4.12)", "p(O3[t+1] | XL1[t:t+1], XL2[t:t+1], XL3[t:t+1], x[t:t+1]) = p(O3[t+1] | XL3[t:t+1])",
         ("decbc-decoupled",), "the same on the decoupled model",
     ),
@@ -295,15 +303,27 @@ def to_markdown(rows: Sequence[DerivationRow], decomposition_rows: Sequence[Deco
     if chains:
         lines += ["", "## Derivation chains, step by step", "",
                   "Each step of the chain checked on random positive distributions of binary variables that",
-                  "factorize over the model (numerically, `models.derivation`), and structurally where the",
-                  "rewrite is one the structural method recognises. Encoded: chapters 3-7",
-                  "(`models/zoo/chains.py`). In a chain as printed, a step after a wrong",
-                  "line fails because it starts from that line; the corrected chain shows the right steps.", ""]
+                  "factorize over the model (numerically, `models.derivation`; only the anterior set of the",
+                  "variables a chain names is drawn, which loses nothing), and structurally where the rewrite",
+                  "is one the structural method recognises. Densities written `f(...)` are a proposal's: a",
+                  "second random distribution that factorizes over the unrolling with the observations cut",
+                  "off (a proposal that does not look at them, as the thesis's dynamics proposal). A step",
+                  "written `≈` is one the text calls an approximation: it is reported, not counted. In a chain",
+                  "as printed, a step after a wrong line fails because it starts from that line; the",
+                  "corrected chain shows the right steps. Encoded: chapters 3-7 (`models/zoo/chains.py`).", ""]
+        seen: set[tuple[str, str, str]] = set()
         for chain, reading, result in chains:
-            lines += [f"### {chain.equations} {chain.title}: {chain.model}, {reading} reading, t = {chain.t}", "",
-                      "| step | equation | verdict | structurally |", "|---|---|---|---|"]
+            lines += [f"### {chain.equations} {chain.title}: {chain.model}, {reading} reading, t = {chain.t}", ""]
+            if chain.summary and (chain.equations, chain.model, chain.title) not in seen:
+                lines += [chain.summary, ""]
+                seen.add((chain.equations, chain.model, chain.title))
+            lines += ["| step | equation | verdict | structurally |", "|---|---|---|---|"]
             for s in result.steps:
-                verdict = "holds" if s.holds else "**fails** at " + ", ".join(f"{k}={v}" for k, v in (s.counterexample or {}).items())
+                where = ", ".join(f"{k}={v}" for k, v in (s.counterexample or {}).items())
+                if s.approximate:
+                    verdict = "an approximation: an identity after all" if s.holds else f"an approximation, not an identity: differs at {where}"
+                else:
+                    verdict = "holds" if s.holds else "**fails** at " + where
                 lines.append(f"| {s.index + 1} | {_md_escape(s.note)} | {verdict} | "
                              f"{_md_escape(str(s.structural)) if s.structural else 'not a rewrite it recognises'} |")
             lines.append("")

@@ -96,6 +96,16 @@ def _decbc_decoupled(reading: Reading) -> TemporalModel:
     return _decbc_full(reading).cluster(groups, name="DecBC decoupled (Fig. 4.3)")
 
 
+def _decbc_stimulus(reading: Reading) -> DBN:
+    """One object group of Fig. 4.3 with the increments v of the three links it touches, coupled
+    along the body by lines as the states are in Fig. 4.1; the object stimulates (figure) or is
+    conditioned on (derivation) every link of the group, as (4.12)-(4.14) write it."""
+    dbn = DBN(plates={"l": 3}, roles={"o": "input"}, name="DecBC stimulus of one object group (Figs. 4.3, 4.5)")
+    dbn.declare("v", plate="l").declare("o")
+    dbn.add("v[t,l] -- v[t,l+1]")
+    return dbn.add("o[t] -> v[t,l]") if reading == "figure" else dbn.add("v[t,l] -> o[t]")
+
+
 def _disbc_full(reading: Reading) -> DBN:
     dbn = DBN(plates={"l": 3}, roles={"q": "observed", "o": "input"}, name="DisBC (Fig. 5.1)")
     dbn.add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
@@ -154,6 +164,7 @@ THESIS_MODELS: dict[str, ModelSpec] = {
         ModelSpec("decbc-full", "Fig. 4.1", "links and objects (Section 4.2's example: 6 links, 5 objects)", _decbc_full),
         ModelSpec("decbc-clustered", "Fig. 4.2a", "Fig. 4.1 with links, objects and observations clustered", _decbc_clustered),
         ModelSpec("decbc-decoupled", "Fig. 4.3", "object groups and the link groups they touch clustered", _decbc_decoupled),
+        ModelSpec("decbc-stimulus", "Figs. 4.3, 4.5", "one object and the increments of the three links of its group", _decbc_stimulus),
         ModelSpec("disbc-full", "Fig. 5.1", "three links with lines between neighbours", _disbc_full),
         ModelSpec("disbc-link", "Fig. 5.2", "the model of one link: own nodes, neighbour states and observations", _disbc_link),
         ModelSpec("ccrl-full", "Fig. 6.1", "coach (x, q, o) and agent (s, a, r) in one POMDP", _ccrl_full),
