@@ -828,21 +828,30 @@ def _sums_pairwise(graphs: Mapping[str, ChainGraph], ev: _Evaluator, before: Exp
     pa, pb = split(before), split(after)
     if pa is None or pb is None or len(pa[1]) != len(pb[1]) or not pa[1]:
         return None
-    needs, inner = [], []
+    pairs = []
     for x, y in zip(pa[1], pb[1], strict=True):
         if str(x) == str(y):
             continue
         if x.kind != "sum" or y.kind != "sum" or set(ev.nodes_of(x.over)) != set(ev.nodes_of(y.over)):
             return None
-        over_vars = tuple(ev.nodes_of(x.over))
+        pairs.append((x.args[0], y.args[0], tuple(ev.nodes_of(x.over))))
+    rest = lambda items: Expr("prod", tuple(items)) if items else Expr("num")  # noqa: E731
+    return _inside_and_outside(graphs, ev, pairs, rest(pa[0]), rest(pb[0]), relation, propto)
+
+
+def _inside_and_outside(graphs: Mapping[str, ChainGraph], ev: _Evaluator, pairs: list[tuple[Expr, Expr, tuple[str, ...]]],
+                        rest_a: Expr, rest_b: Expr, relation: str, propto: tuple[str, ...]) -> Structural | None:
+    """Sums paired up (their bodies, the variables summed), judged body by body where the rewrite
+    holds pointwise (under ∝ also free of the summed variables), and the factors outside them."""
+    needs, inner = [], []
+    for body_a, body_b, over_vars in pairs:
         inner_propto = tuple(sorted({*propto, *over_vars})) if relation == "∝" and propto else ()
-        r = _structural(graphs, ev, x.args[0], y.args[0], relation if relation == "∝" else "=", inner_propto)
+        r = _structural(graphs, ev, body_a, body_b, relation if relation == "∝" else "=", inner_propto)
         if r is None or not r.holds:
             return None
         needs += r.needs
         inner.append(r.rewrite)
-    rest = lambda items: Expr("prod", tuple(items)) if items else Expr("num")  # noqa: E731
-    outer = _structural(graphs, ev, rest(pa[0]), rest(pb[0]), relation, propto)
+    outer = _structural(graphs, ev, rest_a, rest_b, relation, propto)
     if outer is None or not outer.holds:
         return None
     return Structural("inside the sums: " + "; ".join(inner) + ("" if outer.rewrite == "the same factors" else f"; outside: {outer.rewrite}"),
@@ -898,26 +907,15 @@ def _structural(graphs: Mapping[str, ChainGraph], ev: _Evaluator, before: Expr, 
         sb = {(it.key[1], it.key[2]): it for it in nb if it.key[0] == "sum"}
         if set(sa) != set(sb) or len(sa) != sum(it.key[0] == "sum" for it in na) or len(sb) != sum(it.key[0] == "sum" for it in nb):
             return None
-        needs, inner = [], []
+        pairs = []
         for where, x in sa.items():
             y = sb[where]
-            if x.key == y.key:
-                continue
-            bx, by = (x.expr if where[0] == 1 else x.expr.args[1]), (y.expr if where[0] == 1 else y.expr.args[1])
-            over_vars = tuple(where[1])
-            inner_propto = tuple(sorted({*propto, *over_vars})) if relation == "∝" and propto else ()
-            r = _structural(graphs, ev, bx.args[0], by.args[0], relation if relation == "∝" else "=", inner_propto)
-            if r is None or not r.holds:
-                return None
-            needs += r.needs
-            inner.append(r.rewrite)
+            if x.key != y.key:
+                bx, by = (x.expr if where[0] == 1 else x.expr.args[1]), (y.expr if where[0] == 1 else y.expr.args[1])
+                pairs.append((bx.args[0], by.args[0], tuple(where[1])))
         rest = lambda items: Expr("prod", tuple(it.expr for it in items if it.key[0] != "sum")) \
             if any(it.key[0] != "sum" for it in items) else Expr("num")  # noqa: E731
-        outer = _structural(graphs, ev, rest(na), rest(nb), relation, propto)
-        if outer is None or not outer.holds:
-            return None
-        return Structural("inside the sums: " + "; ".join(inner) + ("" if outer.rewrite == "the same factors" else f"; outside: {outer.rewrite}"),
-                          (*needs, *outer.needs), True)
+        return _inside_and_outside(graphs, ev, pairs, rest(na), rest(nb), relation, propto)
     if fa is None or fb is None:
         return None
 
