@@ -330,7 +330,7 @@ def random_factorizing_joint(g: ChainGraph, rng: np.random.Generator, strength: 
     nodes = list(g.nodes)
     n = len(nodes)
     if n > MAX_VARIABLES:
-        raise ClaimError(f"the unrolling has {n} binary variables; numeric checking is limited to {MAX_VARIABLES} "
+        raise ClaimError(f"the variables named and their anterior set are {n} binary variables; numeric checking is limited to {MAX_VARIABLES} "
                          f"(2^{MAX_VARIABLES} joint values; this one would need 2^{n} = {2 ** n:,})")
     axis = {v: i for i, v in enumerate(nodes)}
     logp = np.zeros((2,) * n)
