@@ -43,6 +43,7 @@ from models.densities import (
     GaussianCoupling,
     GaussianObservation,
     HeadInput,
+    ModulatedRandomWalk,
     RandomWalk,
     ReflectedRandomWalk,
     SnakeInput,
@@ -348,6 +349,9 @@ class CompiledFilter:
         self.close()
 
 
+#: the toolkit's random walks, which the filters draw from directly
+_WALKS = (RandomWalk, ReflectedRandomWalk, ModulatedRandomWalk)
+
 #: the toolkit's input densities that predict the body with a kinematic model (compile's ``geometry``)
 _GEOMETRIC = (SnakeInput, HeadInput)
 
@@ -359,7 +363,7 @@ def _layout(model: DBN, roles: ModelRoles, fs: SliceFactors, geometry: SnakeGeom
     ``(A, gamma)`` per link or ``[joints, 2]`` for a joint state (from the geometry); else one
     number per random-walk component; else a scalar."""
     plate = model.plates[roles.plate] if roles.plate else None
-    walk = fs.dynamics.density if isinstance(fs.dynamics.density, (RandomWalk, ReflectedRandomWalk)) else None
+    walk = fs.dynamics.density if isinstance(fs.dynamics.density, _WALKS) else None
     snake = any(isinstance(f.density, SnakeInput) for f in fs.inputs)
     if fs.dynamics.event_shape is not None:
         event: tuple[int, ...] = fs.dynamics.event_shape
@@ -398,8 +402,8 @@ def compile_filter(
     device: str | torch.device = "cpu",
     dtype: torch.dtype = torch.float32,
     geometry: SnakeGeometry | None = None,
-    dynamics: RandomWalk | ReflectedRandomWalk | None = None,
-    proposal: RandomWalk | ReflectedRandomWalk | None = None,
+    dynamics: RandomWalk | ReflectedRandomWalk | ModulatedRandomWalk | None = None,
+    proposal: RandomWalk | ReflectedRandomWalk | ModulatedRandomWalk | None = None,
     measurement: str | None = None,
     params: Mapping[str, Any] | None = None,
     check: bool = True,
@@ -409,6 +413,7 @@ def compile_filter(
     messages: str = "auto",
     message_samples: int = 128,
     near: str | None = None,
+    action_shape: tuple[int, ...] | None = None,
 ) -> CompiledFilter:
     """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
 
@@ -434,6 +439,13 @@ def compile_filter(
     ``"auto"`` (exact while links x particles^2 <= 2e6, e.g. 8 links x 500, Gaussian above);
     ``.factors`` says which. ``near`` (``"current"`` or ``"predicted"``) sets where the snake
     input densities look for the obstacles near a link (their ``near`` field; Section 3.2.1).
+
+    A model with an *action* (a variable with role ``"action"`` and an edge ``a[t] -> x[t+1]``,
+    the coach models of chapters 6-7) compiles to a filter whose step takes it:
+    ``step(observation, objects, action=a)``, ``a`` of ``action_shape`` (default one increment per
+    state component, the same for every link, as :class:`models.densities.ModulatedRandomWalk`
+    (6.7)-(6.8) reads it); without an action a step is the unmodulated one. Only the state's
+    transition (and a proposal) may depend on the action; ``sis`` and ``decoupled`` only.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -466,10 +478,15 @@ def compile_filter(
     if geometry is not None and not isinstance(geometry, SnakeGeometry):
         raise CompileError(f"geometry must be a models.kinematics.SnakeGeometry, got {type(geometry).__name__}")
     for what, rw in (("dynamics", dynamics), ("proposal", proposal)):
-        if rw is not None and not isinstance(rw, (RandomWalk, ReflectedRandomWalk)):
-            raise CompileError(f"{what}= takes a models.densities.RandomWalk or ReflectedRandomWalk; attach any other density "
-                               f"to the model")
+        if rw is not None and not isinstance(rw, _WALKS):
+            raise CompileError(f"{what}= takes a models.densities.RandomWalk, ReflectedRandomWalk or ModulatedRandomWalk; "
+                               f"attach any other density to the model")
     roles = model_roles(model)
+    if roles.action is not None and backend == "distributed":
+        raise CompileError(f"{model.name}: the distributed backend takes no action yet (the per-link coach of DCRL); use sis")
+    if roles.action is None and any(isinstance(rw, ModulatedRandomWalk) for rw in (dynamics, proposal)):
+        raise CompileError(f"{model.name}: a ModulatedRandomWalk needs an action to modulate it: give a variable the role "
+                           f"'action' and add 'a[t] -> {roles.state}[t+1]'")
     if backend == "distributed":
         if roles.plate is None:
             raise CompileError(f"the distributed backend needs the state {roles.state} on a plate of links")
@@ -483,6 +500,12 @@ def compile_filter(
         view = model.decompose(roles.plate) if backend == "distributed" else model
         checked = _check(view, required_claims(roles, backend), backend)
     fs = slice_factors(model, roles)
+    if roles.action is not None:
+        reading = [f.family for f in (fs.observation, *fs.inputs, *fs.lines) if f is not None
+                   and any(r.name == roles.action for r in (*f.parents, *([f.child] if f.child is not None else [])))]
+        if reading:
+            raise CompileError(f"{model.name}: only the state's transition may depend on the action {roles.action}; "
+                               f"{', '.join(reading)} does")
     # the overrides: a random walk, a named snake measurement; then the parameters by name
     if dynamics is not None:
         fs = dataclasses.replace(fs, dynamics=_replace_density(fs.dynamics, dynamics))
@@ -520,7 +543,7 @@ def compile_filter(
                                     workers, messages, message_samples)
     else:
         f, described = _joint(model, roles, fs, layout, obs_shape, backend, particles, rounds, resampler, ess_threshold,
-                              seed, device, dtype, densities, fused)
+                              seed, device, dtype, densities, fused, action_shape)
     user_obs = layout.user_shape if fs.observation is not None and (backend == "distributed" or fs.observation.form == "toolkit") \
         else obs_shape
     return CompiledFilter(f, backend, model.name, tuple(described), tuple(checked), roles, parameters,
@@ -530,26 +553,36 @@ def compile_filter(
 
 def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout, obs_shape: tuple[int, ...] | None,
            backend: str, particles: int, rounds: int, resampler: str, ess_threshold: float, seed: int,
-           device: str | torch.device, dtype: torch.dtype, densities: dict[str, Any], fused: bool | str):
+           device: str | torch.device, dtype: torch.dtype, densities: dict[str, Any], fused: bool | str,
+           action_shape: tuple[int, ...] | None = None):
     """The sis / decoupled filter over the joint state, its weight terms from the slice's factors."""
     x, q = roles.state, roles.observation
     terms: list[WeightTerm] = []
     described: list[str] = []
-    dyn_text = f"p({x}[t+1] | {x}[t])"
+
+    act = roles.action
+    if act is not None:
+        action_shape = tuple(action_shape) if action_shape is not None else (layout.dim,)
+    elif action_shape is not None:
+        raise CompileError(f"action_shape= is for a model with an action; {model.name} has none")
+    dyn_text = f"p({x}[t+1] | {x}[t]{', ' + act + '[t]' if act else ''})"
 
     def sampler(f: Factor):
         if f.form == "toolkit":
-            if not isinstance(f.density, (RandomWalk, ReflectedRandomWalk)):
+            if not isinstance(f.density, _WALKS):
                 raise CompileError(f"{f.family}: the filters draw from a random walk or a distribution, not {type(f.density).__name__}")
+            if act is not None and not isinstance(f.density, ModulatedRandomWalk):
+                raise CompileError(f"{f.family}: the transition depends on the action {act}; its density must read it "
+                                   f"(models.densities.ModulatedRandomWalk (6.7), or a builder of {act})")
             return f.density
         try:
-            return FactorProposal(f, x, layout, layout.event_shape)
+            return FactorProposal(f, x, layout, layout.event_shape, act)
         except FamilyError as err:
             raise CompileError(str(err)) from None
 
     def term(f: Factor, event: tuple[int, ...] | None = None):
         try:
-            return FactorTerm(f, x, q, roles.inputs, layout, event)
+            return FactorTerm(f, x, q, roles.inputs, layout, event, act)
         except FamilyError as err:
             raise CompileError(str(err)) from None
 
@@ -562,16 +595,25 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
     prop_factor = fs.proposal or fs.dynamics
     proposal = sampler(prop_factor)
     if fs.proposal is None:
-        described.append(f"dynamics {dyn_text} / proposal f({x}[t+1] | {x}[t]) = 1 (the proposal is the dynamics)")
+        described.append(f"dynamics {dyn_text} / proposal f{dyn_text[1:]} = 1 (the proposal is the dynamics)")
     else:
         if fs.dynamics.form == "toolkit":
             dyn_density = fs.dynamics.density
-            dyn = lambda xn, xo, o, s: dyn_density.log_prob(xn, xo)  # noqa: E731
+            if act is not None:
+                dyn = lambda xn, xo, o, s, action=None: dyn_density.log_prob(xn, xo, action)  # noqa: E731
+            else:
+                dyn = lambda xn, xo, o, s: dyn_density.log_prob(xn, xo)  # noqa: E731
         else:
             dyn = term(fs.dynamics, layout.event_shape)
         prop = proposal
-        terms.append(WeightTerm(f"dynamics {dyn_text}", dyn, every_round=False))
-        terms.append(WeightTerm(f"proposal f{dyn_text[1:]}", lambda xn, xo, o, s: prop.log_prob(xn, xo), -1.0, False))
+        prop_acts = act is not None and (isinstance(prop, ModulatedRandomWalk) or getattr(prop, "uses_action", False))
+        terms.append(WeightTerm(f"dynamics {dyn_text}", dyn, every_round=False,
+                                uses_action=act is not None and (fs.dynamics.form == "toolkit" or dyn.uses_action)))
+        if prop_acts:
+            terms.append(WeightTerm(f"proposal f{dyn_text[1:]}", lambda xn, xo, o, s, action=None: prop.log_prob(xn, xo, action),
+                                    -1.0, False, uses_action=True))
+        else:
+            terms.append(WeightTerm(f"proposal f{dyn_text[1:]}", lambda xn, xo, o, s: prop.log_prob(xn, xo), -1.0, False))
         described.append(f"dynamics {dyn_text} / proposal f{dyn_text[1:]}")
     for f in fs.inputs:
         o = f.child.name  # type: ignore[union-attr]
@@ -610,7 +652,8 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
     try:
         filt = JointStateFilter(particles, layout.links, terms, proposal, rounds=rounds, resampler=resampler,
                                 ess_threshold=ess_threshold, seed=seed, device=device, dtype=dtype, name=backend,
-                                fused=fused, state_dim=layout.dim, observation_shape=obs_shape)
+                                fused=fused, state_dim=layout.dim, observation_shape=obs_shape,
+                                action_shape=action_shape if act is not None else None)
     except ValueError as e:
         raise CompileError(str(e)) from None
     return filt, described

@@ -81,9 +81,10 @@ def sample_from(dist: Distribution, generator: torch.Generator, sample_shape: tu
 
 class _Inputs:
     """Where each of a factor's references reads its value in a step: the new or the old slice
-    of the state (gathered to the child's members), the observation, or the inputs."""
+    of the state (gathered to the child's members), the observation, the inputs, or the action."""
 
-    def __init__(self, factor: Factor, state: str, observation: str | None, inputs: tuple[str, ...], layout: StateLayout):
+    def __init__(self, factor: Factor, state: str, observation: str | None, inputs: tuple[str, ...], layout: StateLayout,
+                 action: str | None = None):
         self.factor, self.layout = factor, layout
         state_offsets = [_offset(r) for r in factor.refs if r.name == state]
         if not state_offsets:
@@ -101,15 +102,18 @@ class _Inputs:
                 where = "obs"
             elif ref.name in inputs:
                 where = "objects"
+            elif action is not None and ref.name == action:
+                where = "action"
             else:
-                raise FamilyError(f"{factor.family}: {ref.name} is not the state, its observation or an input")
+                raise FamilyError(f"{factor.family}: {ref.name} is not the state, its observation, an input or the action")
             gather = None
             if members is not None and where in ("new", "old", "obs") and tuple(members) != tuple(range(layout.links)):
                 gather = torch.as_tensor(members, dtype=torch.long)
             self.sources.append((where, gather))
         self.uses_objects = any(w == "objects" for w, _ in self.sources)
+        self.uses_action = any(w == "action" for w, _ in self.sources)
 
-    def values(self, xn: torch.Tensor, xo: torch.Tensor, q, s) -> list:
+    def values(self, xn: torch.Tensor, xo: torch.Tensor, q, s, a=None) -> list:
         out = []
         for where, gather in self.sources:
             if where in ("new", "old"):
@@ -119,6 +123,8 @@ class _Inputs:
                 v = self.layout.to_user(v) if gather is None else v.reshape(v.shape[0], v.shape[1], *self.layout.event_shape)
             elif where == "obs":
                 v = q if gather is None else q.index_select(0, gather.to(q.device))
+            elif where == "action":
+                v = a
             else:
                 v = s
             out.append(v)
@@ -140,7 +146,7 @@ class FactorTerm:
     an input, or the dynamics) or potential, evaluated on the particles in the model's shapes."""
 
     def __init__(self, factor: Factor, state: str, observation: str | None, inputs: tuple[str, ...], layout: StateLayout,
-                 event_shape: tuple[int, ...] | None = None):
+                 event_shape: tuple[int, ...] | None = None, action: str | None = None):
         self.factor, self.layout = factor, layout
         self.event_shape = event_shape  # what the child's distribution must have (None: unchecked)
         self._checked = False
@@ -152,9 +158,10 @@ class FactorTerm:
             self.index_b = torch.as_tensor([j for _, j in factor.pairs], dtype=torch.long)
             self.inputs = None
         else:
-            self.inputs = _Inputs(factor, state, observation, inputs, layout)
+            self.inputs = _Inputs(factor, state, observation, inputs, layout, action)
+        self.uses_action = self.inputs is not None and self.inputs.uses_action
 
-    def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s) -> torch.Tensor:
+    def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s, action: torch.Tensor | None = None) -> torch.Tensor:
         n = xn.shape[0]
         f = self.factor
         if f.kind == "potential":
@@ -163,7 +170,7 @@ class FactorTerm:
             b = xn.index_select(1, self.index_b.to(xn.device)).reshape(n, -1, *ev)
             return _summed(f.log_prob(a, b), n, f.family)
         assert self.inputs is not None
-        values = self.inputs.values(xn, xo, q, s)
+        values = self.inputs.values(xn, xo, q, s, action)
         if values[0] is None:  # a missing observation or no inputs: the factor contributes nothing
             return torch.zeros(n, dtype=xn.dtype, device=xn.device)
         if f.form == "distribution":
@@ -187,20 +194,21 @@ class FactorProposal:
     """Draws the new slice from an attached density (the dynamics, or a proposal) given the old one;
     ``log_prob`` for the weights when the proposal is not the dynamics."""
 
-    def __init__(self, factor: Factor, state: str, layout: StateLayout, event_shape: tuple[int, ...]):
+    def __init__(self, factor: Factor, state: str, layout: StateLayout, event_shape: tuple[int, ...], action: str | None = None):
         if factor.form != "distribution":
             raise FamilyError(f"{factor.family}: the filters draw the new slice from a distribution; a {factor.form} "
                               f"density cannot be sampled (attach a proposal with dbn.proposal(...))")
         self.factor, self.layout, self.event_shape = factor, layout, event_shape
-        self.term = FactorTerm(factor, state, None, (), layout, event_shape)
+        self.term = FactorTerm(factor, state, None, (), layout, event_shape, action)
         self.inputs = self.term.inputs
         assert self.inputs is not None
-        if any(where not in ("new", "old") for where, _ in self.inputs.sources):
-            raise FamilyError(f"{factor.family}: a transition conditioned on anything but the state's last slice")
+        if any(where not in ("new", "old", "action") for where, _ in self.inputs.sources):
+            raise FamilyError(f"{factor.family}: a transition conditioned on anything but the state's last slice and the action")
+        self.uses_action = self.inputs.uses_action
 
-    def sample(self, x_old: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    def sample(self, x_old: torch.Tensor, generator: torch.Generator, action: torch.Tensor | None = None) -> torch.Tensor:
         assert self.inputs is not None
-        parents = self.inputs.values(x_old, x_old, None, None)[1:]
+        parents = self.inputs.values(x_old, x_old, None, None, action)[1:]
         dist = self.factor.distribution(*parents)
         if not isinstance(dist, Distribution):
             raise FamilyError(f"{self.factor.family}: the builder returned {type(dist).__name__}, not a torch distribution")
@@ -212,5 +220,5 @@ class FactorProposal:
                               f"(does the builder use its parents' values?)")
         return self.layout.to_internal(x.to(x_old.dtype))
 
-    def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor) -> torch.Tensor:
-        return self.term(x_new, x_old, None, None)
+    def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        return self.term(x_new, x_old, None, None, action)

@@ -40,6 +40,7 @@ class WeightTerm:
     fn: TermFn
     sign: float = 1.0  # -1 for the proposal, which divides
     every_round: bool = True  # False: applied once per step (dynamics, proposal: the initial weighting)
+    uses_action: bool = False  # the term reads the step's action (a modulated transition): fn(..., action=a)
 
 
 class JointStateFilter:
@@ -61,6 +62,7 @@ class JointStateFilter:
         name: str = "sis",
         fused: bool | str = False,
         observation_shape: tuple[int, ...] | None = None,
+        action_shape: tuple[int, ...] | None = None,
     ) -> None:
         for what, value in (("particles", n_particles), ("links", n_links), ("rounds", rounds), ("state_dim", state_dim)):
             positive_int(what, value)
@@ -68,6 +70,8 @@ class JointStateFilter:
             raise ValueError(f"ess_threshold must be in [0, 1], got {ess_threshold}")
         self.n, self.L, self.D = n_particles, n_links, state_dim
         self.observation_shape = (n_links, state_dim) if observation_shape is None else tuple(observation_shape)
+        #: the shape of the action a step takes (None: the model has no action; see :meth:`step`)
+        self.action_shape = None if action_shape is None else tuple(action_shape)
         self.terms, self.proposal = list(terms), proposal
         self.rounds, self.ess_threshold = rounds, ess_threshold
         self.resample = get_resampler(resampler)
@@ -91,6 +95,8 @@ class JointStateFilter:
             return None
         if fused not in (True, "native", "compiled", "eager"):
             raise ValueError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {fused!r}")
+        if self.action_shape is not None:
+            raise ValueError(f"{self.name}: cannot fuse this filter's step: its transition is modulated by an action (use fused=False)")
         from inference.fused import FusedPlan, FusedStep, fusable
 
         parts, why = fusable(self.terms, self.proposal, self.resample, self.D)
@@ -164,10 +170,33 @@ class JointStateFilter:
             self._uniform = torch.full_like(w, -math.log(self.n))
         return (self._uniform, *(a.index_select(0, idx) for a in arrays))  # index_select: faster than a[idx] on CPU
 
-    def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None) -> Estimate:
-        """Predict ``X_{t+1}`` given the observation ``Q_t`` (``[L, D]`` or None) and the objects."""
+    def checked_action(self, action: object) -> torch.Tensor | None:
+        """The step's action as a tensor of :attr:`action_shape` (zeros when None: the transition
+        unmodulated); an action given to a filter whose model has none, a wrong shape or a
+        non-finite value raise ``ValueError`` naming the problem."""
+        if self.action_shape is None:
+            if action is not None:
+                raise ValueError(f"{self.name}: this filter's model has no action (add a variable with role 'action' "
+                                 f"and an edge a[t] -> x[t+1])")
+            return None
+        if action is None:
+            return torch.zeros(self.action_shape, device=self.device, dtype=self.dtype)
+        try:
+            a = torch.as_tensor(action, device=self.device, dtype=self.dtype)
+        except (TypeError, ValueError, RuntimeError):
+            raise ValueError(f"{self.name}: the action must be numbers of shape {list(self.action_shape)}, got {action!r}") from None
+        if tuple(a.shape) != self.action_shape:
+            raise ValueError(f"{self.name}: the action must have shape {list(self.action_shape)}, got {list(a.shape)}")
+        if not bool(torch.isfinite(a).all()):
+            raise ValueError(f"{self.name}: the action holds NaN or inf: {a.tolist()}")
+        return a
+
+    def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None, action: object = None) -> Estimate:
+        """Predict ``X_{t+1}`` given the observation ``Q_t`` (``[L, D]`` or None), the objects and,
+        for a model with an action (the coach models, (6.7)), the agent's action ``a_t``."""
         if self.particles is None:
             raise RuntimeError(f"{self.name}: call init(prior) before step()")
+        action = self.checked_action(action)
         if observation is not None:
             observation = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
             if tuple(observation.shape) != self.observation_shape:
@@ -180,12 +209,13 @@ class JointStateFilter:
         if self.fused is not None:
             return self._step_fused(observation, objects)
         x_old = self.particles
-        x_new = self.proposal.sample(x_old, self.generator)
+        x_new = self.proposal.sample(x_old, self.generator) if action is None else self.proposal.sample(x_old, self.generator, action)
         log_w = self.log_weights
         resampled = recovered = False
         once = [t for t in self.terms if not t.every_round]
         if once:
-            incr = sum(t.sign * t.fn(x_new, x_old, observation, objects) for t in once)
+            incr = sum(t.sign * (t.fn(x_new, x_old, observation, objects, action=action) if t.uses_action
+                                 else t.fn(x_new, x_old, observation, objects)) for t in once)
             log_w, dead = guard_log_weights(log_w, log_w + incr)
             log_w = normalise_log_weights(log_w)
         repeated = [t for t in self.terms if t.every_round]

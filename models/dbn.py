@@ -43,7 +43,7 @@ from models.transforms import decompose_link
 
 __all__ = ["ROLES", "MAX_SLICES", "Variable", "TemporalModel", "DBN", "ClusteredModel", "RestrictedModel", "LinkDecomposition"]
 
-ROLES = ("hidden", "observed", "input")
+ROLES = ("hidden", "observed", "input", "action")
 TIME = "t"
 DEFAULT_TIMES = range(1, 7)
 #: the most slices a claim check unrolls to (a claim naming a later slice, or times beyond it, is refused)
@@ -263,7 +263,7 @@ class DBN(TemporalModel):
         return self
 
     def set_role(self, name: str, role: str) -> DBN:
-        """Give a variable a role: hidden (default), observed, or input."""
+        """Give a variable a role: hidden (default), observed, input, or action (an agent's action that modulates the transition)."""
         role = self._check_role(name, role)
         if name in self._vars:
             self._vars[name] = replace(self._vars[name], role=role)

@@ -34,6 +34,7 @@ from models.parameters import ParameterSet, param
 __all__ = [
     "RandomWalk",
     "ReflectedRandomWalk",
+    "ModulatedRandomWalk",
     "bhattacharyya_gaussian",
     "shape_likelihood",
     "gaussian_observation",
@@ -317,6 +318,43 @@ class ReflectedRandomWalk(ParameterSet):
                 centre = lo + 2 * k * width + sign * (x_old - lo)
                 terms.append(normal_log_prob(x_new, centre, s))
         lp = torch.logsumexp(torch.stack(terms), dim=0)
+        return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
+
+
+@dataclass(frozen=True)
+class ModulatedRandomWalk(ParameterSet):
+    """The coach's modulated dynamics (6.7)-(6.8): ``x_{t+1} = x_t + k a_t + N(0, sigma^2)`` per
+    component. The agent's action ``a_t`` holds increments in the state's units, one per
+    component and the same for every link; it shifts the random walk's mean by ``k`` times itself.
+    With ``k = 0``, or with no action, this is the random walk (3.11): the coach alone. As
+    dynamics and proposal it cancels from the weights.
+
+    >>> walk = ModulatedRandomWalk((0.02, 0.04), k=2.0)
+    >>> x = torch.zeros(1, 3, 2)
+    >>> walk.mean(x, torch.tensor([0.05, -0.1]))[0, 0].tolist()
+    [0.10000000149011612, -0.20000000298023224]
+    """
+
+    sigma: tuple[float, ...] = param((0.02, 0.04), "rad", "random-walk std per step, per component", low=0.0)
+    k: float | tuple[float, ...] = param(1.0, "1", "modulation coefficient (k_alpha, k_gamma), one or one per component",
+                                         low=0.0, inclusive=True)
+    label = "(6.7)-(6.8)"
+
+    def mean(self, x: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
+        """``x + k a`` (``x`` itself without an action)."""
+        if action is None:
+            return x
+        a = torch.as_tensor(action, dtype=x.dtype, device=x.device)
+        return x + torch.as_tensor(self.k, dtype=x.dtype, device=x.device) * a
+
+    def sample(self, x: torch.Tensor, generator: torch.Generator, action: torch.Tensor | None = None) -> torch.Tensor:
+        noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+        return self.mean(x, action) + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device)
+
+    def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, action: torch.Tensor | None = None,
+                 event_dims: int = 2) -> torch.Tensor:
+        """Summed over the last ``event_dims`` axes."""
+        lp = normal_log_prob(x_new, self.mean(x_old, action), torch.as_tensor(self.sigma, dtype=x_old.dtype, device=x_old.device))
         return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 

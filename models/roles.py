@@ -1,10 +1,11 @@
 """The roles a filter gives a DBN's variables: the hidden state with its transition, the state's
-observation, the inputs; and the families whose densities a filter needs.
+observation, the inputs, an agent's action that modulates the transition (the coach models of
+chapters 6-7); and the families whose densities a filter needs.
 
 >>> from models.dbn import DBN
 >>> m = DBN(plates={"l": 3}, roles={"q": "observed"}).add("x[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
 >>> model_roles(m)
-ModelRoles(state='x', observation='q', inputs=(), input_offset=0, plate='l')
+ModelRoles(state='x', observation='q', inputs=(), input_offset=0, plate='l', action=None)
 >>> families(m)
 {'x': 'x[t+1,l] | x[t,l]', 'q': 'q[t,l] | x[t,l]'}
 >>> state_lines(m, "x")
@@ -27,13 +28,15 @@ class RoleError(ModelSpecError):
 
 @dataclass(frozen=True)
 class ModelRoles:
-    """The variables the filters use: the hidden state (with a transition), its observation, inputs."""
+    """The variables the filters use: the hidden state (with a transition), its observation, inputs,
+    and the action (a parent of the state's new slice: ``a[t] -> x[t+1]``), if any."""
 
     state: str
     observation: str | None
     inputs: tuple[str, ...]
     input_offset: int  # the input at o[t + offset] belongs to the new slice x[t+1]
     plate: str | None
+    action: str | None = None
 
 
 def model_roles(model: DBN) -> ModelRoles:
@@ -67,11 +70,20 @@ def model_roles(model: DBN) -> ModelRoles:
     if len(observed) > 1:
         raise RoleError(f"{model.name}: more than one observation of {state}: {', '.join(observed)}")
     inputs = tuple(v.name for v in vars_.values() if v.role == "input")
-    extra = tuple(v for v in vars_ if v not in {state, *observed, *inputs})
+    actions = [v.name for v in vars_.values() if v.role == "action"]
+    if len(actions) > 1:
+        raise RoleError(f"{model.name}: more than one action: {', '.join(actions)}")
+    action = actions[0] if actions else None
+    if action is not None:
+        new = [n for n in g.nodes if var(n) == state and time(n) == 2]
+        if not any(var(p) == action and time(p) == 1 for n in new for p in g.parents(n)):
+            raise RoleError(f"{model.name}: the action {action} must modulate the transition: add "
+                            f"'{action}[t] -> {state}[t+1]'")
+    extra = tuple(v for v in vars_ if v not in {state, *observed, *inputs, *actions})
     if extra:
         raise RoleError(
-            f"{model.name}: variable {', '.join(extra)} is neither the state {state}, its observation nor an "
-            f"input; the filters do not model it (the coach RL models need their own layer)"
+            f"{model.name}: variable {', '.join(extra)} is neither the state {state}, its observation, an "
+            f"input nor an action; the filters do not model it"
         )
     offset = 0
     if inputs:
@@ -80,7 +92,7 @@ def model_roles(model: DBN) -> ModelRoles:
         touching = sorted({time(n) for n in g.nodes if var(n) == o
                            for m in (*g.parents(n), *g.children(n)) if var(m) == state and time(m) == 2})
         offset = (touching[0] - 1) if touching else 0
-    return ModelRoles(state, observed[0] if observed else None, inputs, offset, vars_[state].plate)
+    return ModelRoles(state, observed[0] if observed else None, inputs, offset, vars_[state].plate, action)
 
 
 def _ref(var: str, dt: int, plate: str | None, dm: int | None) -> str:

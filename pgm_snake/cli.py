@@ -6,7 +6,8 @@ model; ``pgm-snake models`` lists the models; ``pgm-snake simulate`` runs the op
 serpenoid gait in the MuJoCo simulation and writes a run folder with metrics and plots;
 ``pgm-snake run`` runs a controller (CenBC, DecBC, DisBC or a baseline) in closed loop;
 ``pgm-snake compare`` compares controllers over seeds; ``pgm-snake reproduce NAME`` reproduces
-one of the thesis's comparisons into ``docs/results/``.
+one of the thesis's comparisons into ``docs/results/``; ``pgm-snake train`` trains a coach-based
+RL agent (CCRL) or the agent alone (MFRL).
 """
 
 from __future__ import annotations
@@ -182,6 +183,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    p = sub.add_parser("train", help="train a coach-based RL agent (CCRL, ch. 6) or the agent alone (MFRL) with A2C",
+                       description="One training seed per run. The run folder holds config.json, curve.csv, evaluations.csv, "
+                                   "learning_curve.png, metrics.json and policy.zip; a checkpoint is kept, and the same command "
+                                   "resumes an interrupted run.")
+    p.add_argument("--method", choices=["ccrl", "mfrl"], default="ccrl", help="ccrl: A2C with the coach; mfrl: A2C alone")
+    p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
+    p.add_argument("--scene", default="train-1", help=f"a training scene ({', '.join(n for n in scene_names() if n.startswith('train'))}) or a JSON file")
+    p.add_argument("--episodes", type=_positive(int), default=300, help="training episodes at most (default 300)")
+    p.add_argument("--seed", type=_seed, default=0, help="the training seed (default 0)")
+    p.add_argument("--modulation", type=_non_negative, default=1.0, help="the coach's k of (6.8) (default 1; 0: the coach alone)")
+    p.add_argument("--schedule", choices=["always", "alternate"], default=None,
+                   help="CCRL: coach every episode, or every other one (default alternate, Section 6.3.2)")
+    p.add_argument("--particles", type=_positive(int), default=100, help="the coach filter's particles (default 100)")
+    p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
+    p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
+    p.add_argument("--keep-going", action="store_true", help="train the whole budget, not only until convergence")
+    p.add_argument("--fresh", action="store_true", help="start over even if --out holds an interrupted run of this config")
+    p.add_argument("--out", default=None, help="the run folder (default runs/train-METHOD-SCENE-seedSEED)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     from pgm_snake.reproduce import EXPERIMENTS
 
     p = sub.add_parser("reproduce", help="reproduce one of the thesis's comparisons into docs/results/",
@@ -209,6 +230,16 @@ def _controller(text: str) -> str:
         raise argparse.ArgumentTypeError(f"unknown controller {text!r}; choose one of {', '.join(CONTROLLERS)}"
                                          + (f" (did you mean {close[0]!r}?)" if close else ""))
     return text
+
+
+def _non_negative(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
 
 
 def _probability(text: str) -> float:
@@ -550,6 +581,26 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pgm_snake.rl import TrainConfig, train
+
+    if args.method == "mfrl" and args.schedule is not None:
+        raise ValueError("--schedule is CCRL's: MFRL never coaches")
+    config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
+                         modulation=args.modulation, schedule=args.schedule, particles=args.particles, hidden=args.hidden,
+                         max_steps=args.max_steps, stop_at_convergence=not args.keep_going)
+    out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}"))
+    result = train(config, out, progress=not args.no_progress, resume=not args.fresh)
+    conv = f"converged at episode {result.converged_at}" if result.converged_at is not None else "not converged"
+    print(f"{args.method} on {args.scene}, seed {args.seed}: {result.episodes} episodes, {conv}, {result.seconds / 60:.1f} min")
+    print(f"run folder: {result.folder} (curve.csv, evaluations.csv, learning_curve.png, metrics.json"
+          f"{', policy.zip' if not result.interrupted else ''})")
+    if result.interrupted:
+        print("interrupted: the checkpoint is saved; run the same command to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``pgm-snake`` command; returns its exit status (0 done, 1 a claim that fails, 2 bad
     input, 3 the servo bus lost, 130 interrupted by SIGINT or SIGTERM)."""
@@ -571,7 +622,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
     commands = {"verify": _cmd_verify, "check": _cmd_check, "derive": _cmd_derive, "models": _cmd_models, "simulate": _cmd_simulate,
                 "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate,
-                "calibrate": _cmd_calibrate}
+                "calibrate": _cmd_calibrate, "train": _cmd_train}
     try:
         return commands[args.command](args)
     except (RobotError, GraphError, ControllerError, ValueError) as err:

@@ -23,12 +23,12 @@ True
 from __future__ import annotations
 
 from models.dbn import DBN
-from models.densities import GaussianObservation, HeadInput, RandomWalk, ReflectedRandomWalk
+from models.densities import GaussianObservation, HeadInput, ModulatedRandomWalk, RandomWalk, ReflectedRandomWalk
 from models.errors import ModelSpecError
-from models.zoo.snake import attach_snake_densities
+from models.zoo.snake import SNAKE_DYNAMICS, attach_snake_densities
 from models.zoo.thesis import thesis_model
 
-__all__ = ["CONTROLLER_MODELS", "controller_model", "head_filter_model"]
+__all__ = ["CONTROLLER_MODELS", "controller_model", "head_filter_model", "coach_model"]
 
 CONTROLLER_MODELS = ("cenbc", "decbc", "disbc")
 
@@ -61,3 +61,23 @@ def head_filter_model(avoid_obstacles: bool, dynamics: RandomWalk | ReflectedRan
     dbn.density("X[t+1] | X[t]", dynamics, event_shape=(1, 2))
     dbn.density("Q[t] | X[t]", GaussianObservation())
     return dbn.density("O[t] | X[t+1], X[t]", HeadInput(avoid_obstacles=avoid_obstacles))
+
+
+def coach_model(modulation: float | tuple[float, float] = 1.0, dynamics_sigma: tuple[float, ...] = tuple(SNAKE_DYNAMICS.sigma)) -> DBN:
+    """CCRL's coach (Section 6.2) as the toolkit runs it: CenBC's graph (Fig. 3.1) with the agent's
+    action ``A[t] -> X[t+1]`` (Fig. 6.2), the modulated dynamics (6.7)-(6.8) as its transition
+    (:class:`models.densities.ModulatedRandomWalk`, ``k = modulation``), the snake input density as
+    the interaction function and the Gaussian observation (5.2.3) as the observation function.
+
+    The thesis's coach state is the whole body's ``<gamma, alpha>``; here it is CenBC's shape state
+    ``[joints, 2]``, and the action's two increments ``(d_alpha, d_gamma)`` shift every joint's
+    amplitude and offset alike. The body's shape is then the same whole-body serpenoid while the
+    increments are all the agent does, and with ``k = 0`` the coach is CenBC exactly.
+
+    >>> m = coach_model(2.0)
+    >>> [f.describe() for f in m.factors][0]
+    'density X[t+1] | A[t], X[t]: ModulatedRandomWalk (6.7)-(6.8)'
+    """
+    dbn = DBN(roles={"Q": "observed", "O": "input", "A": "action"}, name="CCRL coach (Figs. 3.1, 6.2)")
+    dbn.add("X[t] -> X[t+1]", "A[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t]", "X[t+1] -> O[t]")
+    return attach_snake_densities(dbn, "gaussian", dynamics=ModulatedRandomWalk(tuple(dynamics_sigma), modulation))  # type: ignore[arg-type]

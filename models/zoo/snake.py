@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Literal
 
 from models.dbn import DBN
-from models.densities import BhattacharyyaMeasurement, GaussianCoupling, GaussianObservation, RandomWalk, SnakeInput
+from models.densities import BhattacharyyaMeasurement, GaussianCoupling, GaussianObservation, ModulatedRandomWalk, RandomWalk, SnakeInput
 from models.roles import families, model_roles, state_lines
 
 __all__ = ["SNAKE_DYNAMICS", "attach_snake_densities"]
@@ -28,7 +28,7 @@ SNAKE_DYNAMICS = RandomWalk((0.02, 0.04))
 
 
 def attach_snake_densities(model: DBN, measurement: Literal["gaussian", "bhattacharyya"] = "gaussian",
-                           dynamics: RandomWalk = SNAKE_DYNAMICS) -> DBN:
+                           dynamics: RandomWalk | ModulatedRandomWalk = SNAKE_DYNAMICS) -> DBN:
     """Attach the snake densities to ``model``'s families (found from its roles and edges); returns it.
     A state on a plate of links has ``(A, gamma)`` per link, a joint state ``[joints, 2]``."""
     roles = model_roles(model)

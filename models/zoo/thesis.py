@@ -119,7 +119,7 @@ def _disbc_link(reading: Reading) -> TemporalModel:
 
 
 def _ccrl_full(reading: Reading) -> DBN:
-    roles = {"q": "observed", "o": "input", "s": "observed", "a": "input", "r": "observed"}
+    roles = {"q": "observed", "o": "input", "s": "observed", "a": "action", "r": "observed"}
     dbn = DBN(roles=roles, name="CCRL (Fig. 6.1)")
     dbn.add("x[t] -> x[t+1]", "x[t] -> q[t]", "a[t] -> x[t+1]")  # coach dynamics, modulated (6.7)
     dbn.add("q[t] -> s[t]", "o[t] -> s[t]", "s[t] -> a[t]", "s[t] -> r[t]", "a[t] -> r[t]")  # agent
@@ -135,7 +135,7 @@ def _ccrl_agent(reading: Reading) -> TemporalModel:
 
 
 def _dcrl_full(reading: Reading) -> DBN:
-    roles = {"q": "observed", "o": "input", "s": "observed", "a": "input", "r": "observed"}
+    roles = {"q": "observed", "o": "input", "s": "observed", "a": "action", "r": "observed"}
     dbn = DBN(plates={"l": 3}, roles=roles, name="DCRL (Figs. 7.2a, 7.3)")
     dbn.add("x[t,l] -> x[t+1,l]", "a[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]")
     dbn.add("q[t,l] -> s[t,l]", "o[t,l] -> s[t,l]", "s[t,l] -> a[t,l]", "s[t,l] -> r[t,l]", "a[t,l] -> r[t,l]")

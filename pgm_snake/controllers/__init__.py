@@ -4,9 +4,10 @@ DisBC) or by a baseline (open loop, SCC, BF, PFC)."""
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings, clamp_shape
 from pgm_snake.controllers.baselines import HeadFilterController, SCCSettings, ShapeCompliantController
 from pgm_snake.controllers.bayesian import BAYESIAN, BayesianController, BayesianSettings, surroundings_from
+from pgm_snake.controllers.coach import CoachController
 from pgm_snake.controllers.registry import CONTROLLERS, DEFAULT_PARTICLES, make_controller
 from pgm_snake.controllers.shape import ShapeFitter
 
 __all__ = ["ControllerError", "GaitController", "GaitSettings", "clamp_shape", "BAYESIAN", "BayesianController",
-           "BayesianSettings", "surroundings_from", "ShapeFitter", "HeadFilterController", "SCCSettings",
+           "BayesianSettings", "surroundings_from", "CoachController", "ShapeFitter", "HeadFilterController", "SCCSettings",
            "ShapeCompliantController", "CONTROLLERS", "DEFAULT_PARTICLES", "make_controller"]

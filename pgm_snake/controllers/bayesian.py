@@ -162,11 +162,7 @@ class BayesianController(GaitController):
         geometry = self.geometry_for(robot)
         if self.filter is None or getattr(self.filter, "geometry", None) != geometry:
             self.close()
-            model = controller_model(self.name, robot.n_joints)
-            self.filter = compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
-                                         seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
-                                         measurement=s.measurement, params=self.density_params(geometry), device=self.device,
-                                         fused=s.fused, near=s.near)
+            self.filter = self._compile(robot, geometry)
             self._params = self.density_params(geometry)
         self.filter.record_factors = True  # each update's factor spreads (the generic step records them)
         self.factor_spreads: list[tuple[float, dict[str, float]]] = []
@@ -181,13 +177,26 @@ class BayesianController(GaitController):
         self.last_estimate = None
         self.updates = 0
 
+    def _compile(self, robot: Robot, geometry: SnakeGeometry):
+        """The filter this controller runs (its model at the robot's size, the gait's dynamics)."""
+        s = self.settings
+        model = controller_model(self.name, robot.n_joints)
+        return compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
+                              seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
+                              measurement=s.measurement, params=self.density_params(geometry), device=self.device,
+                              fused=s.fused, near=s.near)
+
+    def _filter_step(self, q: torch.Tensor | None, objects: Any):
+        """One filter update (a subclass adds what else the step takes, e.g. the coach's action)."""
+        return self.filter.step(q, objects)
+
     def update(self, observation: Observation) -> None:
         self.fitter.add(observation.time, observation.joint_angles)
         if observation.time + 1e-9 < self._next_update:
             return
         self._next_update += self.settings.update_period
         q = self.fitter.shape()
-        est = self.filter.step(None if q is None else torch.as_tensor(q, dtype=torch.float32), surroundings_from(observation))
+        est = self._filter_step(None if q is None else torch.as_tensor(q, dtype=torch.float32), surroundings_from(observation))
         self.last_estimate = est
         self.updates += 1
         if "factor_spread" in est.info:

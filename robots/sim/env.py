@@ -9,6 +9,20 @@ the next decision period, scaled: ``A = (a + 1) / 2 * max_amplitude`` and
 and bearing (rad, from the head's heading) to the target and to the nearest obstacle surface
 (``d2 = max_range`` when none is within it) — then the joint angles over their limit.
 
+*Shape actions* (``action_mode="shape"``, CCRL's action space, Section 6.1.2): ``MultiDiscrete([3,
+3])``, the increments ``<d_alpha, d_gamma>`` each in ``{-increment, 0, +increment}`` (index 0, 1,
+2) applied to the whole body's serpenoid ``(A, gamma)``, which the environment holds (kept in
+``[min_amplitude, max_amplitude]`` and ``+-max_offset``); the observation is the 4-tuple (6.1)
+then the executed shape ``(A / max_amplitude, gamma / max_offset)``, averaged over the joints
+(the increments act on it: without it the agent's state is not Markov).
+
+*A driver* (:meth:`SnakeNavEnv.set_driver`, from the next reset on): any controller with
+``reset(robot, observation)`` and ``act(observation) -> joint angles`` that commands the joints
+each control step instead of the environment's serpenoid, e.g. a coach that owns a filter (the
+robot layer itself holds none). Each control step is then the closed loop's: ``act``, command,
+advance, observe. ``driver.set_action(increments)``, if it has one, receives each step's
+increments (rad) first.
+
 *Reward* (6.11)-(6.14): ``r1 = -k1`` per step, ``r2 = -k2 / (d2 + 1)`` when ``d2 < th2``,
 ``r3 = k3`` when the head is within the target (``d1 < target radius``). ``info["reward_terms"]``
 holds the three terms, which sum exactly to the reward. The episode terminates at the target;
@@ -42,11 +56,19 @@ class SnakeNavEnv(gym.Env):
     def __init__(self, robot: str = "acm-r5", scene: str = "train-1", decision_steps: int = 10, omega: float = math.pi,
                  max_amplitude: float = 0.8, max_offset: float = 0.4, max_range: float = 3.0,
                  k1: float = 0.01, k2: float = 0.1, k3: float = 20.0, th2: float = 0.5,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, action_mode: str = "joints", increment: float = 0.05,
+                 start_amplitude: float = 0.6, min_amplitude: float = 0.2) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if decision_steps < 1:
             raise ValueError(f"decision_steps must be at least 1, got {decision_steps}")
+        if action_mode not in ("joints", "shape"):
+            raise ValueError(f"action_mode must be 'joints' or 'shape', got {action_mode!r}")
+        if not (math.isfinite(increment) and increment > 0):
+            raise ValueError(f"increment must be a positive number of radians, got {increment!r}")
+        self.action_mode, self.increment = action_mode, float(increment)
+        self.driver = None
+        self._next_driver = None
         self.render_mode = render_mode
         self.sim = SnakeSim(robot, scene, seed=0, sensors=SensorConfig(sensing_radius=max_range))
         self.decision_steps, self.omega = decision_steps, omega
@@ -54,15 +76,37 @@ class SnakeNavEnv(gym.Env):
         self.max_amplitude, self.max_offset = min(max_amplitude, lim), min(max_offset, lim)
         self.max_range = max_range
         self.k1, self.k2, self.k3, self.th2 = k1, k2, k3, th2
+        self.min_amplitude = min(min_amplitude, self.max_amplitude)
+        self.start_shape = (float(np.clip(start_amplitude, self.min_amplitude, self.max_amplitude)), 0.0)
+        self.shape = self.start_shape
         n = self.sim.n_joints
-        self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
         big = 50.0
-        low = np.array([0, -math.pi, 0, -math.pi] + [-1.0] * n, dtype=np.float32)
-        high = np.array([big, math.pi, max_range, math.pi] + [1.0] * n, dtype=np.float32)
+        if action_mode == "shape":
+            self.action_space = spaces.MultiDiscrete([3, 3])
+            low = np.array([0, -math.pi, 0, -math.pi, 0.0, -1.0], dtype=np.float32)
+            high = np.array([big, math.pi, max_range, math.pi, 1.0, 1.0], dtype=np.float32)
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, (2 * n,), dtype=np.float32)
+            low = np.array([0, -math.pi, 0, -math.pi] + [-1.0] * n, dtype=np.float32)
+            high = np.array([big, math.pi, max_range, math.pi] + [1.0] * n, dtype=np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
 
+    def set_driver(self, driver: Any) -> None:
+        """Drive the joints with ``driver`` (a controller: ``reset(robot, observation)``,
+        ``act(observation)``) from the next :meth:`reset` on; None: the environment's serpenoid."""
+        if driver is not None and not (callable(getattr(driver, "reset", None)) and callable(getattr(driver, "act", None))):
+            raise TypeError(f"a driver needs reset(robot, observation) and act(observation), got {type(driver).__name__}")
+        self._next_driver = driver
+
+    def increments(self, action: Any) -> tuple[float, float]:
+        """A shape action's increments ``(d_alpha, d_gamma)`` (rad); a malformed action raises ``ValueError``."""
+        a = np.asarray(action)
+        if a.shape != (2,) or not np.issubdtype(a.dtype, np.number) or not np.all(np.isin(a, (0, 1, 2))):
+            raise ValueError(f"a shape action is two indices in {{0, 1, 2}} (decrease, keep, increase), got {action!r}")
+        return ((int(a[0]) - 1) * self.increment, (int(a[1]) - 1) * self.increment)
+
     def _features(self) -> tuple[np.ndarray, float, float]:
-        obs = self.sim.observe()
+        obs = self._obs  # the latest reading (one per control step with a driver, one per decision without)
         x, y, yaw = obs.head_pose
         (target,) = obs.targets
         dx, dy = target.position - (x, y)
@@ -74,27 +118,69 @@ class SnakeNavEnv(gym.Env):
             gap = max(math.hypot(ox, oy) - o.radius, 0.0)
             if gap < d2:
                 d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
-        q = np.clip(obs.joint_angles / self.sim.robot.joint_limit, -1, 1)
-        vec = np.concatenate([[min(d1, 50.0), phi1, d2, phi2], q]).astype(np.float32)
+        if self.action_mode == "shape":
+            amp, off = self._executed_shape()
+            tail = np.array([np.clip(amp / self.max_amplitude, 0, 1), np.clip(off / self.max_offset, -1, 1)])
+        else:
+            tail = np.clip(obs.joint_angles / self.sim.robot.joint_limit, -1, 1)
+        vec = np.concatenate([[min(d1, 50.0), phi1, d2, phi2], tail]).astype(np.float32)
         return vec, d1, d2
+
+    def _executed_shape(self) -> tuple[float, float]:
+        """The whole body's ``(A, gamma)`` being executed: the driver's shape averaged over the joints, or the environment's."""
+        shape = getattr(self.driver, "shape", None) if self.driver is not None else None
+        if shape is not None:
+            s = np.asarray(shape, dtype=float).reshape(-1, 2)
+            return float(s[:, 0].mean()), float(s[:, 1].mean())
+        return self.shape
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
-        self.sim.reset(seed=int(self.np_random.integers(2**31 - 1)))
+        sim_seed = int(self.np_random.integers(2**31 - 1))
+        if options and "sim_seed" in options:  # the simulation's own seed (e.g. to match a closed-loop run)
+            sim_seed = int(options["sim_seed"])
+        self._obs = self.sim.reset(seed=sim_seed)
+        self._last_command = np.zeros(self.sim.n_joints)
+        self.shape = self.start_shape
+        self.driver = self._next_driver
+        if self.driver is not None:
+            self.driver.reset(self.sim, self._obs)
         vec, d1, d2 = self._features()
         return vec, {"distance_to_target": d1, "distance_to_obstacle": d2}
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = np.asarray(action, dtype=float)
-        if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be {self.action_space.shape} finite values, got {a!r}")
-        a = np.clip(a, -1, 1)
         n = self.sim.n_joints
-        amplitude = (a[:n] + 1) / 2 * self.max_amplitude
-        offset = a[n:] * self.max_offset
+        if self.action_mode == "shape":
+            da, dg = self.increments(action)
+            amp, off = self.shape
+            self.shape = (float(np.clip(amp + da, self.min_amplitude, self.max_amplitude)),
+                          float(np.clip(off + dg, -self.max_offset, self.max_offset)))
+            amplitude, offset = np.full(n, self.shape[0]), np.full(n, self.shape[1])
+            if self.driver is not None and callable(getattr(self.driver, "set_action", None)):
+                self.driver.set_action((da, dg))
+        else:
+            a = np.asarray(action, dtype=float)
+            if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
+                raise ValueError(f"action must be {self.action_space.shape} finite values, got {a!r}")
+            a = np.clip(a, -1, 1)
+            amplitude = (a[:n] + 1) / 2 * self.max_amplitude
+            offset = a[n:] * self.max_offset
         for _ in range(self.decision_steps):
-            self.sim.command(serpenoid(self.sim.time, amplitude, offset, n, omega=self.omega))
+            if self.driver is not None:  # the closed loop's control step: act, command, advance, observe
+                q = np.asarray(self.driver.act(self._obs), dtype=float)
+                if q.shape != (n,) or not np.all(np.isfinite(q)):  # never NaN to an actuator: hold the last command
+                    q = self._last_command
+            else:
+                q = serpenoid(self.sim.time, amplitude, offset, n, omega=self.omega)
+            self.sim.command(q)
+            self._last_command = np.asarray(q, dtype=float)
             self.sim.advance()
+            if self.driver is not None:
+                self._obs = self.sim.observe()
+        if self.driver is None:
+            self._obs = self.sim.observe()
+        if self.driver is not None and self.action_mode == "shape":
+            self.shape = self._executed_shape()  # the coach's shape is the one executed
         vec, d1, d2 = self._features()
         reached = d1 < self.sim.scene.target.radius
         terms = {
@@ -104,7 +190,7 @@ class SnakeNavEnv(gym.Env):
         }
         reward = terms["time"] + terms["obstacle"] + terms["target"]
         info = {"reward_terms": terms, "distance_to_target": d1, "distance_to_obstacle": d2,
-                "collisions": len(self.sim.trajectory.contacts[-1])}
+                "collisions": len(self.sim.trajectory.contacts[-1]), "reached": bool(reached)}
         return vec, float(reward), bool(reached), False, info
 
     def render(self) -> np.ndarray | None:

@@ -1,0 +1,72 @@
+"""CCRL's coach (Section 6.2): the CenBC controller whose transition the agent's action modulates.
+
+The coach is a compiled filter over the shape state (:func:`models.zoo.coach_model`). Its
+transition is the modulated dynamics (6.7)-(6.8), ``X_{t+1} ~ N(X_t + k a_t, Sigma_d)``: the agent's
+increments ``a_t = (d_alpha, d_gamma)`` shift every joint's amplitude and offset by ``k`` times
+themselves, and the filter's input and observation factors then weigh the shifted particles as
+CenBC's do. ``k = 0`` is the coach alone, i.e. the CenBC controller, shape for shape under the
+same seed. An action counts once: it enters the first filter update after
+:meth:`CoachController.set_action`, and the updates after it run unmodulated until the next action.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from inference import compile_filter
+from models.densities import ModulatedRandomWalk
+from models.kinematics import SnakeGeometry
+from models.zoo import coach_model
+from pgm_snake.controllers.base import ControllerError, GaitSettings
+from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
+from robots.protocol import Robot
+
+__all__ = ["CoachController"]
+
+
+class CoachController(BayesianController):
+    """CenBC with the agent's action in its transition: ``modulation`` is ``k`` of (6.8), one
+    number or ``(k_alpha, k_gamma)``; ``set_action((d_alpha, d_gamma))`` (rad) before a decision."""
+
+    def __init__(self, modulation: float | tuple[float, float] = 1.0, settings: BayesianSettings | None = None,
+                 gait: GaitSettings | None = None, geometry: SnakeGeometry | None = None, device: str = "cpu"):
+        super().__init__("cenbc", settings, gait, geometry, device)
+        ks = modulation if isinstance(modulation, tuple) else (modulation,)
+        if len(ks) not in (1, 2) or not all(isinstance(k, (int, float)) and math.isfinite(k) and k >= 0 for k in ks):
+            raise ControllerError(f"modulation k must be a non-negative number or two of them (k_alpha, k_gamma), got {modulation!r}")
+        if self.settings.fused is not False:
+            raise ControllerError("the coach's step takes an action, which the fused step has no input for: use fused=False")
+        if self.settings.reflect:
+            raise ControllerError("the coach's modulated dynamics is not reflected: use reflect=False")
+        self.name = "ccrl-coach"
+        self.modulation = modulation
+        self._action: torch.Tensor | None = None
+        self.actions_taken = 0
+
+    def set_action(self, increments: Any) -> None:
+        """The agent's increments ``(d_alpha, d_gamma)`` (rad) for the next filter update."""
+        a = torch.as_tensor(increments, dtype=torch.float32).reshape(-1)
+        if a.shape != (2,) or not bool(torch.isfinite(a).all()):
+            raise ControllerError(f"an action is two finite increments (d_alpha, d_gamma) in rad, got {increments!r}")
+        self._action = a
+
+    def _compile(self, robot: Robot, geometry: SnakeGeometry):
+        s = self.settings
+        model = coach_model(self.modulation, tuple(s.dynamics_sigma))
+        return compile_filter(model, backend="sis", particles=s.particles, rounds=s.rounds, seed=s.seed, geometry=geometry,
+                              dynamics=ModulatedRandomWalk(tuple(s.dynamics_sigma), self.modulation), measurement=s.measurement,
+                              params=self.density_params(geometry), device=self.device, near=s.near)
+
+    def reset(self, robot: Robot, observation: Any) -> None:
+        self._action = None
+        self.actions_taken = 0
+        super().reset(robot, observation)
+
+    def _filter_step(self, q: torch.Tensor | None, objects: Any):
+        action, self._action = self._action, None
+        if action is not None:
+            self.actions_taken += 1
+        return self.filter.step(q, objects, action=action)

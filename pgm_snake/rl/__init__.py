@@ -1,0 +1,13 @@
+"""The coach RL layer (chapters 6-7): agents trained with Stable-Baselines3's A2C on the
+simulation, with a compiled filter as the coach (CCRL) or without one (MFRL).
+
+- :mod:`pgm_snake.rl.coach`: :class:`CoachWrapper` puts a :class:`~pgm_snake.controllers.CoachController`
+  on ``PgmSnake/SnakeNav-v0`` (shape actions) per episode, by a schedule;
+- :mod:`pgm_snake.rl.training`: :func:`train` (``pgm-snake train``) with checkpoints, a learning
+  curve and the convergence protocol.
+"""
+
+from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
+from pgm_snake.rl.training import METHODS, TrainConfig, TrainResult, train
+
+__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "METHODS", "TrainConfig", "TrainResult", "train"]

@@ -1,0 +1,74 @@
+"""The coach as a wrapper around the agent's world (Section 6.3.2).
+
+:class:`CoachWrapper` owns a :class:`~pgm_snake.controllers.CoachController` (the compiled filter)
+and, episode by episode, hands it the joints of ``PgmSnake/SnakeNav-v0`` in shape-action mode or
+leaves them to the agent's own increments. The schedule ``"always"`` coaches every episode,
+``"never"`` none (MFRL), ``"alternate"`` every other one, starting with a coached one: the
+thesis's "commutative mechanism". ``info["coached"]`` says which. A coached step hands the
+agent's increments to the coach, whose modulated dynamics (6.7) shifts its particles by ``k``
+times them; the shape executed is then the coach's estimate.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from pgm_snake.controllers import BayesianSettings, CoachController
+from pgm_snake.controllers.base import ControllerError
+from robots.sim import SnakeNavEnv
+
+__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env"]
+
+SCHEDULES = ("always", "never", "alternate")
+
+
+def make_nav_env(robot: str = "acm-r5", scene: str = "train-1", max_steps: int = 150, **kwargs: Any) -> gym.Env:
+    """``PgmSnake/SnakeNav-v0`` with shape actions (CCRL's action space) and a time limit of ``max_steps`` decisions."""
+    if not (isinstance(max_steps, int) and max_steps >= 1):
+        raise ValueError(f"max_steps must be a positive number of decisions, got {max_steps!r}")
+    return gym.wrappers.TimeLimit(SnakeNavEnv(robot=robot, scene=scene, action_mode="shape", **kwargs), max_episode_steps=max_steps)
+
+
+class CoachWrapper(gym.Wrapper):
+    """Coach the episodes of ``env`` (a shape-action SnakeNav) by ``schedule`` with ``coach``."""
+
+    def __init__(self, env: gym.Env, coach: CoachController | None = None, schedule: str = "alternate",
+                 modulation: float = 1.0, settings: BayesianSettings | None = None):
+        super().__init__(env)
+        if schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
+        base = env.unwrapped
+        if not isinstance(base, SnakeNavEnv) or base.action_mode != "shape":
+            raise ValueError("the coach wraps a SnakeNavEnv with action_mode='shape' (see make_nav_env)")
+        try:
+            self.coach = coach if coach is not None else (None if schedule == "never" else CoachController(modulation, settings))
+        except ControllerError as err:
+            raise ValueError(str(err)) from None
+        self.schedule = schedule
+        self.episodes = 0
+        self.coached = False
+
+    def _coach_next(self) -> bool:
+        if self.schedule == "never" or self.coach is None:
+            return False
+        return self.schedule == "always" or self.episodes % 2 == 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.coached = self._coach_next()
+        self.env.unwrapped.set_driver(self.coach if self.coached else None)
+        self.episodes += 1
+        obs, info = self.env.reset(seed=seed, options=options)
+        info["coached"] = self.coached
+        return obs, info
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info["coached"] = self.coached
+        return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        if self.coach is not None:
+            self.coach.close()
+        super().close()

@@ -1,0 +1,318 @@
+"""Training a coach-based agent (CCRL, chapter 6) or the same agent alone (MFRL) with
+Stable-Baselines3's A2C, one training seed per run.
+
+The agent is A2C as Section 6.3.1 describes it: an actor with two hidden layers and a critic
+with one (``net_arch=dict(pi=[h, h], vf=[h])``, ReLU), the loss (6.9) with the entropy weight
+``kappa`` (A2C's ``ent_coef``), the reward (6.11)-(6.14) of ``PgmSnake/SnakeNav-v0``, and shape
+actions (Section 6.1.2). CCRL alternates coached and uncoached episodes (Section 6.3.2); MFRL
+never coaches.
+
+**Convergence** (fixed before any result was looked at): every ``eval_every`` training episodes
+(coached and uncoached alike count), the uncoached deterministic policy is run on ``eval_seeds``
+fixed evaluation seeds. The run has converged at the first check that starts ``eval_streak``
+checks in a row with at least ``eval_needed`` of them reaching the target.
+
+**The run folder**: ``config.json``, ``curve.csv`` (per episode: coached, return, success,
+decisions, timesteps, seconds), ``evaluations.csv``, ``learning_curve.png``, ``metrics.json``,
+and the final ``policy.zip``. A checkpoint (``checkpoint.zip`` with ``state.json``) is written
+atomically every ``checkpoint_every`` episodes and on Ctrl-C; the same command then resumes
+from it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pgm_snake.controllers import BayesianSettings
+from pgm_snake.files import write_bytes_atomic, write_text_atomic
+from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
+from pgm_snake.runs import RunInterrupted, deferred_signals, interruptible, open_run_folder
+
+__all__ = ["METHODS", "TrainConfig", "TrainResult", "train", "evaluate_policy"]
+
+#: method -> the coach schedule it trains with
+METHODS = {"ccrl": "alternate", "mfrl": "never"}
+
+#: the evaluation seeds are these plus 0..eval_seeds-1: never the training episodes' seeds
+EVAL_SEED_BASE = 100_000
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. ``modulation`` is the coach's ``k`` (6.8); ``particles`` the coach
+    filter's; ``hidden`` the width ``h`` of the actor's and critic's layers; ``entropy`` the
+    ``kappa`` of (6.9); ``max_steps`` decisions per episode (of ``decision_steps`` x 10 ms)."""
+
+    method: str = "ccrl"
+    robot: str = "acm-r5"
+    scene: str = "train-1"
+    episodes: int = 300
+    seed: int = 0
+    modulation: float = 1.0
+    schedule: str | None = None  # None: the method's (METHODS)
+    particles: int = 100
+    hidden: int = 64
+    learning_rate: float = 7e-4
+    n_steps: int = 5
+    gamma: float = 0.99
+    entropy: float = 0.01
+    max_steps: int = 150
+    increment: float = 0.05
+    eval_every: int = 10
+    eval_seeds: int = 10
+    eval_needed: int = 8
+    eval_streak: int = 3
+    stop_at_convergence: bool = True
+    checkpoint_every: int = 10
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.schedule is not None and self.schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
+        if self.method == "mfrl" and self.schedule not in (None, "never"):
+            raise ValueError("MFRL is the agent without a coach: its schedule is 'never'")
+        for name in ("episodes", "particles", "hidden", "n_steps", "max_steps", "eval_every", "eval_seeds", "eval_needed",
+                     "eval_streak", "checkpoint_every"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if self.eval_needed > self.eval_seeds:
+            raise ValueError(f"eval_needed ({self.eval_needed}) exceeds eval_seeds ({self.eval_seeds})")
+        for name, low in (("modulation", 0.0), ("learning_rate", 0.0), ("entropy", 0.0), ("increment", 0.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and (v >= low if name in ("modulation", "entropy") else v > low)):
+                raise ValueError(f"{name} must be a finite number {'>=' if name in ('modulation', 'entropy') else '>'} {low}, got {v!r}")
+        if not (0.0 < self.gamma <= 1.0):
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+
+    @property
+    def coach_schedule(self) -> str:
+        return self.schedule or METHODS[self.method]
+
+
+@dataclass
+class TrainResult:
+    folder: Path
+    episodes: int
+    converged_at: int | None
+    seconds: float
+    curve: list[dict[str, Any]] = field(default_factory=list)
+    evaluations: list[dict[str, Any]] = field(default_factory=list)
+    interrupted: bool = False
+
+
+def _agent(config: TrainConfig, env):
+    from stable_baselines3 import A2C
+
+    h = config.hidden
+    return A2C("MlpPolicy", env, learning_rate=config.learning_rate, n_steps=config.n_steps, gamma=config.gamma,
+               ent_coef=config.entropy, seed=config.seed, device="cpu", verbose=0,
+               policy_kwargs=dict(net_arch=dict(pi=[h, h], vf=[h]), activation_fn=torch.nn.ReLU))
+
+
+def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
+    """How many of the evaluation seeds the uncoached deterministic policy brings to the target."""
+    own = env is None
+    env = env or make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment)
+    reached = 0
+    try:
+        for i in range(config.eval_seeds):
+            obs, _ = env.reset(seed=EVAL_SEED_BASE + i)
+            done = False
+            while not done:
+                action, _ = model.predict(obs, deterministic=True)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            reached += bool(info.get("reached"))
+    finally:
+        if own:
+            env.close()
+    return reached
+
+
+def _converged_at(evaluations: list[dict[str, Any]], config: TrainConfig) -> int | None:
+    """The episode of the first check that starts ``eval_streak`` passing checks in a row."""
+    ok = [e["successes"] >= config.eval_needed for e in evaluations]
+    for i in range(len(ok) - config.eval_streak + 1):
+        if all(ok[i:i + config.eval_streak]):
+            return int(evaluations[i]["episode"])
+    return None
+
+
+def _csv(rows: list[dict[str, Any]], fields: list[str]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+CURVE_FIELDS = ["episode", "coached", "return", "success", "decisions", "timesteps", "seconds"]
+EVAL_FIELDS = ["episode", "successes", "of"]
+
+
+def _plot(folder: Path, curve: list[dict[str, Any]], evaluations: list[dict[str, Any]], config: TrainConfig,
+          converged_at: int | None) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    ep = np.array([r["episode"] for r in curve])
+    ret = np.array([r["return"] for r in curve], dtype=float)
+    coached = np.array([bool(r["coached"]) for r in curve])
+    if len(ep):
+        ax1.plot(ep[~coached], ret[~coached], ".", ms=3, color="tab:blue", label="uncoached")
+        if coached.any():
+            ax1.plot(ep[coached], ret[coached], ".", ms=3, color="tab:orange", label="coached")
+        k = min(10, len(ret))
+        ax1.plot(ep[k - 1:], np.convolve(ret, np.ones(k) / k, mode="valid"), color="k", lw=1, label=f"mean of {k}")
+        ax1.legend(fontsize=8)
+    ax1.set_ylabel("episode return")
+    ax1.set_title(f"{config.method.upper()} on {config.scene} (seed {config.seed})")
+    if evaluations:
+        ax2.step([e["episode"] for e in evaluations], [e["successes"] for e in evaluations], where="post")
+    ax2.axhline(config.eval_needed, color="grey", ls="--", lw=0.8)
+    if converged_at is not None:
+        ax2.axvline(converged_at, color="tab:green", lw=1, label=f"converged at episode {converged_at}")
+        ax2.legend(fontsize=8)
+    ax2.set_ylim(-0.5, config.eval_seeds + 0.5)
+    ax2.set_xlabel("training episode")
+    ax2.set_ylabel(f"uncoached successes / {config.eval_seeds}")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes_atomic(folder / "learning_curve.png", buf.getvalue())
+
+
+def _save_checkpoint(folder: Path, model: Any, state: dict[str, Any]) -> None:
+    with deferred_signals():
+        buf = io.BytesIO()
+        model.save(buf)
+        write_bytes_atomic(folder / "checkpoint.zip", buf.getvalue())
+        write_text_atomic(folder / "state.json", json.dumps(state, indent=1))
+
+
+def _resume_state(folder: Path, config: TrainConfig) -> dict[str, Any] | None:
+    """The saved state of an interrupted run of the same config in ``folder``, else None."""
+    try:
+        saved = json.loads((folder / "config.json").read_text())
+        state = json.loads((folder / "state.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not (folder / "checkpoint.zip").is_file() or saved.get("complete"):
+        return None
+    mine = {k: v for k, v in saved.items() if k in asdict(config)}
+    if mine != asdict(config):
+        return None
+    return state
+
+
+def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: bool = True) -> TrainResult:
+    """Train one run of ``config`` into ``out`` (see the module docstring); resumes an interrupted
+    run of the same config found there unless ``resume`` is False."""
+    from stable_baselines3 import A2C
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    folder = Path(out)
+    state = _resume_state(folder, config) if resume and folder.is_dir() else None
+    if state is None:
+        folder = open_run_folder(out, {"kind": "train", **asdict(config)})
+        state = {"episodes": 0, "curve": [], "evaluations": [], "seconds": 0.0, "timesteps": 0}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a small MLP: one thread is faster, and the run is reproducible
+    settings = BayesianSettings(particles=config.particles, seed=config.seed)
+    env = CoachWrapper(make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment),
+                       schedule=config.coach_schedule, modulation=config.modulation, settings=settings)
+    env.episodes = state["episodes"]  # the schedule goes on where it stopped
+    eval_env = make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment)
+    if (folder / "checkpoint.zip").is_file() and state["episodes"]:
+        model = A2C.load(folder / "checkpoint.zip", env=env, device="cpu")
+    else:
+        model = _agent(config, env)
+    curve, evaluations = state["curve"], state["evaluations"]
+    started = time.perf_counter() - state["seconds"]
+
+    def snapshot() -> dict[str, Any]:
+        return {"episodes": len(curve), "curve": curve, "evaluations": evaluations,
+                "seconds": time.perf_counter() - started, "timesteps": int(model.num_timesteps)}
+
+    bar = tqdm(total=config.episodes, initial=len(curve), disable=not progress, desc=config.method, unit="episode")
+
+    class Episodes(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.ret, self.steps = 0.0, 0
+            self.stop = False
+
+        def _on_step(self) -> bool:
+            info = self.locals["infos"][0]
+            self.ret += float(self.locals["rewards"][0])
+            self.steps += 1
+            if not self.locals["dones"][0]:
+                return True
+            curve.append({"episode": len(curve) + 1, "coached": int(bool(info.get("coached"))), "return": round(self.ret, 4),
+                          "success": int(bool(info.get("reached"))), "decisions": self.steps,
+                          "timesteps": int(self.model.num_timesteps), "seconds": round(time.perf_counter() - started, 2)})
+            self.ret, self.steps = 0.0, 0
+            n = len(curve)
+            bar.update(1)
+            last = curve[-10:]
+            bar.set_postfix(success=f"{sum(r['success'] for r in last)}/{len(last)}",
+                            reward=f"{np.mean([r['return'] for r in last]):.2f}", refresh=False)
+            if n % config.eval_every == 0:
+                evaluations.append({"episode": n, "successes": evaluate_policy(self.model, config, eval_env), "of": config.eval_seeds})
+                if config.stop_at_convergence and _converged_at(evaluations, config) is not None:
+                    self.stop = True
+            if n % config.checkpoint_every == 0:
+                _save_checkpoint(folder, self.model, snapshot())
+            return not (self.stop or n >= config.episodes)
+
+    interrupted = False
+    try:
+        with interruptible():
+            if len(curve) < config.episodes and not (config.stop_at_convergence and _converged_at(evaluations, config)):
+                model.learn(total_timesteps=10**12, callback=Episodes(), reset_num_timesteps=False)
+    except RunInterrupted:
+        interrupted = True
+        _save_checkpoint(folder, model, snapshot())
+    finally:
+        bar.close()
+        torch.set_num_threads(threads)
+        env.close()
+        eval_env.close()
+    converged = _converged_at(evaluations, config)
+    seconds = time.perf_counter() - started
+    with deferred_signals():
+        write_text_atomic(folder / "curve.csv", _csv(curve, CURVE_FIELDS))
+        write_text_atomic(folder / "evaluations.csv", _csv(evaluations, EVAL_FIELDS))
+        _plot(folder, curve, evaluations, config, converged)
+        metrics = {"method": config.method, "seed": config.seed, "episodes": len(curve), "converged_at": converged,
+                   "converged": converged is not None, "minutes": round(seconds / 60, 3), "timesteps": int(model.num_timesteps),
+                   "coached_episodes": sum(r["coached"] for r in curve),
+                   "success_rate_last_20": float(np.mean([r["success"] for r in curve[-20:]])) if curve else 0.0}
+        write_text_atomic(folder / "metrics.json", json.dumps(metrics, indent=1))
+        if not interrupted:
+            buf = io.BytesIO()
+            model.save(buf)
+            write_bytes_atomic(folder / "policy.zip", buf.getvalue())
+            write_text_atomic(folder / "config.json", json.dumps({"kind": "train", **asdict(config), "complete": True,
+                                                                  "status": "complete"}, indent=1))
+        else:
+            write_text_atomic(folder / "config.json", json.dumps({"kind": "train", **asdict(config), "complete": False,
+                                                                  "status": "interrupted", "stopped_by": "signal"}, indent=1))
+    return TrainResult(folder, len(curve), converged, seconds, curve, evaluations, interrupted)

@@ -1,0 +1,146 @@
+"""The coach RL layer (issue 13): the shape-action environment, the coach as a driver and a
+wrapper, and a short CCRL training run that writes its folder and resumes after an interruption."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from pgm_snake.controllers import BayesianController, BayesianSettings, CoachController
+from pgm_snake.loop import run_loop
+from pgm_snake.rl import CoachWrapper, TrainConfig, make_nav_env, train
+from pgm_snake.runs import RunInterrupted
+from robots.sim import ENV_ID, SnakeNavEnv
+from robots.sim.simulation import SensorConfig, SnakeSim
+
+SETTINGS = BayesianSettings(particles=60, seed=4)
+
+
+def test_the_shape_action_environment_passes_the_checker_and_applies_increments():
+    made = gym.make(ENV_ID, robot="jaw-i", action_mode="shape", increment=0.05)
+    check_env(made.unwrapped)
+    env = made.unwrapped
+    obs, _ = env.reset(seed=1)
+    amp0 = env.shape[0]
+    obs, *_ = env.step(np.array([2, 1]))  # amplitude up, offset kept
+    assert env.shape == pytest.approx((min(amp0 + 0.05, env.max_amplitude), 0.0))
+    assert obs[4] == pytest.approx(env.shape[0] / env.max_amplitude)
+    with pytest.raises(ValueError, match="two indices"):
+        env.step(np.array([3, 0]))
+    with pytest.raises(TypeError, match="reset\\(robot, observation\\)"):
+        env.set_driver(object())
+
+
+def test_a_coached_episode_with_k_zero_reproduces_the_cenbc_controller():
+    """The coach with k = 0 driving the environment, against CenBC in the closed loop: the same
+    simulation seed, the same filter seed, the same shapes update for update."""
+    seed = 11
+    sim = SnakeSim("acm-r5", "train-1", seed=0, sensors=SensorConfig(sensing_radius=3.0))
+    cenbc = BayesianController("cenbc", SETTINGS)
+    run_loop(sim, cenbc, seconds=1.5, reset_seed=seed, stop_at_target=False)
+    env = SnakeNavEnv(scene="train-1", action_mode="shape")
+    coach = CoachController(0.0, SETTINGS)
+    env.set_driver(coach)
+    env.reset(seed=0, options={"sim_seed": seed})
+    for _ in range(15):
+        env.step(np.array([2, 0]))  # whatever the agent does, k = 0 ignores it
+    a = np.array([s for _, s in cenbc.history])
+    b = np.array([s for _, s in coach.history])
+    assert len(a) == len(b) == 15 and coach.actions_taken == 15
+    np.testing.assert_array_equal(a, b)
+    coach.close()
+
+
+def test_with_k_positive_the_agents_increments_move_the_coachs_shape():
+    env = SnakeNavEnv(scene="train-1", action_mode="shape")
+    shapes = {}
+    for k in (0.0, 4.0):
+        coach = CoachController(k, SETTINGS)
+        env.set_driver(coach)
+        env.reset(seed=0, options={"sim_seed": 3})
+        for _ in range(10):
+            env.step(np.array([1, 2]))  # offset up every decision
+        shapes[k] = env.shape
+        coach.close()
+    assert shapes[4.0][1] > shapes[0.0][1] + 0.05  # the offset follows the agent's increments
+
+
+def test_the_schedule_alternates_and_info_says_which():
+    env = CoachWrapper(make_nav_env("jaw-i", "train-2", max_steps=3), schedule="alternate", settings=SETTINGS)
+    seen = []
+    for i in range(4):
+        _, info = env.reset(seed=i)
+        _, _, _, _, info2 = env.step(np.array([1, 1]))
+        seen.append((info["coached"], info2["coached"]))
+    assert seen == [(True, True), (False, False), (True, True), (False, False)]
+    never = CoachWrapper(make_nav_env("jaw-i", "train-2", max_steps=3), schedule="never")
+    assert never.coach is None and never.reset(seed=0)[1]["coached"] is False
+    with pytest.raises(ValueError, match="schedule must be one of"):
+        CoachWrapper(make_nav_env("jaw-i", "train-2"), schedule="sometimes")
+    with pytest.raises(ValueError, match="action_mode='shape'"):
+        CoachWrapper(SnakeNavEnv(robot="jaw-i"))
+    env.close()
+
+
+def small(**kw):
+    base = dict(method="ccrl", robot="jaw-i", scene="train-2", episodes=6, eval_every=3, eval_seeds=2, eval_needed=2,
+                eval_streak=1, max_steps=30, checkpoint_every=3, particles=40, stop_at_convergence=False)
+    return TrainConfig(**{**base, **kw})
+
+
+def test_a_short_ccrl_run_writes_its_folder(tmp_path):
+    r = train(small(), tmp_path / "run")
+    files = {p.name for p in (tmp_path / "run").iterdir()}
+    assert {"config.json", "curve.csv", "evaluations.csv", "learning_curve.png", "metrics.json", "policy.zip"} <= files
+    assert r.episodes == 6 and [row["coached"] for row in r.curve] == [1, 0, 1, 0, 1, 0]
+    assert [e["episode"] for e in r.evaluations] == [3, 6]
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["episodes"] == 6 and m["coached_episodes"] == 3
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["complete"] is True
+
+
+def test_an_interrupted_run_resumes_where_it_stopped(tmp_path, monkeypatch):
+    import pgm_snake.rl.training as tr
+
+    real = tr.evaluate_policy
+    calls = []
+
+    def interrupt(*args, **kwargs):
+        calls.append(1)
+        raise RunInterrupted("SIGINT")
+
+    monkeypatch.setattr(tr, "evaluate_policy", interrupt)
+    first = train(small(), tmp_path / "run")
+    assert first.interrupted and first.episodes == 3 and calls == [1]
+    saved = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert saved["complete"] is False and saved["status"] == "interrupted"
+    monkeypatch.setattr(tr, "evaluate_policy", real)
+    second = train(small(), tmp_path / "run")
+    assert not second.interrupted and second.episodes == 6
+    assert [row["episode"] for row in second.curve] == [1, 2, 3, 4, 5, 6]
+    assert [row["coached"] for row in second.curve] == [1, 0, 1, 0, 1, 0]  # the schedule went on
+
+
+def test_bad_training_configs_are_refused_by_name():
+    with pytest.raises(ValueError, match="method must be one of"):
+        TrainConfig(method="ppo")
+    with pytest.raises(ValueError, match="MFRL is the agent without a coach"):
+        TrainConfig(method="mfrl", schedule="always")
+    with pytest.raises(ValueError, match="eval_needed"):
+        TrainConfig(eval_seeds=3, eval_needed=5)
+    with pytest.raises(ValueError, match="modulation"):
+        TrainConfig(modulation=float("nan"))
+
+
+def test_the_train_command(tmp_path, capsys):
+    from pgm_snake.cli import main
+
+    out = tmp_path / "mfrl"
+    code = main(["train", "--method", "mfrl", "--robot", "jaw-i", "--scene", "train-2", "--episodes", "2", "--max-steps", "10",
+                 "--out", str(out), "--no-progress"])
+    assert code == 0 and (out / "policy.zip").is_file()
+    assert "mfrl on train-2, seed 0: 2 episodes, not converged" in capsys.readouterr().out
+    assert main(["train", "--method", "mfrl", "--schedule", "always", "--out", str(tmp_path / "x")]) == 2
+    assert "MFRL never coaches" in capsys.readouterr().err
