@@ -141,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="run folder (default runs/<controller>-<scene>-<robot>-seed<seed>)")
     p.add_argument("--fused", action="store_true",
                    help="cenbc, decbc: run the filter's fused step (native C built at install; cenbc falls back to torch.compile)")
+    p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
     hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")
@@ -181,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run every controller with the obstacles hidden from it, and report collisions seen / hidden")
     p.add_argument("--near", choices=["current", "predicted"], default=None,
                    help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
+    p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("train", help="train a coach-based RL agent (CCRL, ch. 6) or the agent alone (MFRL) with A2C",
@@ -434,6 +436,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_scene(args.scene)
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
+    if args.policy is not None or args.controller == "policy":
+        settings["policy"] = args.policy
     spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param), settings)
     folder = Path(args.out) if args.out else Path("runs") / spec.label()
     check_output_folder(folder)  # before the controller is compiled
@@ -471,7 +475,8 @@ def _run_jaw_i(args: argparse.Namespace) -> int:
                                                                       "emulated" if args.emulate else "robot", f"seed{args.seed}")
     check_output_folder(folder)
     controller = make_controller(args.controller, particles=args.particles, seed=args.seed, params=dict(args.param) or None,
-                                 **({"fused": True} if args.fused else {}))
+                                 **({"fused": True} if args.fused else {}),
+                                 **({"policy": args.policy} if args.policy is not None or args.controller == "policy" else {}))
     emulator, camera = None, None
     if args.emulate:
         from robots.jaw_i.emulator import BusEmulator
@@ -552,7 +557,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
                           progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
-                          settings={"near": args.near} if args.near else None)
+                          settings={"near": args.near} if args.near else None, policy=args.policy)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from inference.compile import CompiledFilter
-from pgm_snake.controllers import CONTROLLERS, make_controller
+from pgm_snake.controllers import CONTROLLERS, NO_PARTICLES, make_controller
 from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
 from pgm_snake.runs import check_output_folder, deferred_signals, open_run_folder, safe_name, scene_label
@@ -393,7 +393,7 @@ def format_table(rows: Sequence[dict[str, Any]], by: str = "controller", markdow
 def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 10, robot: str = "acm-r5",
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
             progress: bool = True, engine: str = "local", ablate: bool = False,
-            settings: dict[str, Any] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            settings: dict[str, Any] | None = None, policy: str | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
@@ -402,15 +402,22 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     (:class:`ObstaclesHidden`); its row then gains ``collisions_seen_over_hidden``, the ratio of its
     mean collisions seeing the obstacles to those with them hidden, with a 95 % bootstrap
     interval over the seeds (:func:`collision_ratio`), and ``table.md`` a second table of them.
-    ``settings`` go to every filter controller (e.g. ``{"near": "predicted"}``)."""
+    ``settings`` go to every filter controller (e.g. ``{"near": "predicted"}``); ``policy`` is the
+    run folder of the ``policy`` controller (a policy trained by ``pgm-snake train``)."""
     filters = ("bf", "pfc", "cenbc", "decbc", "disbc")
     settings = dict(settings or {})
+
+    def own(c: str) -> dict[str, Any]:
+        if c == "policy":
+            return {"policy": str(policy)} if policy is not None else {}
+        return settings if c in filters else {}
+
     for c in controllers:  # fail early on bad names and settings
-        make_controller(c, particles=particles if c not in ("serpenoid", "scc") else None, **(settings if c in filters else {}))
+        make_controller(c, particles=particles if c not in NO_PARTICLES else None, **own(c))
     folder = check_output_folder(out) if out is not None else None
     hidden = (False, True) if ablate else (False,)
-    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in ("serpenoid", "scc") else None, hide_obstacles=h,
-                     settings=settings if c in filters else {})
+    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in NO_PARTICLES else None, hide_obstacles=h,
+                     settings=own(c))
              for c in controllers for h in hidden for seed in range(seeds)]
     runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None, engine=engine)
     for spec, r in zip(specs, runs, strict=True):

@@ -5,9 +5,9 @@ from pgm_snake.controllers.base import ControllerError, GaitController, GaitSett
 from pgm_snake.controllers.baselines import HeadFilterController, SCCSettings, ShapeCompliantController
 from pgm_snake.controllers.bayesian import BAYESIAN, BayesianController, BayesianSettings, surroundings_from
 from pgm_snake.controllers.coach import CoachController
-from pgm_snake.controllers.registry import CONTROLLERS, DEFAULT_PARTICLES, make_controller
+from pgm_snake.controllers.registry import CONTROLLERS, DEFAULT_PARTICLES, NO_PARTICLES, make_controller
 from pgm_snake.controllers.shape import ShapeFitter
 
 __all__ = ["ControllerError", "GaitController", "GaitSettings", "clamp_shape", "BAYESIAN", "BayesianController",
            "BayesianSettings", "surroundings_from", "CoachController", "ShapeFitter", "HeadFilterController", "SCCSettings",
-           "ShapeCompliantController", "CONTROLLERS", "DEFAULT_PARTICLES", "make_controller"]
+           "ShapeCompliantController", "CONTROLLERS", "DEFAULT_PARTICLES", "NO_PARTICLES", "make_controller"]

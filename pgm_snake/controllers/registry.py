@@ -1,13 +1,13 @@
 """Controllers by name, with the thesis's sample sizes as defaults.
 
 >>> sorted(CONTROLLERS)
-['bf', 'cenbc', 'decbc', 'disbc', 'pfc', 'scc', 'serpenoid']
+['bf', 'cenbc', 'decbc', 'disbc', 'pfc', 'policy', 'scc', 'serpenoid']
 >>> make_controller("decbc", particles=100).settings.particles
 100
 >>> make_controller("bff")
 Traceback (most recent call last):
 ...
-pgm_snake.controllers.base.ControllerError: unknown controller 'bff'; choose one of serpenoid, scc, bf, pfc, cenbc, decbc, disbc (did you mean 'bf'?)
+pgm_snake.controllers.base.ControllerError: unknown controller 'bff'; choose one of serpenoid, scc, bf, pfc, cenbc, decbc, disbc, policy (did you mean 'bf'?)
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pgm_snake.controllers.base import ControllerError, GaitController, GaitSett
 from pgm_snake.controllers.baselines import HeadFilterController, SCCSettings, ShapeCompliantController
 from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
 
-__all__ = ["CONTROLLERS", "DEFAULT_PARTICLES", "FUSED", "make_controller"]
+__all__ = ["CONTROLLERS", "DEFAULT_PARTICLES", "FUSED", "NO_PARTICLES", "make_controller"]
 
 #: what each controller is, for --help and tables
 CONTROLLERS: dict[str, str] = {
@@ -31,7 +31,11 @@ CONTROLLERS: dict[str, str] = {
     "cenbc": "centralized Bayesian controller, SIS over the joint state (ch. 3)",
     "decbc": "decoupled Bayesian controller, MNSF grouping (ch. 4)",
     "disbc": "distributed Bayesian controller, per-link message passing (ch. 5)",
+    "policy": "a policy trained by pgm-snake train (CCRL or MFRL), uncoached: policy=RUN_FOLDER",
 }
+
+#: the controllers without particles
+NO_PARTICLES = ("serpenoid", "scc", "policy")
 
 #: the sample sizes of Table 4.2 (BF 2000, PFC 1000, CenBC and DecBC 300) and Table 5.1 (DisBC 90)
 DEFAULT_PARTICLES: dict[str, int] = {"bf": 2000, "pfc": 1000, "cenbc": 300, "decbc": 300, "disbc": 90}
@@ -56,9 +60,18 @@ def make_controller(name: str, particles: int | None = None, seed: int = 0, para
             raise ControllerError(str(err)) from None
     if "fused" in settings and name not in FUSED:
         raise ControllerError(f"{name} has no fused step (fused=, --fused): only {' and '.join(FUSED)} have one")
-    if name in ("serpenoid", "scc"):
+    if name in NO_PARTICLES:
         if particles is not None:
             raise ControllerError(f"{name} has no particles; drop --particles")
+        if name == "policy":
+            path = settings.pop("policy", None)
+            if path is None or settings or params:
+                raise ControllerError("policy needs policy=RUN_FOLDER (--policy) and takes nothing else")
+            from pgm_snake.controllers.policy import PolicyController
+
+            return PolicyController(path)
+        if "policy" in settings:
+            raise ControllerError(f"policy= is for the policy controller, not {name}")
         if name == "serpenoid":
             if settings or params:
                 raise ControllerError(f"serpenoid takes no settings, got {', '.join([*settings, *(params or {})])}")

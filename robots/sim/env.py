@@ -39,25 +39,61 @@ import numpy as np
 from gymnasium import spaces
 
 from robots.gaits import serpenoid
+from robots.protocol import Observation
 from robots.sim.simulation import SensorConfig, SnakeSim
 
-__all__ = ["SnakeNavEnv", "ENV_ID"]
+__all__ = ["SnakeNavEnv", "ENV_ID", "agent_state", "shape_observation"]
 
 ENV_ID = "PgmSnake/SnakeNav-v0"
+
+#: the defaults of the environment's gait and sensing, shared with the controller that runs a trained policy
+DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE = 10, 0.8, 0.4, 3.0, 0.2, 0.6
+#: the simulation's control period (s): a decision lasts DECISION_STEPS of them
+CONTROL_PERIOD = 0.01
 
 
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
+def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float, float]:
+    """The agent's state (6.1) ``(d1, phi1, d2, phi2)`` from an observation: the distance (m) and
+    bearing (rad, from the head's heading) to the first target and to the nearest obstacle
+    surface (``d2 = max_range``, ``phi2 = 0`` when none is within it)."""
+    x, y, yaw = obs.head_pose
+    if not obs.targets:
+        raise ValueError("the agent's state needs a target in the observation")
+    target = obs.targets[0]
+    dx, dy = target.position - (x, y)
+    d1 = float(math.hypot(dx, dy))
+    phi1 = _wrap(math.atan2(dy, dx) - yaw)
+    d2, phi2 = max_range, 0.0
+    for o in obs.obstacles:
+        ox, oy = o.position - (x, y)
+        gap = max(math.hypot(ox, oy) - o.radius, 0.0)
+        if gap < d2:
+            d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
+    return d1, phi1, d2, phi2
+
+
+def shape_observation(obs: Observation, shape: tuple[float, float], max_range: float, max_amplitude: float,
+                      max_offset: float) -> np.ndarray:
+    """What a shape-action agent sees: (6.1), then the executed whole-body ``(A, gamma)`` scaled
+    by their maxima (float32, as ``SnakeNavEnv(action_mode="shape")`` returns it)."""
+    d1, phi1, d2, phi2 = agent_state(obs, max_range)
+    amp, off = shape
+    return np.array([min(d1, 50.0), phi1, d2, phi2, np.clip(amp / max_amplitude, 0, 1), np.clip(off / max_offset, -1, 1)],
+                    dtype=np.float32)
+
+
 class SnakeNavEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, robot: str = "acm-r5", scene: str = "train-1", decision_steps: int = 10, omega: float = math.pi,
-                 max_amplitude: float = 0.8, max_offset: float = 0.4, max_range: float = 3.0,
+    def __init__(self, robot: str = "acm-r5", scene: str = "train-1", decision_steps: int = DECISION_STEPS, omega: float = math.pi,
+                 max_amplitude: float = MAX_AMPLITUDE, max_offset: float = MAX_OFFSET, max_range: float = MAX_RANGE,
                  k1: float = 0.01, k2: float = 0.1, k3: float = 20.0, th2: float = 0.5,
                  render_mode: str | None = None, action_mode: str = "joints", increment: float = 0.05,
-                 start_amplitude: float = 0.6, min_amplitude: float = 0.2) -> None:
+                 start_amplitude: float = START_AMPLITUDE, min_amplitude: float = MIN_AMPLITUDE) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if decision_steps < 1:
@@ -107,22 +143,11 @@ class SnakeNavEnv(gym.Env):
 
     def _features(self) -> tuple[np.ndarray, float, float]:
         obs = self._obs  # the latest reading (one per control step with a driver, one per decision without)
-        x, y, yaw = obs.head_pose
-        (target,) = obs.targets
-        dx, dy = target.position - (x, y)
-        d1 = float(math.hypot(dx, dy))
-        phi1 = _wrap(math.atan2(dy, dx) - yaw)
-        d2, phi2 = self.max_range, 0.0
-        for o in obs.obstacles:
-            ox, oy = o.position - (x, y)
-            gap = max(math.hypot(ox, oy) - o.radius, 0.0)
-            if gap < d2:
-                d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
         if self.action_mode == "shape":
-            amp, off = self._executed_shape()
-            tail = np.array([np.clip(amp / self.max_amplitude, 0, 1), np.clip(off / self.max_offset, -1, 1)])
-        else:
-            tail = np.clip(obs.joint_angles / self.sim.robot.joint_limit, -1, 1)
+            vec = shape_observation(obs, self._executed_shape(), self.max_range, self.max_amplitude, self.max_offset)
+            return vec, float(math.hypot(*(obs.targets[0].position - obs.head_pose[:2]))), float(vec[2])
+        d1, phi1, d2, phi2 = agent_state(obs, self.max_range)
+        tail = np.clip(obs.joint_angles / self.sim.robot.joint_limit, -1, 1)
         vec = np.concatenate([[min(d1, 50.0), phi1, d2, phi2], tail]).astype(np.float32)
         return vec, d1, d2
 

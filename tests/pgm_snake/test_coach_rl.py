@@ -144,3 +144,28 @@ def test_the_train_command(tmp_path, capsys):
     assert "mfrl on train-2, seed 0: 2 episodes, not converged" in capsys.readouterr().out
     assert main(["train", "--method", "mfrl", "--schedule", "always", "--out", str(tmp_path / "x")]) == 2
     assert "MFRL never coaches" in capsys.readouterr().err
+
+
+def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
+    from pgm_snake.cli import main
+    from pgm_snake.controllers import ControllerError, make_controller
+
+    folder = tmp_path / "agent"
+    train(small(method="mfrl", episodes=2, eval_every=10), folder)
+    c = make_controller("policy", policy=str(folder))
+    sim = SnakeSim("jaw-i", "train-2", seed=0)
+    stats = run_loop(sim, c, seconds=1.0, reset_seed=0, stop_at_target=False)
+    assert stats.steps == 100 and c.decisions == 10  # one decision per 0.1 s, as in training
+    assert main(["run", "--controller", "policy", "--policy", str(folder), "--robot", "jaw-i", "--scene", "train-2",
+                 "--seconds", "1", "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    # and on JAW-I through the bus emulator (hardware in the loop)
+    assert main(["run", "--controller", "policy", "--policy", str(folder), "--robot", "jaw-i", "--emulate",
+                 "--seconds", "1", "--out", str(tmp_path / "jaw"), "--no-progress"]) == 0
+    assert "policy on JAW-I (emulator)" in capsys.readouterr().out
+    with pytest.raises(ControllerError, match="policy needs policy=RUN_FOLDER"):
+        make_controller("policy")
+    with pytest.raises(ControllerError, match="no trained policy"):
+        make_controller("policy", policy=str(tmp_path / "nowhere"))
+    (tmp_path / "bad.zip").write_bytes(b"not a zip")
+    with pytest.raises(ControllerError, match="is not a policy saved by pgm-snake train"):
+        make_controller("policy", policy=str(tmp_path / "bad.zip"))

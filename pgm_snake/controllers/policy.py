@@ -1,0 +1,68 @@
+"""A policy trained by ``pgm-snake train`` run as a controller (in ``run``, ``compare``, and on
+JAW-I through the emulator or the bus).
+
+Every decision period (0.1 s of the robot's clock, as in training: ``decision_steps`` of the
+simulation's 10 ms control periods; JAW-I's 50 ms periods are then two per decision) the agent's
+state (6.1) and the executed whole-body shape go to the policy (deterministic, as the
+convergence protocol evaluates it, uncoached). Its increments ``(d_alpha, d_gamma)`` then change
+the serpenoid's amplitude and offset, kept in the training environment's ranges.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
+from robots.protocol import Observation, Robot
+from robots.sim.env import CONTROL_PERIOD, DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, shape_observation
+
+__all__ = ["PolicyController"]
+
+
+class PolicyController(GaitController):
+    """The agent of a training run folder (or its ``policy.zip``) steering the whole body's serpenoid."""
+
+    name = "policy"
+
+    def __init__(self, path: str | Path):
+        path = Path(path)
+        zip_path = path / "policy.zip" if path.is_dir() else path
+        if not zip_path.is_file():
+            raise ControllerError(f"no trained policy at {str(zip_path)!r} (a run folder of pgm-snake train, or its policy.zip)")
+        config_path = zip_path.parent / "config.json"
+        config = json.loads(config_path.read_text()) if config_path.is_file() else {}
+        self.increment = float(config.get("increment", 0.05))
+        self.source = str(zip_path)
+        from stable_baselines3 import A2C
+
+        try:
+            self.model = A2C.load(zip_path, device="cpu")
+        except Exception as err:  # a file that is not an SB3 archive: say which
+            raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
+        space = self.model.action_space
+        if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape != (6,):
+            raise ControllerError(f"{str(zip_path)!r} is not a shape-action policy (its action space is {space})")
+        super().__init__(GaitSettings(amplitude=START_AMPLITUDE, min_amplitude=MIN_AMPLITUDE, max_amplitude=MAX_AMPLITUDE,
+                                      max_offset=MAX_OFFSET))
+
+    def reset(self, robot: Robot, observation: Observation) -> None:
+        super().reset(robot, observation)
+        self._next_decision = observation.time
+        self.decisions = 0
+
+    def update(self, observation: Observation) -> None:
+        if observation.time + 1e-9 < self._next_decision:
+            return
+        self._next_decision += DECISION_STEPS * CONTROL_PERIOD
+        amp, off = float(self.shape[:, 0].mean()), float(self.shape[:, 1].mean())
+        state = shape_observation(observation, (amp, off), MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET)
+        action, _ = self.model.predict(state, deterministic=True)
+        da, dg = ((int(action[0]) - 1) * self.increment, (int(action[1]) - 1) * self.increment)
+        g = self.gait
+        amp = float(np.clip(amp + da, g.min_amplitude, g.max_amplitude))
+        off = float(np.clip(off + dg, -g.max_offset, g.max_offset))
+        self.shape = np.tile([amp, off], (self.n_joints, 1))
+        self.decisions += 1
