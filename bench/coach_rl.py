@@ -43,7 +43,10 @@ def one(job: tuple[str, int, float, str]) -> dict:
 
     torch.set_num_threads(1)
     config = TrainConfig(method=method, scene=SCENE, episodes=BUDGET, seed=seed, modulation=k)
-    r = train(config, Path(runs) / f"{method}-k{k:g}-seed{seed}")
+    try:
+        r = train(config, Path(runs) / f"{method}-k{k:g}-seed{seed}")
+    except Exception as err:  # a run that fails is reported, not lost in the pool
+        return {"method": method, "seed": seed, "modulation": k, "error": f"{type(err).__name__}: {err}"}
     return {"method": method, "seed": seed, "modulation": k, "converged_at": r.converged_at, "episodes": r.episodes,
             "minutes": round(r.seconds / 60, 2), "evaluations": [e["successes"] for e in r.evaluations]}
 
@@ -71,6 +74,10 @@ def main() -> int:
             rows.append(r)
             print(json.dumps(r), flush=True)
     rows.sort(key=lambda r: (r["method"], r["seed"]))
+    failed = [r for r in rows if "error" in r]
+    if failed:
+        print(f"{len(failed)} runs failed: " + "; ".join(f"{r['method']} seed {r['seed']}: {r['error']}" for r in failed))
+        return 1
     sums = [summary(rows, m) for m in ("ccrl", "mfrl")]
     fmt = lambda v: "-" if v is None else f"{v:.0f}"  # noqa: E731
     lines = [f"# Episodes to convergence: CCRL against MFRL on {SCENE} (k = {a.modulation:g})", "",

@@ -158,6 +158,10 @@ def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
     assert stats.steps == 100 and c.decisions == 10  # one decision per 0.1 s, as in training
     assert main(["run", "--controller", "policy", "--policy", str(folder), "--robot", "jaw-i", "--scene", "train-2",
                  "--seconds", "1", "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    from pgm_snake.experiments import compare
+
+    _, rows = compare(["policy"], scene="train-2", seeds=1, robot="jaw-i", seconds=1.0, progress=False, policy=str(folder))
+    assert rows[0]["controller"] == "policy" and rows[0]["runs"] == 1
     # and on JAW-I through the bus emulator (hardware in the loop)
     assert main(["run", "--controller", "policy", "--policy", str(folder), "--robot", "jaw-i", "--emulate",
                  "--seconds", "1", "--out", str(tmp_path / "jaw"), "--no-progress"]) == 0

@@ -1,0 +1,184 @@
+"""The per-link multi-agent environment of DCRL (chapter 7), with PettingZoo's parallel API.
+
+One agent per joint, ``link_0`` (the head's) to ``link_{n-1}``. Each drives its own joint's
+serpenoid ``q_i = A_i sin(omega t + i beta) + gamma_i`` with increments ``a^i = <d_alpha^i,
+d_gamma^i>``, each in ``{-increment, 0, +increment}`` (``MultiDiscrete([3, 3])``, as in
+Section 7.1).
+
+*Observation* of agent ``i`` (7.1): ``(phi1^i, d1^i, phi2^i, d2^i)``, the bearing and distance of
+the target and of the nearest obstacle surface from link ``i``'s pose. Then ``phi^{A(i)}``, the
+angles of the adjacent links relative to link ``i`` (0 where there is none). Then the agent's own
+``(A_i / max_amplitude, gamma_i / max_offset)``: the increments act on them.
+
+*Reward* (7.14), the same for every link: ``r1 = -k1``; ``r2 = -k2 / (d2^i + 1)`` while
+``d2^i < th2``; ``r3 = k3`` when the head reaches the target. Every agent terminates then, and all
+are truncated after ``max_steps`` decisions.
+
+A driver (:meth:`SnakeLinksEnv.set_driver`) can command the joints instead of the agents'
+serpenoid, as in :class:`robots.sim.env.SnakeNavEnv`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from robots.gaits import serpenoid
+from robots.protocol import Observation
+from robots.sim.env import DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, _wrap
+from robots.sim.simulation import SensorConfig, SnakeSim
+
+__all__ = ["SnakeLinksEnv", "link_state"]
+
+
+def link_state(obs: Observation, link: int, max_range: float) -> tuple[float, float, float, float, float, float]:
+    """Link ``link``'s (7.1): ``(phi1, d1, phi2, d2)`` from its pose, then the angles of the links
+    before and after it relative to its heading (0 where there is none)."""
+    poses = np.asarray(obs.link_poses, dtype=float)
+    x, y, yaw = poses[link]
+    if not obs.targets:
+        raise ValueError("the link state needs a target in the observation")
+    dx, dy = obs.targets[0].position - (x, y)
+    d1, phi1 = float(math.hypot(dx, dy)), _wrap(math.atan2(dy, dx) - yaw)
+    d2, phi2 = max_range, 0.0
+    for o in obs.obstacles:
+        ox, oy = o.position - (x, y)
+        gap = max(math.hypot(ox, oy) - o.radius, 0.0)
+        if gap < d2:
+            d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
+    before = _wrap(poses[link - 1, 2] - yaw) if link > 0 else 0.0
+    after = _wrap(poses[link + 1, 2] - yaw) if link + 1 < len(poses) else 0.0
+    return phi1, d1, phi2, d2, before, after
+
+
+class SnakeLinksEnv(ParallelEnv):
+    metadata = {"name": "pgm_snake_links_v0", "render_modes": []}
+
+    def __init__(self, robot: str = "acm-r5", scene: str = "train-coach", max_steps: int = 150,
+                 decision_steps: int = DECISION_STEPS, omega: float = math.pi, increment: float = 0.05,
+                 max_amplitude: float = MAX_AMPLITUDE, max_offset: float = MAX_OFFSET, max_range: float = MAX_RANGE,
+                 k1: float = 0.01, k2: float = 0.1, k3: float = 20.0, th2: float = 0.5) -> None:
+        for name, v in (("max_steps", max_steps), ("decision_steps", decision_steps)):
+            if not (isinstance(v, int) and v >= 1):
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if not (math.isfinite(increment) and increment > 0):
+            raise ValueError(f"increment must be a positive number of radians, got {increment!r}")
+        self.sim = SnakeSim(robot, scene, seed=0, sensors=SensorConfig(sensing_radius=max_range))
+        lim = self.sim.robot.joint_limit
+        self.max_amplitude, self.max_offset = min(max_amplitude, lim), min(max_offset, lim)
+        self.min_amplitude = min(MIN_AMPLITUDE, self.max_amplitude)
+        self.max_steps, self.decision_steps, self.omega, self.increment = max_steps, decision_steps, omega, float(increment)
+        self.max_range, self.k1, self.k2, self.k3, self.th2 = max_range, k1, k2, k3, th2
+        self.possible_agents = [f"link_{i}" for i in range(self.sim.n_joints)]
+        self.agents: list[str] = []
+        self.driver = None
+        self._next_driver = None
+        self._rng = np.random.default_rng()
+        big = 50.0
+        self._obs_space = spaces.Box(np.array([-math.pi, 0, -math.pi, 0, -math.pi, -math.pi, 0, -1], dtype=np.float32),
+                                     np.array([math.pi, big, math.pi, max_range, math.pi, math.pi, 1, 1], dtype=np.float32),
+                                     dtype=np.float32)
+        self._act_spaces = {a: spaces.MultiDiscrete([3, 3]) for a in self.possible_agents}
+        self._obs_spaces = {a: self._obs_space for a in self.possible_agents}
+
+    def observation_space(self, agent: str) -> spaces.Space:  # the same object each call, as PettingZoo requires
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_spaces[agent]
+
+    def set_driver(self, driver: Any) -> None:
+        """Drive the joints with ``driver`` (``reset(robot, observation)``, ``act(observation)``)
+        from the next reset on; it receives each step's increments per joint (``[n, 2]``, rad)
+        through ``set_action`` if it has one. None: the agents' serpenoid."""
+        if driver is not None and not (callable(getattr(driver, "reset", None)) and callable(getattr(driver, "act", None))):
+            raise TypeError(f"a driver needs reset(robot, observation) and act(observation), got {type(driver).__name__}")
+        self._next_driver = driver
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        out = {}
+        for i, a in enumerate(self.agents):
+            phi1, d1, phi2, d2, before, after = link_state(self._obs, i, self.max_range)
+            amp, off = self.shape[i]
+            out[a] = np.array([phi1, min(d1, 50.0), phi2, d2, before, after, np.clip(amp / self.max_amplitude, 0, 1),
+                               np.clip(off / self.max_offset, -1, 1)], dtype=np.float32)
+        return out
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        sim_seed = int(options["sim_seed"]) if options and "sim_seed" in options else int(self._rng.integers(2**31 - 1))
+        self._obs = self.sim.reset(seed=sim_seed)
+        self.agents = list(self.possible_agents)
+        n = self.sim.n_joints
+        self.shape = np.tile([float(np.clip(START_AMPLITUDE, self.min_amplitude, self.max_amplitude)), 0.0], (n, 1))
+        self._last_command = np.zeros(n)
+        self.steps = 0
+        self.driver = self._next_driver
+        if self.driver is not None:
+            self.driver.reset(self.sim, self._obs)
+        return self._observations(), {a: {} for a in self.agents}
+
+    def _increments(self, actions: dict[str, Any]) -> np.ndarray:
+        inc = np.zeros((self.sim.n_joints, 2))
+        for a, act in actions.items():
+            if a not in self.agents:
+                raise ValueError(f"{a!r} is not a live agent of this episode ({', '.join(self.agents) or 'none left'})")
+            v = np.asarray(act)
+            if v.shape != (2,) or not np.all(np.isin(v, (0, 1, 2))):
+                raise ValueError(f"{a}: an action is two indices in {{0, 1, 2}} (decrease, keep, increase), got {act!r}")
+            inc[int(a.split("_")[1])] = (v.astype(float) - 1.0) * self.increment
+        return inc
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("the episode is over: call reset()")
+        inc = self._increments(actions)
+        self.shape[:, 0] = np.clip(self.shape[:, 0] + inc[:, 0], self.min_amplitude, self.max_amplitude)
+        self.shape[:, 1] = np.clip(self.shape[:, 1] + inc[:, 1], -self.max_offset, self.max_offset)
+        if self.driver is not None and callable(getattr(self.driver, "set_action", None)):
+            self.driver.set_action(inc)
+        n = self.sim.n_joints
+        for _ in range(self.decision_steps):
+            if self.driver is not None:
+                q = np.asarray(self.driver.act(self._obs), dtype=float)
+                if q.shape != (n,) or not np.all(np.isfinite(q)):  # never NaN to an actuator: hold the last command
+                    q = self._last_command
+            else:
+                q = serpenoid(self.sim.time, self.shape[:, 0], self.shape[:, 1], n, omega=self.omega)
+            self.sim.command(q)
+            self._last_command = np.asarray(q, dtype=float)
+            self.sim.advance()
+            if self.driver is not None:
+                self._obs = self.sim.observe()
+        if self.driver is None:
+            self._obs = self.sim.observe()
+        if self.driver is not None and getattr(self.driver, "shape", None) is not None:
+            self.shape = np.asarray(self.driver.shape, dtype=float).reshape(n, 2).copy()
+        self.steps += 1
+        head = self._obs.head_pose
+        reached = float(math.hypot(*(self._obs.targets[0].position - head[:2]))) < self.sim.scene.target.radius
+        obs = self._observations()
+        collisions = len(self.sim.trajectory.contacts[-1])
+        rewards, infos = {}, {}
+        for a in self.agents:
+            d2 = float(obs[a][3])
+            terms = {"time": -self.k1, "obstacle": -self.k2 / (d2 + 1.0) if d2 < self.th2 else 0.0,
+                     "target": self.k3 if reached else 0.0}
+            rewards[a] = terms["time"] + terms["obstacle"] + terms["target"]
+            infos[a] = {"reward_terms": terms, "reached": reached, "collisions": collisions}
+        terminations = {a: reached for a in self.agents}
+        truncations = {a: (not reached) and self.steps >= self.max_steps for a in self.agents}
+        if reached or self.steps >= self.max_steps:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    def render(self) -> None:
+        return None
+
+    def close(self) -> None:
+        self.sim.close()
