@@ -34,9 +34,12 @@ bench: $(STAMP)
 	$(PY) bench/messages.py
 	$(PY) bench/controllers.py
 	$(PY) bench/jaw_i_faults.py
+	$(PY) bench/derivation.py
+	$(PY) bench/coach_step.py
 
 reproduce: $(STAMP)
 	for e in table-4.2 table-5.1 fig-3.4 fig-8.2; do $(VENV)/bin/pgm-snake reproduce $$e --jobs 2 || exit 1; done
+	$(PY) bench/coach_rl.py --jobs 2
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

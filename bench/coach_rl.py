@@ -31,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pgm_snake.files import write_text_atomic  # noqa: E402
 from pgm_snake.rl import TrainConfig, train  # noqa: E402
+from pgm_snake.rl.training import _complete  # noqa: E402
 
 SCENE = "train-coach"
 BUDGET = 300
@@ -43,8 +44,14 @@ def one(job: tuple[str, int, float, str]) -> dict:
 
     torch.set_num_threads(1)
     config = TrainConfig(method=method, scene=SCENE, episodes=BUDGET, seed=seed, modulation=k)
+    folder = Path(runs) / f"{method}-k{k:g}-seed{seed}"
+    if _complete(folder, config):  # a finished run of this protocol: read it back (the experiment resumes)
+        m = json.loads((folder / "metrics.json").read_text())
+        evals = [int(line.split(",")[1]) for line in (folder / "evaluations.csv").read_text().splitlines()[1:]]
+        return {"method": method, "seed": seed, "modulation": k, "converged_at": m["converged_at"], "episodes": m["episodes"],
+                "minutes": m["minutes"], "evaluations": evals}
     try:
-        r = train(config, Path(runs) / f"{method}-k{k:g}-seed{seed}")
+        r = train(config, folder)
     except Exception as err:  # a run that fails is reported, not lost in the pool
         return {"method": method, "seed": seed, "modulation": k, "error": f"{type(err).__name__}: {err}"}
     return {"method": method, "seed": seed, "modulation": k, "converged_at": r.converged_at, "episodes": r.episodes,

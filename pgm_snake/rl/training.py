@@ -36,7 +36,7 @@ import torch
 from pgm_snake.controllers import BayesianSettings
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
-from pgm_snake.runs import RunInterrupted, deferred_signals, interruptible, open_run_folder
+from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interruptible, open_run_folder
 
 __all__ = ["METHODS", "TrainConfig", "TrainResult", "train", "evaluate_policy"]
 
@@ -206,6 +206,15 @@ def _save_checkpoint(folder: Path, model: Any, state: dict[str, Any]) -> None:
         write_text_atomic(folder / "state.json", json.dumps(state, indent=1))
 
 
+def _complete(folder: Path, config: TrainConfig) -> bool:
+    """Whether ``folder`` holds a finished run of ``config``."""
+    try:
+        saved = json.loads((folder / "config.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return bool(saved.get("complete")) and {k: v for k, v in saved.items() if k in asdict(config)} == asdict(config)
+
+
 def _resume_state(folder: Path, config: TrainConfig) -> dict[str, Any] | None:
     """The saved state of an interrupted run of the same config in ``folder``, else None."""
     try:
@@ -229,6 +238,9 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
     from tqdm import tqdm
 
     folder = Path(out)
+    if resume and _complete(folder, config):
+        raise OutputError(f"{str(folder)!r} holds a finished training run of this config; train again with --fresh "
+                          f"(resume=False) or into another folder")
     state = _resume_state(folder, config) if resume and folder.is_dir() else None
     if state is None:
         folder = open_run_folder(out, {"kind": "train", **asdict(config)})

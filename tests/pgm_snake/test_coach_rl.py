@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 from pgm_snake.controllers import BayesianController, BayesianSettings, CoachController
 from pgm_snake.loop import run_loop
 from pgm_snake.rl import CoachWrapper, TrainConfig, make_nav_env, train
-from pgm_snake.runs import RunInterrupted
+from pgm_snake.runs import OutputError, RunInterrupted
 from robots.sim import ENV_ID, SnakeNavEnv
 from robots.sim.simulation import SensorConfig, SnakeSim
 
@@ -99,6 +99,8 @@ def test_a_short_ccrl_run_writes_its_folder(tmp_path):
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["episodes"] == 6 and m["coached_episodes"] == 3
     assert json.loads((tmp_path / "run" / "config.json").read_text())["complete"] is True
+    with pytest.raises(OutputError, match="holds a finished training run"):  # nothing is overwritten by accident
+        train(small(), tmp_path / "run")
 
 
 def test_an_interrupted_run_resumes_where_it_stopped(tmp_path, monkeypatch):
