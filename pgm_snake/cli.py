@@ -185,11 +185,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("train", help="train a coach-based RL agent (CCRL, ch. 6) or the agent alone (MFRL) with A2C",
+    p = sub.add_parser("train", help="train a coach-based RL agent (CCRL, ch. 6), the agent alone (MFRL) or DLDC with A2C",
                        description="One training seed per run. The run folder holds config.json, curve.csv, evaluations.csv, "
                                    "learning_curve.png, metrics.json and policy.zip; a checkpoint is kept, and the same command "
                                    "resumes an interrupted run.")
-    p.add_argument("--method", choices=["ccrl", "mfrl"], default="ccrl", help="ccrl: A2C with the coach; mfrl: A2C alone")
+    p.add_argument("--method", choices=["ccrl", "mfrl", "dldc"], default="ccrl",
+                   help="ccrl: A2C with the coach; mfrl: A2C alone; dldc: one A2C policy shared by the links, no coach")
     p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
     p.add_argument("--scene", default="train-1", help=f"a training scene ({', '.join(n for n in scene_names() if n.startswith('train'))}) or a JSON file")
     p.add_argument("--episodes", type=_positive(int), default=300, help="training episodes at most (default 300)")
@@ -589,8 +590,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from pgm_snake.rl import TrainConfig, train
 
-    if args.method == "mfrl" and args.schedule is not None:
-        raise ValueError("--schedule is CCRL's: MFRL never coaches")
+    if args.method != "ccrl" and args.schedule is not None:
+        raise ValueError(f"--schedule is CCRL's: {args.method.upper()} never coaches")
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
                          modulation=args.modulation, schedule=args.schedule, particles=args.particles, hidden=args.hidden,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going)

@@ -43,6 +43,9 @@ class PolicyController(GaitController):
         except Exception as err:  # a file that is not an SB3 archive: say which
             raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
         space = self.model.action_space
+        if self.model.observation_space.shape == (8,) and tuple(getattr(space, "nvec", ())) == (3, 3):
+            raise ControllerError(f"{str(zip_path)!r} is a per-link policy (DLDC); the policy controller runs the whole-body "
+                                  f"policies of CCRL and MFRL (per-link policies run in SnakeLinksEnv only, for now)")
         if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape != (6,):
             raise ControllerError(f"{str(zip_path)!r} is not a shape-action policy (its action space is {space})")
         super().__init__(GaitSettings(amplitude=START_AMPLITUDE, min_amplitude=MIN_AMPLITUDE, max_amplitude=MAX_AMPLITUDE,

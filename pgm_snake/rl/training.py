@@ -1,11 +1,15 @@
-"""Training a coach-based agent (CCRL, chapter 6) or the same agent alone (MFRL) with
+"""Training a coach-based agent (CCRL, chapter 6), the same agent alone (MFRL), or one policy
+shared by per-link agents without a coach (DLDC, the baseline of chapters 6-7) with
 Stable-Baselines3's A2C, one training seed per run.
 
 The agent is A2C as Section 6.3.1 describes it: an actor with two hidden layers and a critic
 with one (``net_arch=dict(pi=[h, h], vf=[h])``, ReLU), the loss (6.9) with the entropy weight
 ``kappa`` (A2C's ``ent_coef``), the reward (6.11)-(6.14) of ``PgmSnake/SnakeNav-v0``, and shape
 actions (Section 6.1.2). CCRL alternates coached and uncoached episodes (Section 6.3.2); MFRL
-never coaches.
+never coaches. DLDC trains one policy on every link of :class:`robots.sim.links_env.SnakeLinksEnv`
+(the links as parallel sub-environments, :class:`pgm_snake.rl.links.LinksVecEnv`) with the
+per-link reward (7.14): the route-planning reward the thesis gives DLDC for a fair comparison
+(Section 6.4), not Sartoretti et al.'s own.
 
 **Convergence** (fixed before any result was looked at): every ``eval_every`` training episodes
 (coached and uncoached alike count), the uncoached deterministic policy is run on ``eval_seeds``
@@ -41,7 +45,7 @@ from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interr
 __all__ = ["METHODS", "TrainConfig", "TrainResult", "train", "evaluate_policy"]
 
 #: method -> the coach schedule it trains with
-METHODS = {"ccrl": "alternate", "mfrl": "never"}
+METHODS = {"ccrl": "alternate", "mfrl": "never", "dldc": "never"}
 
 #: the evaluation seeds are these plus 0..eval_seeds-1: never the training episodes' seeds
 EVAL_SEED_BASE = 100_000
@@ -80,8 +84,8 @@ class TrainConfig:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.schedule is not None and self.schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
-        if self.method == "mfrl" and self.schedule not in (None, "never"):
-            raise ValueError("MFRL is the agent without a coach: its schedule is 'never'")
+        if self.method in ("mfrl", "dldc") and self.schedule not in (None, "never"):
+            raise ValueError(f"{self.method.upper()} trains without a coach: its schedule is 'never'")
         for name in ("episodes", "particles", "hidden", "n_steps", "max_steps", "eval_every", "eval_seeds", "eval_needed",
                      "eval_streak", "checkpoint_every"):
             v = getattr(self, name)
@@ -121,19 +125,35 @@ def _agent(config: TrainConfig, env):
                policy_kwargs=dict(net_arch=dict(pi=[h, h], vf=[h]), activation_fn=torch.nn.ReLU))
 
 
+def _eval_env(config: TrainConfig):
+    if config.method == "dldc":
+        from robots.sim.links_env import SnakeLinksEnv
+
+        return SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment)
+    return make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment)
+
+
 def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
-    """How many of the evaluation seeds the uncoached deterministic policy brings to the target."""
+    """How many of the evaluation seeds the uncoached deterministic policy brings to the target
+    (DLDC: the shared policy acting for every link)."""
     own = env is None
-    env = env or make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment)
+    env = env or _eval_env(config)
     reached = 0
     try:
         for i in range(config.eval_seeds):
             obs, _ = env.reset(seed=EVAL_SEED_BASE + i)
             done = False
             while not done:
-                action, _ = model.predict(obs, deterministic=True)
-                obs, _, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
+                if config.method == "dldc":
+                    agents = env.possible_agents
+                    actions, _ = model.predict(np.stack([obs[a] for a in agents]), deterministic=True)
+                    obs, _, term, trunc, infos = env.step({a: actions[j] for j, a in enumerate(agents)})
+                    done = not env.agents
+                    info = infos[agents[0]]
+                else:
+                    action, _ = model.predict(obs, deterministic=True)
+                    obs, _, terminated, truncated, info = env.step(action)
+                    done = terminated or truncated
             reached += bool(info.get("reached"))
     finally:
         if own:
@@ -247,11 +267,18 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         state = {"episodes": 0, "curve": [], "evaluations": [], "seconds": 0.0, "timesteps": 0}
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small MLP: one thread is faster, and the run is reproducible
-    settings = BayesianSettings(particles=config.particles, seed=config.seed)
-    env = CoachWrapper(make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment),
-                       schedule=config.coach_schedule, modulation=config.modulation, settings=settings)
-    env.episodes = state["episodes"]  # the schedule goes on where it stopped
-    eval_env = make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment)
+    if config.method == "dldc":
+        from pgm_snake.rl.links import LinksVecEnv
+        from robots.sim.links_env import SnakeLinksEnv
+
+        env = LinksVecEnv(SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment))
+        env.seed(config.seed)
+    else:
+        settings = BayesianSettings(particles=config.particles, seed=config.seed)
+        env = CoachWrapper(make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment),
+                           schedule=config.coach_schedule, modulation=config.modulation, settings=settings)
+        env.episodes = state["episodes"]  # the schedule goes on where it stopped
+    eval_env = _eval_env(config)
     if (folder / "checkpoint.zip").is_file() and state["episodes"]:
         model = A2C.load(folder / "checkpoint.zip", env=env, device="cpu")
     else:

@@ -73,6 +73,7 @@ class SnakeLinksEnv(ParallelEnv):
         self.min_amplitude = min(MIN_AMPLITUDE, self.max_amplitude)
         self.max_steps, self.decision_steps, self.omega, self.increment = max_steps, decision_steps, omega, float(increment)
         self.max_range, self.k1, self.k2, self.k3, self.th2 = max_range, k1, k2, k3, th2
+        self.render_mode = None
         self.possible_agents = [f"link_{i}" for i in range(self.sim.n_joints)]
         self.agents: list[str] = []
         self.driver = None

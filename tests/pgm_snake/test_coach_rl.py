@@ -128,7 +128,7 @@ def test_an_interrupted_run_resumes_where_it_stopped(tmp_path, monkeypatch):
 def test_bad_training_configs_are_refused_by_name():
     with pytest.raises(ValueError, match="method must be one of"):
         TrainConfig(method="ppo")
-    with pytest.raises(ValueError, match="MFRL is the agent without a coach"):
+    with pytest.raises(ValueError, match="MFRL trains without a coach"):
         TrainConfig(method="mfrl", schedule="always")
     with pytest.raises(ValueError, match="eval_needed"):
         TrainConfig(eval_seeds=3, eval_needed=5)
@@ -175,3 +175,25 @@ def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
     (tmp_path / "bad.zip").write_bytes(b"not a zip")
     with pytest.raises(ControllerError, match="is not a policy saved by pgm-snake train"):
         make_controller("policy", policy=str(tmp_path / "bad.zip"))
+
+
+def test_a_short_dldc_run_shares_one_policy_over_the_links(tmp_path):
+    from stable_baselines3 import A2C
+
+    from pgm_snake.rl import LinksVecEnv
+    from robots.sim.links_env import SnakeLinksEnv
+
+    venv = LinksVecEnv(SnakeLinksEnv(robot="jaw-i", scene="train-2", max_steps=4))
+    assert venv.num_envs == len(venv.env.possible_agents)
+    obs = venv.reset()
+    venv.step_async(np.ones((venv.num_envs, 2), dtype=int))
+    obs, rewards, dones, infos = venv.step_wait()
+    assert obs.shape == (venv.num_envs, 8) and rewards.shape == (venv.num_envs,) and not dones.any()
+    r = train(small(method="dldc", episodes=3, eval_every=3, eval_seeds=1, eval_needed=1, max_steps=8), tmp_path / "dldc")
+    assert r.episodes == 3 and [row["coached"] for row in r.curve] == [0, 0, 0] and len(r.evaluations) == 1
+    model = A2C.load(tmp_path / "dldc" / "policy.zip")
+    assert model.observation_space.shape == (8,)  # one policy, the link's state (7.1) and its own shape
+    from pgm_snake.controllers import ControllerError, make_controller
+
+    with pytest.raises(ControllerError, match="per-link policy"):
+        make_controller("policy", policy=str(tmp_path / "dldc"))

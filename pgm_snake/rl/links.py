@@ -1,0 +1,75 @@
+"""The per-link environment (:class:`robots.sim.links_env.SnakeLinksEnv`) as Stable-Baselines3
+sub-environments: one per link agent, so that one policy, shared by the links, trains on all of
+them at once (the shared policy of DCRL and DLDC, chapter 7). All links end their episodes
+together, when the head reaches the target or at the time limit, and start the next one together.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from robots.sim.links_env import SnakeLinksEnv
+
+__all__ = ["LinksVecEnv"]
+
+
+class LinksVecEnv(VecEnv):
+    """``env``'s link agents as the sub-environments of one vectorised environment."""
+
+    def __init__(self, env: SnakeLinksEnv):
+        self.env = env
+        agents = env.possible_agents
+        super().__init__(len(agents), env.observation_space(agents[0]), env.action_space(agents[0]))
+        self._actions: np.ndarray | None = None
+
+    def _stack(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return np.stack([obs[a] for a in self.env.possible_agents])
+
+    def reset(self) -> np.ndarray:
+        seed = self._seeds[0]
+        obs, infos = self.env.reset(seed=seed)
+        self._reset_seeds()
+        self.reset_infos = [infos.get(a, {}) for a in self.env.possible_agents]
+        return self._stack(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        assert self._actions is not None
+        agents = self.env.possible_agents
+        obs, rewards, term, trunc, infos = self.env.step({a: self._actions[i] for i, a in enumerate(agents)})
+        o = self._stack(obs)
+        r = np.array([rewards[a] for a in agents], dtype=np.float32)
+        done = bool(term[agents[0]] or trunc[agents[0]])
+        out = [dict(infos[a]) for a in agents]
+        if done:
+            for i, a in enumerate(agents):
+                out[i]["terminal_observation"] = o[i]
+                out[i]["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
+            o = self.reset()
+        return o, r, np.full(len(agents), done), out
+
+    def close(self) -> None:
+        self.env.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self.env, attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        result = getattr(self.env, method_name)(*args, **kwargs)
+        return [result] * len(self._indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices: Any) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
