@@ -91,7 +91,12 @@ def required_claims(roles: ModelRoles, backend: Backend) -> list[tuple[str, str]
             out.append(("(3.2a)/(4.1a)", f"p({now_o} | {cond_o}{x}[0:t+1]{qs}) = p({now_o} | {x}[t+1], {x}[t])"))
         if q:
             out.append(("(3.2b)/(4.1b)", f"p({q}[t] | {cond_o}{x}[0:t+1], {q}[1:t-1]) = p({q}[t] | {x}[t])"))
-        out.append(("(3.2c)/(4.1c)", f"p({x}[t+1] | {cond_o}{x}[0:t]) = p({x}[t+1] | {x}[t])"))
+        a = roles.action
+        if a is None:
+            out.append(("(3.2c)/(4.1c)", f"p({x}[t+1] | {cond_o}{x}[0:t]) = p({x}[t+1] | {x}[t])"))
+        else:  # the coach (chapter 6): the modulated transition, and the action an input to it (what (6.7) drops)
+            out.append(("(6.3)", f"p({x}[t+1] | {cond_o}{x}[0:t], {a}[0:t]) = p({x}[t+1] | {x}[t], {a}[t])"))
+            out.append(("(6.7)", f"{a}[t] _||_ {x}[0:t]"))
         if backend == "decoupled" and roles.inputs:
             out.append(("(4.9)", f"{now_o} _||_ {past_o} | {x}[t+1], {x}[t]"))
     else:

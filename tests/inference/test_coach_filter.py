@@ -53,6 +53,7 @@ def test_the_compiled_coach_moves_its_estimate_by_k_times_the_action():
     e1 = pushed.step(None, None, action=a)
     assert torch.allclose(e1.state - e0.state, (k * a).expand(6, 2), atol=1e-5)
     assert "A[t]" in plain.factors[0] and plain.roles.action == "A"
+    assert any(c.startswith("(6.3)") for c in plain.checked_claims) and any(c.startswith("(6.7)") for c in plain.checked_claims)
 
 
 def test_without_an_action_or_with_k_zero_the_coach_is_cenbc():
@@ -86,6 +87,14 @@ def test_bad_actions_and_models_are_refused_by_name():
         inference.compile(controller_model("cenbc", 6), geometry=GEOMETRY, dynamics=ModulatedRandomWalk())
     with pytest.raises(CompileError, match="must read it"):
         inference.compile(coach_model(1.0), geometry=GEOMETRY, dynamics=RandomWalk((0.02, 0.04)))
+
+
+def test_compile_refuses_a_coach_whose_action_depends_on_its_state():
+    """(6.7) drops p(a | x): exact only when the action is an input to the coach, as in Fig. 6.2."""
+    m = coach_model(1.0)
+    m.add("X[t] -> A[t]")  # a policy reading the coach's state
+    with pytest.raises(CompileError, match="\\(6.7\\) A\\[t\\] _\\|\\|_ X\\[0:t\\]"):
+        inference.compile(m, geometry=GEOMETRY)
 
 
 def test_the_action_role_needs_an_edge_into_the_transition():
