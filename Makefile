@@ -39,7 +39,7 @@ bench: $(STAMP)
 
 reproduce: $(STAMP)
 	for e in table-4.2 table-5.1 fig-3.4 fig-8.2; do $(VENV)/bin/pgm-snake reproduce $$e --jobs 2 || exit 1; done
-	$(PY) bench/coach_rl.py --jobs 2
+	$(VENV)/bin/pgm-snake reproduce table-6.1 --jobs 2
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -1,69 +1,19 @@
-"""Experiment (issue 13): episodes to convergence of CCRL against MFRL (Table 6.1's comparison)
-on the training scene ``train-coach``, under the convergence protocol of
-:mod:`pgm_snake.rl.training`, fixed before any result was looked at:
+"""Experiment (issue 13): Table 6.1's comparison, the episodes to convergence of CCRL against
+MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.experiment`'s
+(``pgm-snake reproduce table-6.1`` runs the same).
 
-- every 10 training episodes (coached and uncoached alike count), the uncoached deterministic
-  policy runs on 10 fixed evaluation seeds; converged at the first check that starts three
-  checks in a row with at least 8 of 10 reaching the target; a budget of 300 episodes;
-- A2C with SB3's defaults (learning rate 7e-4, 5 steps per update, gamma 0.99) and
-  ``ent_coef = 0.01``, actor [64, 64], critic [64], ReLU; the coach with 100 particles,
-  ``k = 1`` unless ``--modulation``, alternating coached and uncoached episodes;
-- training seeds 0..N-1 (default 10) per method.
-
-Reports per method the median and quartiles of the episodes to convergence (over the converged
-runs), the fraction converged within the budget, and the minutes per run, into
-``docs/results/coach-rl-convergence.md`` (and ``.json``), with the thesis's figures beside them.
-
-    python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--out docs/results]
+    python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--out docs/results]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from multiprocessing import get_context
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pgm_snake.files import write_text_atomic  # noqa: E402
-from pgm_snake.rl import TrainConfig, train  # noqa: E402
-from pgm_snake.rl.training import _complete  # noqa: E402
-
-SCENE = "train-coach"
-BUDGET = 300
-THESIS = {"ccrl": "120-354 episodes (Table 6.1)", "mfrl": "1.2k-2.4k episodes (Table 6.1)"}
-
-
-def one(job: tuple[str, int, float, str]) -> dict:
-    method, seed, k, runs = job
-    import torch
-
-    torch.set_num_threads(1)
-    config = TrainConfig(method=method, scene=SCENE, episodes=BUDGET, seed=seed, modulation=k)
-    folder = Path(runs) / f"{method}-k{k:g}-seed{seed}"
-    if _complete(folder, config):  # a finished run of this protocol: read it back (the experiment resumes)
-        m = json.loads((folder / "metrics.json").read_text())
-        evals = [int(line.split(",")[1]) for line in (folder / "evaluations.csv").read_text().splitlines()[1:]]
-        return {"method": method, "seed": seed, "modulation": k, "converged_at": m["converged_at"], "episodes": m["episodes"],
-                "minutes": m["minutes"], "evaluations": evals}
-    try:
-        r = train(config, folder)
-    except Exception as err:  # a run that fails is reported, not lost in the pool
-        return {"method": method, "seed": seed, "modulation": k, "error": f"{type(err).__name__}: {err}"}
-    return {"method": method, "seed": seed, "modulation": k, "converged_at": r.converged_at, "episodes": r.episodes,
-            "minutes": round(r.seconds / 60, 2), "evaluations": [e["successes"] for e in r.evaluations]}
-
-
-def summary(rows: list[dict], method: str) -> dict:
-    mine = [r for r in rows if r["method"] == method]
-    conv = sorted(r["converged_at"] for r in mine if r["converged_at"] is not None)
-    q = np.percentile(conv, [25, 50, 75]).tolist() if conv else [None] * 3
-    return {"method": method, "runs": len(mine), "converged": len(conv), "q25": q[0], "median": q[1], "q75": q[2],
-            "minutes_per_run": float(np.median([r["minutes"] for r in mine])) if mine else None}
+from pgm_snake.rl.experiment import convergence_experiment  # noqa: E402
 
 
 def main() -> int:
@@ -73,37 +23,10 @@ def main() -> int:
     ap.add_argument("--modulation", type=float, default=1.0)
     ap.add_argument("--out", default="docs/results")
     ap.add_argument("--runs", default="runs/coach-rl")
-    ap.add_argument("--methods", default="mfrl,ccrl", help="comma-separated (MFRL does not depend on k)")
+    ap.add_argument("--methods", default="mfrl,ccrl", help="comma-separated (MFRL and DLDC do not depend on k)")
     a = ap.parse_args()
-    methods = [m for m in a.methods.split(",") if m]
-    jobs = [(m, s, a.modulation, a.runs) for s in range(a.seeds) for m in methods]
-    with get_context("spawn").Pool(a.jobs) as pool:
-        rows = []
-        for r in pool.imap_unordered(one, jobs):
-            rows.append(r)
-            print(json.dumps(r), flush=True)
-    rows.sort(key=lambda r: (r["method"], r["seed"]))
-    failed = [r for r in rows if "error" in r]
-    if failed:
-        print(f"{len(failed)} runs failed: " + "; ".join(f"{r['method']} seed {r['seed']}: {r['error']}" for r in failed))
-        return 1
-    sums = [summary(rows, m) for m in ("ccrl", "mfrl") if m in methods]
-    fmt = lambda v: "-" if v is None else f"{v:.0f}"  # noqa: E731
-    lines = [f"# Episodes to convergence: CCRL against MFRL on {SCENE} (k = {a.modulation:g})", "",
-             "Generated by `python bench/coach_rl.py` (protocol in its docstring and in `pgm_snake/rl/training.py`,",
-             f"fixed before the results were looked at). {a.seeds} training seeds per method, a budget of {BUDGET} episodes.", "",
-             "| method | converged | episodes to convergence: median [quartiles] | minutes per run | thesis |", "|---|---|---|---|---|"]
-    for s in sums:
-        lines.append(f"| {s['method'].upper()} | {s['converged']}/{s['runs']} | {fmt(s['median'])} [{fmt(s['q25'])}, {fmt(s['q75'])}] | "
-                     f"{s['minutes_per_run']:.1f} | {THESIS[s['method']]} |")
-    lines += ["", "Per run (evaluation successes out of 10 at each check):", "", "| method | seed | converged at | checks |", "|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['method']} | {r['seed']} | {r['converged_at'] or '-'} | {' '.join(map(str, r['evaluations']))} |")
-    out = Path(a.out)
-    name = "coach-rl-convergence" + ("" if a.modulation == 1.0 else f"-k{a.modulation:g}")
-    write_text_atomic(out / f"{name}.md", "\n".join(lines) + "\n")
-    write_text_atomic(out / f"{name}.json", json.dumps({"summary": sums, "runs": rows}, indent=1))
-    print("\n".join(lines))
+    paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out)
+    print(paths[0].read_text())
     return 0
 
 

@@ -208,9 +208,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     from pgm_snake.reproduce import EXPERIMENTS
 
+    training = {"table-6.1": "episodes to convergence, CCRL against MFRL (issue 13; pgm_snake/rl/experiment.py)"}
     p = sub.add_parser("reproduce", help="reproduce one of the thesis's comparisons into docs/results/",
-                       description="Experiments: " + "; ".join(f"{k}: {e.title}" for k, e in EXPERIMENTS.items()))
-    p.add_argument("name", choices=sorted(EXPERIMENTS), metavar="NAME", help=", ".join(sorted(EXPERIMENTS)))
+                       description="Experiments: " + "; ".join([*(f"{k}: {e.title}" for k, e in EXPERIMENTS.items()),
+                                                                 *(f"{k}: {v}" for k, v in training.items())]))
+    experiment_names = sorted([*EXPERIMENTS, *training])
+    p.add_argument("name", choices=experiment_names, metavar="NAME", help=", ".join(experiment_names))
     p.add_argument("--seeds", type=_positive(int), default=None, help="seeds per setting (default: the experiment's)")
     p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time limit per run")
     p.add_argument("--jobs", type=_positive(int), default=1, help="runs in parallel processes (default 1)")
@@ -576,6 +579,16 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pgm_snake.reproduce import reproduce
 
+    if args.name == "table-6.1":
+        from pgm_snake.rl.experiment import convergence_experiment
+
+        if args.seconds is not None or args.engine != "local":
+            raise ValueError("table-6.1 trains agents: it takes --seeds, --jobs, --out and --runs")
+        paths = convergence_experiment(seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl", out=args.out,
+                                       echo=not args.no_progress)
+        print(Path(paths[0]).read_text())
+        print("wrote " + ", ".join(str(p) for p in paths))
+        return 0
     try:
         paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs,
                           progress=not args.no_progress, store=args.runs, engine=args.engine)

@@ -197,3 +197,10 @@ def test_a_short_dldc_run_shares_one_policy_over_the_links(tmp_path):
 
     with pytest.raises(ControllerError, match="per-link policy"):
         make_controller("policy", policy=str(tmp_path / "dldc"))
+
+
+def test_reproduce_table_6_1_takes_the_training_options_only(capsys):
+    from pgm_snake.cli import main
+
+    assert main(["reproduce", "table-6.1", "--seconds", "5"]) == 2
+    assert "table-6.1 trains agents" in capsys.readouterr().err
