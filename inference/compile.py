@@ -117,6 +117,10 @@ def required_claims(roles: ModelRoles, backend: Backend) -> list[tuple[str, str]
             out.append(("(5.5)", f"p({x}[t+1,{l}] | {x}[0:t,{l}], {nb.format(r='1:t-1')}) = p({x}[t+1,{l}] | {x}[t,{l}])"))
         else:
             out.append(("(5.5)", f"p({x}[t+1,{l}] | {x}[0:t,{l}]) = p({x}[t+1,{l}] | {x}[t,{l}])"))
+        if roles.action is not None:  # DCRL's per-link coach: the modulated transition, the action an input to it
+            a = roles.action
+            out.append(("(7.3)", f"p({x}[t+1,{l}] | {x}[0:t,{l}], {a}[0:t,{l}]) = p({x}[t+1,{l}] | {x}[t,{l}], {a}[t,{l}])"))
+            out.append(("(7.11)", f"{a}[t,{l}] _||_ {x}[0:t,{l}]"))
     return out
 
 
@@ -487,8 +491,8 @@ def compile_filter(
             raise CompileError(f"{what}= takes a models.densities.RandomWalk, ReflectedRandomWalk or ModulatedRandomWalk; "
                                f"attach any other density to the model")
     roles = model_roles(model)
-    if roles.action is not None and backend == "distributed":
-        raise CompileError(f"{model.name}: the distributed backend takes no action yet (the per-link coach of DCRL); use sis")
+    if roles.action is not None and backend == "distributed" and workers != "batched":
+        raise CompileError(f"{model.name}: the distributed backend takes an action with workers='batched' only")
     if roles.action is None and any(isinstance(rw, ModulatedRandomWalk) for rw in (dynamics, proposal)):
         raise CompileError(f"{model.name}: a ModulatedRandomWalk needs an action to modulate it: give a variable the role "
                            f"'action' and add 'a[t] -> {roles.state}[t+1]'")
@@ -677,7 +681,8 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                                f"{names}; {f.family} has {f.describe().split(': ', 1)[1]}")
         return f.density
 
-    dyn = need(fs.dynamics, (RandomWalk, ReflectedRandomWalk), "transition")
+    act = roles.action
+    dyn = need(fs.dynamics, (ModulatedRandomWalk,) if act is not None else (RandomWalk, ReflectedRandomWalk), "transition")
     if fs.proposal is not None:
         raise CompileError("the distributed backend's proposal is each link's dynamics; drop the proposal or use sis")
     obs = need(fs.observation, GaussianObservation, "observation")
@@ -716,9 +721,10 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
             raise CompileError(f"workers='ray': {why}")
         f = RayDistributedFilter(particles, neighbours, dyn, seed=seed, **common)
     else:
-        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, **common)
+        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, takes_action=act is not None, **common)
     x = roles.state
-    described = [f"dynamics p({x}[t+1] | {x}[t]) / proposal: per link, the proposal is the dynamics"]
+    given_a = f", {act}[t]" if act is not None else ""
+    described = [f"dynamics p({x}[t+1] | {x}[t]{given_a}) / proposal: per link, the proposal is the dynamics"]
     if fs.lines:
         described.append("inter-link likelihood p(x^j | x^i) (5.9), messages from the neighbours A(i) (5.17): "
                          + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",

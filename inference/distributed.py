@@ -150,6 +150,7 @@ class DistributedFilter:
         messages: str = "auto",
         message_samples: int = 128,
         near: str = "current",
+        takes_action: bool = False,
     ) -> None:
         positive_int("particles", n_particles)
         positive_int("state_dim", state_dim)
@@ -196,6 +197,8 @@ class DistributedFilter:
         self.degenerate_steps = 0
         self.peak_message_bytes = 0
         self.record_factors = False  # True: estimates carry info["factor_spread"] (inference.base.factor_spread)
+        #: whether a step takes each link's action (DCRL's per-link coach: the modulated dynamics (6.7) per link)
+        self.takes_action = takes_action
 
     def _randn(self, shape: tuple[int, ...]) -> torch.Tensor:
         return torch.stack([torch.randn(shape, generator=g, device=self.device, dtype=self.dtype) for g in self.generators])
@@ -315,22 +318,45 @@ class DistributedFilter:
         summed = torch.logsumexp(stacked, dim=0)
         return torch.where(finite, summed, torch.zeros_like(summed))
 
+    def checked_action(self, action: object) -> torch.Tensor | None:
+        """Each link's action ``[L, D]`` (zeros when None), or ``ValueError`` naming the problem."""
+        if not self.takes_action:
+            if action is not None:
+                raise ValueError("distributed: this filter's model has no action (add a variable with role 'action' "
+                                 "and an edge a[t,l] -> x[t+1,l])")
+            return None
+        if action is None:
+            return torch.zeros(self.L, self.D, device=self.device, dtype=self.dtype)
+        try:
+            a = torch.as_tensor(action, device=self.device, dtype=self.dtype)
+        except (TypeError, ValueError, RuntimeError):
+            raise ValueError(f"distributed: the action must be numbers of shape [{self.L}, {self.D}], got {action!r}") from None
+        if tuple(a.shape) != (self.L, self.D):
+            raise ValueError(f"distributed: the action must have shape [{self.L}, {self.D}] (one per link), got {list(a.shape)}")
+        if not bool(torch.isfinite(a).all()):
+            raise ValueError(f"distributed: the action holds NaN or inf: {a.tolist()}")
+        return a
+
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
-             failed: Iterable[int] = ()) -> Estimate:
-        """One step for every link at once; ``failed`` links send no message this step."""
+             failed: Iterable[int] = (), action: object = None) -> Estimate:
+        """One step for every link at once; ``failed`` links send no message this step; ``action``
+        (``[L, D]``, a model with an action only) shifts each link's proposal ((6.7) per link)."""
         failed = {int(j) for j in failed}
         objects = checked_objects(objects)
-        x_new, prev, obs_lp = self.propagate(observation)
+        x_new, prev, obs_lp = self.propagate(observation, self.checked_action(action))
         missing = sorted({(i, j) for i, j in zip(self._recv.tolist(), self._send.tolist(), strict=True) if j in failed}) if failed else []
         return self.weigh(self.messages(x_new, prev, obs_lp, failed), objects, missing)
 
-    def propagate(self, observation: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def propagate(self, observation: torch.Tensor | None, action: torch.Tensor | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Phase 1 of a step: draw every link's new particles and weigh them by its own observation.
         Returns (new particles [L, N, D], previous normalised log-weights [L, N], log p(q | x) [L, N]);
         the first and the sum of the other two are what a link sends its neighbours."""
         if self.particles is None:
             raise RuntimeError("distributed: call init(prior) before step()")
         x_old = self.particles
+        if action is not None:  # the modulated dynamics (6.7), link by link: the mean shifted by k a^l
+            x_old = self.proposal.mean(x_old, action[:, None, :])
         x_new = x_old + self._randn((self.n, self.D)) * torch.as_tensor(self.proposal.sigma, dtype=self.dtype, device=self.device)
         if hasattr(self.proposal, "fold"):  # a reflected random walk: kept inside its box
             x_new = self.proposal.fold(x_new)

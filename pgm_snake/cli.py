@@ -185,19 +185,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("train", help="train a coach-based RL agent (CCRL, ch. 6), the agent alone (MFRL) or DLDC with A2C",
+    p = sub.add_parser("train", help="train coach-based RL agents (CCRL, DCRL) or their baselines (MFRL, DLDC) with A2C",
                        description="One training seed per run. The run folder holds config.json, curve.csv, evaluations.csv, "
                                    "learning_curve.png, metrics.json and policy.zip; a checkpoint is kept, and the same command "
                                    "resumes an interrupted run.")
-    p.add_argument("--method", choices=["ccrl", "mfrl", "dldc"], default="ccrl",
-                   help="ccrl: A2C with the coach; mfrl: A2C alone; dldc: one A2C policy shared by the links, no coach")
+    p.add_argument("--method", choices=["ccrl", "mfrl", "dcrl", "dldc"], default="ccrl",
+                   help="ccrl: A2C with the coach; mfrl: A2C alone; dcrl: one A2C policy shared by the links with the "
+                        "per-link coaches; dldc: that policy without a coach")
     p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
     p.add_argument("--scene", default="train-1", help=f"a training scene ({', '.join(n for n in scene_names() if n.startswith('train'))}) or a JSON file")
     p.add_argument("--episodes", type=_positive(int), default=300, help="training episodes at most (default 300)")
     p.add_argument("--seed", type=_seed, default=0, help="the training seed (default 0)")
     p.add_argument("--modulation", type=_non_negative, default=1.0, help="the coach's k of (6.8) (default 1; 0: the coach alone)")
     p.add_argument("--schedule", choices=["always", "alternate"], default=None,
-                   help="CCRL: coach every episode, or every other one (default alternate, Section 6.3.2)")
+                   help="CCRL, DCRL: coach every episode, or every other one (default alternate, Sections 6.3.2, 7.3.3)")
     p.add_argument("--particles", type=_positive(int), default=100, help="the coach filter's particles (default 100)")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
     p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
@@ -603,8 +604,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from pgm_snake.rl import TrainConfig, train
 
-    if args.method != "ccrl" and args.schedule is not None:
-        raise ValueError(f"--schedule is CCRL's: {args.method.upper()} never coaches")
+    if args.method not in ("ccrl", "dcrl") and args.schedule is not None:
+        raise ValueError(f"--schedule is CCRL's and DCRL's: {args.method.upper()} never coaches")
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
                          modulation=args.modulation, schedule=args.schedule, particles=args.particles, hidden=args.hidden,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going)

@@ -28,7 +28,7 @@ from models.errors import ModelSpecError
 from models.zoo.snake import SNAKE_DYNAMICS, attach_snake_densities
 from models.zoo.thesis import thesis_model
 
-__all__ = ["CONTROLLER_MODELS", "controller_model", "head_filter_model", "coach_model"]
+__all__ = ["CONTROLLER_MODELS", "controller_model", "head_filter_model", "coach_model", "link_coach_model"]
 
 CONTROLLER_MODELS = ("cenbc", "decbc", "disbc")
 
@@ -80,4 +80,24 @@ def coach_model(modulation: float | tuple[float, float] = 1.0, dynamics_sigma: t
     """
     dbn = DBN(roles={"Q": "observed", "O": "input", "A": "action"}, name="CCRL coach (Figs. 3.1, 6.2)")
     dbn.add("X[t] -> X[t+1]", "A[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t]", "X[t+1] -> O[t]")
+    return attach_snake_densities(dbn, "gaussian", dynamics=ModulatedRandomWalk(tuple(dynamics_sigma), modulation))  # type: ignore[arg-type]
+
+
+def link_coach_model(n_joints: int, modulation: float | tuple[float, float] = 1.0,
+                     dynamics_sigma: tuple[float, ...] = tuple(SNAKE_DYNAMICS.sigma)) -> DBN:
+    """DCRL's coaches (Section 7.2) as the toolkit runs them: DisBC's chain graph (Fig. 5.1) at the
+    robot's size, each link's agent's action ``a[t,l] -> x[t+1,l]`` (Fig. 7.4a), the modulated
+    dynamics (6.7) per link as the transition, the inter-link likelihood (5.9) as the
+    neighbour term of (7.10), and DisBC's observation and input densities. With ``k = 0`` it is
+    DisBC.
+
+    >>> [f.describe() for f in link_coach_model(4).factors][0]
+    'density x[t+1,l] | a[t,l], x[t,l]: ModulatedRandomWalk (6.7)-(6.8)'
+    """
+    if not (isinstance(n_joints, int) and n_joints >= 2):
+        raise ModelSpecError(f"n_joints must be an integer >= 2, got {n_joints!r}")
+    dbn = DBN(plates={"l": n_joints}, roles={"q": "observed", "o": "input", "a": "action"},
+              name=f"DCRL link coaches (Figs. 5.1, 7.4a, {n_joints} links)")
+    dbn.add("x[t,l] -> x[t+1,l]", "a[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]",
+            "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
     return attach_snake_densities(dbn, "gaussian", dynamics=ModulatedRandomWalk(tuple(dynamics_sigma), modulation))  # type: ignore[arg-type]

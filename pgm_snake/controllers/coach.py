@@ -7,6 +7,10 @@ themselves, and the filter's input and observation factors then weigh the shifte
 CenBC's do. ``k = 0`` is the coach alone, i.e. the CenBC controller, shape for shape under the
 same seed. An action counts once: it enters the first filter update after
 :meth:`CoachController.set_action`, and the updates after it run unmodulated until the next action.
+
+With ``per_link=True`` it is DCRL's coaches (Section 7.2): DisBC's per-link filters
+(:func:`models.zoo.link_coach_model`), each link's transition modulated by its own agent's
+increments (an action ``[joints, 2]``); ``k = 0`` is the DisBC controller.
 """
 
 from __future__ import annotations
@@ -14,12 +18,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import torch
 
 from inference import compile_filter
 from models.densities import ModulatedRandomWalk
 from models.kinematics import SnakeGeometry
-from models.zoo import coach_model
+from models.zoo import coach_model, link_coach_model
 from pgm_snake.controllers.base import ControllerError, GaitSettings
 from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
 from robots.protocol import Robot
@@ -32,8 +37,10 @@ class CoachController(BayesianController):
     number or ``(k_alpha, k_gamma)``; ``set_action((d_alpha, d_gamma))`` (rad) before a decision."""
 
     def __init__(self, modulation: float | tuple[float, float] = 1.0, settings: BayesianSettings | None = None,
-                 gait: GaitSettings | None = None, geometry: SnakeGeometry | None = None, device: str = "cpu"):
-        super().__init__("cenbc", settings, gait, geometry, device)
+                 gait: GaitSettings | None = None, geometry: SnakeGeometry | None = None, device: str = "cpu",
+                 per_link: bool = False):
+        super().__init__("disbc" if per_link else "cenbc", settings, gait, geometry, device)
+        self.per_link = per_link
         ks = modulation if isinstance(modulation, tuple) else (modulation,)
         if len(ks) not in (1, 2) or not all(isinstance(k, (int, float)) and math.isfinite(k) and k >= 0 for k in ks):
             raise ControllerError(f"modulation k must be a non-negative number or two of them (k_alpha, k_gamma), got {modulation!r}")
@@ -41,22 +48,31 @@ class CoachController(BayesianController):
             raise ControllerError("the coach's step takes an action, which the fused step has no input for: use fused=False")
         if self.settings.reflect:
             raise ControllerError("the coach's modulated dynamics is not reflected: use reflect=False")
-        self.name = "ccrl-coach"
+        self.name = "dcrl-coach" if per_link else "ccrl-coach"
         self.modulation = modulation
         self._action: torch.Tensor | None = None
         self.actions_taken = 0
 
     def set_action(self, increments: Any) -> None:
-        """The agent's increments ``(d_alpha, d_gamma)`` (rad) for the next filter update."""
-        a = torch.as_tensor(increments, dtype=torch.float32).reshape(-1)
-        if a.shape != (2,) or not bool(torch.isfinite(a).all()):
-            raise ControllerError(f"an action is two finite increments (d_alpha, d_gamma) in rad, got {increments!r}")
+        """The agent's increments ``(d_alpha, d_gamma)`` (rad) for the next filter update; per link,
+        one pair per joint (``[joints, 2]``)."""
+        try:
+            a = torch.as_tensor(np.asarray(increments, dtype=float), dtype=torch.float32)
+        except (TypeError, ValueError):
+            a = torch.full((1,), float("nan"))
+        want = (2,) if not self.per_link else (getattr(self, "n_joints", a.shape[0] if a.dim() == 2 else -1), 2)
+        if tuple(a.shape) != want or not bool(torch.isfinite(a).all()):
+            what = "two finite increments (d_alpha, d_gamma)" if not self.per_link else "finite increments (d_alpha, d_gamma) per joint"
+            raise ControllerError(f"an action is {what} in rad, got {increments!r}")
         self._action = a
 
     def _compile(self, robot: Robot, geometry: SnakeGeometry):
         s = self.settings
-        model = coach_model(self.modulation, tuple(s.dynamics_sigma))
-        return compile_filter(model, backend="sis", particles=s.particles, rounds=s.rounds, seed=s.seed, geometry=geometry,
+        if self.per_link:
+            model, backend = link_coach_model(robot.n_joints, self.modulation, tuple(s.dynamics_sigma)), "distributed"
+        else:
+            model, backend = coach_model(self.modulation, tuple(s.dynamics_sigma)), "sis"
+        return compile_filter(model, backend=backend, particles=s.particles, rounds=s.rounds, seed=s.seed, geometry=geometry,
                               dynamics=ModulatedRandomWalk(tuple(s.dynamics_sigma), self.modulation), measurement=s.measurement,
                               params=self.density_params(geometry), device=self.device, near=s.near)
 

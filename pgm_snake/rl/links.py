@@ -2,6 +2,10 @@
 sub-environments: one per link agent, so that one policy, shared by the links, trains on all of
 them at once (the shared policy of DCRL and DLDC, chapter 7). All links end their episodes
 together, when the head reaches the target or at the time limit, and start the next one together.
+
+With a ``coach`` (DCRL's per-link coaches, :class:`~pgm_snake.controllers.CoachController` with
+``per_link=True``) the episodes are coached by ``schedule`` as :class:`~pgm_snake.rl.coach.CoachWrapper`
+does it; each link's info says ``coached``.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from pgm_snake.rl.coach import SCHEDULES
 from robots.sim.links_env import SnakeLinksEnv
 
 __all__ = ["LinksVecEnv"]
@@ -19,17 +24,25 @@ __all__ = ["LinksVecEnv"]
 class LinksVecEnv(VecEnv):
     """``env``'s link agents as the sub-environments of one vectorised environment."""
 
-    def __init__(self, env: SnakeLinksEnv):
+    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never"):
+        if schedule not in SCHEDULES:
+            raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
         self.env = env
         agents = env.possible_agents
         super().__init__(len(agents), env.observation_space(agents[0]), env.action_space(agents[0]))
         self._actions: np.ndarray | None = None
+        self.coach, self.schedule = coach, schedule
+        self.episodes = 0
+        self.coached = False
 
     def _stack(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return np.stack([obs[a] for a in self.env.possible_agents])
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]
+        self.coached = self.coach is not None and self.schedule != "never" and (self.schedule == "always" or self.episodes % 2 == 0)
+        self.env.set_driver(self.coach if self.coached else None)
+        self.episodes += 1
         obs, infos = self.env.reset(seed=seed)
         self._reset_seeds()
         self.reset_infos = [infos.get(a, {}) for a in self.env.possible_agents]
@@ -45,7 +58,7 @@ class LinksVecEnv(VecEnv):
         o = self._stack(obs)
         r = np.array([rewards[a] for a in agents], dtype=np.float32)
         done = bool(term[agents[0]] or trunc[agents[0]])
-        out = [dict(infos[a]) for a in agents]
+        out = [{**infos[a], "coached": self.coached} for a in agents]
         if done:
             for i, a in enumerate(agents):
                 out[i]["terminal_observation"] = o[i]
@@ -54,6 +67,8 @@ class LinksVecEnv(VecEnv):
         return o, r, np.full(len(agents), done), out
 
     def close(self) -> None:
+        if self.coach is not None:
+            self.coach.close()
         self.env.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:

@@ -6,7 +6,8 @@ The agent is A2C as Section 6.3.1 describes it: an actor with two hidden layers 
 with one (``net_arch=dict(pi=[h, h], vf=[h])``, ReLU), the loss (6.9) with the entropy weight
 ``kappa`` (A2C's ``ent_coef``), the reward (6.11)-(6.14) of ``PgmSnake/SnakeNav-v0``, and shape
 actions (Section 6.1.2). CCRL alternates coached and uncoached episodes (Section 6.3.2); MFRL
-never coaches. DLDC trains one policy on every link of :class:`robots.sim.links_env.SnakeLinksEnv`
+never coaches. DCRL (chapter 7) trains one policy shared by the links with DCRL's per-link
+coaches (DisBC with each link's action, alternating as CCRL does); DLDC trains that policy on every link of :class:`robots.sim.links_env.SnakeLinksEnv`
 (the links as parallel sub-environments, :class:`pgm_snake.rl.links.LinksVecEnv`) with the
 per-link reward (7.14): the route-planning reward the thesis gives DLDC for a fair comparison
 (Section 6.4), not Sartoretti et al.'s own.
@@ -45,7 +46,10 @@ from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interr
 __all__ = ["METHODS", "TrainConfig", "TrainResult", "train", "evaluate_policy"]
 
 #: method -> the coach schedule it trains with
-METHODS = {"ccrl": "alternate", "mfrl": "never", "dldc": "never"}
+METHODS = {"ccrl": "alternate", "mfrl": "never", "dcrl": "alternate", "dldc": "never"}
+
+#: the methods whose agents are the links (one policy shared by them, chapter 7)
+PER_LINK = ("dcrl", "dldc")
 
 #: the evaluation seeds are these plus 0..eval_seeds-1: never the training episodes' seeds
 EVAL_SEED_BASE = 100_000
@@ -84,7 +88,7 @@ class TrainConfig:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.schedule is not None and self.schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {self.schedule!r}")
-        if self.method in ("mfrl", "dldc") and self.schedule not in (None, "never"):
+        if METHODS[self.method] == "never" and self.schedule not in (None, "never"):
             raise ValueError(f"{self.method.upper()} trains without a coach: its schedule is 'never'")
         for name in ("episodes", "particles", "hidden", "n_steps", "max_steps", "eval_every", "eval_seeds", "eval_needed",
                      "eval_streak", "checkpoint_every"):
@@ -126,7 +130,7 @@ def _agent(config: TrainConfig, env):
 
 
 def _eval_env(config: TrainConfig):
-    if config.method == "dldc":
+    if config.method in PER_LINK:
         from robots.sim.links_env import SnakeLinksEnv
 
         return SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment)
@@ -144,7 +148,7 @@ def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
             obs, _ = env.reset(seed=EVAL_SEED_BASE + i)
             done = False
             while not done:
-                if config.method == "dldc":
+                if config.method in PER_LINK:
                     agents = env.possible_agents
                     actions, _ = model.predict(np.stack([obs[a] for a in agents]), deterministic=True)
                     obs, _, term, trunc, infos = env.step({a: actions[j] for j, a in enumerate(agents)})
@@ -267,14 +271,18 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         state = {"episodes": 0, "curve": [], "evaluations": [], "seconds": 0.0, "timesteps": 0}
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small MLP: one thread is faster, and the run is reproducible
-    if config.method == "dldc":
+    settings = BayesianSettings(particles=config.particles, seed=config.seed)
+    if config.method in PER_LINK:
+        from pgm_snake.controllers import CoachController
         from pgm_snake.rl.links import LinksVecEnv
         from robots.sim.links_env import SnakeLinksEnv
 
-        env = LinksVecEnv(SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment))
+        coach = CoachController(config.modulation, settings, per_link=True) if config.coach_schedule != "never" else None
+        env = LinksVecEnv(SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment),
+                          coach=coach, schedule=config.coach_schedule)
+        env.episodes = state["episodes"]
         env.seed(config.seed)
     else:
-        settings = BayesianSettings(particles=config.particles, seed=config.seed)
         env = CoachWrapper(make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment),
                            schedule=config.coach_schedule, modulation=config.modulation, settings=settings)
         env.episodes = state["episodes"]  # the schedule goes on where it stopped

@@ -120,3 +120,22 @@ def test_a_users_transition_builder_reads_the_action():
     f.init(Prior(torch.tensor(0.0), torch.tensor(1e-3)))
     e = f.step(None, None, action=torch.tensor([0.5]))
     assert abs(float(e.state) - 1.5) < 0.01
+
+
+def test_dcrls_per_link_coach_shifts_each_link_by_k_times_its_own_action():
+    from models.zoo import link_coach_model
+
+    k = 1.7
+    f = inference.compile(link_coach_model(4, k), backend="distributed", particles=32, seed=2)
+    prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.01))
+    f.init(prior)
+    e0 = f.step(None, None)
+    f.init(prior)
+    a = torch.tensor([[0.05, 0.0], [0.0, 0.05], [0.0, 0.0], [-0.05, 0.02]])
+    e1 = f.step(None, None, action=a)
+    assert torch.allclose(e1.particles - e0.particles, (k * a)[:, None, :].expand_as(e0.particles), atol=1e-6)
+    assert any(c.startswith("(7.3)") for c in f.checked_claims) and any(c.startswith("(7.11)") for c in f.checked_claims)
+    with pytest.raises(ValueError, match="one per link"):
+        f.step(None, None, action=torch.zeros(2))
+    with pytest.raises(CompileError, match="workers='batched' only"):
+        inference.compile(link_coach_model(4, k), backend="distributed", workers="processes")

@@ -204,3 +204,23 @@ def test_reproduce_table_6_1_takes_the_training_options_only(capsys):
 
     assert main(["reproduce", "table-6.1", "--seconds", "5"]) == 2
     assert "table-6.1 trains agents" in capsys.readouterr().err
+
+
+def test_dcrls_coaches_with_k_zero_are_disbc_and_a_short_dcrl_run_alternates(tmp_path):
+    from robots.sim.links_env import SnakeLinksEnv
+
+    seed = 7
+    sim = SnakeSim("acm-r5", "train-coach", seed=0, sensors=SensorConfig(sensing_radius=3.0))
+    disbc = BayesianController("disbc", SETTINGS)
+    run_loop(sim, disbc, seconds=1.0, reset_seed=seed, stop_at_target=False)
+    env = SnakeLinksEnv(scene="train-coach")
+    coaches = CoachController(0.0, SETTINGS, per_link=True)
+    env.set_driver(coaches)
+    env.reset(seed=0, options={"sim_seed": seed})
+    for _ in range(10):
+        env.step({a: np.array([2, 0]) for a in env.agents})
+    np.testing.assert_array_equal(np.array([s for _, s in disbc.history]), np.array([s for _, s in coaches.history]))
+    with pytest.raises(Exception, match="per joint"):
+        coaches.set_action([0.1, 0.0])
+    r = train(small(method="dcrl", episodes=4, eval_every=4, eval_seeds=1, eval_needed=1, max_steps=6), tmp_path / "dcrl")
+    assert [row["coached"] for row in r.curve] == [1, 0, 1, 0]
