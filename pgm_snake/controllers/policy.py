@@ -5,7 +5,9 @@ Every decision period (0.1 s of the robot's clock, as in training: ``decision_st
 simulation's 10 ms control periods; JAW-I's 50 ms periods are then two per decision) the agent's
 state (6.1) and the executed whole-body shape go to the policy (deterministic, as the
 convergence protocol evaluates it, uncoached). Its increments ``(d_alpha, d_gamma)`` then change
-the serpenoid's amplitude and offset, kept in the training environment's ranges.
+the serpenoid's amplitude and offset, kept in the training environment's ranges. A per-link
+policy (DCRL, DLDC) decides for every joint from its link's state (7.1) and its own shape, as
+:class:`robots.sim.links_env.SnakeLinksEnv` presents them.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from robots.protocol import Observation, Robot
 from robots.sim.env import CONTROL_PERIOD, DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, shape_observation
+from robots.sim.links_env import link_state
 
 __all__ = ["PolicyController"]
 
@@ -43,10 +46,8 @@ class PolicyController(GaitController):
         except Exception as err:  # a file that is not an SB3 archive: say which
             raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
         space = self.model.action_space
-        if self.model.observation_space.shape == (8,) and tuple(getattr(space, "nvec", ())) == (3, 3):
-            raise ControllerError(f"{str(zip_path)!r} is a per-link policy (DLDC); the policy controller runs the whole-body "
-                                  f"policies of CCRL and MFRL (per-link policies run in SnakeLinksEnv only, for now)")
-        if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape != (6,):
+        self.per_link = self.model.observation_space.shape == (8,)
+        if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape not in ((6,), (8,)):
             raise ControllerError(f"{str(zip_path)!r} is not a shape-action policy (its action space is {space})")
         super().__init__(GaitSettings(amplitude=START_AMPLITUDE, min_amplitude=MIN_AMPLITUDE, max_amplitude=MAX_AMPLITUDE,
                                       max_offset=MAX_OFFSET))
@@ -60,12 +61,28 @@ class PolicyController(GaitController):
         if observation.time + 1e-9 < self._next_decision:
             return
         self._next_decision += DECISION_STEPS * CONTROL_PERIOD
+        g = self.gait
+        if self.per_link:  # every joint's agent, one shared policy
+            states = np.array([[*self._link(observation, i), np.clip(self.shape[i, 0] / MAX_AMPLITUDE, 0, 1),
+                                np.clip(self.shape[i, 1] / MAX_OFFSET, -1, 1)] for i in range(self.n_joints)], dtype=np.float32)
+            actions, _ = self.model.predict(states, deterministic=True)
+            inc = (np.asarray(actions, dtype=float) - 1.0) * self.increment
+            shape = self.shape + inc
+            shape[:, 0] = np.clip(shape[:, 0], g.min_amplitude, g.max_amplitude)
+            shape[:, 1] = np.clip(shape[:, 1], -g.max_offset, g.max_offset)
+            self.shape = shape
+            self.decisions += 1
+            return
         amp, off = float(self.shape[:, 0].mean()), float(self.shape[:, 1].mean())
         state = shape_observation(observation, (amp, off), MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET)
         action, _ = self.model.predict(state, deterministic=True)
         da, dg = ((int(action[0]) - 1) * self.increment, (int(action[1]) - 1) * self.increment)
-        g = self.gait
         amp = float(np.clip(amp + da, g.min_amplitude, g.max_amplitude))
         off = float(np.clip(off + dg, -g.max_offset, g.max_offset))
         self.shape = np.tile([amp, off], (self.n_joints, 1))
         self.decisions += 1
+
+    @staticmethod
+    def _link(observation: Observation, i: int) -> list[float]:
+        phi1, d1, phi2, d2, before, after = link_state(observation, i, MAX_RANGE)
+        return [phi1, min(d1, 50.0), phi2, d2, before, after]

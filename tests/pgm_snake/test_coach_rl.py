@@ -193,10 +193,11 @@ def test_a_short_dldc_run_shares_one_policy_over_the_links(tmp_path):
     assert r.episodes == 3 and [row["coached"] for row in r.curve] == [0, 0, 0] and len(r.evaluations) == 1
     model = A2C.load(tmp_path / "dldc" / "policy.zip")
     assert model.observation_space.shape == (8,)  # one policy, the link's state (7.1) and its own shape
-    from pgm_snake.controllers import ControllerError, make_controller
+    from pgm_snake.controllers import make_controller
 
-    with pytest.raises(ControllerError, match="per-link policy"):
-        make_controller("policy", policy=str(tmp_path / "dldc"))
+    c = make_controller("policy", policy=str(tmp_path / "dldc"))  # a per-link policy runs as a controller too
+    stats = run_loop(SnakeSim("jaw-i", "train-2", seed=0), c, seconds=0.5, reset_seed=0, stop_at_target=False)
+    assert c.per_link and c.decisions == 5 and stats.rejected == 0
 
 
 def test_reproduce_table_6_1_takes_the_training_options_only(capsys):
