@@ -454,7 +454,8 @@ def compile_filter(
     ``step(observation, objects, action=a)``, ``a`` of ``action_shape`` (default one increment per
     state component, the same for every link, as :class:`models.densities.ModulatedRandomWalk`
     (6.7)-(6.8) reads it); without an action a step is the unmodulated one. Only the state's
-    transition (and a proposal) may depend on the action; ``sis`` and ``decoupled`` only.
+    transition (and a proposal) may depend on the action. ``distributed`` takes one action per
+    link (``[L, D]``, DCRL's per-link coaches) with ``workers="batched"``.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
