@@ -32,6 +32,7 @@ the registered id adds a time limit (``TimeLimit``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -42,7 +43,7 @@ from robots.gaits import serpenoid
 from robots.protocol import Observation
 from robots.sim.simulation import SensorConfig, SnakeSim
 
-__all__ = ["SnakeNavEnv", "ENV_ID", "agent_state", "shape_observation"]
+__all__ = ["SnakeNavEnv", "ENV_ID", "agent_state", "relative_state", "shape_observation", "drive"]
 
 ENV_ID = "PgmSnake/SnakeNav-v0"
 
@@ -56,15 +57,14 @@ def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float, float]:
-    """The agent's state (6.1) ``(d1, phi1, d2, phi2)`` from an observation: the distance (m) and
-    bearing (rad, from the head's heading) to the first target and to the nearest obstacle
-    surface (``d2 = max_range``, ``phi2 = 0`` when none is within it)."""
-    x, y, yaw = obs.head_pose
+def relative_state(obs: Observation, pose: Any, max_range: float) -> tuple[float, float, float, float]:
+    """``(d1, phi1, d2, phi2)`` seen from ``pose`` (x, y, yaw): the distance (m) and bearing (rad,
+    from the pose's heading) to the first target and to the nearest obstacle surface
+    (``d2 = max_range``, ``phi2 = 0`` when none is within it)."""
+    x, y, yaw = (float(v) for v in pose)
     if not obs.targets:
         raise ValueError("the agent's state needs a target in the observation")
-    target = obs.targets[0]
-    dx, dy = target.position - (x, y)
+    dx, dy = obs.targets[0].position - (x, y)
     d1 = float(math.hypot(dx, dy))
     phi1 = _wrap(math.atan2(dy, dx) - yaw)
     d2, phi2 = max_range, 0.0
@@ -74,6 +74,33 @@ def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float
         if gap < d2:
             d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
     return d1, phi1, d2, phi2
+
+
+def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float, float]:
+    """The agent's state (6.1) ``(d1, phi1, d2, phi2)``: :func:`relative_state` from the head."""
+    return relative_state(obs, obs.head_pose, max_range)
+
+
+def drive(sim: SnakeSim, driver: Any, obs: Observation, last_command: np.ndarray, steps: int,
+          gait: Callable[[float], np.ndarray]) -> tuple[Observation, np.ndarray]:
+    """``steps`` control periods of ``sim``: with a driver, the closed loop's step (act, command,
+    advance, observe; a malformed or non-finite command holds the last one, never NaN to an
+    actuator); without one, ``gait(time)``'s commands and one observation at the end. Returns
+    the latest observation and the last command."""
+    n = sim.n_joints
+    for _ in range(steps):
+        if driver is not None:
+            q = np.asarray(driver.act(obs), dtype=float)
+            if q.shape != (n,) or not np.all(np.isfinite(q)):
+                q = last_command
+        else:
+            q = np.asarray(gait(sim.time), dtype=float)
+        sim.command(q)
+        last_command = q
+        sim.advance()
+        if driver is not None:
+            obs = sim.observe()
+    return (obs if driver is not None else sim.observe()), last_command
 
 
 def shape_observation(obs: Observation, shape: tuple[float, float], max_range: float, max_amplitude: float,
@@ -190,20 +217,8 @@ class SnakeNavEnv(gym.Env):
             a = np.clip(a, -1, 1)
             amplitude = (a[:n] + 1) / 2 * self.max_amplitude
             offset = a[n:] * self.max_offset
-        for _ in range(self.decision_steps):
-            if self.driver is not None:  # the closed loop's control step: act, command, advance, observe
-                q = np.asarray(self.driver.act(self._obs), dtype=float)
-                if q.shape != (n,) or not np.all(np.isfinite(q)):  # never NaN to an actuator: hold the last command
-                    q = self._last_command
-            else:
-                q = serpenoid(self.sim.time, amplitude, offset, n, omega=self.omega)
-            self.sim.command(q)
-            self._last_command = np.asarray(q, dtype=float)
-            self.sim.advance()
-            if self.driver is not None:
-                self._obs = self.sim.observe()
-        if self.driver is None:
-            self._obs = self.sim.observe()
+        self._obs, self._last_command = drive(self.sim, self.driver, self._obs, self._last_command, self.decision_steps,
+                                              lambda t: serpenoid(t, amplitude, offset, n, omega=self.omega))
         if self.driver is not None and self.action_mode == "shape":
             self.shape = self._executed_shape()  # the coach's shape is the one executed
         vec, d1, d2 = self._features()

@@ -29,7 +29,7 @@ from pettingzoo import ParallelEnv
 
 from robots.gaits import serpenoid
 from robots.protocol import Observation
-from robots.sim.env import DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, _wrap
+from robots.sim.env import DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, _wrap, drive, relative_state
 from robots.sim.simulation import SensorConfig, SnakeSim
 
 __all__ = ["SnakeLinksEnv", "link_state"]
@@ -39,17 +39,8 @@ def link_state(obs: Observation, link: int, max_range: float) -> tuple[float, fl
     """Link ``link``'s (7.1): ``(phi1, d1, phi2, d2)`` from its pose, then the angles of the links
     before and after it relative to its heading (0 where there is none)."""
     poses = np.asarray(obs.link_poses, dtype=float)
-    x, y, yaw = poses[link]
-    if not obs.targets:
-        raise ValueError("the link state needs a target in the observation")
-    dx, dy = obs.targets[0].position - (x, y)
-    d1, phi1 = float(math.hypot(dx, dy)), _wrap(math.atan2(dy, dx) - yaw)
-    d2, phi2 = max_range, 0.0
-    for o in obs.obstacles:
-        ox, oy = o.position - (x, y)
-        gap = max(math.hypot(ox, oy) - o.radius, 0.0)
-        if gap < d2:
-            d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
+    yaw = poses[link, 2]
+    d1, phi1, d2, phi2 = relative_state(obs, poses[link], max_range)
     before = _wrap(poses[link - 1, 2] - yaw) if link > 0 else 0.0
     after = _wrap(poses[link + 1, 2] - yaw) if link + 1 < len(poses) else 0.0
     return phi1, d1, phi2, d2, before, after
@@ -144,20 +135,9 @@ class SnakeLinksEnv(ParallelEnv):
         if self.driver is not None and callable(getattr(self.driver, "set_action", None)):
             self.driver.set_action(inc)
         n = self.sim.n_joints
-        for _ in range(self.decision_steps):
-            if self.driver is not None:
-                q = np.asarray(self.driver.act(self._obs), dtype=float)
-                if q.shape != (n,) or not np.all(np.isfinite(q)):  # never NaN to an actuator: hold the last command
-                    q = self._last_command
-            else:
-                q = serpenoid(self.sim.time, self.shape[:, 0], self.shape[:, 1], n, omega=self.omega)
-            self.sim.command(q)
-            self._last_command = np.asarray(q, dtype=float)
-            self.sim.advance()
-            if self.driver is not None:
-                self._obs = self.sim.observe()
-        if self.driver is None:
-            self._obs = self.sim.observe()
+        shape = self.shape.copy()
+        self._obs, self._last_command = drive(self.sim, self.driver, self._obs, self._last_command, self.decision_steps,
+                                              lambda t: serpenoid(t, shape[:, 0], shape[:, 1], n, omega=self.omega))
         if self.driver is not None and getattr(self.driver, "shape", None) is not None:
             self.shape = np.asarray(self.driver.shape, dtype=float).reshape(n, 2).copy()
         self.steps += 1
