@@ -22,7 +22,6 @@ import numpy as np
 import torch
 
 from inference import compile_filter
-from models.densities import ModulatedRandomWalk
 from models.kinematics import SnakeGeometry
 from models.zoo import coach_model, link_coach_model
 from pgm_snake.controllers.base import ControllerError, GaitSettings
@@ -72,9 +71,9 @@ class CoachController(BayesianController):
             model, backend = link_coach_model(robot.n_joints, self.modulation, tuple(s.dynamics_sigma)), "distributed"
         else:
             model, backend = coach_model(self.modulation, tuple(s.dynamics_sigma)), "sis"
+        # the model carries the modulated dynamics with this k and sigma: no dynamics= override
         return compile_filter(model, backend=backend, particles=s.particles, rounds=s.rounds, seed=s.seed, geometry=geometry,
-                              dynamics=ModulatedRandomWalk(tuple(s.dynamics_sigma), self.modulation), measurement=s.measurement,
-                              params=self.density_params(geometry), device=self.device, near=s.near)
+                              measurement=s.measurement, params=self.density_params(geometry), device=self.device, near=s.near)
 
     def reset(self, robot: Robot, observation: Any) -> None:
         self._action = None
