@@ -51,6 +51,7 @@ from models.densities import (
 from models.errors import FamilyError, GraphError
 from models.factors import Factor, _literal_time
 from models.kinematics import SnakeGeometry
+from models.learned import LearnedCoupling, LearnedObservation
 from models.parameters import ParameterSet
 from models.roles import ModelRoles, RoleError, families, state_lines
 from models.roles import model_roles as _model_roles
@@ -648,7 +649,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         text = f"p({q}[t+1] | {x}[t+1])"
         if "observation" in densities:
             given("observation", text)
-        elif isinstance(f.density, (GaussianObservation, BhattacharyyaMeasurement)):
+        elif isinstance(f.density, (GaussianObservation, BhattacharyyaMeasurement, LearnedObservation)):
             terms.append(WeightTerm(f"measurement {text}", Measurement(f.density)))
             described.append(f"measurement {text} {f.density.label}")
         else:
@@ -686,13 +687,21 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     dyn = need(fs.dynamics, (ModulatedRandomWalk,) if act is not None else (RandomWalk, ReflectedRandomWalk), "transition")
     if fs.proposal is not None:
         raise CompileError("the distributed backend's proposal is each link's dynamics; drop the proposal or use sis")
-    obs = need(fs.observation, GaussianObservation, "observation")
+    obs = need(fs.observation, (GaussianObservation, LearnedObservation), "observation")
     inp = None
     for f in fs.inputs:
         inp = need(f, SnakeInput, "environmental input")
-    couplings = {f.density.sigma_c for f in fs.lines if need(f, GaussianCoupling, "inter-link likelihood") is not None}
-    if len(couplings) > 1:
-        raise CompileError(f"the distributed backend takes one inter-link likelihood; {model.name} has sigma_c {sorted(couplings)}")
+    line_densities = [need(f, (GaussianCoupling, LearnedCoupling), "inter-link likelihood") for f in fs.lines]
+    learned_lines = {id(d): d for d in line_densities if isinstance(d, LearnedCoupling)}
+    couplings = {d.sigma_c for d in line_densities if isinstance(d, GaussianCoupling)}
+    if len(couplings) + len(learned_lines) > 1:
+        raise CompileError(f"the distributed backend takes one inter-link likelihood; {model.name} has "
+                           f"{len(couplings) + len(learned_lines)} ({', '.join(f.describe() for f in fs.lines)})")
+    learned = {"observation_density": obs if isinstance(obs, LearnedObservation) else None,
+               "coupling_density": next(iter(learned_lines.values()), None)}
+    if any(v is not None for v in learned.values()) and workers != "batched":
+        raise CompileError(f"learned densities run in the batched distributed filter; workers={workers!r} evaluates the "
+                           f"analytic Gaussian observation and inter-link likelihood only")
     g = model.unroll(1)
     members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == roles.state}
     neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
@@ -706,7 +715,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     sigma_c = couplings.pop() if couplings else GaussianCoupling().sigma_c
     snake = inp if inp is not None else SnakeInput()
     common = dict(messages=scheme, message_samples=message_samples, coupling=bool(fs.lines),
-                  sigma_o=obs.sigma_o if obs is not None else GaussianObservation().sigma_o, sigma_c=sigma_c,
+                  sigma_o=obs.sigma_o if isinstance(obs, GaussianObservation) else GaussianObservation().sigma_o, sigma_c=sigma_c,
                   geometry=snake.geometry if inp is not None else None,
                   sigma_a=snake.sigma_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius, near=snake.near,
                   resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim)
@@ -722,16 +731,19 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
             raise CompileError(f"workers='ray': {why}")
         f = RayDistributedFilter(particles, neighbours, dyn, seed=seed, **common)
     else:
-        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, takes_action=act is not None, **common)
+        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, takes_action=act is not None, **learned, **common)
     x = roles.state
     given_a = f", {act}[t]" if act is not None else ""
     described = [f"dynamics p({x}[t+1] | {x}[t]{given_a}) / proposal: per link, the proposal is the dynamics"]
     if fs.lines:
-        described.append("inter-link likelihood p(x^j | x^i) (5.9), messages from the neighbours A(i) (5.17): "
+        which = (f"learned {learned['coupling_density'].density.name} (5.18)" if learned["coupling_density"] is not None
+                 else "(5.9)")
+        described.append(f"inter-link likelihood p(x^j | x^i) {which}, messages from the neighbours A(i) (5.17): "
                          + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",
                             "subsample": f"{message_samples} sending particles drawn by weight (subsample), O(L N M)"}[scheme])
     for fi in fs.inputs:
         described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)")
     if fs.observation is not None:
-        described.append(f"observation p({roles.observation}[t] | {x}[t]) (5.2.3)")
+        described.append(f"observation p({roles.observation}[t] | {x}[t]) "
+                         + (f"learned {obs.density.name}" if isinstance(obs, LearnedObservation) else "(5.2.3)"))
     return f, described

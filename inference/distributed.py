@@ -50,8 +50,9 @@ from models.densities import (
     repulsion_log_factor,
 )
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
+from models.learned import LearnedCoupling, LearnedObservation
 
-__all__ = ["DistributedFilter", "message", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_BUDGET",
+__all__ = ["DistributedFilter", "message", "pair_log_likelihood", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_BUDGET",
            "MESSAGE_ERRORS", "message_scheme_for"]
 
 MESSAGE_SCHEMES = ("exact", "subsample", "gaussian")
@@ -77,15 +78,30 @@ def message_scheme_for(messages: str, n_particles: int, n_links: int) -> str:
     return messages
 
 
-def message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float) -> torch.Tensor:
+def pair_log_likelihood(x_recv: torch.Tensor, x_send: torch.Tensor, coupling: float | LearnedCoupling) -> torch.Tensor:
+    """``log p(x^{j,n'} | x^{i,n})`` for every receiving against every sending particle of a batch of
+    pairs, ``[P, N, D]`` and ``[P, N', D]`` -> ``[P, N, N']``: the Gaussian (5.9) of std ``coupling``
+    (the one kernel, :func:`models.densities.inter_link_log_kernel`), or a learned inter-link
+    likelihood (5.18), ``N(x^j; mu(x^i), diag s(x^i)^2)`` with the receiver's moments."""
+    D = x_recv.shape[-1]
+    if not isinstance(coupling, LearnedCoupling):
+        return inter_link_log_kernel(torch.cdist(x_recv, x_send) ** 2, D, float(coupling))
+    mu, std = coupling.moments(x_recv)  # [P, N, D]
+    a = 1.0 / (std * std)
+    xt = x_send.transpose(1, 2)
+    quad = torch.bmm(a, xt * xt) - 2.0 * torch.bmm(a * mu, xt) + (a * mu * mu).sum(-1, keepdim=True)
+    return -0.5 * quad.clamp_min_(0.0) - torch.log(std).sum(-1, keepdim=True) - 0.5 * D * math.log(2 * math.pi)
+
+
+def message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float | LearnedCoupling) -> torch.Tensor:
     """``log m_{j->i}(x^{i,n}) = log sum_{n'} w^{j,n'} p(q^j | x^{j,n'}) p(x^{j,n'} | x^{i,n})`` (5.17) with the
-    Gaussian inter-link likelihood (5.9), for a batch of pairs: ``x_recv`` ``[P, N, D]``, ``x_send``
+    inter-link likelihood of :func:`pair_log_likelihood`, for a batch of pairs: ``x_recv`` ``[P, N, D]``, ``x_send``
     ``[P, N', D]``, ``send_log_w`` ``[P, N']`` (the sender's log-weight plus its observation term)."""
-    lp = inter_link_log_kernel(torch.cdist(x_recv, x_send) ** 2, x_recv.shape[-1], sigma_c)  # [P, N, N']
+    lp = pair_log_likelihood(x_recv, x_send, sigma_c)  # [P, N, N']
     return torch.logsumexp(lp + send_log_w[:, None, :], dim=-1)
 
 
-def subsampled_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float,
+def subsampled_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float | LearnedCoupling,
                        offsets: torch.Tensor, samples: int) -> torch.Tensor:
     """(5.17) with ``samples`` sending particles per pair drawn by weight (systematic: one uniform
     ``offsets[p]`` in [0, 1) per pair): ``log mass + log mean_m p(x^{j,m} | x^{i,n})``. Shapes as
@@ -100,20 +116,27 @@ def subsampled_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: t
     block = max(1, _CACHE_ELEMENTS // max(1, x_recv.shape[0] * samples))
     out = torch.empty(x_recv.shape[:2], dtype=x_recv.dtype, device=x_recv.device)
     for s in range(0, x_recv.shape[1], block):
-        lp = inter_link_log_kernel(torch.cdist(x_recv[:, s : s + block], picked) ** 2, x_recv.shape[-1], sigma_c)
+        lp = pair_log_likelihood(x_recv[:, s : s + block], picked, sigma_c)
         out[:, s : s + block] = torch.logsumexp(lp, dim=-1)
     return out + mass - math.log(samples)
 
 
-def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float) -> torch.Tensor:
+def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: torch.Tensor, sigma_c: float | LearnedCoupling) -> torch.Tensor:
     """(5.17) with the sending cloud moment-matched: ``log mass + log N(x^{i,n}; mu_j, sigma_c^2 I + Sigma_j)``
-    (the Gaussian (5.9) integrated against a Gaussian cloud). Shapes as :func:`message`; ``[P, N]``."""
+    (the Gaussian (5.9) integrated against a Gaussian cloud); with a learned inter-link likelihood
+    ``log mass + log N(mu(x^{i,n}); mu_j, diag s(x^{i,n})^2 + Sigma_j)``. Shapes as :func:`message`; ``[P, N]``."""
     mass = torch.logsumexp(send_log_w, dim=-1)  # [P]
     w = torch.exp(send_log_w - mass[:, None])  # [P, N']
     mu = torch.bmm(w[:, None, :], x_send)[:, 0]  # [P, D]
     centred = x_send - mu[:, None, :]
     D = x_send.shape[-1]
     cov = torch.bmm((centred * w[..., None]).transpose(1, 2), centred)  # [P, D, D]
+    if isinstance(sigma_c, LearnedCoupling):  # a covariance per receiving particle: [P, N, D, D]
+        m_r, s_r = sigma_c.moments(x_recv)
+        chol = torch.linalg.cholesky(cov[:, None] + torch.diag_embed(s_r * s_r))
+        z = torch.linalg.solve_triangular(chol, (m_r - mu[:, None, :]).unsqueeze(-1), upper=False)[..., 0]
+        log_det = 2.0 * torch.log(torch.diagonal(chol, dim1=-2, dim2=-1)).sum(-1)
+        return -0.5 * (z * z).sum(-1) - 0.5 * log_det - 0.5 * D * math.log(2 * math.pi) + mass[:, None]
     s = cov + sigma_c**2 * torch.eye(D, dtype=x_send.dtype, device=x_send.device)
     # N(x; mu, S) with the small [P, D, D] matrices inverted once, the [P, N, D] work as one bmm
     diff = x_recv - mu[:, None, :]
@@ -151,6 +174,8 @@ class DistributedFilter:
         message_samples: int = 128,
         near: str = "current",
         takes_action: bool = False,
+        observation_density: LearnedObservation | None = None,
+        coupling_density: LearnedCoupling | None = None,
     ) -> None:
         positive_int("particles", n_particles)
         positive_int("state_dim", state_dim)
@@ -179,6 +204,13 @@ class DistributedFilter:
         self._recv = torch.tensor([i for i, _ in pairs], dtype=torch.long, device=device)
         self._send = torch.tensor([j for _, j in pairs], dtype=torch.long, device=device)
         self.proposal, self.sigma_o, self.sigma_c, self.coupling = proposal, sigma_o, sigma_c, coupling
+        # learned densities (models.learned) in place of the Gaussian observation / inter-link likelihood
+        if observation_density is not None and not isinstance(observation_density, LearnedObservation):
+            raise ValueError(f"observation_density must be a models.learned.LearnedObservation, got {type(observation_density).__name__}")
+        if coupling_density is not None and not isinstance(coupling_density, LearnedCoupling):
+            raise ValueError(f"coupling_density must be a models.learned.LearnedCoupling, got {type(coupling_density).__name__}")
+        self.observation_density, self.coupling_density = observation_density, coupling_density
+        self._kernel = coupling_density if coupling_density is not None else sigma_c
         self.geometry = geometry
         self.sigma_a, self.sigma_r, self.alpha_r, self.radius = sigma_a, sigma_r, alpha_r, radius
         self.resample = get_resampler(resampler)
@@ -233,10 +265,10 @@ class DistributedFilter:
         if recv.numel() == 0:
             return out
         if self.message_scheme == "gaussian":
-            return out.index_add_(0, recv, gaussian_message(x[recv], x[send], log_w[send] + obs_lp[send], self.sigma_c))
+            return out.index_add_(0, recv, gaussian_message(x[recv], x[send], log_w[send] + obs_lp[send], self._kernel))
         if self.message_scheme == "subsample":
             offsets = self.message_offsets(recv.tolist())
-            return out.index_add_(0, recv, subsampled_message(x[recv], x[send], log_w[send] + obs_lp[send], self.sigma_c,
+            return out.index_add_(0, recv, subsampled_message(x[recv], x[send], log_w[send] + obs_lp[send], self._kernel,
                                                               offsets, self.message_samples))
         per_row = self.n * x.element_size() * 3  # one receiving particle: its N' distances, log-terms, logsumexp
         per_pair = self.n * per_row
@@ -245,14 +277,14 @@ class DistributedFilter:
             self.peak_message_bytes = max(self.peak_message_bytes, min(chunk, recv.numel()) * per_pair)
             for s in range(0, recv.numel(), chunk):
                 r, j = recv[s : s + chunk], send[s : s + chunk]
-                out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self.sigma_c))
+                out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self._kernel))
             return out
         rows = max(1, self.chunk_bytes // per_row)  # one pair is too big: blocks of its receiving particles
         self.peak_message_bytes = max(self.peak_message_bytes, rows * per_row)
         for r, j in zip(recv.tolist(), send.tolist(), strict=True):
             sender = log_w[j] + obs_lp[j]
             for s in range(0, self.n, rows):
-                out[r, s : s + rows] += message(x[r, s : s + rows][None], x[j][None], sender[None], self.sigma_c)[0]
+                out[r, s : s + rows] += message(x[r, s : s + rows][None], x[j][None], sender[None], self._kernel)[0]
         return out
 
     def message_offsets(self, receivers: list[int]) -> torch.Tensor:
@@ -366,7 +398,10 @@ class DistributedFilter:
                 raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(q.shape)}")
             seen = torch.isfinite(q).all(-1)  # a lost reading: that link weighs by its other terms only
             q = torch.where(seen[:, None], q, torch.zeros_like(q))
-            obs_lp = gaussian_observation(x_new, q[:, None, :], self.sigma_o, event_dims=1)  # [L, N]
+            if self.observation_density is not None:
+                obs_lp = self.observation_density.log_prob(q[:, None, :], x_new, event_dims=1)  # [L, N]
+            else:
+                obs_lp = gaussian_observation(x_new, q[:, None, :], self.sigma_o, event_dims=1)  # [L, N]
             obs_lp = torch.where(seen[:, None], obs_lp, torch.zeros_like(obs_lp))
         else:
             obs_lp = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)

@@ -90,6 +90,8 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
             return None, f"term {t.name!r}: a proposal other than the dynamics"
         if isinstance(t.fn, InputInfluence) and "input" not in parts and t.sign == 1.0:
             parts["input"] = t.fn
+        elif isinstance(t.fn, Measurement) and t.fn.kind == "learned":
+            return None, "the fused step evaluates the analytic measurements only, not a learned one"
         elif isinstance(t.fn, Measurement) and "measurement" not in parts and t.sign == 1.0:
             parts["measurement"] = t.fn
         else:

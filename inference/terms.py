@@ -20,6 +20,7 @@ from models.densities import (
     obstacle_repulsion_xy,
 )
 from models.kinematics import SnakeGeometry, link_centres, predicted_pose, travel_heading
+from models.learned import LearnedObservation
 
 __all__ = ["InputInfluence", "Measurement"]
 
@@ -100,13 +101,15 @@ class InputInfluence:
 
 class Measurement:
     """``p(Q_t | X)``: the snake observation density the model carries, the Bhattacharyya
-    likelihood (3.15) or the Gaussian (5.2.3); a missing observation contributes nothing."""
+    likelihood (3.15), the Gaussian (5.2.3) or a learned one (:mod:`models.learned`); a missing
+    observation contributes nothing."""
 
-    def __init__(self, density: GaussianObservation | BhattacharyyaMeasurement):
-        if not isinstance(density, (GaussianObservation, BhattacharyyaMeasurement)):
-            raise TypeError(f"Measurement takes a GaussianObservation or a BhattacharyyaMeasurement, got {type(density).__name__}")
+    def __init__(self, density: GaussianObservation | BhattacharyyaMeasurement | LearnedObservation):
+        if not isinstance(density, (GaussianObservation, BhattacharyyaMeasurement, LearnedObservation)):
+            raise TypeError(f"Measurement takes a GaussianObservation, a BhattacharyyaMeasurement or a LearnedObservation, "
+                            f"got {type(density).__name__}")
         self.density = density
-        self.kind = "gaussian" if isinstance(density, GaussianObservation) else "bhattacharyya"
+        self.kind = {GaussianObservation: "gaussian", BhattacharyyaMeasurement: "bhattacharyya"}.get(type(density), "learned")
         self.sigma_m = getattr(density, "sigma_m", None)
         self.sigma_o = getattr(density, "sigma_o", None)
 

@@ -142,6 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fused", action="store_true",
                    help="cenbc, decbc: run the filter's fused step (native C built at install; cenbc falls back to torch.compile)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
+    p.add_argument("--densities", default=None, metavar="NAME",
+                   help="cenbc, decbc, disbc: learned densities, 'thesis' (shipped) or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
     hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")
@@ -183,6 +185,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--near", choices=["current", "predicted"], default=None,
                    help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
+    p.add_argument("--densities", default=None, metavar="NAME",
+                   help="the Bayesian controllers with learned densities: 'thesis' (shipped) or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("train", help="train coach-based RL agents (CCRL, DCRL) or their baselines (MFRL, DLDC) with A2C",
@@ -223,6 +227,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs/results", help="folder for NAME.md, NAME.json, NAME.png (default docs/results)")
     p.add_argument("--runs", default=None, metavar="DIR",
                    help="folder that keeps each finished run, to resume from (default runs/reproduce-NAME)")
+    p.add_argument("--densities", default=None, metavar="NAME",
+                   help="the Bayesian controllers with learned densities ('thesis' or a folder); writes NAME-densities-SET.*")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("collect", help="collect training data for the learned densities (closed-loop rollouts on a training scene)",
+                       description="Each trial is one seed's rollout, written as trial-NNN.npz with a manifest.json; "
+                                   "an interrupted collection resumes with the same command.")
+    p.add_argument("--scene", default="train-2", help="a training scene (train-1, train-2, train-pegs, train-coach; default train-2)")
+    p.add_argument("--trials", type=_positive(int), default=25, help="rollouts, seeds FIRST.. (default 25, as Fig. 4.4)")
+    p.add_argument("--first-seed", type=_seed, default=0, help="the first trial's seed (default 0)")
+    p.add_argument("--controller", type=_controller, default="cenbc", help="the controller that drives the rollouts (default cenbc)")
+    p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
+    p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time per trial (default: the scene's)")
+    p.add_argument("--explore", type=_non_negative, default=0.15,
+                   help="std (rad) of the perturbation of the executed shapes, so the data cover the state space (default 0.15; 0: none)")
+    p.add_argument("--out", required=True, help="the data folder, e.g. data/train-2")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    from models.learned import LEARNED_KINDS
+
+    p = sub.add_parser("fit-density", help="train a learned density (MC dropout or a Pyro BNN) on collected data",
+                       description="Kinds: " + "; ".join(f"{k}: {v['what']}" for k, v in LEARNED_KINDS.items())
+                                   + ". Writes moments.pt, network.pt, curve.csv, learning_curve.png, calibration.png and "
+                                     "manifest.json (with held-out scores beside the analytic stand-in's).")
+    p.add_argument("kind", choices=sorted(LEARNED_KINDS), metavar="KIND", help=", ".join(sorted(LEARNED_KINDS)))
+    p.add_argument("--data", required=True, help="a folder pgm-snake collect wrote")
+    p.add_argument("--out", required=True, help="the density's folder, e.g. densities/mine/observation")
+    p.add_argument("--variant", choices=["dropout", "pyro"], default="dropout", help="MC dropout (default) or a Pyro BNN (SVI)")
+    p.add_argument("--hidden", type=_positive(int), default=256, help="units in each of the two hidden layers (default 256, as the thesis)")
+    p.add_argument("--epochs", type=_positive(int), default=40, help="training epochs per candidate (default 40)")
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -441,6 +476,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_scene(args.scene)
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
+    if args.densities is not None:
+        settings["densities"] = args.densities
     if args.policy is not None or args.controller == "policy":
         settings["policy"] = args.policy
     spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param), settings)
@@ -562,7 +599,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
                           progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
-                          settings={"near": args.near} if args.near else None, policy=args.policy)
+                          settings={"near": args.near} if args.near else None, policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130
@@ -583,7 +620,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.name == "table-6.1":
         from pgm_snake.rl.experiment import convergence_experiment
 
-        if args.seconds is not None or args.engine != "local":
+        if args.seconds is not None or args.engine != "local" or args.densities is not None:
             raise ValueError("table-6.1 trains agents: it takes --seeds, --jobs, --out and --runs")
         paths = convergence_experiment(seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl", out=args.out,
                                        echo=not args.no_progress)
@@ -592,12 +629,34 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return 0
     try:
         paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs,
-                          progress=not args.no_progress, store=args.runs, engine=args.engine)
+                          progress=not args.no_progress, store=args.runs, engine=args.engine, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake reproduce: {stop}", file=sys.stderr)
         return 130
     print(Path(paths[0]).read_text())
     print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from pgm_snake.density_data import collect
+
+    _check_scene(args.scene)
+    m = collect(args.scene, args.trials, args.out, controller=args.controller, robot=args.robot, seconds=args.seconds,
+                first_seed=args.first_seed, progress=not args.no_progress, explore=args.explore)
+    print(f"{len(m['trials'])} trials of {args.controller} on {args.scene} ({m['samples']} updates) in {args.out}/")
+    return 0
+
+
+def _cmd_fit_density(args: argparse.Namespace) -> int:
+    from pgm_snake.learned_densities import fit_density
+
+    m = fit_density(args.kind, args.data, args.out, args.variant, hidden=(args.hidden, args.hidden), epochs=args.epochs,
+                    seed=args.seed, progress=not args.no_progress)
+    s = m["scores"]
+    print(f"{args.kind} ({args.variant}): held-out log-likelihood {s['learned']['log_lik']:.3f} per sample against the "
+          f"analytic stand-in's {s['analytic']['log_lik']:.3f}; 95 % intervals cover {100 * s['learned']['coverage_95']:.1f} %")
+    print(f"wrote {args.out}/: manifest.json moments.pt network.pt curve.csv learning_curve.png calibration.png")
     return 0
 
 
@@ -642,7 +701,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
     commands = {"verify": _cmd_verify, "check": _cmd_check, "derive": _cmd_derive, "models": _cmd_models, "simulate": _cmd_simulate,
                 "run": _cmd_run, "compare": _cmd_compare, "reproduce": _cmd_reproduce, "emulate": _cmd_emulate,
-                "calibrate": _cmd_calibrate, "train": _cmd_train}
+                "calibrate": _cmd_calibrate, "train": _cmd_train, "collect": _cmd_collect, "fit-density": _cmd_fit_density}
     try:
         return commands[args.command](args)
     except (RobotError, GraphError, ControllerError, ValueError) as err:

@@ -104,6 +104,10 @@ def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
         out["params"] = controller.density_params()
     elif hasattr(controller, "params"):
         out["params"] = dict(controller.params)
+    if getattr(controller, "learned", None):
+        from pgm_snake.learned_densities import describe_set
+
+        out["learned_densities"] = describe_set(controller.learned)
     filt = getattr(controller, "filter", None)
     if isinstance(filt, CompiledFilter):
         out["weight_update"] = list(filt.factors)
@@ -176,6 +180,8 @@ def _metrics(sim, stats: LoopStats, controller, compute_metrics, reference: bool
     filt = getattr(controller, "filter", None)
     m["degenerate_steps"] = int(getattr(filt, "degenerate_steps", 0)) if filt is not None else 0
     m.update(spread_metrics(getattr(controller, "factor_spreads", None)))
+    if getattr(controller, "learned", None):  # learned densities: how often an input fell outside their training range
+        m.update({f"learned_{k}_out_of_range": v for k, v in controller.learned_out_of_range().items()})
     return m
 
 
@@ -393,7 +399,8 @@ def format_table(rows: Sequence[dict[str, Any]], by: str = "controller", markdow
 def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 10, robot: str = "acm-r5",
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
             progress: bool = True, engine: str = "local", ablate: bool = False,
-            settings: dict[str, Any] | None = None, policy: str | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            settings: dict[str, Any] | None = None, policy: str | None = None,
+            densities: str | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
@@ -403,14 +410,16 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     mean collisions seeing the obstacles to those with them hidden, with a 95 % bootstrap
     interval over the seeds (:func:`collision_ratio`), and ``table.md`` a second table of them.
     ``settings`` go to every filter controller (e.g. ``{"near": "predicted"}``); ``policy`` is the
-    run folder of the ``policy`` controller (a policy trained by ``pgm-snake train``)."""
+    run folder of the ``policy`` controller (a policy trained by ``pgm-snake train``); ``densities``
+    a learned density set for the Bayesian controllers (``"thesis"`` or a folder, :mod:`models.learned`)."""
     filters = ("bf", "pfc", "cenbc", "decbc", "disbc")
     settings = dict(settings or {})
 
     def own(c: str) -> dict[str, Any]:
         if c == "policy":
             return {"policy": str(policy)} if policy is not None else {}
-        return settings if c in filters else {}
+        learned = {"densities": str(densities)} if densities is not None and c in ("cenbc", "decbc", "disbc") else {}
+        return {**settings, **learned} if c in filters else {}
 
     for c in controllers:  # fail early on bad names and settings
         make_controller(c, particles=particles if c not in NO_PARTICLES else None, **own(c))

@@ -63,6 +63,7 @@ class BayesianSettings:
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
     near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool = False  # keep the particles inside the gait's range (a reflected random walk, issue 12)
+    densities: str | None = None  # learned densities (models.learned): "thesis" or a folder pgm-snake fit-density wrote
 
     def __post_init__(self) -> None:
         try:
@@ -76,6 +77,8 @@ class BayesianSettings:
             raise ControllerError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {self.fused!r}")
         if self.near not in NEAR_MODES:
             raise ControllerError(f"near must be one of {', '.join(NEAR_MODES)}, got {self.near!r}")
+        if self.densities is not None and not isinstance(self.densities, str):
+            raise ControllerError(f"densities names a learned density set ('thesis' or a folder), got {self.densities!r}")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -141,6 +144,38 @@ class BayesianController(GaitController):
         self.filter = None
         self.estimates: list[tuple[float, torch.Tensor, torch.Tensor]] = []  # (time, particles, log-weights), kept when record=True
         self.record = False
+        self.learned = self._load_learned()
+
+    def _load_learned(self) -> dict[str, Any] | None:
+        """The learned density set of ``settings.densities`` (None without one); a bad name is a ControllerError."""
+        if self.settings.densities is None:
+            return None
+        from models.learned import DensityFileError
+        from pgm_snake.learned_densities import load_density_set
+
+        try:
+            return load_density_set(self.settings.densities)
+        except DensityFileError as err:
+            raise ControllerError(str(err)) from None
+
+    def _model_and_measurement(self, model: Any) -> tuple[Any, str | None]:
+        """``model`` with the learned densities attached, and the measurement to compile with
+        (none where a learned observation replaces it)."""
+        if not self.learned:
+            return model, self.settings.measurement
+        from models.learned import DensityFileError
+        from pgm_snake.learned_densities import attach_learned
+
+        try:
+            model, done = attach_learned(model, self.learned)
+        except DensityFileError as err:
+            raise ControllerError(f"{self.name}: {err}") from None
+        self.attached = [k for k, d in self.learned.items() if any(line.endswith(f"learned {d.name}") for line in done)]
+        return model, None if "observation" in self.attached else self.settings.measurement
+
+    def learned_out_of_range(self) -> dict[str, float]:
+        """Per learned density, the share of its evaluations that fell outside its training range."""
+        return {k: self.learned[k].out_of_range_fraction() for k in getattr(self, "attached", [])}
 
     def density_params(self, geometry: SnakeGeometry | None = None) -> dict[str, float]:
         """The density parameters this controller compiles with: the defaults, their lengths
@@ -180,10 +215,10 @@ class BayesianController(GaitController):
     def _compile(self, robot: Robot, geometry: SnakeGeometry):
         """The filter this controller runs (its model at the robot's size, the gait's dynamics)."""
         s = self.settings
-        model = controller_model(self.name, robot.n_joints)
+        model, measurement = self._model_and_measurement(controller_model(self.name, robot.n_joints))
         return compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
                               seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
-                              measurement=s.measurement, params=self.density_params(geometry), device=self.device,
+                              measurement=measurement, params=self.density_params(geometry), device=self.device,
                               fused=s.fused, near=s.near)
 
     def _filter_step(self, q: torch.Tensor | None, objects: Any):

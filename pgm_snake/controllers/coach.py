@@ -71,9 +71,10 @@ class CoachController(BayesianController):
             model, backend = link_coach_model(robot.n_joints, self.modulation, tuple(s.dynamics_sigma)), "distributed"
         else:
             model, backend = coach_model(self.modulation, tuple(s.dynamics_sigma)), "sis"
+        model, measurement = self._model_and_measurement(model)
         # the model carries the modulated dynamics with this k and sigma: no dynamics= override
         return compile_filter(model, backend=backend, particles=s.particles, rounds=s.rounds, seed=s.seed, geometry=geometry,
-                              measurement=s.measurement, params=self.density_params(geometry), device=self.device, near=s.near)
+                              measurement=measurement, params=self.density_params(geometry), device=self.device, near=s.near)
 
     def reset(self, robot: Robot, observation: Any) -> None:
         self._action = None

@@ -1,0 +1,81 @@
+"""Benchmark (issue 15): the learned densities against the analytic ones, side by side in one run,
+on one core.
+
+1. The observation density alone for 500 particles x 8 links (the per-step evaluation a filter
+   makes): the learned one (the moment table interpolated, one lookup per particle and link)
+   against the Gaussian (5.2.3). Goal: the learned one within 1 ms.
+2. A whole DisBC step (90 and 500 particles, 8 links, exact messages) with the learned observation
+   and inter-link likelihood against the analytic ones, and a CenBC step (300 particles) with the
+   learned observation against the Gaussian.
+
+    python bench/learned_densities.py [--densities thesis] [--repeats 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import torch  # noqa: E402
+
+from inference import compile_filter  # noqa: E402
+from inference.base import Prior  # noqa: E402
+from models.densities import GaussianObservation  # noqa: E402
+from models.kinematics import SnakeGeometry  # noqa: E402
+from models.learned import LearnedObservation  # noqa: E402
+from models.zoo import controller_model  # noqa: E402
+from pgm_snake.learned_densities import attach_learned, load_density_set  # noqa: E402
+
+
+def timed(fn, repeats: int) -> float:
+    for _ in range(10):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return 1000 * statistics.median(out)
+
+
+def filter_step_ms(model, backend: str, particles: int, repeats: int) -> float:
+    extra = {"messages": "exact"} if backend == "distributed" else {"geometry": SnakeGeometry(n_joints=8)}
+    f = compile_filter(model, backend=backend, particles=particles, seed=0, **extra)
+    f.init(Prior(torch.full((8, 2), 0.4), torch.full((8, 2), 0.05)))
+    g = torch.Generator().manual_seed(0)
+    qs = [0.4 + 0.05 * torch.randn(8, 2, generator=g) for _ in range(16)]
+    k = iter(range(10**9))
+    return timed(lambda: f.step(qs[next(k) % 16], None), repeats)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--densities", default="thesis")
+    ap.add_argument("--repeats", type=int, default=200)
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    learned = load_density_set(a.densities)
+    g = torch.Generator().manual_seed(0)
+    x = 0.4 + 0.1 * torch.randn(500, 8, 2, generator=g)
+    q = 0.4 + 0.1 * torch.randn(8, 2, generator=g)
+    gauss, mine = GaussianObservation(), LearnedObservation(learned["observation"])
+    t_gauss = timed(lambda: gauss.log_prob(q, x), a.repeats)
+    t_mine = timed(lambda: mine.log_prob(q, x), a.repeats)
+    print(f"observation density, 500 particles x 8 links, one core: Gaussian (5.2.3) {t_gauss:.3f} ms, "
+          f"learned {t_mine:.3f} ms (ratio {t_mine / t_gauss:.1f}; goal: learned <= 1 ms)")
+    for name, backend, n in (("disbc", "distributed", 90), ("disbc", "distributed", 500), ("cenbc", "sis", 300)):
+        base = controller_model(name, 8)
+        with_learned, _ = attach_learned(base, learned)
+        t0 = filter_step_ms(base, backend, n, a.repeats // 4)
+        t1 = filter_step_ms(with_learned, backend, n, a.repeats // 4)
+        print(f"{name} step, {n} particles, 8 links: analytic {t0:.3f} ms, learned {t1:.3f} ms (ratio {t1 / t0:.2f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

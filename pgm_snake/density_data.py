@@ -1,0 +1,237 @@
+"""Training data for the learned densities: closed-loop rollouts in the simulation (Fig. 4.4).
+
+:func:`collect` runs a controller on a training scene for ``trials`` seeds and records, at every
+filter update (``update_period``, 0.1 s), what the learned densities condition on and predict:
+
+- ``commanded`` ``[T, J, 2]``: the shape (amplitude, offset per joint) the robot executed since the
+  previous update (the filter's state ``x``);
+- ``observed`` ``[T, J, 2]``: the shape fitted from the joint angles of the last gait period
+  (:class:`pgm_snake.controllers.shape.ShapeFitter`, the filter's observation ``q``; NaN before
+  the first fit);
+- ``link_poses`` ``[T, J + 1, 3]``, and per link the nearest obstacle's gap (m, from its edge) and
+  bearing relative to the link's heading (rad): ``obstacle_gap``, ``obstacle_bearing``
+  ``[T, J + 1]`` (the relative pose of Fig. 4.5; inf and 0 without obstacles).
+
+Each trial is one ``trial-NNN.npz`` written atomically; ``manifest.json`` (scene, robot,
+controller, seeds, sample counts, files) is rewritten after each trial, so an interrupted
+collection keeps its finished trials and the same command resumes it. :func:`load_trials` reads
+the trials one at a time (chunks); :func:`density_pairs` turns them into ``(x, y)`` pairs per
+density kind.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from pgm_snake.controllers.shape import ShapeFitter
+from pgm_snake.files import write_bytes_atomic, write_text_atomic
+from pgm_snake.runs import check_output_folder, scene_label
+
+__all__ = ["collect", "load_trials", "density_pairs", "DataError", "is_training_scene", "read_manifest"]
+
+_MANIFEST = "manifest.json"
+FORMAT = "pgm-snake density data 1"
+#: the time constant (s) of the exploration's perturbation of the executed shape
+EXPLORE_TAU = 1.0
+
+
+class DataError(ValueError):
+    """Collected data that cannot be used: a folder without a manifest, a missing trial file, a kind
+    of density the data cannot train, or a scene that is not a training scene."""
+
+
+def is_training_scene(scene: str) -> bool:
+    """Whether ``scene`` (a shipped scene's name or a JSON file) is a training scene: its name
+    starts with ``train`` (``train-1``, ``train-2``, ``train-pegs``, ``train-coach``). The tables
+    report on the other scenes, so densities are never learned there."""
+    name = scene_label(scene)
+    if str(scene).endswith(".json") and Path(scene).is_file():
+        try:
+            name = str(json.loads(Path(scene).read_text()).get("name", name))
+        except (OSError, ValueError):
+            pass
+    return name.startswith("train")
+
+
+class _Recorder:
+    """Wraps a controller; at each of its updates records the executed and the fitted shape. With
+    ``explore`` > 0 the shape each update sets is perturbed before the robot executes it, by an
+    Ornstein-Uhlenbeck process per joint and component (stationary std ``explore`` rad, time
+    constant ``EXPLORE_TAU`` s, from ``np.random.default_rng(seed)``), so that the data cover the
+    shapes the filters' particles visit and not only the ones a controller settles on."""
+
+    def __init__(self, controller: Any, update_period: float, explore: float = 0.0, seed: int = 0):
+        self.controller, self.period = controller, update_period
+        self.rows: list[dict[str, np.ndarray]] = []
+        self.explore, self.rng = float(explore), np.random.default_rng(seed)
+        if self.explore > 0:
+            inner = controller.update
+
+            def update(observation: Any) -> None:  # the controller's update, then the exploration
+                before = controller.shape
+                inner(observation)
+                if controller.shape is not before:
+                    a = math.exp(-update_period / EXPLORE_TAU)
+                    self._noise = a * self._noise + self.explore * math.sqrt(1 - a * a) * self.rng.standard_normal(self._noise.shape)
+                    controller.shape = np.asarray(controller.shape, dtype=float) + self._noise
+
+            controller.update = update
+
+    def reset(self, robot: Any, observation: Any) -> None:
+        self.controller.reset(robot, observation)
+        self._noise = np.zeros((robot.n_joints, 2))
+        self.fitter = ShapeFitter(robot.n_joints, omega=self.controller.gait.omega)
+        self.fitter.add(observation.time, observation.joint_angles)
+        self._executed = np.array(self.controller.shape, dtype=float, copy=True)
+        self._next = observation.time + self.period
+
+    def act(self, observation: Any) -> Any:
+        self.fitter.add(observation.time, observation.joint_angles)
+        if observation.time + 1e-9 >= self._next:
+            self._next += self.period
+            q = self.fitter.shape()
+            gap, bearing = _obstacle_pose(observation)
+            self.rows.append({"time": np.array(observation.time), "commanded": self._executed.copy(),
+                              "observed": np.full_like(self._executed, np.nan) if q is None else np.asarray(q, dtype=float),
+                              "link_poses": np.asarray(observation.link_poses, dtype=float), "obstacle_gap": gap,
+                              "obstacle_bearing": bearing})
+        out = self.controller.act(observation)
+        self._executed = np.array(self.controller.shape, dtype=float, copy=True)
+        return out
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "controller":
+            raise AttributeError(name)
+        return getattr(self.controller, name)
+
+
+def _obstacle_pose(obs: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Per link: the nearest obstacle's gap (m) and its bearing from the link's heading (rad)."""
+    poses = np.asarray(obs.link_poses, dtype=float)
+    n = len(poses)
+    obstacles = obs.obstacles
+    if not obstacles:
+        return np.full(n, np.inf), np.zeros(n)
+    centres = np.array([o.position[:2] for o in obstacles], dtype=float)
+    radii = np.array([o.radius for o in obstacles], dtype=float)
+    d = centres[None] - poses[:, None, :2]  # [links, K, 2]
+    gaps = np.linalg.norm(d, axis=-1) - radii[None]
+    k = gaps.argmin(1)
+    rel = d[np.arange(n), k]
+    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - poses[:, 2]
+    return gaps[np.arange(n), k], (bearing + np.pi) % (2 * np.pi) - np.pi
+
+
+def read_manifest(folder: str | Path) -> dict[str, Any]:
+    path = Path(folder) / _MANIFEST
+    if not path.is_file():
+        raise DataError(f"{folder} holds no collected data (no {_MANIFEST}); make it with pgm-snake collect")
+    try:
+        manifest = json.loads(path.read_text())
+    except ValueError as err:
+        raise DataError(f"{path} is not valid JSON: {err}") from None
+    if manifest.get("format") != FORMAT:
+        raise DataError(f"{path} was not written by pgm-snake collect (format {manifest.get('format')!r})")
+    return manifest
+
+
+def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc", robot: str = "acm-r5",
+            seconds: float | None = None, first_seed: int = 0, particles: int | None = None, progress: bool = True,
+            explore: float = 0.15, allow_any_scene: bool = False) -> dict[str, Any]:
+    """Collect ``trials`` rollouts (seeds ``first_seed ..``) of ``controller`` on the training scene
+    ``scene`` into ``out``; returns the manifest. ``explore`` (rad) perturbs the executed shapes
+    (:class:`_Recorder`; 0: the controller's own). A folder that already holds some of these trials
+    (same scene, robot, controller and exploration) is resumed."""
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.loop import run_loop
+    from robots.sim import SnakeSim
+
+    if not (isinstance(trials, int) and trials >= 1):
+        raise DataError(f"trials must be a positive whole number, got {trials!r}")
+    if not (isinstance(explore, (int, float)) and math.isfinite(explore) and explore >= 0):
+        raise DataError(f"explore must be a non-negative number (rad), got {explore!r}")
+    if not allow_any_scene and not is_training_scene(scene):
+        raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
+                        f"train-pegs, train-coach), never on the scenes the tables report")
+    folder = Path(out)
+    setup = {"scene": str(scene), "robot": robot, "controller": controller, "seconds": seconds, "particles": particles,
+             "explore": float(explore)}
+    done: dict[str, Any] = {}
+    if (folder / _MANIFEST).is_file():
+        old = read_manifest(folder)
+        if {k: old.get(k) for k in setup} != setup:
+            raise DataError(f"{folder} holds data of another collection ({ {k: old.get(k) for k in setup} }); choose another --out")
+        done = {t["file"]: t for t in old["trials"] if (folder / t["file"]).is_file()}
+    else:
+        check_output_folder(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+    manifest: dict[str, Any] = {"format": FORMAT, **setup, "trials": list(done.values()), "complete": False,
+                                "fields": {"commanded": "[T, J, 2] executed shape (rad)", "observed": "[T, J, 2] fitted shape (rad)",
+                                           "link_poses": "[T, J+1, 3] x, y (m), yaw (rad)",
+                                           "obstacle_gap": "[T, J+1] nearest obstacle's gap (m)",
+                                           "obstacle_bearing": "[T, J+1] its bearing from the link's heading (rad)",
+                                           "time": "[T] s"}}
+    bar = tqdm(range(first_seed, first_seed + trials), disable=not progress, desc=f"collect {scene_label(scene)}", unit="trial")
+    for seed in bar:
+        name = f"trial-{seed:03d}.npz"
+        if name in done:
+            continue
+        ctl = make_controller(controller, particles=particles, seed=seed)
+        rec = _Recorder(ctl, getattr(getattr(ctl, "settings", None), "update_period", 0.1), explore, seed)
+        sim = SnakeSim(robot, scene, seed=seed)
+        try:
+            run_loop(sim, rec, float(seconds or sim.scene.duration), reset_seed=seed)
+        finally:
+            ctl.close()
+            sim.close()
+        arrays = {k: np.stack([r[k] for r in rec.rows]) for k in rec.rows[0]} if rec.rows else {}
+        buf = io.BytesIO()
+        np.savez_compressed(buf, seed=np.array(seed), **arrays)
+        write_bytes_atomic(folder / name, buf.getvalue())
+        manifest["trials"].append({"file": name, "seed": seed, "updates": len(rec.rows)})
+        manifest["samples"] = sum(t["updates"] for t in manifest["trials"])
+        write_text_atomic(folder / _MANIFEST, json.dumps(manifest, indent=2) + "\n")
+        bar.set_postfix(updates=manifest["samples"])
+    manifest["samples"] = sum(t["updates"] for t in manifest["trials"])
+    manifest["complete"] = True
+    write_text_atomic(folder / _MANIFEST, json.dumps(manifest, indent=2) + "\n")
+    return manifest
+
+
+def load_trials(folder: str | Path) -> Iterator[dict[str, np.ndarray]]:
+    """The collected trials one at a time (each a dict of arrays, with its ``seed``)."""
+    manifest = read_manifest(folder)
+    for t in manifest["trials"]:
+        path = Path(folder) / t["file"]
+        if not path.is_file():
+            raise DataError(f"{path} is listed in the manifest but missing")
+        with np.load(path, allow_pickle=False) as z:
+            yield {k: z[k] for k in z.files}
+
+
+def density_pairs(trial: dict[str, np.ndarray], kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` pairs ``[M, 2]`` of one trial for a density ``kind``:
+
+    - ``"observation"``: ``x`` the executed shape of a joint, ``y`` its fitted shape;
+    - ``"inter-link"``: ``x`` a joint's fitted shape, ``y`` a neighbour's (both directions), (5.18).
+
+    Updates before the first fit (NaN) are dropped."""
+    if kind not in ("observation", "inter-link"):
+        raise DataError(f"the collected data train the 'observation' and 'inter-link' densities, not {kind!r}")
+    if "observed" not in trial:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    q, x = trial["observed"], trial["commanded"]
+    ok = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(x).all(axis=(1, 2))
+    q, x = q[ok], x[ok]
+    if kind == "observation":
+        return x.reshape(-1, 2), q.reshape(-1, 2)
+    a, b = q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2)
+    return np.concatenate([a, b]), np.concatenate([b, a])

@@ -1,0 +1,143 @@
+"""Collecting data, fitting a density, attaching it to the controllers (a tiny one, trained in CI)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from models.learned import DensityFileError, load_density
+from models.zoo import controller_model
+from pgm_snake.cli import main
+from pgm_snake.controllers import ControllerError, make_controller
+from pgm_snake.density_data import DataError, collect, density_pairs, is_training_scene, load_trials
+from pgm_snake.experiments import RunSpec, run_in_simulation
+from pgm_snake.learned_densities import THESIS_SET, attach_learned, fit_density, load_density_set
+
+TINY = dict(hidden=(16, 16), epochs=2, passes=5, grid=8, progress=False)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "train-2"
+    collect("train-2", 3, out, seconds=3.0, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def densities(data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("densities")
+    fit_density("observation", data, root / "observation", "dropout", rates=(0.1,), **TINY)
+    fit_density("inter-link", data, root / "inter-link", "pyro", **TINY)
+    return root
+
+
+def test_collect_writes_trials_and_a_manifest(data):
+    m = json.loads((data / "manifest.json").read_text())
+    assert m["complete"] and m["scene"] == "train-2" and [t["seed"] for t in m["trials"]] == [0, 1, 2]
+    trials = list(load_trials(data))
+    assert len(trials) == 3
+    t = trials[0]
+    T = len(t["time"])
+    assert t["commanded"].shape == (T, 8, 2) and t["observed"].shape == (T, 8, 2) and t["link_poses"].shape == (T, 9, 3)
+    assert t["obstacle_gap"].shape == (T, 9) and np.isfinite(t["obstacle_gap"][-1]).all()  # train-2 has obstacles
+    assert T == m["trials"][0]["updates"] and abs(np.diff(t["time"]).mean() - 0.1) < 0.01
+
+
+def test_pairs_per_kind(data):
+    t = next(load_trials(data))
+    ok = int(np.isfinite(t["observed"]).all(axis=(1, 2)).sum())
+    x, y = density_pairs(t, "observation")
+    assert x.shape == y.shape == (ok * 8, 2)
+    x, y = density_pairs(t, "inter-link")
+    assert x.shape == (2 * ok * 7, 2)
+    np.testing.assert_array_equal(x[: ok * 7], y[ok * 7 :])  # both directions
+    with pytest.raises(DataError, match="not 'image'"):
+        density_pairs(t, "image")
+
+
+def test_the_exploration_perturbs_the_executed_shapes(tmp_path):
+    a = collect("train-2", 1, tmp_path / "a", seconds=2.0, progress=False, explore=0.0)
+    b = collect("train-2", 1, tmp_path / "b", seconds=2.0, progress=False, explore=0.3)
+    ta, tb = next(load_trials(tmp_path / "a")), next(load_trials(tmp_path / "b"))
+    assert a["explore"] == 0.0 and b["explore"] == 0.3
+    assert np.std(ta["commanded"][:, :, 1]) < np.std(tb["commanded"][:, :, 1])
+
+
+def test_collect_resumes_and_refuses_other_scenes(tmp_path):
+    collect("train-1", 1, tmp_path / "d", seconds=1.0, progress=False)
+    first = (tmp_path / "d" / "trial-000.npz").stat().st_mtime_ns
+    m = collect("train-1", 2, tmp_path / "d", seconds=1.0, progress=False)
+    assert [t["seed"] for t in m["trials"]] == [0, 1]
+    assert (tmp_path / "d" / "trial-000.npz").stat().st_mtime_ns == first  # kept, not redone
+    with pytest.raises(DataError, match="another collection"):
+        collect("train-2", 2, tmp_path / "d", seconds=1.0, progress=False)
+    with pytest.raises(DataError, match="not a training scene"):
+        collect("peg-array", 1, tmp_path / "e", progress=False)
+    assert is_training_scene("train-coach") and not is_training_scene("random")
+
+
+def test_fit_writes_a_complete_density_with_its_scores(densities):
+    for kind, variant in (("observation", "dropout"), ("inter-link", "pyro")):
+        folder = densities / kind
+        names = {p.name for p in folder.iterdir()}
+        assert {"manifest.json", "moments.pt", "network.pt", "curve.csv", "learning_curve.png", "calibration.png"} <= names
+        m = json.loads((folder / "manifest.json").read_text())
+        assert m["kind"] == kind and m["variant"] == variant and m["data"]["split"]["test"] == [2]
+        for who in ("learned", "analytic"):
+            assert np.isfinite(m["scores"][who]["log_lik"]) and 0.0 <= m["scores"][who]["coverage_95"] <= 1.0
+        # the network's weights are tensors only
+        state = torch.load(folder / "network.pt", weights_only=True)
+        assert state and all(isinstance(v, torch.Tensor) for v in state.values())
+        assert load_density(folder).table.size == (8, 8)
+
+
+def test_fit_refuses_too_little_data(tmp_path, data):
+    collect("train-2", 2, tmp_path / "two", seconds=1.0, progress=False)
+    with pytest.raises(DataError, match="at least 3 collected trials"):
+        fit_density("observation", tmp_path / "two", tmp_path / "o", **TINY)
+    with pytest.raises(DataError, match="no collected data"):
+        fit_density("observation", tmp_path, tmp_path / "o", **TINY)
+
+
+def test_attach_replaces_what_each_model_has(densities):
+    s = load_density_set(densities)
+    assert set(s) == {"observation", "inter-link"}
+    m, done = attach_learned(controller_model("disbc", 8), s)
+    assert len(done) == 2 and any("--" in d for d in done)
+    m, done = attach_learned(controller_model("cenbc", 8), s)
+    assert done == ["Q[t] | X[t]: learned observation-dropout"]  # CenBC has no lines
+    with pytest.raises(DensityFileError, match="no factor for the learned"):
+        attach_learned(controller_model("cenbc", 8), {"inter-link": s["inter-link"]})
+
+
+@pytest.mark.parametrize("name", ["disbc", "decbc"])
+def test_controllers_run_with_learned_densities_and_record_them(densities, name):
+    m = run_in_simulation(RunSpec(name, "peg-array", seconds=1.0, settings={"densities": str(densities)}))
+    assert 0.0 <= m["learned_observation_out_of_range"] <= 1.0
+    assert ("learned_inter-link_out_of_range" in m) == (name == "disbc")
+    assert set(make_controller(name, densities=str(densities)).learned) == {"observation", "inter-link"}
+
+
+def test_the_shipped_thesis_set_loads_and_a_bad_name_is_refused():
+    s = load_density_set("thesis")
+    assert set(s) == {"observation", "inter-link"}
+    assert sum(p.stat().st_size for p in THESIS_SET.rglob("*") if p.is_file()) < 600_000
+    for d in s.values():
+        assert d.manifest["scores"]["learned"]["log_lik"] >= d.manifest["scores"]["analytic"]["log_lik"]
+    with pytest.raises(ControllerError, match="no learned densities at"):
+        make_controller("disbc", densities="no/such/folder")
+
+
+def test_cli_collect_and_fit_density(tmp_path, capsys):
+    assert main(["collect", "--scene", "train-1", "--trials", "3", "--seconds", "1.5", "--out", str(tmp_path / "d"),
+                 "--no-progress"]) == 0
+    assert main(["fit-density", "observation", "--data", str(tmp_path / "d"), "--out", str(tmp_path / "o"), "--hidden", "8",
+                 "--epochs", "1", "--no-progress"]) == 0
+    assert "held-out log-likelihood" in capsys.readouterr().out
+    assert main(["collect", "--scene", "peg-array", "--trials", "1", "--out", str(tmp_path / "x"), "--no-progress"]) == 2
+    assert "not a training scene" in capsys.readouterr().err
+    assert main(["run", "--controller", "disbc", "--densities", str(tmp_path / "none"), "--out", str(tmp_path / "r")]) == 2
+    assert "no learned densities" in capsys.readouterr().err
