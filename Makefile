@@ -36,6 +36,7 @@ bench: $(STAMP)
 	$(PY) bench/jaw_i_faults.py
 	$(PY) bench/derivation.py
 	$(PY) bench/coach_step.py
+	$(PY) bench/learned_densities.py
 
 reproduce: $(STAMP)
 	for e in table-4.2 table-5.1 fig-3.4 fig-8.2; do $(VENV)/bin/pgm-snake reproduce $$e --jobs 2 || exit 1; done

@@ -32,7 +32,7 @@ COMMAND = "pgm-snake collect --scene train-2 --trials 25 --out WORK/train-2"
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--work", default="runs/densities")
-    ap.add_argument("--report", default="docs/results/learned-densities-scores.md")
+    ap.add_argument("--report", default=None, help="also write the scores table to this file")
     a = ap.parse_args()
     work = Path(a.work)
     data = work / "train-2"
@@ -57,7 +57,8 @@ def main() -> int:
     text = ("Held-out scores of the learned densities (`python bench/thesis_densities.py`): 25 trials of CenBC on "
             "`train-2`, the last five the test set; log-likelihood per sample (nats, two numbers per sample), and "
             "the share of test components inside the central 95 % predictive interval.\n\n" + density_report(rows) + "\n")
-    write_text_atomic(a.report, text)
+    if a.report:
+        write_text_atomic(a.report, text)
     print(text)
     return 0
 

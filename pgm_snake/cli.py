@@ -184,6 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also run every controller with the obstacles hidden from it, and report collisions seen / hidden")
     p.add_argument("--near", choices=["current", "predicted"], default=None,
                    help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
+    p.add_argument("--reflect", action="store_true",
+                   help="the filters' particles kept inside the gait's range (a reflected random walk)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities: 'thesis' (shipped) or a folder of pgm-snake fit-density")
@@ -599,7 +601,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
                           progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
-                          settings={"near": args.near} if args.near else None, policy=args.policy, densities=args.densities)
+                          settings={**({"near": args.near} if args.near else {}), **({"reflect": True} if args.reflect else {})} or None,
+                          policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130

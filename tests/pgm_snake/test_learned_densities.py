@@ -141,3 +141,22 @@ def test_cli_collect_and_fit_density(tmp_path, capsys):
     assert "not a training scene" in capsys.readouterr().err
     assert main(["run", "--controller", "disbc", "--densities", str(tmp_path / "none"), "--out", str(tmp_path / "r")]) == 2
     assert "no learned densities" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("per_link", [False, True])
+def test_the_coach_compiles_with_learned_densities(per_link):
+    from pgm_snake.controllers import BayesianSettings, CoachController
+    from pgm_snake.loop import run_loop
+    from robots.sim import SnakeSim
+
+    coach = CoachController(1.0, BayesianSettings(particles=32, densities="thesis"), per_link=per_link)
+    sim = SnakeSim("acm-r5", "train-coach", seed=0)
+    try:
+        run_loop(sim, coach, 1.5, reset_seed=0)  # the first fitted shape comes after half a gait period
+        lines = coach.filter.factors
+        assert any("learned" in line for line in lines), lines
+        assert set(coach.attached) == ({"observation", "inter-link"} if per_link else {"observation"})
+        assert coach.learned["observation"].stats["evaluations"] > 0
+    finally:
+        coach.close()
+        sim.close()
