@@ -215,7 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     from pgm_snake.reproduce import EXPERIMENTS
 
-    training = {"table-6.1": "episodes to convergence, CCRL against MFRL (issue 13; pgm_snake/rl/experiment.py)"}
+    training = {"table-6.1": "episodes to convergence, CCRL against MFRL (issue 13; pgm_snake/rl/experiment.py)",
+                "table-6.2": "routing time and collisions of the trained CCRL and MFRL policies on peg-array (trains them first where "
+                             "--runs lacks them)"}
     p = sub.add_parser("reproduce", help="reproduce one of the thesis's comparisons into docs/results/",
                        description="Experiments: " + "; ".join([*(f"{k}: {e.title}" for k, e in EXPERIMENTS.items()),
                                                                  *(f"{k}: {v}" for k, v in training.items())]))
@@ -627,6 +629,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             raise ValueError("table-6.1 trains agents: it takes --seeds, --jobs, --out and --runs")
         paths = convergence_experiment(seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl", out=args.out,
                                        echo=not args.no_progress)
+        print(Path(paths[0]).read_text())
+        print("wrote " + ", ".join(str(p) for p in paths))
+        return 0
+    if args.name == "table-6.2":
+        from pgm_snake.rl.experiment import routing_experiment
+
+        if args.seconds is not None or args.engine != "local" or args.densities is not None:
+            raise ValueError("table-6.2 runs trained policies: it takes --seeds (training seeds), --jobs, --out and --runs")
+        paths = routing_experiment(training_seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl",
+                                   out=args.out, echo=not args.no_progress)
         print(Path(paths[0]).read_text())
         print("wrote " + ", ".join(str(p) for p in paths))
         return 0
