@@ -28,7 +28,7 @@ import numpy as np
 from pgm_snake.files import write_text_atomic
 from pgm_snake.rl.training import TrainConfig, _complete, train
 
-__all__ = ["SCENE", "BUDGET", "convergence_experiment", "routing_experiment"]
+__all__ = ["SCENE", "BUDGET", "convergence_experiment", "routing_experiment", "evaluate_policies", "routing_summary"]
 
 SCENE = "train-coach"
 BUDGET = 300
@@ -109,6 +109,37 @@ THESIS_ROUTING = {"ccrl": "23.1 s, 2 collisions (Table 6.2)", "mfrl": "52.4 s, 1
                   "dldc": "53.0 s, 8 collisions (Table 6.2)", "dcrl": "not in Table 6.2 (Table 7.2 at 10 links: 25.7 s, 4)"}
 
 
+def evaluate_policies(folders: list[Path], scene: str, eval_seeds: int, jobs: int = 1, seconds: float | None = None,
+                      progress: bool = False) -> list[dict[str, Any]]:
+    """Each trained policy (a ``pgm-snake train`` run folder) run uncoached on ``scene`` for
+    evaluation seeds ``0..eval_seeds-1``: one row per run with its success, time to the target
+    (None when it did not reach it) and collisions."""
+    from pgm_snake.experiments import RunSpec, run_many
+
+    specs = [RunSpec("policy", scene, seed=e, seconds=seconds, settings={"policy": str(f)}) for f in folders for e in range(eval_seeds)]
+    results = run_many(specs, jobs=jobs, progress=progress)
+    return [{"policy": spec.settings["policy"], "eval_seed": spec.seed, "success": bool(m["success"]),
+             "time_to_target": m["time_to_target"], "collisions": m["unexpected_collisions"]}
+            for spec, m in zip(specs, results, strict=True)]
+
+
+def routing_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Success rate, routing time (median and quartiles of the successful runs' time to the target)
+    and mean collisions over all runs and over the successful ones.
+
+    >>> routing_summary([{"success": True, "time_to_target": 10.0, "collisions": 2},
+    ...                  {"success": False, "time_to_target": None, "collisions": 6}])["collisions_mean"]
+    4.0
+    """
+    ok = [x for x in rows if x["success"]]
+    t = [x["time_to_target"] for x in ok]
+    return {"runs": len(rows), "success": len(ok) / len(rows) if rows else None,
+            "routing_time_median": float(np.median(t)) if t else None,
+            "routing_time_quartiles": np.percentile(t, [25, 75]).tolist() if t else None,
+            "collisions_mean": float(np.mean([x["collisions"] for x in rows])) if rows else None,
+            "collisions_mean_successful": float(np.mean([x["collisions"] for x in ok])) if ok else None}
+
+
 def routing_experiment(settings: tuple[tuple[str, float], ...] = (("ccrl", 1.0), ("ccrl", 4.0), ("mfrl", 1.0)),
                        training_seeds: int = 10, eval_seeds: int = 4, scene: str = "peg-array", jobs: int = 2,
                        runs: str | Path = "runs/coach-rl", out: str | Path = "docs/results", echo: bool = True) -> list[Path]:
@@ -116,35 +147,18 @@ def routing_experiment(settings: tuple[tuple[str, float], ...] = (("ccrl", 1.0),
     where ``runs`` lacks them), each run uncoached on ``scene`` for evaluation seeds
     ``0..eval_seeds-1``: success, routing time (time to the target) and collisions per method,
     over all trained policies and over the converged ones. Writes ``table-6.2.md`` and ``.json``."""
-    from pgm_snake.experiments import RunSpec, run_many
-
     todo = [(m, s, k, str(runs)) for m, k in settings for s in range(training_seeds)]
     trained = [_one(job) for job in todo]  # reads back finished runs; trains the missing ones
     failed = [r for r in trained if "error" in r]
     if failed:
         raise RuntimeError(f"{len(failed)} training runs failed: " + "; ".join(f"{r['method']} seed {r['seed']}: {r['error']}"
                                                                                 for r in failed))
-    specs, keys = [], []
-    for r in trained:
-        folder = Path(runs) / f"{r['method']}-k{r['modulation']:g}-seed{r['seed']}"
-        for e in range(eval_seeds):
-            specs.append(RunSpec("policy", scene, seed=e, settings={"policy": str(folder)}))
-            keys.append(r)
-    results = run_many(specs, jobs=jobs, progress=echo)
-    rows = []
-    for r, spec, m in zip(keys, specs, results, strict=True):
-        rows.append({"method": r["method"], "modulation": r["modulation"], "training_seed": r["seed"], "eval_seed": spec.seed,
-                     "converged": r["converged_at"] is not None, "success": bool(m["success"]),
-                     "time_to_target": m["time_to_target"], "collisions": m["unexpected_collisions"]})
-
-    def summary(sel: list[dict[str, Any]]) -> dict[str, Any]:
-        ok = [x for x in sel if x["success"]]
-        t = [x["time_to_target"] for x in ok]
-        return {"runs": len(sel), "success": len(ok) / len(sel) if sel else None,
-                "routing_time_median": float(np.median(t)) if t else None,
-                "routing_time_quartiles": np.percentile(t, [25, 75]).tolist() if t else None,
-                "collisions_mean": float(np.mean([x["collisions"] for x in sel])) if sel else None,
-                "collisions_mean_successful": float(np.mean([x["collisions"] for x in ok])) if ok else None}
+    folders = [Path(runs) / f"{r['method']}-k{r['modulation']:g}-seed{r['seed']}" for r in trained]
+    evaluated = evaluate_policies(folders, scene, eval_seeds, jobs=jobs, progress=echo)
+    rows = [{"method": r["method"], "modulation": r["modulation"], "training_seed": r["seed"],
+             "converged": r["converged_at"] is not None, **e}
+            for r, folder in zip(trained, folders, strict=True) for e in evaluated if e["policy"] == str(folder)]
+    summary = routing_summary
 
     sums = []
     for m, k in settings:

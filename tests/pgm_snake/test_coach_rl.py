@@ -225,3 +225,14 @@ def test_dcrls_coaches_with_k_zero_are_disbc_and_a_short_dcrl_run_alternates(tmp
         coaches.set_action([0.1, 0.0])
     r = train(small(method="dcrl", episodes=4, eval_every=4, eval_seeds=1, eval_needed=1, max_steps=6), tmp_path / "dcrl")
     assert [row["coached"] for row in r.curve] == [1, 0, 1, 0]
+
+
+def test_trained_policies_are_evaluated_on_another_scene(tmp_path):
+    from pgm_snake.rl.experiment import evaluate_policies, routing_summary
+
+    train(small(), tmp_path / "run")
+    rows = evaluate_policies([tmp_path / "run"], "peg-array", 2, seconds=2.0)
+    assert [r["eval_seed"] for r in rows] == [0, 1] and all(r["policy"] == str(tmp_path / "run") for r in rows)
+    assert all(isinstance(r["success"], bool) and r["collisions"] >= 0 for r in rows)
+    s = routing_summary(rows)
+    assert s["runs"] == 2 and 0.0 <= s["success"] <= 1.0
