@@ -14,14 +14,26 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from pgm_snake.controllers import BayesianSettings, CoachController
 from pgm_snake.controllers.base import ControllerError
 from robots.sim import SnakeNavEnv
 
-__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env"]
+__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "realised_action"]
 
 SCHEDULES = ("always", "never", "alternate")
+
+
+def realised_action(before: np.ndarray, after: np.ndarray, increment: float) -> np.ndarray:
+    """The action index (0, 1, 2 per component: decrease, keep, increase) nearest to the executed
+    whole-body change ``after - before`` of ``(A, gamma)``, each step being ``increment`` rad.
+
+    >>> realised_action(np.array([0.5, 0.0]), np.array([0.53, -0.2]), 0.05).tolist()
+    [2, 0]
+    """
+    steps = np.clip(np.rint((after - before) / increment), -1, 1)
+    return (steps + 1).astype(np.int64)
 
 
 def make_nav_env(robot: str = "acm-r5", scene: str = "train-1", max_steps: int = 150, **kwargs: Any) -> gym.Env:
@@ -64,8 +76,12 @@ class CoachWrapper(gym.Wrapper):
         return obs, info
 
     def step(self, action: Any):
+        base = self.env.unwrapped
+        before = np.asarray(base.shape, dtype=float)
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["coached"] = self.coached
+        if self.coached:  # what the coach executed, on the agent's action grid
+            info["realised_action"] = realised_action(before, np.asarray(base.shape, dtype=float), base.increment)
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:

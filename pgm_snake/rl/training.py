@@ -27,6 +27,7 @@ from it.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -53,6 +54,8 @@ PER_LINK = ("dcrl", "dldc")
 
 #: the evaluation seeds are these plus 0..eval_seeds-1: never the training episodes' seeds
 EVAL_SEED_BASE = 100_000
+#: what a coached step credits as the action taken (TrainConfig.credit)
+CREDITS = ("agent", "realised")
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,9 @@ class TrainConfig:
     eval_streak: int = 3
     stop_at_convergence: bool = True
     checkpoint_every: int = 10
+    #: which action a coached step credits: the one the agent sampled ("agent"), or the coach's
+    #: realised whole-body increment, quantised to the action grid ("realised"; CCRL only)
+    credit: str = "agent"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -103,6 +109,10 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a finite number {'>=' if name in ('modulation', 'entropy') else '>'} {low}, got {v!r}")
         if not (0.0 < self.gamma <= 1.0):
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        if self.credit not in CREDITS:
+            raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
+        if self.credit == "realised" and (self.method != "ccrl" or self.coach_schedule == "never"):
+            raise ValueError("credit='realised' relabels CCRL's coached steps; it is for method 'ccrl' with a coach")
 
     @property
     def coach_schedule(self) -> str:
@@ -236,7 +246,14 @@ def _complete(folder: Path, config: TrainConfig) -> bool:
         saved = json.loads((folder / "config.json").read_text())
     except (OSError, ValueError):
         return False
-    return bool(saved.get("complete")) and {k: v for k, v in saved.items() if k in asdict(config)} == asdict(config)
+    return bool(saved.get("complete")) and _same_config(saved, config)
+
+
+def _same_config(saved: dict[str, Any], config: TrainConfig) -> bool:
+    """Whether a saved run's config is ``config``; a field the run predates counts as its default."""
+    want = asdict(config)
+    fields = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
+    return {k: saved.get(k, fields[k]) for k in want} == want
 
 
 def _resume_state(folder: Path, config: TrainConfig) -> dict[str, Any] | None:
@@ -248,8 +265,7 @@ def _resume_state(folder: Path, config: TrainConfig) -> dict[str, Any] | None:
         return None
     if not (folder / "checkpoint.zip").is_file() or saved.get("complete"):
         return None
-    mine = {k: v for k, v in saved.items() if k in asdict(config)}
-    if mine != asdict(config):
+    if not _same_config(saved, config):
         return None
     return state
 
@@ -305,9 +321,16 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             super().__init__()
             self.ret, self.steps = 0.0, 0
             self.stop = False
+            self.relabelled = 0  # coached steps whose credited action differs from the sampled one
 
         def _on_step(self) -> bool:
             info = self.locals["infos"][0]
+            if config.credit == "realised" and info.get("coached") and "realised_action" in info:
+                # SB3 adds this very array to the rollout buffer after the callback; A2C's loss
+                # evaluates the buffer's actions, so the coached step credits what was executed
+                taken = self.locals["actions"]
+                self.relabelled += int(np.any(taken[0] != info["realised_action"]))
+                taken[0] = info["realised_action"]
             self.ret += float(self.locals["rewards"][0])
             self.steps += 1
             if not self.locals["dones"][0]:
@@ -330,10 +353,11 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             return not (self.stop or n >= config.episodes)
 
     interrupted = False
+    counter = Episodes()
     try:
         with interruptible():
             if len(curve) < config.episodes and not (config.stop_at_convergence and _converged_at(evaluations, config)):
-                model.learn(total_timesteps=10**12, callback=Episodes(), reset_num_timesteps=False)
+                model.learn(total_timesteps=10**12, callback=counter, reset_num_timesteps=False)
     except RunInterrupted:
         interrupted = True
         _save_checkpoint(folder, model, snapshot())
@@ -351,6 +375,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         metrics = {"method": config.method, "seed": config.seed, "episodes": len(curve), "converged_at": converged,
                    "converged": converged is not None, "minutes": round(seconds / 60, 3), "timesteps": int(model.num_timesteps),
                    "coached_episodes": sum(r["coached"] for r in curve),
+                   "relabelled_steps": counter.relabelled,  # credit="realised": coached steps credited otherwise (this session)
                    "success_rate_last_20": float(np.mean([r["success"] for r in curve[-20:]])) if curve else 0.0}
         write_text_atomic(folder / "metrics.json", json.dumps(metrics, indent=1))
         if not interrupted:

@@ -236,3 +236,25 @@ def test_trained_policies_are_evaluated_on_another_scene(tmp_path):
     assert all(isinstance(r["success"], bool) and r["collisions"] >= 0 for r in rows)
     s = routing_summary(rows)
     assert s["runs"] == 2 and 0.0 <= s["success"] <= 1.0
+
+
+def test_coached_steps_report_the_realised_action_and_can_be_credited_with_it(tmp_path):
+    from pgm_snake.rl.coach import realised_action
+
+    env = CoachWrapper(make_nav_env("jaw-i", "train-2", 20), schedule="always", settings=BayesianSettings(particles=30))
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        before = np.asarray(base.shape, dtype=float)
+        _, _, _, _, info = env.step(np.array([2, 1]))
+        assert info["coached"]
+        np.testing.assert_array_equal(info["realised_action"], realised_action(before, np.asarray(base.shape), base.increment))
+    finally:
+        env.close()
+    r = train(small(credit="realised", episodes=2, eval_every=2, checkpoint_every=2), tmp_path / "run")
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert r.episodes == 2 and m["relabelled_steps"] > 0  # the coach's correction differs from the sampled action
+    with pytest.raises(ValueError, match="credit='realised' relabels CCRL"):
+        TrainConfig(method="mfrl", credit="realised")
+    with pytest.raises(ValueError, match="credit must be one of"):
+        TrainConfig(credit="coach")
