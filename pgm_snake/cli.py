@@ -206,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--schedule", choices=["always", "alternate"], default=None,
                    help="CCRL, DCRL: coach every episode, or every other one (default alternate, Sections 6.3.2, 7.3.3)")
     p.add_argument("--particles", type=_positive(int), default=100, help="the coach filter's particles (default 100)")
+    p.add_argument("--credit", choices=["agent", "realised"], default="agent",
+                   help="CCRL: credit a coached step with the agent's sampled action (default) or the coach's realised increment")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
     p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
     p.add_argument("--keep-going", action="store_true", help="train the whole budget, not only until convergence")
@@ -681,7 +683,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.method not in ("ccrl", "dcrl") and args.schedule is not None:
         raise ValueError(f"--schedule is CCRL's and DCRL's: {args.method.upper()} never coaches")
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
-                         modulation=args.modulation, schedule=args.schedule, particles=args.particles, hidden=args.hidden,
+                         modulation=args.modulation, schedule=args.schedule, credit=args.credit, particles=args.particles,
+                         hidden=args.hidden,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going)
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}"))
     result = train(config, out, progress=not args.no_progress, resume=not args.fresh)
