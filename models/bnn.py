@@ -28,7 +28,6 @@ True
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -36,17 +35,18 @@ from typing import Any
 import torch
 from torch import nn
 
+from models.densities import normal_log_prob
+
 __all__ = ["DropoutNet", "FitResult", "fit", "score", "coverage_curve", "VARIANTS", "gaussian_log_lik"]
 
 VARIANTS = ("dropout", "pyro")
 Moments = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
-_LOG_2PI = math.log(2 * math.pi)
 
 
 def gaussian_log_lik(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> torch.Tensor:
-    """Per-sample ``log N(y; mean, diag std^2)``, summed over the last axis."""
-    z = (y - mean) / std
-    return (-0.5 * z * z - torch.log(std) - 0.5 * _LOG_2PI).sum(-1)
+    """Per-sample ``log N(y; mean, diag std^2)``, summed over the last axis (the toolkit's one
+    Gaussian, :func:`models.densities.normal_log_prob`)."""
+    return normal_log_prob(y, mean, std).sum(-1)
 
 
 class _Standard(nn.Module):
