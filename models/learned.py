@@ -87,6 +87,8 @@ class MomentTable:
                              f"got {tuple(self.mean.shape)} and {tuple(self.log_std.shape)}")
         if not (torch.isfinite(self.mean).all() and torch.isfinite(self.log_std).all()):
             raise ValueError("the moment table holds non-finite values")
+        stacked = torch.cat([self.mean, self.log_std])  # what grid_sample reads, made once
+        object.__setattr__(self, "_stacked", stacked.unsqueeze(1) if len(self.low) == 1 else stacked)
 
     @property
     def in_dim(self) -> int:
@@ -127,9 +129,8 @@ class MomentTable:
         lo = torch.as_tensor(self.low, dtype=flat.dtype, device=flat.device)
         hi = torch.as_tensor(self.high, dtype=flat.dtype, device=flat.device)
         u = 2.0 * (flat - lo) / (hi - lo) - 1.0  # the box as [-1, 1] (align_corners: the end nodes)
-        table = torch.cat([self.mean, self.log_std]).to(device=flat.device, dtype=flat.dtype)
-        if self.in_dim == 1:
-            table = table.unsqueeze(1)  # [C, 1, G]: the one input along the width
+        table = self._stacked.to(device=flat.device, dtype=flat.dtype)  # a no-op on the table's own device and dtype
+        if self.in_dim == 1:  # [C, 1, G]: the one input along the width
             where = torch.stack([u[:, 0], torch.zeros_like(u[:, 0])], -1)
         else:
             where = u.flip(-1)  # grid_sample reads (width, height): input 1 along the width, input 0 down
@@ -192,6 +193,11 @@ def _learned_field() -> Any:
     return field(default=None, metadata={"numeric": False})
 
 
+def _check_kind(owner: str, density: Any, kind: str) -> None:
+    if not isinstance(density, LearnedGaussian) or density.kind != kind:
+        raise ValueError(f"{owner} takes a learned {kind} density, got {density!r}")
+
+
 @dataclass(frozen=True)
 class LearnedObservation(ParameterSet):
     """The observation ``p(q^l | x^l)`` from a learned density, link by link: a drop-in for
@@ -203,8 +209,7 @@ class LearnedObservation(ParameterSet):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not isinstance(self.density, LearnedGaussian) or self.density.kind != "observation":
-            raise ValueError(f"LearnedObservation takes a learned observation density, got {self.density!r}")
+        _check_kind("LearnedObservation", self.density, "observation")
 
     def log_prob(self, q: torch.Tensor, x: torch.Tensor, event_dims: int = 2) -> torch.Tensor:
         lp = self.density.log_prob(q, x)  # summed over the components
@@ -222,8 +227,7 @@ class LearnedCoupling(ParameterSet):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not isinstance(self.density, LearnedGaussian) or self.density.kind != "inter-link":
-            raise ValueError(f"LearnedCoupling takes a learned inter-link density, got {self.density!r}")
+        _check_kind("LearnedCoupling", self.density, "inter-link")
 
     def moments(self, x_i: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.density.moments(x_i)

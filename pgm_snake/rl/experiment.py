@@ -170,12 +170,12 @@ def routing_experiment(settings: tuple[tuple[str, float], ...] = (("ccrl", 1.0),
     rows = [{"method": r["method"], "modulation": r["modulation"], "training_seed": r["seed"],
              "converged": r["converged_at"] is not None, **e}
             for r, folder in zip(trained, folders, strict=True) for e in evaluated if e["policy"] == str(folder)]
-    summary = routing_summary
 
     sums = []
     for m, k in settings:
         mine = [x for x in rows if x["method"] == m and x["modulation"] == k]
-        sums.append({"method": m, "modulation": k, "all": summary(mine), "converged": summary([x for x in mine if x["converged"]]),
+        sums.append({"method": m, "modulation": k, "all": routing_summary(mine),
+                     "converged": routing_summary([x for x in mine if x["converged"]]),
                      "policies": training_seeds, "converged_policies": sum(1 for x in trained if x["method"] == m
                                                                            and x["modulation"] == k and x["converged_at"] is not None)})
     f = lambda v, d=1: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
