@@ -35,7 +35,7 @@ from inference.decoupled import MNSF
 from inference.distributed import DistributedFilter, message_scheme_for
 from inference.factor_terms import FactorProposal, FactorTerm, StateLayout, sample_from
 from inference.sis import JointStateFilter, WeightTerm
-from inference.terms import InputInfluence, Measurement
+from inference.terms import MEASUREMENT_DENSITIES, InputInfluence, Measurement
 from models.dbn import DBN, TemporalModel
 from models.densities import (
     DENSITY_PARAMETERS,
@@ -50,6 +50,7 @@ from models.densities import (
 )
 from models.errors import FamilyError, GraphError
 from models.factors import Factor, _literal_time
+from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry
 from models.learned import LearnedCoupling, LearnedObservation
 from models.parameters import ParameterSet
@@ -393,8 +394,8 @@ def _layout(model: DBN, roles: ModelRoles, fs: SliceFactors, geometry: SnakeGeom
 def _observation_shape(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout) -> tuple[int, ...] | None:
     if fs.observation is None:
         return None
-    if fs.observation.form == "toolkit":  # the snake measurements observe the state's own shape
-        return (layout.links, layout.dim)
+    if fs.observation.form == "toolkit":  # the snake measurements observe the state's own shape, an image model an image
+        return tuple(getattr(fs.observation.density, "observation_shape", (layout.links, layout.dim)))
     plate = model.variables[roles.observation].plate  # type: ignore[index]
     event = fs.observation.event_shape or ()
     return ((model.plates[plate],) if plate else ()) + tuple(event)
@@ -649,7 +650,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         text = f"p({q}[t+1] | {x}[t+1])"
         if "observation" in densities:
             given("observation", text)
-        elif isinstance(f.density, (GaussianObservation, BhattacharyyaMeasurement, LearnedObservation)):
+        elif isinstance(f.density, MEASUREMENT_DENSITIES):
             terms.append(WeightTerm(f"measurement {text}", Measurement(f.density)))
             described.append(f"measurement {text} {f.density.label}")
         else:
@@ -687,7 +688,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     dyn = need(fs.dynamics, (ModulatedRandomWalk,) if act is not None else (RandomWalk, ReflectedRandomWalk), "transition")
     if fs.proposal is not None:
         raise CompileError("the distributed backend's proposal is each link's dynamics; drop the proposal or use sis")
-    obs = need(fs.observation, (GaussianObservation, LearnedObservation), "observation")
+    obs = need(fs.observation, (GaussianObservation, LearnedObservation, ImageObservation), "observation")
     inp = None
     for f in fs.inputs:
         inp = need(f, SnakeInput, "environmental input")
@@ -697,7 +698,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     if len(couplings) + len(learned_lines) > 1:
         raise CompileError(f"the distributed backend takes one inter-link likelihood; {model.name} has "
                            f"{len(couplings) + len(learned_lines)} ({', '.join(f.describe() for f in fs.lines)})")
-    learned = {"observation_density": obs if isinstance(obs, LearnedObservation) else None,
+    learned = {"observation_density": obs if isinstance(obs, (LearnedObservation, ImageObservation)) else None,
                "coupling_density": next(iter(learned_lines.values()), None)}
     if any(v is not None for v in learned.values()) and workers != "batched":
         raise CompileError(f"learned densities run in the batched distributed filter; workers={workers!r} evaluates the "
@@ -745,5 +746,5 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
         described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)")
     if fs.observation is not None:
         described.append(f"observation p({roles.observation}[t] | {x}[t]) "
-                         + (f"learned {obs.density.name}" if isinstance(obs, LearnedObservation) else "(5.2.3)"))
+                         + (f"learned {obs.density.name}" if isinstance(obs, (LearnedObservation, ImageObservation)) else "(5.2.3)"))
     return f, described

@@ -49,6 +49,7 @@ from models.densities import (
     near_predicted_obstacles,
     repulsion_log_factor,
 )
+from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
 from models.learned import LearnedCoupling, LearnedObservation
 
@@ -205,8 +206,9 @@ class DistributedFilter:
         self._send = torch.tensor([j for _, j in pairs], dtype=torch.long, device=device)
         self.proposal, self.sigma_o, self.sigma_c, self.coupling = proposal, sigma_o, sigma_c, coupling
         # learned densities (models.learned) in place of the Gaussian observation / inter-link likelihood
-        if observation_density is not None and not isinstance(observation_density, LearnedObservation):
-            raise ValueError(f"observation_density must be a models.learned.LearnedObservation, got {type(observation_density).__name__}")
+        if observation_density is not None and not isinstance(observation_density, (LearnedObservation, ImageObservation)):
+            raise ValueError(f"observation_density must be a models.learned.LearnedObservation or a models.image_density."
+                             f"ImageObservation, got {type(observation_density).__name__}")
         if coupling_density is not None and not isinstance(coupling_density, LearnedCoupling):
             raise ValueError(f"coupling_density must be a models.learned.LearnedCoupling, got {type(coupling_density).__name__}")
         self.observation_density, self.coupling_density = observation_density, coupling_density
@@ -392,7 +394,12 @@ class DistributedFilter:
         x_new = x_old + self._randn((self.n, self.D)) * torch.as_tensor(self.proposal.sigma, dtype=self.dtype, device=self.device)
         if hasattr(self.proposal, "fold"):  # a reflected random walk: kept inside its box
             x_new = self.proposal.fold(x_new)
-        if observation is not None:
+        if observation is not None and isinstance(self.observation_density, ImageObservation):
+            q = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
+            if tuple(q.shape) != self.observation_density.observation_shape:
+                raise ValueError(f"observation must be an image {list(self.observation_density.observation_shape)}, got {list(q.shape)}")
+            obs_lp = self.observation_density.link_log_prob(q, x_new)  # [L, N]; zeros for a frame the model flags
+        elif observation is not None:
             q = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
             if q.shape != (self.L, self.D):
                 raise ValueError(f"observation must be [{self.L}, {self.D}], got {tuple(q.shape)}")

@@ -19,6 +19,7 @@ from models.densities import (
     near_predicted_obstacles,
     obstacle_repulsion_xy,
 )
+from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry, link_centres, predicted_pose, travel_heading
 from models.learned import LearnedObservation
 
@@ -99,15 +100,20 @@ class InputInfluence:
         return out
 
 
+#: the observation densities a Measurement term evaluates
+MEASUREMENT_DENSITIES = (GaussianObservation, BhattacharyyaMeasurement, LearnedObservation, ImageObservation)
+
+
 class Measurement:
     """``p(Q_t | X)``: the snake observation density the model carries, the Bhattacharyya
-    likelihood (3.15), the Gaussian (5.2.3) or a learned one (:mod:`models.learned`); a missing
-    observation contributes nothing."""
+    likelihood (3.15), the Gaussian (5.2.3), a learned one (:mod:`models.learned`) or an image
+    model's (:mod:`models.image_density`, the observation then an image); a missing observation
+    contributes nothing."""
 
-    def __init__(self, density: GaussianObservation | BhattacharyyaMeasurement | LearnedObservation):
-        if not isinstance(density, (GaussianObservation, BhattacharyyaMeasurement, LearnedObservation)):
-            raise TypeError(f"Measurement takes a GaussianObservation, a BhattacharyyaMeasurement or a LearnedObservation, "
-                            f"got {type(density).__name__}")
+    def __init__(self, density: GaussianObservation | BhattacharyyaMeasurement | LearnedObservation | ImageObservation):
+        if not isinstance(density, MEASUREMENT_DENSITIES):
+            raise TypeError(f"Measurement takes a GaussianObservation, a BhattacharyyaMeasurement, a LearnedObservation or an "
+                            f"ImageObservation, got {type(density).__name__}")
         self.density = density
         self.kind = {GaussianObservation: "gaussian", BhattacharyyaMeasurement: "bhattacharyya"}.get(type(density), "learned")
         self.sigma_m = getattr(density, "sigma_m", None)

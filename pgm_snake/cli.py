@@ -248,21 +248,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=_positive(float), default=None, help="simulated time per trial (default: the scene's)")
     p.add_argument("--explore", type=_non_negative, default=0.15,
                    help="std (rad) of the perturbation of the executed shapes, so the data cover the state space (default 0.15; 0: none)")
+    p.add_argument("--images", nargs="+", choices=["lidar", "camera"], default=[],
+                   help="also record these sensor images at every update (the image observation model's data; "
+                        "the camera needs an OpenGL backend)")
     p.add_argument("--out", required=True, help="the data folder, e.g. data/train-2")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     from models.learned import LEARNED_KINDS
+    from pgm_snake.learned_densities import FIT_KINDS
 
     p = sub.add_parser("fit-density", help="train a learned density (MC dropout or a Pyro BNN) on collected data",
                        description="Kinds: " + "; ".join(f"{k}: {v['what']}" for k, v in LEARNED_KINDS.items())
+                                   + "; image-observation: the shape read off a sensor image by a convolutional BNN (4.2.4; "
+                                     "data collected with --images)"
                                    + ". Writes moments.pt, network.pt, curve.csv, learning_curve.png, calibration.png and "
                                      "manifest.json (with held-out scores beside the analytic stand-in's).")
-    p.add_argument("kind", choices=sorted(LEARNED_KINDS), metavar="KIND", help=", ".join(sorted(LEARNED_KINDS)))
+    p.add_argument("kind", choices=sorted(FIT_KINDS), metavar="KIND", help=", ".join(sorted(FIT_KINDS)))
     p.add_argument("--data", required=True, help="a folder pgm-snake collect wrote")
     p.add_argument("--out", required=True, help="the density's folder, e.g. densities/mine/observation")
     p.add_argument("--variant", choices=["dropout", "pyro"], default="dropout", help="MC dropout (default) or a Pyro BNN (SVI)")
     p.add_argument("--hidden", type=_positive(int), default=256, help="units in each of the two hidden layers (default 256, as the thesis)")
-    p.add_argument("--epochs", type=_positive(int), default=40, help="training epochs per candidate (default 40)")
+    p.add_argument("--epochs", type=_positive(int), default=None,
+                   help="training epochs per candidate (default 40; image-observation 15)")
+    p.add_argument("--image", choices=["lidar", "camera"], default="lidar", help="image-observation: which sensor image (default lidar)")
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
@@ -660,7 +668,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
     _check_scene(args.scene)
     m = collect(args.scene, args.trials, args.out, controller=args.controller, robot=args.robot, seconds=args.seconds,
-                first_seed=args.first_seed, progress=not args.no_progress, explore=args.explore)
+                first_seed=args.first_seed, progress=not args.no_progress, explore=args.explore, images=tuple(args.images))
     print(f"{len(m['trials'])} trials of {args.controller} on {args.scene} ({m['samples']} updates) in {args.out}/")
     return 0
 
@@ -668,12 +676,14 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 def _cmd_fit_density(args: argparse.Namespace) -> int:
     from pgm_snake.learned_densities import fit_density
 
+    extra = {"image": args.image} if args.kind == "image-observation" else {}
     m = fit_density(args.kind, args.data, args.out, args.variant, hidden=(args.hidden, args.hidden), epochs=args.epochs,
-                    seed=args.seed, progress=not args.no_progress)
+                    seed=args.seed, progress=not args.no_progress, **extra)
     s = m["scores"]
     print(f"{args.kind} ({args.variant}): held-out log-likelihood {s['learned']['log_lik']:.3f} per sample against the "
           f"analytic stand-in's {s['analytic']['log_lik']:.3f}; 95 % intervals cover {100 * s['learned']['coverage_95']:.1f} %")
-    print(f"wrote {args.out}/: manifest.json moments.pt network.pt curve.csv learning_curve.png calibration.png")
+    files = "image-model.pt" if args.kind == "image-observation" else "moments.pt network.pt"
+    print(f"wrote {args.out}/: manifest.json {files} curve.csv learning_curve.png calibration.png")
     return 0
 
 

@@ -10,7 +10,10 @@ filter update (``update_period``, 0.1 s), what the learned densities condition o
   the first fit);
 - ``link_poses`` ``[T, J + 1, 3]``, and per link the nearest obstacle's gap (m, from its edge) and
   bearing relative to the link's heading (rad): ``obstacle_gap``, ``obstacle_bearing``
-  ``[T, J + 1]`` (the relative pose of Fig. 4.5; inf and 0 without obstacles).
+  ``[T, J + 1]`` (the relative pose of Fig. 4.5; inf and 0 without obstacles);
+- with ``images``, the sensor images at the update, ``image_lidar`` / ``image_camera``
+  ``[T, H, W, 3]`` uint8 (Section 2.1; the camera needs an OpenGL backend), the input of the
+  image observation model (:mod:`models.image_density`).
 
 Each trial is one ``trial-NNN.npz`` written atomically; ``manifest.json`` (scene, robot,
 controller, seeds, sample counts, files) is rewritten after each trial, so an interrupted
@@ -35,12 +38,15 @@ from pgm_snake.controllers.shape import ShapeFitter
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.runs import check_output_folder, scene_label
 
-__all__ = ["collect", "load_trials", "density_pairs", "DataError", "is_training_scene", "read_manifest"]
+__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "DataError", "is_training_scene", "read_manifest",
+           "IMAGES"]
 
 _MANIFEST = "manifest.json"
 FORMAT = "pgm-snake density data 1"
 #: the time constant (s) of the exploration's perturbation of the executed shape
 EXPLORE_TAU = 1.0
+#: the sensor images a collection can record (:class:`robots.sim.SensorConfig`'s ``images``)
+IMAGES = ("lidar", "camera")
 
 
 class DataError(ValueError):
@@ -102,7 +108,8 @@ class _Recorder:
             self.rows.append({"time": np.array(observation.time), "commanded": self._executed.copy(),
                               "observed": np.full_like(self._executed, np.nan) if q is None else np.asarray(q, dtype=float),
                               "link_poses": np.asarray(observation.link_poses, dtype=float), "obstacle_gap": gap,
-                              "obstacle_bearing": bearing})
+                              "obstacle_bearing": bearing,
+                              **{f"image_{k}": np.asarray(v, dtype=np.uint8) for k, v in observation.images.items()}})
         out = self.controller.act(observation)
         self._executed = np.array(self.controller.shape, dtype=float, copy=True)
         return out
@@ -145,30 +152,42 @@ def read_manifest(folder: str | Path) -> dict[str, Any]:
 
 def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc", robot: str = "acm-r5",
             seconds: float | None = None, first_seed: int = 0, particles: int | None = None, progress: bool = True,
-            explore: float = 0.15, allow_any_scene: bool = False) -> dict[str, Any]:
+            explore: float = 0.15, allow_any_scene: bool = False, images: tuple[str, ...] = ()) -> dict[str, Any]:
     """Collect ``trials`` rollouts (seeds ``first_seed ..``) of ``controller`` on the training scene
     ``scene`` into ``out``; returns the manifest. ``explore`` (rad) perturbs the executed shapes
     (:class:`_Recorder`; 0: the controller's own). A folder that already holds some of these trials
-    (same scene, robot, controller and exploration) is resumed."""
+    (same scene, robot, controller and exploration) is resumed. ``images`` (any of ``"lidar"``,
+    ``"camera"``) also records those sensor images at every update."""
     from pgm_snake.controllers import make_controller
     from pgm_snake.loop import run_loop
-    from robots.sim import SnakeSim
+    from robots.sim import SensorConfig, SnakeSim
 
     if not (isinstance(trials, int) and trials >= 1):
         raise DataError(f"trials must be a positive whole number, got {trials!r}")
     if not (isinstance(explore, (int, float)) and math.isfinite(explore) and explore >= 0):
         raise DataError(f"explore must be a non-negative number (rad), got {explore!r}")
+    images = tuple(dict.fromkeys(images))
+    unknown = [i for i in images if i not in IMAGES]
+    if unknown:
+        raise DataError(f"unknown image {', '.join(map(repr, unknown))}; the simulation gives {', '.join(IMAGES)}")
+    if "camera" in images:
+        from robots.sim.rendering import rendering_available
+
+        ok, why = rendering_available()
+        if not ok:
+            raise DataError(f"the camera images need an OpenGL backend: {why}")
     if not allow_any_scene and not is_training_scene(scene):
         raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
                         f"train-pegs, train-coach), never on the scenes the tables report")
     folder = Path(out)
     setup = {"scene": str(scene), "robot": robot, "controller": controller, "seconds": seconds, "particles": particles,
-             "explore": float(explore)}
+             "explore": float(explore), "images": list(images)}
     done: dict[str, Any] = {}
     if (folder / _MANIFEST).is_file():
         old = read_manifest(folder)
-        if {k: old.get(k) for k in setup} != setup:
-            raise DataError(f"{folder} holds data of another collection ({ {k: old.get(k) for k in setup} }); choose another --out")
+        before = {k: old.get(k, [] if k == "images" else None) for k in setup}  # older manifests recorded no images
+        if before != setup:
+            raise DataError(f"{folder} holds data of another collection ({before}); choose another --out")
         done = {t["file"]: t for t in old["trials"] if (folder / t["file"]).is_file()}
     else:
         check_output_folder(folder)
@@ -178,7 +197,8 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
                                            "link_poses": "[T, J+1, 3] x, y (m), yaw (rad)",
                                            "obstacle_gap": "[T, J+1] nearest obstacle's gap (m)",
                                            "obstacle_bearing": "[T, J+1] its bearing from the link's heading (rad)",
-                                           "time": "[T] s"}}
+                                           "time": "[T] s",
+                                           **{f"image_{k}": "[T, H, W, 3] uint8 sensor image" for k in images}}}
     bar = tqdm(range(first_seed, first_seed + trials), disable=not progress, desc=f"collect {scene_label(scene)}", unit="trial")
     for seed in bar:
         name = f"trial-{seed:03d}.npz"
@@ -186,7 +206,7 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
             continue
         ctl = make_controller(controller, particles=particles, seed=seed)
         rec = _Recorder(ctl, getattr(getattr(ctl, "settings", None), "update_period", 0.1), explore, seed)
-        sim = SnakeSim(robot, scene, seed=seed)
+        sim = SnakeSim(robot, scene, seed=seed, sensors=SensorConfig(images=images)) if images else SnakeSim(robot, scene, seed=seed)
         try:
             run_loop(sim, rec, float(seconds or sim.scene.duration), reset_seed=seed)
         finally:
@@ -235,3 +255,17 @@ def density_pairs(trial: dict[str, np.ndarray], kind: str) -> tuple[np.ndarray, 
         return x.reshape(-1, 2), q.reshape(-1, 2)
     a, b = q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2)
     return np.concatenate([a, b]), np.concatenate([b, a])
+
+
+def image_pairs(trial: dict[str, np.ndarray], image: str = "lidar") -> tuple[np.ndarray, np.ndarray]:
+    """``(images [M, H, W, 3] uint8, shapes [M, J, 2])`` of one trial: each update's sensor image
+    and the shape the robot executed (the image observation model's input and output, Section
+    4.2.4). A trial collected without ``image`` is refused by name."""
+    key = f"image_{image}"
+    if key not in trial:
+        if "commanded" not in trial:
+            return np.zeros((0, 1, 1, 3), dtype=np.uint8), np.zeros((0, 1, 2))
+        raise DataError(f"the data hold no {image} images (collected without --images {image})")
+    x = trial["commanded"]
+    ok = np.isfinite(x).all(axis=(1, 2))
+    return trial[key][ok], x[ok]

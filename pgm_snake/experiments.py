@@ -118,6 +118,18 @@ def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
     return out
 
 
+def with_images(sensors: Any, images: tuple[str, ...]) -> Any:
+    """``sensors`` (a :class:`robots.sim.SensorConfig` or None) with ``images`` added."""
+    if not images:
+        return sensors
+    from dataclasses import replace
+
+    from robots.sim import SensorConfig
+
+    base = sensors if sensors is not None else SensorConfig()
+    return replace(base, images=tuple(dict.fromkeys((*base.images, *images))))
+
+
 def run_in_simulation(spec: RunSpec, out: str | Path | None = None, progress: bool = False, sensors=None,
                       controller=None, on_step=None) -> dict[str, Any]:
     """Run ``spec`` and return its metrics (the simulation's, the loop's and the controller's);
@@ -138,12 +150,12 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
     from robots.sim.metrics import compute_metrics
 
     folder = open_run_folder(out, {"controller": spec.controller, **asdict(spec)}) if out is not None else None
-    sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=sensors)
+    if controller is None:
+        controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
+                                     **spec.settings)
+    sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ())))
     try:
         seconds = float(spec.seconds or sim.scene.duration)
-        if controller is None:
-            controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
-                                         **spec.settings)
         if spec.hide_obstacles:
             controller = ObstaclesHidden(controller)
         stats = LoopStats()

@@ -14,8 +14,11 @@ that chooses the hyperparameters. The density's folder holds
   the chosen hyperparameters, and the held-out scores of the learned density beside its
   analytic stand-in's (``GaussianObservation``, ``GaussianCoupling``) on the same test samples.
 
-A *density set* is a folder with one subfolder per kind (``observation/``, ``inter-link/``), or
-one density's folder; ``"thesis"`` names the set that ships with the package
+The image observation model (``"image-observation"``, :mod:`models.image_density`) is fitted by
+:func:`pgm_snake.image_fit.fit_image_density`, which :func:`fit_density` calls for that kind.
+
+A *density set* is a folder with one subfolder per kind (``observation/``, ``inter-link/``,
+``image-observation/``), or one density's folder; ``"thesis"`` names the set that ships with the package
 (:data:`THESIS_SET`). :func:`attach_learned` puts a set's densities on a model in place of its
 observation density and the potentials on its state's lines, so every backend compiles them.
 """
@@ -32,6 +35,7 @@ import numpy as np
 import torch
 
 from models.dbn import DBN
+from models.image_density import IMAGE_KIND, ImageGaussian, ImageObservation, load_image_density
 from models.learned import (
     LEARNED_KINDS,
     DensityFileError,
@@ -46,14 +50,16 @@ from pgm_snake.density_data import DataError, density_pairs, load_trials, read_m
 from pgm_snake.files import write_bytes_atomic
 from pgm_snake.runs import check_output_folder
 
-__all__ = ["fit_density", "load_density_set", "attach_learned", "THESIS_SET", "split_trials", "analytic_moments",
+__all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "attach_learned", "THESIS_SET", "split_trials", "analytic_moments",
            "DensitySet", "describe_set", "density_report"]
 
 #: the learned densities that ship with the package (``--densities thesis``): small networks trained
 #: on the training scenes (``bench/learned_densities.py`` remakes them; their manifests say how)
 THESIS_SET = Path(__file__).parent / "data" / "densities" / "thesis"
 
-DensitySet = dict[str, LearnedGaussian]
+DensitySet = dict[str, LearnedGaussian | ImageGaussian]
+#: every kind :func:`fit_density` trains
+FIT_KINDS = (*LEARNED_KINDS, IMAGE_KIND)
 
 
 def split_trials(n: int) -> tuple[list[int], list[int], list[int]]:
@@ -148,15 +154,24 @@ def _plots(curve: list[dict[str, float]], calibration: list[tuple[float, float]]
 
 
 def fit_density(kind: str, data: str | Path, out: str | Path, variant: str = "dropout", *, hidden: tuple[int, ...] = (256, 256),
-                epochs: int = 40, seed: int = 0, grid: int = 64, passes: int = 100, name: str | None = None,
+                epochs: int | None = None, seed: int = 0, grid: int = 64, passes: int | None = None, name: str | None = None,
                 progress: bool = True, **fit_options: Any) -> dict[str, Any]:
-    """Train the ``kind`` density on the collected ``data``, write it to ``out`` and return its manifest."""
+    """Train the ``kind`` density on the collected ``data``, write it to ``out`` and return its
+    manifest. ``epochs`` (default 40) and ``passes`` (MC passes, default 100) per candidate; for
+    ``"image-observation"`` :func:`pgm_snake.image_fit.fit_image_density` runs with these options
+    (``epochs`` default 15, ``passes`` 30; ``grid`` does not apply)."""
     from tqdm import tqdm
 
     from models.bnn import coverage_curve, fit, score
 
+    if kind == IMAGE_KIND:
+        from pgm_snake.image_fit import fit_image_density
+
+        return fit_image_density(data, out, variant, hidden=hidden, seed=seed, name=name, progress=progress,
+                                 epochs=15 if epochs is None else epochs, passes=30 if passes is None else passes, **fit_options)
+    epochs, passes = (40 if epochs is None else epochs), (100 if passes is None else passes)
     if kind not in LEARNED_KINDS:
-        raise DataError(f"unknown density kind {kind!r}; the toolkit learns: {', '.join(LEARNED_KINDS)}")
+        raise DataError(f"unknown density kind {kind!r}; the toolkit learns: {', '.join(FIT_KINDS)}")
     if not (isinstance(grid, int) and grid >= 2):
         raise DataError(f"grid must be a whole number of at least 2 nodes per input, got {grid!r}")
     folder = check_output_folder(out)
@@ -222,16 +237,31 @@ def load_density_set(spec: str | Path | Mapping[str, LearnedGaussian]) -> Densit
         if not path.is_dir():
             raise DensityFileError(f"no learned densities at {spec!r}: give 'thesis' or a folder that pgm-snake fit-density wrote")
         if (path / "manifest.json").is_file():
-            d = load_density(path)
+            d = load_any_density(path)
             out = {d.kind: d}
         else:
-            out = {sub.name: load_density(sub) for sub in sorted(path.iterdir()) if (sub / "manifest.json").is_file()}
+            out = {sub.name: load_any_density(sub) for sub in sorted(path.iterdir()) if (sub / "manifest.json").is_file()}
             if not out:
                 raise DensityFileError(f"{path} holds no learned density (no manifest.json in it or in its subfolders)")
     for kind, d in out.items():
-        if not isinstance(d, LearnedGaussian) or d.kind != kind:
+        if not isinstance(d, (LearnedGaussian, ImageGaussian)) or d.kind != kind:
             raise DensityFileError(f"the density set's {kind!r} entry is a {getattr(d, 'kind', type(d).__name__)!r} density")
+    if "observation" in out and IMAGE_KIND in out:
+        raise DensityFileError("a density set holds one observation likelihood: an 'observation' or an 'image-observation' "
+                               "density, not both")
     return out
+
+
+def load_any_density(folder: str | Path) -> LearnedGaussian | ImageGaussian:
+    """A learned density of any kind, by its manifest's ``kind``."""
+    import json
+
+    man = Path(folder) / "manifest.json"
+    try:
+        kind = json.loads(man.read_text()).get("kind") if man.is_file() else None
+    except ValueError as err:
+        raise DensityFileError(f"{man} is not valid JSON: {err}") from None
+    return load_image_density(folder) if kind == IMAGE_KIND else load_density(folder)
 
 
 def attach_learned(model: DBN, densities: DensitySet) -> tuple[DBN, list[str]]:
@@ -243,8 +273,8 @@ def attach_learned(model: DBN, densities: DensitySet) -> tuple[DBN, list[str]]:
     roles = model_roles(out)
     done: list[str] = []
     for kind, d in densities.items():
-        fd = as_factor_density(d)
-        if kind == "observation":
+        fd = ImageObservation(d) if kind == IMAGE_KIND else as_factor_density(d)
+        if kind in ("observation", IMAGE_KIND):
             for f in [f for f in out.factors if f.kind == "density" and f.child is not None and f.child.name == roles.observation]:
                 out.density(f.text, fd)
                 done.append(f"{f.family}: learned {d.name}")
@@ -274,7 +304,7 @@ def density_report(folders: Mapping[str, str | Path]) -> str:
             "95 % interval coverage (learned) | (analytic) | inside the training range: coverage | share of test inputs inside |")
     rows = [head, "|" + "---|" * 10]
     for label, folder in folders.items():
-        m = load_density(folder).manifest
+        m = load_any_density(folder).manifest
         s = m["scores"]
         inside = s.get("learned_inside_range") or {}
         rows.append(f"| {label} | {m['variant']} | {m['data']['samples']['train']} | {m['data']['samples']['test']} | "

@@ -171,7 +171,28 @@ class BayesianController(GaitController):
         except DensityFileError as err:
             raise ControllerError(f"{self.name}: {err}") from None
         self.attached = [k for k, d in self.learned.items() if any(line.endswith(f"learned {d.name}") for line in done)]
-        return model, None if "observation" in self.attached else self.settings.measurement
+        replaced = "observation" in self.attached or "image-observation" in self.attached
+        return model, None if replaced else self.settings.measurement
+
+    @property
+    def sensor_images(self) -> tuple[str, ...]:
+        """The sensor images this controller reads (its image observation model's; () without one):
+        the simulation must be made with them (``SensorConfig(images=...)``)."""
+        d = (self.learned or {}).get("image-observation")
+        return (str(d.manifest.get("image", "lidar")),) if d is not None else ()
+
+    def _observation(self, observation: Observation) -> torch.Tensor | None:
+        """What the filter observes: the image for an image observation model, else the shape fitted
+        from the joint angles (None before the first fit)."""
+        if self.sensor_images:
+            name = self.sensor_images[0]
+            image = observation.images.get(name)
+            if image is None:
+                raise ControllerError(f"{self.name}: the image observation model reads the {name} images and the robot gives "
+                                      f"none (make the simulation with SensorConfig(images=({name!r},)))")
+            return torch.as_tensor(np.asarray(image), dtype=torch.float32)
+        q = self.fitter.shape()
+        return None if q is None else torch.as_tensor(q, dtype=torch.float32)
 
     def learned_out_of_range(self) -> dict[str, float]:
         """Per learned density, the share of its evaluations that fell outside its training range."""
@@ -230,8 +251,7 @@ class BayesianController(GaitController):
         if observation.time + 1e-9 < self._next_update:
             return
         self._next_update += self.settings.update_period
-        q = self.fitter.shape()
-        est = self._filter_step(None if q is None else torch.as_tensor(q, dtype=torch.float32), surroundings_from(observation))
+        est = self._filter_step(self._observation(observation), surroundings_from(observation))
         self.last_estimate = est
         self.updates += 1
         if "factor_spread" in est.info:
