@@ -7,8 +7,12 @@ on one core.
 2. A whole DisBC step (90 and 500 particles, 8 links, exact messages) with the learned observation
    and inter-link likelihood against the analytic ones, and a CenBC step (300 particles) with the
    learned observation against the Gaussian.
+3. The image observation model (Section 4.2.4) per frame: decoding a 128x128x3 LiDAR image and
+   weighing 500 particles x 8 links, for the shipped model (``thesis-image``) and, where
+   ``--image-full`` names one, the thesis-size model; and a DecBC step (300 particles) with it
+   against the Gaussian observation. Goal: under 5 ms per frame.
 
-    python bench/learned_densities.py [--densities thesis] [--repeats 200]
+    python bench/learned_densities.py [--densities thesis] [--repeats 200] [--image-full FOLDER]
 """
 
 from __future__ import annotations
@@ -29,7 +33,8 @@ from models.densities import GaussianObservation  # noqa: E402
 from models.kinematics import SnakeGeometry  # noqa: E402
 from models.learned import LearnedObservation  # noqa: E402
 from models.zoo import controller_model  # noqa: E402
-from pgm_snake.learned_densities import attach_learned, load_density_set  # noqa: E402
+from models.image_density import ImageObservation  # noqa: E402
+from pgm_snake.learned_densities import attach_learned, load_any_density, load_density_set  # noqa: E402
 
 
 def timed(fn, repeats: int) -> float:
@@ -43,12 +48,12 @@ def timed(fn, repeats: int) -> float:
     return 1000 * statistics.median(out)
 
 
-def filter_step_ms(model, backend: str, particles: int, repeats: int) -> float:
+def filter_step_ms(model, backend: str, particles: int, repeats: int, frames: list[torch.Tensor] | None = None) -> float:
     extra = {"messages": "exact"} if backend == "distributed" else {"geometry": SnakeGeometry(n_joints=8)}
     f = compile_filter(model, backend=backend, particles=particles, seed=0, **extra)
     f.init(Prior(torch.full((8, 2), 0.4), torch.full((8, 2), 0.05)))
     g = torch.Generator().manual_seed(0)
-    qs = [0.4 + 0.05 * torch.randn(8, 2, generator=g) for _ in range(16)]
+    qs = frames or [0.4 + 0.05 * torch.randn(8, 2, generator=g) for _ in range(16)]
     k = iter(range(10**9))
     return timed(lambda: f.step(qs[next(k) % 16], None), repeats)
 
@@ -57,6 +62,8 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--densities", default="thesis")
     ap.add_argument("--repeats", type=int, default=200)
+    ap.add_argument("--image-full", default="runs/densities/full-dropout/image-observation",
+                    help="a thesis-size image model to time beside the shipped one (skipped when missing)")
     a = ap.parse_args()
     torch.set_num_threads(1)
     learned = load_density_set(a.densities)
@@ -74,7 +81,42 @@ def main() -> int:
         t0 = filter_step_ms(base, backend, n, a.repeats // 4)
         t1 = filter_step_ms(with_learned, backend, n, a.repeats // 4)
         print(f"{name} step, {n} particles, 8 links: analytic {t0:.3f} ms, learned {t1:.3f} ms (ratio {t1 / t0:.2f})")
+    image_models = {"shipped (thesis-image)": load_density_set("thesis-image")["image-observation"]}
+    if Path(a.image_full).is_dir():
+        image_models["thesis size"] = load_any_density(a.image_full)
+    frames = lidar_frames(16)
+    for label, d in image_models.items():
+        obs = ImageObservation(d)
+        k = iter(range(10**9))
+        t_img = timed(lambda obs=obs: obs.log_prob(frames[next(k) % 16], x), a.repeats)
+        print(f"image observation, {label}, one frame + 500 particles x 8 links: {t_img:.3f} ms against the Gaussian's "
+              f"{t_gauss:.3f} ms (goal: under 5 ms per frame)")
+    base = controller_model("decbc", 8)
+    with_image, _ = attach_learned(base, {"image-observation": image_models["shipped (thesis-image)"]})
+    t0 = filter_step_ms(base, "decoupled", 300, a.repeats // 4)
+    t1 = filter_step_ms(with_image, "decoupled", 300, a.repeats // 4, frames)
+    print(f"decbc step, 300 particles, 8 links: Gaussian observation {t0:.3f} ms, image model {t1:.3f} ms (ratio {t1 / t0:.2f})")
     return 0
+
+
+def lidar_frames(n: int) -> list[torch.Tensor]:
+    """``n`` LiDAR images of the ACM-R5 crawling on the training scene train-2 (0.1 s apart)."""
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.loop import run_loop
+    from robots.sim import SensorConfig, SnakeSim
+
+    sim = SnakeSim("acm-r5", "train-2", seed=0, sensors=SensorConfig(images=("lidar",)))
+    out: list[torch.Tensor] = []
+
+    def keep(robot, step, obs):
+        if step % 10 == 0 and len(out) < n:
+            out.append(torch.as_tensor(obs.images["lidar"], dtype=torch.float32))
+
+    try:
+        run_loop(sim, make_controller("serpenoid"), 0.01 * 10 * n + 0.05, reset_seed=0, on_step=keep, stop_at_target=False)
+    finally:
+        sim.close()
+    return out
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Make the learned densities that ship with the package (``--densities thesis``) and their report.
+"""Make the learned densities that ship with the package (``--densities thesis``, ``thesis-image``)
+and their report.
 
 The protocol, fixed before any fit (issue 15): 25 trials of CenBC on the training scene
 ``train-2`` (seeds 0-24, exploration 0.15 rad), the trials split by :func:`split_trials` (test:
@@ -7,7 +8,13 @@ every score on the test trials. The dropout variant ships (moment tables and man
 networks stay in the work folder). Each step is skipped when its output exists, so the script
 resumes.
 
-    python bench/thesis_densities.py [--work runs/densities]
+The image observation model (``thesis-image``): the same 25 trials collected again with the
+LiDAR images (the same seeds give the same rollouts), both variants fitted at the thesis's size
+(256 features, two layers of 256) and reported; the set that ships holds a smaller dropout model
+(128 features, two layers of 128, narrower convolutions: 0.3 MB instead of 1.3 MB) beside the
+shipped inter-link likelihood.
+
+    python bench/thesis_densities.py [--work runs/densities] [--only image|tables]
 """
 
 from __future__ import annotations
@@ -22,19 +29,73 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pgm_snake.density_data import collect  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
-from pgm_snake.learned_densities import THESIS_SET, density_report, fit_density  # noqa: E402
+from pgm_snake.learned_densities import SHIPPED_SETS, THESIS_SET, density_report, fit_density  # noqa: E402
 
 KINDS, VARIANTS = ("observation", "inter-link"), ("dropout", "pyro")
 SHIPPED = ("manifest.json", "moments.pt", "curve.csv", "learning_curve.png", "calibration.png")
 COMMAND = "pgm-snake collect --scene train-2 --trials 25 --out WORK/train-2"
+IMAGE_COMMAND = "pgm-snake collect --scene train-2 --trials 25 --images lidar --out WORK/train-2-lidar"
+IMAGE_FILES = ("manifest.json", "image-model.pt", "curve.csv", "learning_curve.png", "calibration.png")
+#: the shipped image model's size (the thesis's is 256 features and two layers of 256)
+SMALL_IMAGE = {"features": 128, "hidden": (128, 128), "channels": (8, 16, 16, 16, 16)}
+
+
+def complete(folder: Path) -> bool:
+    return (folder / "manifest.json").is_file() and bool(json.loads((folder / "manifest.json").read_text()).get("complete"))
+
+
+def image_models(work: Path) -> dict[str, Path]:
+    """Collect the images, fit both variants at the thesis's size and the small shipped one, ship it."""
+    data = work / "train-2-lidar"
+    if not complete(data):
+        collect("train-2", 25, data, images=("lidar",))
+    rows = {}
+    for variant in VARIANTS:
+        out = work / f"full-{variant}" / "image-observation"
+        if not (out / "manifest.json").is_file():
+            fit_density("image-observation", data, out, variant, name=f"thesis-image-observation-{variant}")
+        rows[f"image-observation ({variant}, 256)"] = out
+    small = work / "small-dropout" / "image-observation"
+    if not (small / "manifest.json").is_file():
+        fit_density("image-observation", data, small, "dropout", name="thesis-image-observation", **SMALL_IMAGE)
+    rows["image-observation (dropout, 128: ships)"] = small
+    dst = SHIPPED_SETS["thesis-image"]
+    (dst / "image-observation").mkdir(parents=True, exist_ok=True)
+    for name in IMAGE_FILES:
+        shutil.copyfile(small / name, dst / "image-observation" / name)
+    m = json.loads((dst / "image-observation" / "manifest.json").read_text())
+    m["data"]["folder"] = IMAGE_COMMAND
+    m["shipped"] = "the small dropout model (bench/thesis_densities.py); the thesis-size models stay in its work folder"
+    write_text_atomic(dst / "image-observation" / "manifest.json", json.dumps(m, indent=2) + "\n")
+    shutil.copytree(THESIS_SET / "inter-link", dst / "inter-link", dirs_exist_ok=True)
+    return rows
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--work", default="runs/densities")
     ap.add_argument("--report", default=None, help="also write the scores table to this file")
+    ap.add_argument("--only", choices=["image", "tables"], default=None,
+                    help="only the image observation model, or only the tabulated densities")
     a = ap.parse_args()
     work = Path(a.work)
+    rows = {} if a.only == "image" else tabulated(work)
+    if a.only != "tables":
+        rows.update(image_models(work))
+    text = ("Held-out scores of the learned densities (`python bench/thesis_densities.py`): 25 trials of CenBC on "
+            "`train-2`, the last five the test set; log-likelihood per sample (nats, two numbers per sample), and "
+            "the share of test components inside the central 95 % predictive interval. The image observation model's "
+            "analytic stand-in is the Gaussian observation around the shape fitted from the joint angles; its "
+            "'inside the training range' counts the frames whose features stay inside the training images' range.\n\n"
+            + density_report(rows) + "\n")
+    if a.report:
+        write_text_atomic(a.report, text)
+    print(text)
+    return 0
+
+
+def tabulated(work: Path) -> dict[str, Path]:
+    """The observation and inter-link densities: collect, fit both variants, ship the dropout one."""
     data = work / "train-2"
     if not (data / "manifest.json").is_file() or not json.loads((data / "manifest.json").read_text()).get("complete"):
         collect("train-2", 25, data)
@@ -53,14 +114,7 @@ def main() -> int:
         m["data"]["folder"] = COMMAND  # not this machine's path
         m["shipped"] = "moment table and manifest; the network's weights stay with bench/thesis_densities.py's work folder"
         write_text_atomic(dst / "manifest.json", json.dumps(m, indent=2) + "\n")
-    rows = {f"{kind} ({variant})": work / f"full-{variant}" / kind for variant in VARIANTS for kind in KINDS}
-    text = ("Held-out scores of the learned densities (`python bench/thesis_densities.py`): 25 trials of CenBC on "
-            "`train-2`, the last five the test set; log-likelihood per sample (nats, two numbers per sample), and "
-            "the share of test components inside the central 95 % predictive interval.\n\n" + density_report(rows) + "\n")
-    if a.report:
-        write_text_atomic(a.report, text)
-    print(text)
-    return 0
+    return {f"{kind} ({variant})": work / f"full-{variant}" / kind for variant in VARIANTS for kind in KINDS}
 
 
 if __name__ == "__main__":

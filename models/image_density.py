@@ -429,8 +429,8 @@ def save_image_density(folder: str | Path, density: ImageGaussian, write: Callab
     folder.mkdir(parents=True, exist_ok=True)
     write = write or (lambda p, b: Path(p).write_bytes(b))
     tensors = {f"encoder.{k}": v for k, v in density.encoder.state_dict().items()}
-    for i, layer in enumerate(density.layers):
-        tensors.update({f"layers.{i}.{k}": v for k, v in layer.items()})
+    for i, layer in enumerate(density.layers):  # an all-zero scale (the dropout variant's) is left out: zeros on loading
+        tensors.update({f"layers.{i}.{k}": v for k, v in layer.items() if not (k.endswith("_scale") and not bool(v.any()))})
     tensors.update({"r_loc": density.r_loc, "r_scale": density.r_scale, "feature_low": density.feature_low,
                     "feature_high": density.feature_high})
     buf = io.BytesIO()
@@ -460,8 +460,11 @@ def load_image_density(folder: str | Path) -> ImageGaussian:
         t = torch.load(tab, map_location="cpu", weights_only=True)
         enc = ImageEncoder(int(m["image_size"]), int(m["features"]), tuple(m["channels"]))
         enc.load_state_dict({k[len("encoder."):]: v for k, v in t.items() if k.startswith("encoder.")})
-        layers = [{k: t[f"layers.{i}.{k}"] for k in ("weight_loc", "weight_scale", "bias_loc", "bias_scale")}
-                  for i in range(int(m["layers"]))]
+        layers = []
+        for i in range(int(m["layers"])):
+            w, b = t[f"layers.{i}.weight_loc"], t[f"layers.{i}.bias_loc"]
+            layers.append({"weight_loc": w, "bias_loc": b, "weight_scale": t.get(f"layers.{i}.weight_scale", torch.zeros_like(w)),
+                           "bias_scale": t.get(f"layers.{i}.bias_scale", torch.zeros_like(b))})
         return ImageGaussian(enc, layers, float(m["p"]), t["r_loc"], t["r_scale"], t["feature_low"], t["feature_high"],
                              int(m["passes"]), int(m["seed"]), m)
     except (ValueError, KeyError, TypeError, RuntimeError, pickle.UnpicklingError, EOFError) as err:

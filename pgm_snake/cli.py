@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cenbc, decbc: run the filter's fused step (native C built at install; cenbc falls back to torch.compile)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="cenbc, decbc, disbc: learned densities, 'thesis' (shipped) or a folder of pgm-snake fit-density")
+                   help="cenbc, decbc, disbc: learned densities, 'thesis' or 'thesis-image' (shipped) or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
     hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")
@@ -188,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the filters' particles kept inside the gait's range (a reflected random walk)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="the Bayesian controllers with learned densities: 'thesis' (shipped) or a folder of pgm-snake fit-density")
+                   help="the Bayesian controllers with learned densities: 'thesis' or 'thesis-image' (shipped) or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("train", help="train coach-based RL agents (CCRL, DCRL) or their baselines (MFRL, DLDC) with A2C",
@@ -234,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", default=None, metavar="DIR",
                    help="folder that keeps each finished run, to resume from (default runs/reproduce-NAME)")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="the Bayesian controllers with learned densities ('thesis' or a folder); writes NAME-densities-SET.*")
+                   help="the Bayesian controllers with learned densities ('thesis', 'thesis-image' or a folder); writes NAME-densities-SET.*")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("collect", help="collect training data for the learned densities (closed-loop rollouts on a training scene)",

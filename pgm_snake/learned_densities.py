@@ -18,8 +18,9 @@ The image observation model (``"image-observation"``, :mod:`models.image_density
 :func:`pgm_snake.image_fit.fit_image_density`, which :func:`fit_density` calls for that kind.
 
 A *density set* is a folder with one subfolder per kind (``observation/``, ``inter-link/``,
-``image-observation/``), or one density's folder; ``"thesis"`` names the set that ships with the package
-(:data:`THESIS_SET`). :func:`attach_learned` puts a set's densities on a model in place of its
+``image-observation/``), or one density's folder; ``"thesis"`` and ``"thesis-image"`` name the
+sets that ship with the package (:data:`SHIPPED_SETS`: the learned observation and inter-link
+likelihood; the image observation model with the same inter-link likelihood). :func:`attach_learned` puts a set's densities on a model in place of its
 observation density and the potentials on its state's lines, so every backend compiles them.
 """
 
@@ -50,12 +51,14 @@ from pgm_snake.density_data import DataError, density_pairs, load_trials, read_m
 from pgm_snake.files import write_bytes_atomic
 from pgm_snake.runs import check_output_folder
 
-__all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "attach_learned", "THESIS_SET", "split_trials", "analytic_moments",
+__all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "attach_learned", "THESIS_SET", "SHIPPED_SETS", "split_trials", "analytic_moments",
            "DensitySet", "describe_set", "density_report"]
 
 #: the learned densities that ship with the package (``--densities thesis``): small networks trained
 #: on the training scenes (``bench/learned_densities.py`` remakes them; their manifests say how)
 THESIS_SET = Path(__file__).parent / "data" / "densities" / "thesis"
+#: the sets that ship, by name (``--densities NAME``); ``bench/thesis_densities.py`` makes both
+SHIPPED_SETS = {"thesis": THESIS_SET, "thesis-image": THESIS_SET.parent / "thesis-image"}
 
 DensitySet = dict[str, LearnedGaussian | ImageGaussian]
 #: every kind :func:`fit_density` trains
@@ -228,14 +231,15 @@ def fit_density(kind: str, data: str | Path, out: str | Path, variant: str = "dr
 
 
 def load_density_set(spec: str | Path | Mapping[str, LearnedGaussian]) -> DensitySet:
-    """A density set by name (``"thesis"``), folder (one subfolder per kind, or one density's folder),
+    """A density set by name (:data:`SHIPPED_SETS`: ``"thesis"``, ``"thesis-image"``), folder (one subfolder per kind, or one density's folder),
     or as a mapping of kind to density already loaded."""
     if isinstance(spec, Mapping):
         out = dict(spec)
     else:
-        path = THESIS_SET if str(spec) == "thesis" else Path(spec)
+        path = SHIPPED_SETS.get(str(spec), Path(spec))
         if not path.is_dir():
-            raise DensityFileError(f"no learned densities at {spec!r}: give 'thesis' or a folder that pgm-snake fit-density wrote")
+            raise DensityFileError(f"no learned densities at {spec!r}: give {' or '.join(map(repr, SHIPPED_SETS))} or a folder "
+                                   f"that pgm-snake fit-density wrote")
         if (path / "manifest.json").is_file():
             d = load_any_density(path)
             out = {d.kind: d}

@@ -63,7 +63,7 @@ class BayesianSettings:
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
     near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool = False  # keep the particles inside the gait's range (a reflected random walk, issue 12)
-    densities: str | None = None  # learned densities (models.learned): "thesis" or a folder pgm-snake fit-density wrote
+    densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image" or a folder of fit-density
 
     def __post_init__(self) -> None:
         try:
@@ -78,7 +78,7 @@ class BayesianSettings:
         if self.near not in NEAR_MODES:
             raise ControllerError(f"near must be one of {', '.join(NEAR_MODES)}, got {self.near!r}")
         if self.densities is not None and not isinstance(self.densities, str):
-            raise ControllerError(f"densities names a learned density set ('thesis' or a folder), got {self.densities!r}")
+            raise ControllerError(f"densities names a learned density set ('thesis', 'thesis-image' or a folder), got {self.densities!r}")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links

@@ -163,3 +163,53 @@ def test_learned_densities_are_refused_where_they_cannot_run():
         compiled(with_learned("cenbc", obs=learned_obs()), "sis", fused=True)
     with pytest.raises(CompileError, match="batched distributed filter"):
         compile_filter(with_learned("disbc", obs=learned_obs()), backend="distributed", particles=16, workers="processes")
+
+
+# ------------------------------------------------------------------ the image observation model (4.2.4)
+def constant_image_model(mean: torch.Tensor, std: float, size: int = 32):
+    """An image model that decodes every frame to ``mean`` ``[L, 2]`` with std ``std`` exactly."""
+    from models.image_density import ImageEncoder, ImageGaussian
+
+    torch.manual_seed(0)
+    enc = ImageEncoder(size, 8, channels=(4, 4, 4, 4, 4))
+    L = mean.shape[0]
+    bias = torch.cat([mean.reshape(-1), torch.full((2 * L,), float(torch.log(torch.expm1(torch.tensor(std - 1e-3)))))])
+    layers = [{"weight_loc": torch.zeros(4 * L, 8), "weight_scale": torch.zeros(4 * L, 8), "bias_loc": bias,
+               "bias_scale": torch.zeros(4 * L)}]
+    big = torch.full((8,), 1e9)
+    return ImageGaussian(enc, layers, 0.0, torch.zeros(2 * L), torch.ones(2 * L), -big, big, passes=2)
+
+
+@pytest.mark.parametrize("name,backend", [("cenbc", "sis"), ("decbc", "decoupled"), ("disbc", "distributed")])
+def test_an_image_model_decoding_q_reproduces_the_gaussian_observation_of_q(name, backend):
+    """Every backend takes the image as its observation: an image model that decodes the frame to
+    ``q`` with std ``s`` gives the filter of the Gaussian observation (5.2.3) of ``q`` with
+    ``sigma_o = s``, step for step, at randomly drawn ``q`` and ``s``."""
+    from models.densities import GaussianObservation
+    from models.image_density import ImageObservation
+
+    g = torch.Generator().manual_seed({"cenbc": 0, "decbc": 1, "disbc": 2}[name])
+    s = float(0.05 + 0.3 * torch.rand(1, generator=g))
+    q = 0.4 + 0.1 * torch.randn(4, 2, generator=g)
+    f = compiled(with_learned(name, obs=ImageObservation(constant_image_model(q, s))), backend)
+    ref = compiled(with_learned(name, obs=GaussianObservation(sigma_o=s)), backend)
+    for filt in (f, ref):
+        filt.init(Prior(torch.full((4, 2), 0.4), torch.full((4, 2), 0.1)))
+    image = torch.zeros(32, 32, 3)
+    for _ in range(3):
+        a, b = f.step(image, None), ref.step(q, None)
+        torch.testing.assert_close(a.state, b.state, atol=2e-5, rtol=1e-4)
+        torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
+
+
+def test_an_image_observation_is_refused_in_the_fused_step_and_checked_for_its_shape():
+    from models.image_density import ImageObservation
+
+    obs = ImageObservation(constant_image_model(torch.zeros(4, 2), 0.1))
+    with pytest.raises(ValueError, match="learned"):
+        compiled(with_learned("cenbc", obs=obs), "sis", fused=True)
+    for name, backend in (("cenbc", "sis"), ("disbc", "distributed")):
+        f = compiled(with_learned(name, obs=obs), backend)
+        f.init(Prior(torch.full((4, 2), 0.4), torch.full((4, 2), 0.1)))
+        with pytest.raises(ValueError, match=r"32, 32, 3"):
+            f.step(torch.zeros(4, 2), None)

@@ -160,3 +160,77 @@ def test_the_coach_compiles_with_learned_densities(per_link):
     finally:
         coach.close()
         sim.close()
+
+
+# ------------------------------------------------------------------ the image observation model (4.2.4)
+TINY_IMAGE = dict(hidden=(16, 16), features=16, channels=(4, 4, 4, 4, 4), epochs=1, passes=3, progress=False)
+
+
+@pytest.fixture(scope="module")
+def image_data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("images") / "train-2"
+    collect("train-2", 3, out, seconds=2.0, progress=False, images=("lidar",))
+    return out
+
+
+@pytest.fixture(scope="module")
+def image_set(image_data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("image-set")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        fit_density("image-observation", image_data, root / "image-observation", "dropout", **TINY_IMAGE)
+    finally:
+        torch.set_num_threads(threads)
+    return root
+
+
+def test_collect_records_the_lidar_images(image_data):
+    from pgm_snake.density_data import image_pairs
+
+    manifest = json.loads((image_data / "manifest.json").read_text())
+    assert manifest["images"] == ["lidar"] and "image_lidar" in manifest["fields"]
+    t = next(load_trials(image_data))
+    im, x = image_pairs(t)
+    assert im.dtype == np.uint8 and im.shape[1:] == (128, 128, 3) and x.shape == (len(im), 8, 2)
+    assert (im[..., 2] > 0).sum(axis=(1, 2)).min() >= 5  # the robot's link centres are drawn in blue
+    with pytest.raises(DataError, match="no camera images"):
+        image_pairs(t, "camera")
+    with pytest.raises(DataError, match="unknown image 'sonar'"):
+        collect("train-2", 1, image_data.parent / "x", progress=False, images=("sonar",))
+
+
+def test_fit_image_observation_writes_its_scores_beside_the_stand_ins(image_set, data, tmp_path):
+    folder = image_set / "image-observation"
+    m = json.loads((folder / "manifest.json").read_text())
+    assert {p.name for p in folder.iterdir()} >= {"manifest.json", "image-model.pt", "curve.csv", "learning_curve.png",
+                                                  "calibration.png"}
+    assert m["kind"] == "image-observation" and m["image"] == "lidar"
+    assert set(m["scores"]) >= {"learned", "analytic", "no_image", "learned_where_fitted", "test_inside_range_fraction"}
+    with pytest.raises(DataError, match="holds no lidar images"):
+        fit_density("image-observation", data, tmp_path / "o", **TINY_IMAGE)
+
+
+def test_controllers_run_on_the_image_observation_model(image_set, densities, tmp_path):
+    import shutil
+
+    from pgm_snake.loop import run_loop
+    from robots.sim import SnakeSim
+
+    for name in ("decbc", "disbc"):
+        m = run_in_simulation(RunSpec(name, "peg-array", seconds=1.0, settings={"densities": str(image_set)}))
+        assert 0.0 <= m["learned_image-observation_out_of_range"] <= 1.0
+    ctl = make_controller("cenbc", densities=str(image_set), particles=32)
+    assert ctl.sensor_images == ("lidar",)
+    sim = SnakeSim("acm-r5", "peg-array", seed=0)  # made without the images the model reads
+    try:
+        with pytest.raises(ControllerError, match="reads the lidar images"):
+            run_loop(sim, ctl, 0.5, reset_seed=0)
+    finally:
+        sim.close()
+    assert any("image model" in line or "learned image-observation" in line for line in ctl.filter.factors), ctl.filter.factors
+    both = tmp_path / "both"
+    shutil.copytree(image_set / "image-observation", both / "image-observation")
+    shutil.copytree(densities / "observation", both / "observation")
+    with pytest.raises(DensityFileError, match="not both"):
+        load_density_set(both)
