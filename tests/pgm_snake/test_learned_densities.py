@@ -131,6 +131,17 @@ def test_the_shipped_thesis_set_loads_and_a_bad_name_is_refused():
         make_controller("disbc", densities="no/such/folder")
 
 
+def test_the_shipped_image_set_loads_and_beats_its_stand_in():
+    from pgm_snake.learned_densities import SHIPPED_SETS
+
+    s = load_density_set("thesis-image")
+    assert set(s) == {"image-observation", "inter-link"}
+    assert sum(p.stat().st_size for p in SHIPPED_SETS["thesis-image"].rglob("*") if p.is_file()) < 600_000
+    scores = s["image-observation"].manifest["scores"]
+    assert scores["learned"]["log_lik"] >= max(scores["analytic"]["log_lik"], scores["no_image"]["log_lik"])
+    assert 0.90 <= scores["learned"]["coverage_95"] <= 0.99
+
+
 def test_cli_collect_and_fit_density(tmp_path, capsys):
     assert main(["collect", "--scene", "train-1", "--trials", "3", "--seconds", "1.5", "--out", str(tmp_path / "d"),
                  "--no-progress"]) == 0
