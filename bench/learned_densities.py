@@ -30,10 +30,10 @@ import torch  # noqa: E402
 from inference import compile_filter  # noqa: E402
 from inference.base import Prior  # noqa: E402
 from models.densities import GaussianObservation  # noqa: E402
+from models.image_density import ImageObservation  # noqa: E402
 from models.kinematics import SnakeGeometry  # noqa: E402
 from models.learned import LearnedObservation  # noqa: E402
 from models.zoo import controller_model  # noqa: E402
-from models.image_density import ImageObservation  # noqa: E402
 from pgm_snake.learned_densities import attach_learned, load_any_density, load_density_set  # noqa: E402
 
 

@@ -8,11 +8,14 @@ every score on the test trials. The dropout variant ships (moment tables and man
 networks stay in the work folder). Each step is skipped when its output exists, so the script
 resumes.
 
-The image observation model (``thesis-image``): the same 25 trials collected again with the
-LiDAR images (the same seeds give the same rollouts), both variants fitted at the thesis's size
-(256 features, two layers of 256) and reported; the set that ships holds a smaller dropout model
-(128 features, two layers of 128, narrower convolutions: 0.3 MB instead of 1.3 MB) beside the
-shipped inter-link likelihood.
+The image observation model (``thesis-image``): the same 25 trials of ``train-2`` collected again
+with the LiDAR images (the same seeds give the same rollouts), and 10 trials each of the training
+scenes ``train-pegs`` and ``train-1`` (seeds 0-9), pooled (each collection split as above: every
+scene is in the test set). A model fitted on ``train-2`` alone reads the images of the other
+scenes badly (docs/results/learned-densities.md), hence the pool. Both variants are fitted at the
+thesis's size (256 features, two layers of 256) and reported; the set that ships holds a smaller
+dropout model (128 features, two layers of 128, narrower convolutions: 0.3 MB instead of 1.3 MB)
+beside the shipped inter-link likelihood.
 
     python bench/thesis_densities.py [--work runs/densities] [--only image|tables]
 """
@@ -34,7 +37,9 @@ from pgm_snake.learned_densities import SHIPPED_SETS, THESIS_SET, density_report
 KINDS, VARIANTS = ("observation", "inter-link"), ("dropout", "pyro")
 SHIPPED = ("manifest.json", "moments.pt", "curve.csv", "learning_curve.png", "calibration.png")
 COMMAND = "pgm-snake collect --scene train-2 --trials 25 --out WORK/train-2"
-IMAGE_COMMAND = "pgm-snake collect --scene train-2 --trials 25 --images lidar --out WORK/train-2-lidar"
+#: the image model's collections: scene -> trials (seeds 0..n-1)
+IMAGE_SCENES = {"train-2": 25, "train-pegs": 10, "train-1": 10}
+IMAGE_COMMAND = "; ".join(f"pgm-snake collect --scene {s} --trials {n} --images lidar --out WORK/{s}-lidar" for s, n in IMAGE_SCENES.items())
 IMAGE_FILES = ("manifest.json", "image-model.pt", "curve.csv", "learning_curve.png", "calibration.png")
 #: the shipped image model's size (the thesis's is 256 features and two layers of 256)
 SMALL_IMAGE = {"features": 128, "hidden": (128, 128), "channels": (8, 16, 16, 16, 16)}
@@ -46,9 +51,10 @@ def complete(folder: Path) -> bool:
 
 def image_models(work: Path) -> dict[str, Path]:
     """Collect the images, fit both variants at the thesis's size and the small shipped one, ship it."""
-    data = work / "train-2-lidar"
-    if not complete(data):
-        collect("train-2", 25, data, images=("lidar",))
+    data = [work / f"{scene}-lidar" for scene in IMAGE_SCENES]
+    for (scene, n), folder in zip(IMAGE_SCENES.items(), data, strict=True):
+        if not complete(folder):
+            collect(scene, n, folder, images=("lidar",))
     rows = {}
     for variant in VARIANTS:
         out = work / f"full-{variant}" / "image-observation"

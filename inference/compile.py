@@ -700,9 +700,9 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                            f"{len(couplings) + len(learned_lines)} ({', '.join(f.describe() for f in fs.lines)})")
     learned = {"observation_density": obs if isinstance(obs, (LearnedObservation, ImageObservation)) else None,
                "coupling_density": next(iter(learned_lines.values()), None)}
-    if any(v is not None for v in learned.values()) and workers != "batched":
-        raise CompileError(f"learned densities run in the batched distributed filter; workers={workers!r} evaluates the "
-                           f"analytic Gaussian observation and inter-link likelihood only")
+    if isinstance(obs, ImageObservation) and workers != "batched":
+        raise CompileError(f"the image observation model runs in the batched distributed filter: it decodes one image for "
+                           f"all links, and workers={workers!r} hands each worker its own links' observations")
     g = model.unroll(1)
     members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == roles.state}
     neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
@@ -723,14 +723,14 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     if workers == "processes":
         from inference.workers import ProcessDistributedFilter
 
-        f = ProcessDistributedFilter(particles, neighbours, dyn, seed=seed, **common)
+        f = ProcessDistributedFilter(particles, neighbours, dyn, seed=seed, **learned, **common)
     elif workers == "ray":
         from inference.ray_workers import RayDistributedFilter, ray_available
 
         ok, why = ray_available()
         if not ok:
             raise CompileError(f"workers='ray': {why}")
-        f = RayDistributedFilter(particles, neighbours, dyn, seed=seed, **common)
+        f = RayDistributedFilter(particles, neighbours, dyn, seed=seed, **learned, **common)
     else:
         f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, takes_action=act is not None, **learned, **common)
     x = roles.state

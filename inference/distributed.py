@@ -212,7 +212,7 @@ class DistributedFilter:
         if coupling_density is not None and not isinstance(coupling_density, LearnedCoupling):
             raise ValueError(f"coupling_density must be a models.learned.LearnedCoupling, got {type(coupling_density).__name__}")
         self.observation_density, self.coupling_density = observation_density, coupling_density
-        self._kernel = coupling_density if coupling_density is not None else sigma_c
+        self.message_kernel = coupling_density if coupling_density is not None else sigma_c
         self.geometry = geometry
         self.sigma_a, self.sigma_r, self.alpha_r, self.radius = sigma_a, sigma_r, alpha_r, radius
         self.resample = get_resampler(resampler)
@@ -267,10 +267,10 @@ class DistributedFilter:
         if recv.numel() == 0:
             return out
         if self.message_scheme == "gaussian":
-            return out.index_add_(0, recv, gaussian_message(x[recv], x[send], log_w[send] + obs_lp[send], self._kernel))
+            return out.index_add_(0, recv, gaussian_message(x[recv], x[send], log_w[send] + obs_lp[send], self.message_kernel))
         if self.message_scheme == "subsample":
             offsets = self.message_offsets(recv.tolist())
-            return out.index_add_(0, recv, subsampled_message(x[recv], x[send], log_w[send] + obs_lp[send], self._kernel,
+            return out.index_add_(0, recv, subsampled_message(x[recv], x[send], log_w[send] + obs_lp[send], self.message_kernel,
                                                               offsets, self.message_samples))
         per_row = self.n * x.element_size() * 3  # one receiving particle: its N' distances, log-terms, logsumexp
         per_pair = self.n * per_row
@@ -279,14 +279,14 @@ class DistributedFilter:
             self.peak_message_bytes = max(self.peak_message_bytes, min(chunk, recv.numel()) * per_pair)
             for s in range(0, recv.numel(), chunk):
                 r, j = recv[s : s + chunk], send[s : s + chunk]
-                out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self._kernel))
+                out.index_add_(0, r, message(x[r], x[j], log_w[j] + obs_lp[j], self.message_kernel))
             return out
         rows = max(1, self.chunk_bytes // per_row)  # one pair is too big: blocks of its receiving particles
         self.peak_message_bytes = max(self.peak_message_bytes, rows * per_row)
         for r, j in zip(recv.tolist(), send.tolist(), strict=True):
             sender = log_w[j] + obs_lp[j]
             for s in range(0, self.n, rows):
-                out[r, s : s + rows] += message(x[r, s : s + rows][None], x[j][None], sender[None], self._kernel)[0]
+                out[r, s : s + rows] += message(x[r, s : s + rows][None], x[j][None], sender[None], self.message_kernel)[0]
         return out
 
     def message_offsets(self, receivers: list[int]) -> torch.Tensor:

@@ -60,12 +60,12 @@ def receive_messages(f: DistributedFilter, x_new: torch.Tensor,
     for k, nbrs in enumerate(senders):
         for x_j, lw_j in nbrs:
             if f.message_scheme == "gaussian":
-                m = gaussian_message(x_new[k : k + 1], x_j[None], lw_j[None], f.sigma_c)
+                m = gaussian_message(x_new[k : k + 1], x_j[None], lw_j[None], f.message_kernel)
             elif f.message_scheme == "subsample":
-                m = subsampled_message(x_new[k : k + 1], x_j[None], lw_j[None], f.sigma_c, f.message_offsets([k]),
+                m = subsampled_message(x_new[k : k + 1], x_j[None], lw_j[None], f.message_kernel, f.message_offsets([k]),
                                        f.message_samples)
             else:
-                m = message(x_new[k : k + 1], x_j[None], lw_j[None], f.sigma_c)
+                m = message(x_new[k : k + 1], x_j[None], lw_j[None], f.message_kernel)
             msg[k] += m[0]
     return msg
 

@@ -264,7 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    + ". Writes moments.pt, network.pt, curve.csv, learning_curve.png, calibration.png and "
                                      "manifest.json (with held-out scores beside the analytic stand-in's).")
     p.add_argument("kind", choices=sorted(FIT_KINDS), metavar="KIND", help=", ".join(sorted(FIT_KINDS)))
-    p.add_argument("--data", required=True, help="a folder pgm-snake collect wrote")
+    p.add_argument("--data", required=True, nargs="+",
+                   help="a folder pgm-snake collect wrote, or several (of one robot, e.g. several training scenes) to pool")
     p.add_argument("--out", required=True, help="the density's folder, e.g. densities/mine/observation")
     p.add_argument("--variant", choices=["dropout", "pyro"], default="dropout", help="MC dropout (default) or a Pyro BNN (SVI)")
     p.add_argument("--hidden", type=_positive(int), default=256, help="units in each of the two hidden layers (default 256, as the thesis)")
@@ -677,7 +678,7 @@ def _cmd_fit_density(args: argparse.Namespace) -> int:
     from pgm_snake.learned_densities import fit_density
 
     extra = {"image": args.image} if args.kind == "image-observation" else {}
-    m = fit_density(args.kind, args.data, args.out, args.variant, hidden=(args.hidden, args.hidden), epochs=args.epochs,
+    m = fit_density(args.kind, args.data if len(args.data) > 1 else args.data[0], args.out, args.variant, hidden=(args.hidden, args.hidden), epochs=args.epochs,
                     seed=args.seed, progress=not args.no_progress, **extra)
     s = m["scores"]
     print(f"{args.kind} ({args.variant}): held-out log-likelihood {s['learned']['log_lik']:.3f} per sample against the "

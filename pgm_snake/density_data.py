@@ -27,7 +27,7 @@ from __future__ import annotations
 import io
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +39,7 @@ from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.runs import check_output_folder, scene_label
 
 __all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "DataError", "is_training_scene", "read_manifest",
-           "IMAGES"]
+           "IMAGES", "split_trials", "Pooled"]
 
 _MANIFEST = "manifest.json"
 FORMAT = "pgm-snake density data 1"
@@ -269,3 +269,60 @@ def image_pairs(trial: dict[str, np.ndarray], image: str = "lidar") -> tuple[np.
     x = trial["commanded"]
     ok = np.isfinite(x).all(axis=(1, 2))
     return trial[key][ok], x[ok]
+
+
+def split_trials(n: int) -> tuple[list[int], list[int], list[int]]:
+    """Trial indices for training, validation and test: the last fifth (at least one) tests, every
+    fifth of the rest validates (at least one when two or more remain).
+
+    >>> split_trials(25)
+    ([0, 1, 2, 3, 5, 6, 7, 8, 10, 11, 12, 13, 15, 16, 17, 18], [4, 9, 14, 19], [20, 21, 22, 23, 24])
+    >>> split_trials(3)
+    ([0], [1], [2])
+    """
+    if n < 3:
+        raise DataError(f"fitting a density needs at least 3 collected trials (training, validation, test), got {n}")
+    n_test = max(1, n // 5)
+    rest = list(range(n - n_test))
+    val = [i for i in rest if i % 5 == 4] or [rest[-1]]
+    train = [i for i in rest if i not in val]
+    return train, val, list(range(n - n_test, n))
+
+
+class Pooled:
+    """One or more collections (folders :func:`collect` wrote, of one robot) pooled for fitting:
+    :func:`split_trials` applied to each collection, so every scene is in the training, validation
+    and test sets. ``train``/``validation``/``test`` are ``(collection, trial)`` pairs; ``trials``
+    maps them to the loaded trials; :meth:`record` is what a density's manifest says of its data."""
+
+    def __init__(self, data: str | Path | Sequence[str | Path]):
+        self.folders = [Path(d) for d in data] if isinstance(data, (list, tuple)) else [Path(data)]
+        if not self.folders:
+            raise DataError("no data folders given")
+        self.manifests = [read_manifest(f) for f in self.folders]
+        robots = sorted({m["robot"] for m in self.manifests})
+        if len(robots) > 1:
+            raise DataError(f"the data folders hold different robots ({', '.join(robots)}); pool one robot's data")
+        self.trials = {(k, i): t for k, f in enumerate(self.folders) for i, t in enumerate(load_trials(f))}
+        self.train: list[tuple[int, int]] = []
+        self.validation: list[tuple[int, int]] = []
+        self.test: list[tuple[int, int]] = []
+        for k, m in enumerate(self.manifests):
+            tr, va, te = split_trials(len(m["trials"]))
+            self.train += [(k, i) for i in tr]
+            self.validation += [(k, i) for i in va]
+            self.test += [(k, i) for i in te]
+
+    def record(self, samples: dict[str, int]) -> dict[str, Any]:
+        one = len(self.folders) == 1
+
+        def keys(part: list[tuple[int, int]]) -> list[Any]:
+            return [i for _, i in part] if one else [f"{k}:{i}" for k, i in part]
+
+        ms = self.manifests
+        return {"folder": str(self.folders[0]) if one else [str(f) for f in self.folders],
+                "scene": "+".join(m["scene"] for m in ms), "robot": ms[0]["robot"],
+                "controller": "+".join(sorted({m["controller"] for m in ms})),
+                "seeds": [t["seed"] for t in ms[0]["trials"]] if one else {m["scene"]: [t["seed"] for t in m["trials"]] for m in ms},
+                "split": {"train": keys(self.train), "validation": keys(self.validation), "test": keys(self.test)},
+                "samples": samples}

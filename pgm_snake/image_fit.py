@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,14 +26,14 @@ import torch
 
 from models.densities import GaussianObservation, normal_log_prob
 from models.image_density import IMAGE_KIND, fit_image, image_score, load_image_density, save_image_density
-from pgm_snake.density_data import DataError, image_pairs, load_trials, read_manifest
+from pgm_snake.density_data import DataError, Pooled, image_pairs
 from pgm_snake.files import write_bytes_atomic
 from pgm_snake.runs import check_output_folder
 
 __all__ = ["fit_image_density"]
 
 
-def _split_arrays(trials: list[dict[str, np.ndarray]], idx: list[int], image: str) -> dict[str, torch.Tensor]:
+def _split_arrays(trials: Mapping[Any, dict[str, np.ndarray]], idx: list[Any], image: str) -> dict[str, torch.Tensor]:
     ims, xs, qs = [], [], []
     for i in idx:
         im, x = image_pairs(trials[i], image)
@@ -57,22 +58,21 @@ def _coverage(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> list[tu
     return [(lv, float((z <= float(normal.icdf(torch.tensor(0.5 + lv / 2)))).float().mean())) for lv in levels]
 
 
-def fit_image_density(data: str | Path, out: str | Path, variant: str = "dropout", *, image: str = "lidar",
+def fit_image_density(data: str | Path | Sequence[str | Path], out: str | Path, variant: str = "dropout", *, image: str = "lidar",
                       hidden: tuple[int, ...] = (256, 256), features: int = 256, epochs: int = 15, seed: int = 0,
                       passes: int = 30, name: str | None = None, progress: bool = True, **fit_options: Any) -> dict[str, Any]:
-    """Train the image observation model on ``data`` (collected with ``images``), write it to ``out``
-    and return its manifest."""
+    """Train the image observation model on ``data`` (collected with ``images``; a folder, or several
+    pooled: :class:`pgm_snake.density_data.Pooled`), write it to ``out`` and return its manifest."""
     from tqdm import tqdm
 
-    from pgm_snake.learned_densities import _plots, split_trials
+    from pgm_snake.learned_densities import _plots
 
     folder = check_output_folder(out)
-    data_manifest = read_manifest(data)
-    if image not in data_manifest.get("images", []):
-        raise DataError(f"{data} holds no {image} images; collect them with pgm-snake collect --images {image}")
-    trials = list(load_trials(data))
-    train_i, val_i, test_i = split_trials(len(trials))
-    tr, va, te = (_split_arrays(trials, idx, image) for idx in (train_i, val_i, test_i))
+    pool = Pooled(data)
+    for f, m in zip(pool.folders, pool.manifests, strict=True):
+        if image not in m.get("images", []):
+            raise DataError(f"{f} holds no {image} images; collect them with pgm-snake collect --images {image}")
+    tr, va, te = (_split_arrays(pool.trials, idx, image) for idx in (pool.train, pool.validation, pool.test))
     if min(len(tr["x"]), len(va["x"]), len(te["x"])) < 2:
         raise DataError(f"{data}: too few images (training {len(tr['x'])}, validation {len(va['x'])}, test {len(te['x'])})")
     bar = tqdm(disable=not progress, desc=f"fit {IMAGE_KIND} ({variant})", unit="epoch")
@@ -114,10 +114,7 @@ def fit_image_density(data: str | Path, out: str | Path, variant: str = "dropout
         "name": name or f"{IMAGE_KIND}-{variant}", "kind": IMAGE_KIND, "variant": variant, "image": image,
         "what": "image observation model p(x | image): the executed shape read off a sensor image (Section 4.2.4)",
         "stand_in": "GaussianObservation around the shape fitted from the joint angles", "seed": seed,
-        "data": {"folder": str(data), "scene": data_manifest["scene"], "robot": data_manifest["robot"],
-                 "controller": data_manifest["controller"], "seeds": [t["seed"] for t in data_manifest["trials"]],
-                 "split": {"train": train_i, "validation": val_i, "test": test_i},
-                 "samples": {"train": len(tr["x"]), "validation": len(va["x"]), "test": len(te["x"])}},
+        "data": pool.record({"train": len(tr["x"]), "validation": len(va["x"]), "test": len(te["x"])}),
         "architecture": {"input": f"{size}x{size}x3 uint8", "encoder": "5 stride-2 convolutions, a linear layer to the features",
                          "outputs": f"mean and std of {d.joints} x 2", "activation": "relu", **res.hyper},
         "epochs": epochs, "scores": scores, "calibration": {"learned": cal, "analytic": cal_analytic},

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,12 +47,12 @@ from models.learned import (
     save_density,
 )
 from models.roles import model_roles, state_lines
-from pgm_snake.density_data import DataError, density_pairs, load_trials, read_manifest
+from pgm_snake.density_data import DataError, Pooled, density_pairs, split_trials
 from pgm_snake.files import write_bytes_atomic
 from pgm_snake.runs import check_output_folder
 
-__all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "attach_learned", "THESIS_SET", "SHIPPED_SETS", "split_trials", "analytic_moments",
-           "DensitySet", "describe_set", "density_report"]
+__all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "attach_learned", "THESIS_SET", "SHIPPED_SETS",
+           "split_trials", "analytic_moments", "DensitySet", "describe_set", "density_report"]
 
 #: the learned densities that ship with the package (``--densities thesis``): small networks trained
 #: on the training scenes (``bench/learned_densities.py`` remakes them; their manifests say how)
@@ -63,24 +63,6 @@ SHIPPED_SETS = {"thesis": THESIS_SET, "thesis-image": THESIS_SET.parent / "thesi
 DensitySet = dict[str, LearnedGaussian | ImageGaussian]
 #: every kind :func:`fit_density` trains
 FIT_KINDS = (*LEARNED_KINDS, IMAGE_KIND)
-
-
-def split_trials(n: int) -> tuple[list[int], list[int], list[int]]:
-    """Trial indices for training, validation and test: the last fifth (at least one) tests, every
-    fifth of the rest validates (at least one when two or more remain).
-
-    >>> split_trials(25)
-    ([0, 1, 2, 3, 5, 6, 7, 8, 10, 11, 12, 13, 15, 16, 17, 18], [4, 9, 14, 19], [20, 21, 22, 23, 24])
-    >>> split_trials(3)
-    ([0], [1], [2])
-    """
-    if n < 3:
-        raise DataError(f"fitting a density needs at least 3 collected trials (training, validation, test), got {n}")
-    n_test = max(1, n // 5)
-    rest = list(range(n - n_test))
-    val = [i for i in rest if i % 5 == 4] or [rest[-1]]
-    train = [i for i in rest if i not in val]
-    return train, val, list(range(n - n_test, n))
 
 
 #: the narrowest side (rad) of the box the moments are tabulated on
@@ -108,11 +90,7 @@ def analytic_moments(kind: str) -> Callable[[torch.Tensor], tuple[torch.Tensor, 
     return lambda x: (x, torch.full_like(x, std))
 
 
-def _pairs(folder: str | Path, kind: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    return [density_pairs(t, kind) for t in load_trials(folder)]
-
-
-def _stack(parts: list[tuple[np.ndarray, np.ndarray]], idx: list[int]) -> tuple[torch.Tensor, torch.Tensor]:
+def _stack(parts: Mapping[Any, tuple[np.ndarray, np.ndarray]], idx: list[Any]) -> tuple[torch.Tensor, torch.Tensor]:
     x = np.concatenate([parts[i][0] for i in idx]) if idx else np.zeros((0, 2))
     y = np.concatenate([parts[i][1] for i in idx]) if idx else np.zeros((0, 2))
     return torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(y, dtype=torch.float32)
@@ -156,11 +134,12 @@ def _plots(curve: list[dict[str, float]], calibration: list[tuple[float, float]]
     return lc, _png(fig)
 
 
-def fit_density(kind: str, data: str | Path, out: str | Path, variant: str = "dropout", *, hidden: tuple[int, ...] = (256, 256),
+def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | Path, variant: str = "dropout", *, hidden: tuple[int, ...] = (256, 256),
                 epochs: int | None = None, seed: int = 0, grid: int = 64, passes: int | None = None, name: str | None = None,
                 progress: bool = True, **fit_options: Any) -> dict[str, Any]:
-    """Train the ``kind`` density on the collected ``data``, write it to ``out`` and return its
-    manifest. ``epochs`` (default 40) and ``passes`` (MC passes, default 100) per candidate; for
+    """Train the ``kind`` density on the collected ``data`` (a folder, or several pooled:
+    :class:`pgm_snake.density_data.Pooled`), write it to ``out`` and return its manifest.
+    ``epochs`` (default 40) and ``passes`` (MC passes, default 100) per candidate; for
     ``"image-observation"`` :func:`pgm_snake.image_fit.fit_image_density` runs with these options
     (``epochs`` default 15, ``passes`` 30; ``grid`` does not apply)."""
     from tqdm import tqdm
@@ -178,10 +157,9 @@ def fit_density(kind: str, data: str | Path, out: str | Path, variant: str = "dr
     if not (isinstance(grid, int) and grid >= 2):
         raise DataError(f"grid must be a whole number of at least 2 nodes per input, got {grid!r}")
     folder = check_output_folder(out)
-    data_manifest = read_manifest(data)
-    parts = _pairs(data, kind)
-    train_i, val_i, test_i = split_trials(len(parts))
-    (x, y), (xv, yv), (xt, yt) = _stack(parts, train_i), _stack(parts, val_i), _stack(parts, test_i)
+    pool = Pooled(data)
+    parts = {key: density_pairs(t, kind) for key, t in pool.trials.items()}
+    (x, y), (xv, yv), (xt, yt) = _stack(parts, pool.train), _stack(parts, pool.validation), _stack(parts, pool.test)
     if min(len(x), len(xv), len(xt)) < 2:
         raise DataError(f"{data}: too few samples for {kind} (training {len(x)}, validation {len(xv)}, test {len(xt)})")
     bar = tqdm(disable=not progress, desc=f"fit {kind} ({variant})", unit="epoch")
@@ -214,10 +192,7 @@ def fit_density(kind: str, data: str | Path, out: str | Path, variant: str = "dr
     manifest = {
         "name": name or f"{kind}-{variant}", "kind": kind, "what": LEARNED_KINDS[kind]["what"], "variant": variant,
         "stand_in": LEARNED_KINDS[kind]["stand_in"], "seed": seed,
-        "data": {"folder": str(data), "scene": data_manifest["scene"], "robot": data_manifest["robot"],
-                 "controller": data_manifest["controller"], "seeds": [t["seed"] for t in data_manifest["trials"]],
-                 "split": {"train": train_i, "validation": val_i, "test": test_i},
-                 "samples": {"train": len(x), "validation": len(xv), "test": len(xt)}},
+        "data": pool.record({"train": len(x), "validation": len(xv), "test": len(xt)}),
         "architecture": {"inputs": 2, "outputs": "mean and std of 2", "hidden": list(hidden), "activation": "relu",
                          "residual": "the mean is x + r(x)", **res.hyper},
         "candidates": res.candidates, "epochs": epochs, "scores": scores,

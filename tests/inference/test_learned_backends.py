@@ -159,10 +159,32 @@ def test_a_tighter_learned_coupling_moves_the_messages_more():
 
 
 def test_learned_densities_are_refused_where_they_cannot_run():
+    from models.image_density import ImageObservation
+
     with pytest.raises(ValueError, match="learned"):
         compiled(with_learned("cenbc", obs=learned_obs()), "sis", fused=True)
+    image = ImageObservation(constant_image_model(torch.zeros(4, 2), 0.1))
     with pytest.raises(CompileError, match="batched distributed filter"):
-        compile_filter(with_learned("disbc", obs=learned_obs()), backend="distributed", particles=16, workers="processes")
+        compile_filter(with_learned("disbc", obs=image), backend="distributed", particles=16, workers="processes")
+
+
+def test_worker_processes_with_learned_densities_give_the_batched_numbers():
+    """The learned observation and inter-link likelihood travel to DisBC's worker processes: the
+    same steps as the batched filter, at a learned density unlike the analytic one."""
+    from tests.inference.modes import assert_same_steps
+
+    model = with_learned("disbc", obs=learned_obs(shift=(0.05, -0.02), std=0.08, tilt=0.4),
+                         coupling=learned_coupling(scale=0.9, std=0.15))
+    batched = compile_filter(model, backend="distributed", particles=32, seed=5, messages="exact")
+    procs = compile_filter(model, backend="distributed", particles=32, seed=5, messages="exact", workers="processes")
+    try:
+        assert procs.factors == batched.factors and any("learned" in line for line in procs.factors)
+        prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
+        batched.init(prior)
+        procs.init(prior)
+        assert_same_steps(batched, procs, None, links=4, steps=3)
+    finally:
+        procs.close()
 
 
 # ------------------------------------------------------------------ the image observation model (4.2.4)

@@ -52,3 +52,19 @@ def test_compile_builds_the_ray_mode(local_ray):
     finally:
         f.close()
 
+
+
+def test_ray_actors_with_learned_densities_give_the_batched_numbers(local_ray):
+    import inference
+    from tests.inference.test_learned_backends import learned_coupling, learned_obs, with_learned
+
+    model = with_learned("disbc", obs=learned_obs(shift=(0.05, -0.02), std=0.08, tilt=0.4), coupling=learned_coupling(std=0.15))
+    batched = inference.compile(model, backend="distributed", particles=32, seed=5, messages="exact")
+    actors = inference.compile(model, backend="distributed", particles=32, seed=5, messages="exact", workers="ray")
+    try:
+        prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
+        batched.init(prior)
+        actors.init(prior)
+        assert_same_steps(batched, actors, None, links=4, steps=2)
+    finally:
+        actors.close()

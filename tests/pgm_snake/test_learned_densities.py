@@ -245,3 +245,19 @@ def test_controllers_run_on_the_image_observation_model(image_set, densities, tm
     shutil.copytree(densities / "observation", both / "observation")
     with pytest.raises(DensityFileError, match="not both"):
         load_density_set(both)
+
+
+def test_collections_of_several_scenes_pool_with_each_split_on_its_own(data, tmp_path):
+    from pgm_snake.density_data import Pooled
+
+    other = tmp_path / "train-1"
+    collect("train-1", 3, other, seconds=2.0, progress=False)
+    pool = Pooled([data, other])
+    assert pool.train == [(0, 0), (1, 0)] and pool.validation == [(0, 1), (1, 1)] and pool.test == [(0, 2), (1, 2)]
+    m = fit_density("observation", [data, other], tmp_path / "o", "dropout", rates=(0.1,), **TINY)
+    assert m["data"]["scene"] == "train-2+train-1" and m["data"]["split"]["test"] == ["0:2", "1:2"]
+    single = Pooled(data).record({})
+    assert single["split"]["test"] == [2] and single["folder"] == str(data)
+    collect("train-1", 1, tmp_path / "jaw", robot="jaw-i", seconds=0.5, progress=False)
+    with pytest.raises(DataError, match="different robots"):
+        Pooled([data, tmp_path / "jaw"])
