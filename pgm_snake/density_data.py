@@ -205,8 +205,10 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
         if name in done:
             continue
         ctl = make_controller(controller, particles=particles, seed=seed)
-        rec = _Recorder(ctl, getattr(getattr(ctl, "settings", None), "update_period", 0.1), explore, seed)
-        sim = SnakeSim(robot, scene, seed=seed, sensors=SensorConfig(images=images)) if images else SnakeSim(robot, scene, seed=seed)
+        period = getattr(getattr(ctl, "settings", None), "update_period", 0.1)
+        rec = _Recorder(ctl, period, explore, seed)
+        sensors = SensorConfig(images=images, image_period=period) if images else None  # images only where recorded
+        sim = SnakeSim(robot, scene, seed=seed, sensors=sensors)
         try:
             run_loop(sim, rec, float(seconds or sim.scene.duration), reset_seed=seed)
         finally:

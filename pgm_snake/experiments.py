@@ -118,8 +118,10 @@ def _config(spec: RunSpec, controller, seconds: float) -> dict[str, Any]:
     return out
 
 
-def with_images(sensors: Any, images: tuple[str, ...]) -> Any:
-    """``sensors`` (a :class:`robots.sim.SensorConfig` or None) with ``images`` added."""
+def with_images(sensors: Any, images: tuple[str, ...], period: float = 0.0) -> Any:
+    """``sensors`` (a :class:`robots.sim.SensorConfig` or None) with ``images`` added; where none
+    were asked for, they are made every ``period`` s (the controller's update period: the
+    controller reads no others)."""
     if not images:
         return sensors
     from dataclasses import replace
@@ -127,7 +129,8 @@ def with_images(sensors: Any, images: tuple[str, ...]) -> Any:
     from robots.sim import SensorConfig
 
     base = sensors if sensors is not None else SensorConfig()
-    return replace(base, images=tuple(dict.fromkeys((*base.images, *images))))
+    added = replace(base, images=tuple(dict.fromkeys((*base.images, *images))))
+    return added if base.images else replace(added, image_period=float(period))
 
 
 def run_in_simulation(spec: RunSpec, out: str | Path | None = None, progress: bool = False, sensors=None,
@@ -153,7 +156,8 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
     if controller is None:
         controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
                                      **spec.settings)
-    sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ())))
+    period = getattr(getattr(controller, "settings", None), "update_period", 0.0)
+    sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ()), period))
     try:
         seconds = float(spec.seconds or sim.scene.duration)
         if spec.hide_obstacles:

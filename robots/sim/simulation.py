@@ -46,7 +46,8 @@ class SensorConfig:
     ``delay_steps`` control steps of latency; ``dropout`` the probability that a step's
     reading is lost (the previous one is held and ``Observation.dropped`` is set);
     ``sensing_radius`` the distance from a link's centre to an object's edge within which the
-    object is detected; ``images`` any of ``"camera"`` and ``"lidar"`` (128x128x3, Section 2.1).
+    object is detected; ``images`` any of ``"camera"`` and ``"lidar"`` (128x128x3, Section 2.1),
+    made every ``image_period`` s (0: every step; between two, a reading carries the latest ones).
     """
 
     joint_noise: float = 0.0  # rad
@@ -61,9 +62,11 @@ class SensorConfig:
     image_size: int = 128
     lidar_rays: int = 360
     lidar_range: float = 3.0  # m
+    image_period: float = 0.0  # s
 
     def __post_init__(self) -> None:
-        for name in ("joint_noise", "position_noise", "yaw_noise", "torque_noise", "sensing_radius", "lidar_range"):
+        for name in ("joint_noise", "position_noise", "yaw_noise", "torque_noise", "sensing_radius", "lidar_range",
+                     "image_period"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"SensorConfig.{name} must be a non-negative number, got {v!r}")
@@ -182,6 +185,8 @@ class SnakeSim(ClosedOnExit):
         self._last: Observation | None = None
         self._command = np.zeros(self.n_joints)
         self.clamped_commands = 0
+        self._images: dict[str, np.ndarray] | None = None  # the latest images and when the next are due
+        self._next_image = float(self.data.time)
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -346,13 +351,19 @@ class SnakeSim(ClosedOnExit):
                 tuple(near[:, k].nonzero()[0].tolist()), self._object_movable[k],
             ))
         images = {}
-        if s.images:
+        due = self._images is None or s.image_period == 0 or d.time + 1e-9 >= self._next_image
+        if s.images and due:
             from robots.sim.rendering import camera_image, lidar_image
 
             if "camera" in s.images:
                 images["camera"] = camera_image(self)
             if "lidar" in s.images:
                 images["lidar"] = lidar_image(self)
+            self._images = images
+            while s.image_period > 0 and self._next_image <= d.time + 1e-9:  # the grid of image_period from the reset
+                self._next_image += s.image_period
+        elif s.images:
+            images = self._images
         return Observation(float(d.time), q, tau, poses, tuple(objects), images)
 
     def __repr__(self) -> str:

@@ -32,3 +32,21 @@ def test_camera_image_or_an_honest_skip():
     assert img.std() > 5  # a scene, not a blank frame
     blue = (img[..., 2] > 150) & (img[..., 0] < 100)
     assert blue.any()  # the obstacles are blue
+
+
+def test_images_are_made_every_image_period():
+    sim = SnakeSim("acm-r5", "train-1", seed=0, sensors=SensorConfig(images=("lidar",), image_period=0.05))
+    try:
+        last = sim.reset(0).images["lidar"]  # made at t = 0
+        fresh = []
+        for step in range(1, 13):  # 10 ms steps: new images at 0.05 and 0.10 s, the latest carried between
+            sim.advance()
+            image = sim.observe().images["lidar"]
+            if image is not last:
+                fresh.append(step)
+            last = image
+        assert fresh == [5, 10], fresh
+    finally:
+        sim.close()
+    with pytest.raises(ValueError, match="image_period"):
+        SensorConfig(image_period=-1.0)
