@@ -210,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CCRL: credit a coached step with the agent's sampled action (default) or the coach's realised increment")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
     p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
+    p.add_argument("--joints", type=_positive(int), default=None, help="the robot's joints (default: the preset's; e.g. 5-12 for Fig. 7.7)")
     p.add_argument("--keep-going", action="store_true", help="train the whole budget, not only until convergence")
     p.add_argument("--fresh", action="store_true", help="start over even if --out holds an interrupted run of this config")
     p.add_argument("--out", default=None, help="the run folder (default runs/train-METHOD-SCENE-seedSEED)")
@@ -219,7 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     training = {"table-6.1": "episodes to convergence, CCRL against MFRL (issue 13; pgm_snake/rl/experiment.py)",
                 "table-6.2": "routing time and collisions of the trained CCRL and MFRL policies on peg-array (trains them first where "
-                             "--runs lacks them)"}
+                             "--runs lacks them)",
+                "fig-7.7": "training compute per episode of DCRL and CCRL on snakes of 5-12 joints (--seconds: not used; "
+                           "--seeds: the training episodes per setting, default 20)"}
     p = sub.add_parser("reproduce", help="reproduce one of the thesis's comparisons into docs/results/",
                        description="Experiments: " + "; ".join([*(f"{k}: {e.title}" for k, e in EXPERIMENTS.items()),
                                                                  *(f"{k}: {v}" for k, v in training.items())]))
@@ -643,6 +646,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(Path(paths[0]).read_text())
         print("wrote " + ", ".join(str(p) for p in paths))
         return 0
+    if args.name == "fig-7.7":
+        from pgm_snake.rl.experiment import link_scaling_experiment
+
+        if args.seconds is not None or args.engine != "local" or args.densities is not None:
+            raise ValueError("fig-7.7 trains agents: it takes --seeds (episodes per setting), --jobs, --out and --runs")
+        paths = link_scaling_experiment(episodes=args.seeds or 20, jobs=args.jobs, runs=args.runs or "runs/coach-rl-links",
+                                        out=args.out)
+        print(Path(paths[0]).read_text())
+        print("wrote " + ", ".join(str(p) for p in paths))
+        return 0
     if args.name == "table-6.2":
         from pgm_snake.rl.experiment import routing_experiment
 
@@ -695,7 +708,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise ValueError(f"--schedule is CCRL's and DCRL's: {args.method.upper()} never coaches")
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
                          modulation=args.modulation, schedule=args.schedule, credit=args.credit, particles=args.particles,
-                         hidden=args.hidden,
+                         hidden=args.hidden, joints=args.joints,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going)
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}"))
     result = train(config, out, progress=not args.no_progress, resume=not args.fresh)

@@ -88,6 +88,8 @@ class TrainConfig:
     #: which action a coached step credits: the one the agent sampled ("agent"), or the coach's
     #: realised whole-body increment, quantised to the action grid ("realised"; CCRL only)
     credit: str = "agent"
+    #: the robot's joints (None: the preset's), e.g. Fig. 7.7's 5-12 links
+    joints: int | None = None
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -109,6 +111,16 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a finite number {'>=' if name in ('modulation', 'entropy') else '>'} {low}, got {v!r}")
         if not (0.0 < self.gamma <= 1.0):
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        if self.joints is not None:
+            from robots.errors import PresetError
+            from robots.sim.presets import make_robot
+
+            if not (isinstance(self.joints, int) and not isinstance(self.joints, bool)):
+                raise ValueError(f"joints must be a whole number, got {self.joints!r}")
+            try:
+                make_robot(self.robot, n_joints=self.joints)
+            except PresetError as err:
+                raise ValueError(str(err)) from None
         if self.credit not in CREDITS:
             raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
         if self.credit == "realised" and (self.method != "ccrl" or self.coach_schedule == "never"):
@@ -117,6 +129,15 @@ class TrainConfig:
     @property
     def coach_schedule(self) -> str:
         return self.schedule or METHODS[self.method]
+
+    @property
+    def robot_spec(self) -> Any:
+        """The robot the environments simulate: the preset, with ``joints`` joints where given."""
+        if self.joints is None:
+            return self.robot
+        from robots.sim.presets import make_robot
+
+        return make_robot(self.robot, n_joints=self.joints)
 
 
 @dataclass
@@ -143,8 +164,8 @@ def _eval_env(config: TrainConfig):
     if config.method in PER_LINK:
         from robots.sim.links_env import SnakeLinksEnv
 
-        return SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment)
-    return make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment)
+        return SnakeLinksEnv(config.robot_spec, config.scene, config.max_steps, increment=config.increment)
+    return make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment)
 
 
 def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
@@ -294,12 +315,12 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         from robots.sim.links_env import SnakeLinksEnv
 
         coach = CoachController(config.modulation, settings, per_link=True) if config.coach_schedule != "never" else None
-        env = LinksVecEnv(SnakeLinksEnv(config.robot, config.scene, config.max_steps, increment=config.increment),
+        env = LinksVecEnv(SnakeLinksEnv(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
                           coach=coach, schedule=config.coach_schedule)
         env.episodes = state["episodes"]
         env.seed(config.seed)
     else:
-        env = CoachWrapper(make_nav_env(config.robot, config.scene, config.max_steps, increment=config.increment),
+        env = CoachWrapper(make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
                            schedule=config.coach_schedule, modulation=config.modulation, settings=settings)
         env.episodes = state["episodes"]  # the schedule goes on where it stopped
     eval_env = _eval_env(config)

@@ -258,3 +258,16 @@ def test_coached_steps_report_the_realised_action_and_can_be_credited_with_it(tm
         TrainConfig(method="mfrl", credit="realised")
     with pytest.raises(ValueError, match="credit must be one of"):
         TrainConfig(credit="coach")
+
+
+def test_fig_7_7_times_training_on_snakes_of_several_sizes(tmp_path):
+    from pgm_snake.rl.experiment import link_scaling_experiment
+
+    md, js, png = link_scaling_experiment(methods=("dcrl",), joints=(6, 12), episodes=1, runs=tmp_path / "runs", out=tmp_path)
+    data = json.loads(js.read_text())
+    assert [r["joints"] for r in data["runs"]] == [6, 12] and all(r["seconds_per_episode"] > 0 for r in data["runs"])
+    assert data["ratio_12_to_6"]["dcrl"]["ms_per_decision"] > 0 and png.stat().st_size > 0
+    cfg = json.loads((tmp_path / "runs" / "dcrl-joints12-seed0" / "config.json").read_text())
+    assert cfg["joints"] == 12
+    with pytest.raises(ValueError, match="n_joints must be between"):
+        TrainConfig(method="dcrl", joints=2)
