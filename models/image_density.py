@@ -45,7 +45,7 @@ import torch
 from torch import nn
 
 from models.densities import normal_log_prob
-from models.parameters import ParameterSet
+from models.parameters import ParameterSet, param
 
 __all__ = ["ImageEncoder", "ImageGaussian", "ImageObservation", "fit_image", "save_image_density", "load_image_density",
            "IMAGE_KIND", "OUT_OF_RANGE_SHARE", "image_score"]
@@ -206,11 +206,13 @@ class ImageGaussian:
 @dataclass(frozen=True)
 class ImageObservation(ParameterSet):
     """The observation likelihood from an image model: ``log N(x^l; mu^l(Q), s^l(Q)^2)`` per link,
-    the image ``Q`` ``[H, W, 3]`` decoded once per call (a filter step calls it once). Particles
+    times ``observation_weight``, the image ``Q`` ``[H, W, 3]`` decoded once per call (a filter step calls it once). Particles
     ``[N, L, D]`` -> ``[N]`` (``event_dims=1``: ``[N, L]``); DisBC's per-link form
     :meth:`link_log_prob` takes ``[L, N, D]``. A flagged frame contributes zeros."""
 
     density: Any = field(default=None, metadata={"numeric": False})
+    observation_weight: float = param(1.0, "1", "exponent on the likelihood, a tempering (1: the model as fitted)", low=0.0,
+                                      inclusive=True)
     label = "(4.2.4), image model"
 
     def __post_init__(self) -> None:
@@ -234,7 +236,7 @@ class ImageObservation(ParameterSet):
             lp = torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)
         else:
             mean, std = (t.to(x.device, x.dtype) for t in got)
-            lp = normal_log_prob(x, mean, std).sum(-1)
+            lp = self.observation_weight * normal_log_prob(x, mean, std).sum(-1)
         return lp.sum(-1) if event_dims == 2 else lp
 
     def link_log_prob(self, q: torch.Tensor, x: torch.Tensor) -> torch.Tensor:

@@ -45,7 +45,7 @@ import torch
 import torch.nn.functional as F
 
 from models.densities import SIGMA_C, GaussianObservation, normal_log_prob
-from models.parameters import ParameterSet
+from models.parameters import ParameterSet, param
 
 __all__ = ["MomentTable", "LearnedGaussian", "LearnedObservation", "LearnedCoupling", "LEARNED_KINDS", "DensityFileError",
            "save_density", "load_density", "as_factor_density"]
@@ -200,11 +200,13 @@ def _check_kind(owner: str, density: Any, kind: str) -> None:
 
 @dataclass(frozen=True)
 class LearnedObservation(ParameterSet):
-    """The observation ``p(q^l | x^l)`` from a learned density, link by link: a drop-in for
+    """The observation ``p(q^l | x^l)`` from a learned density (to the power ``observation_weight``), link by link: a drop-in for
     :class:`models.densities.GaussianObservation` in every backend (``q`` ``[L, D]``, particles
     ``[N, L, D]`` -> ``[N]``; DisBC's per-link form ``q`` ``[L, 1, D]``, ``[L, N, D]`` -> ``[L, N]``)."""
 
     density: Any = _learned_field()
+    observation_weight: float = param(1.0, "1", "exponent on the likelihood, a tempering (1: the density as fitted)", low=0.0,
+                                      inclusive=True)
     label = "(5.2.3), learned"
 
     def __post_init__(self) -> None:
@@ -212,7 +214,7 @@ class LearnedObservation(ParameterSet):
         _check_kind("LearnedObservation", self.density, "observation")
 
     def log_prob(self, q: torch.Tensor, x: torch.Tensor, event_dims: int = 2) -> torch.Tensor:
-        lp = self.density.log_prob(q, x)  # summed over the components
+        lp = self.observation_weight * self.density.log_prob(q, x)  # summed over the components
         return lp.sum(-1) if event_dims == 2 else lp
 
 

@@ -195,3 +195,14 @@ def test_the_factor_favours_the_decoded_shape_and_ignores_a_flagged_frame():
         obs.log_prob(image, torch.zeros(4, 3, 2))
     with pytest.raises(ValueError, match="ImageGaussian"):
         ImageObservation(None)
+
+
+def test_the_observation_weight_tempers_the_likelihood():
+    mean, std = torch.tensor([[0.5, 0.1], [0.4, -0.1]]), torch.full((2, 2), 0.05)
+    d = constant_density(mean, std)
+    x = 0.3 + 0.1 * torch.randn(6, 2, 2, generator=torch.Generator().manual_seed(3))
+    full = ImageObservation(d).log_prob(torch.zeros(32, 32, 3), x)
+    w = float(torch.rand(1, generator=torch.Generator().manual_seed(4)))
+    torch.testing.assert_close(ImageObservation(d, observation_weight=w).log_prob(torch.zeros(32, 32, 3), x), w * full)
+    with pytest.raises(ValueError, match="observation_weight"):
+        ImageObservation(d, observation_weight=-1.0)

@@ -98,6 +98,8 @@ def test_factor_forms_shapes_and_the_symmetric_potential():
     torch.testing.assert_close(cpl.log_prob(a, b), cpl.log_prob(b, a))
     with pytest.raises(ValueError, match="LearnedObservation takes a learned observation"):
         LearnedObservation(LearnedGaussian("inter-link", table, 0.1))
+    tempered = LearnedObservation(obs.density, observation_weight=0.37)
+    torch.testing.assert_close(tempered.log_prob(q, x), 0.37 * obs.log_prob(q, x))
 
 
 @pytest.mark.parametrize("bad", [
