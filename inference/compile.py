@@ -232,7 +232,7 @@ def _apply_params(model: DBN, factors: SliceFactors, params: Mapping[str, Any] |
     for name in params:  # toolkit names this model has no density for: checked all the same
         if name not in known:
             try:
-                DENSITY_PARAMETERS[name][-1](**{name: params[name]})
+                DENSITY_PARAMETERS[name][-1].checked(name, params[name])
             except (ValueError, TypeError) as err:
                 raise CompileError(str(err)) from None
 

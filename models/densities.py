@@ -54,6 +54,7 @@ __all__ = [
     "modulated_dynamics",
     "normal_log_prob",
     "DENSITY_PARAMETERS",
+    "register_parameter_set",
     "check_density_params",
     "default_density_params",
     "SnakeInput",
@@ -200,13 +201,23 @@ def _catalogue() -> dict[str, tuple[str, str, float, bool, type]]:
 DENSITY_PARAMETERS: dict[str, tuple[str, str, float, bool, type]] = _catalogue()
 
 
+def register_parameter_set(cls: type[ParameterSet]) -> None:
+    """Add the numeric parameters of a density class defined elsewhere (the learned densities of
+    :mod:`models.learned` and :mod:`models.image_density`) to :data:`DENSITY_PARAMETERS`, so a
+    filter can be given them by name; a name already there keeps its first class."""
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("numeric", True) and f.name not in DENSITY_PARAMETERS:
+            m = f.metadata
+            DENSITY_PARAMETERS[f.name] = (m["unit"], m["doc"], m["low"], m["inclusive"], cls)
+
+
 def default_density_params() -> dict[str, float]:
     """Every parameter of :data:`DENSITY_PARAMETERS` at its default (from its parameter set).
 
     >>> default_density_params()["sigma_a"], default_density_params()["sigma_c"]
     (0.2, 0.1)
     """
-    return {name: getattr(cls(), name) for name, (*_, cls) in DENSITY_PARAMETERS.items()}
+    return {name: cls.default(name) for name, (*_, cls) in DENSITY_PARAMETERS.items()}
 
 
 def check_density_params(params: Mapping[str, Any] | None) -> dict[str, float]:
@@ -230,8 +241,7 @@ def check_density_params(params: Mapping[str, Any] | None) -> dict[str, float]:
             raise ValueError(f"unknown density parameter {name!r}; known: {', '.join(DENSITY_PARAMETERS)}")
         if isinstance(value, (tuple, list)):  # one number per parameter here, not one per component
             raise ValueError(f"parameter {name} must be a finite number, got {value!r}")
-        cls = DENSITY_PARAMETERS[name][-1]
-        out[name] = getattr(cls(**{name: value}), name)
+        out[name] = DENSITY_PARAMETERS[name][-1].checked(name, value)
     return out
 
 

@@ -44,7 +44,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from models.densities import normal_log_prob
+from models.densities import normal_log_prob, register_parameter_set
 from models.parameters import ParameterSet, param
 
 __all__ = ["ImageEncoder", "ImageGaussian", "ImageObservation", "fit_image", "save_image_density", "load_image_density",
@@ -243,6 +243,9 @@ class ImageObservation(ParameterSet):
         """DisBC's form: particles ``[L, N, D]`` -> ``[L, N]``."""
         self._check(x, 0)
         return self.log_prob(q, x.transpose(0, 1), event_dims=1).transpose(0, 1)
+
+
+register_parameter_set(ImageObservation)
 
 
 # ---------------------------------------------------------------- training

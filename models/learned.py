@@ -44,7 +44,7 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-from models.densities import SIGMA_C, GaussianObservation, normal_log_prob
+from models.densities import SIGMA_C, GaussianObservation, normal_log_prob, register_parameter_set
 from models.parameters import ParameterSet, param
 
 __all__ = ["MomentTable", "LearnedGaussian", "LearnedObservation", "LearnedCoupling", "LEARNED_KINDS", "DensityFileError",
@@ -236,6 +236,9 @@ class LearnedCoupling(ParameterSet):
 
     def log_prob(self, x_a: torch.Tensor, x_b: torch.Tensor) -> torch.Tensor:
         return 0.5 * (self.density.log_prob(x_b, x_a) + self.density.log_prob(x_a, x_b))
+
+
+register_parameter_set(LearnedObservation)
 
 
 def as_factor_density(d: LearnedGaussian) -> LearnedObservation | LearnedCoupling:

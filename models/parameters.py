@@ -58,26 +58,40 @@ class ParameterSet:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            meta = f.metadata
             if isinstance(value, list):
                 value = tuple(value)
                 object.__setattr__(self, f.name, value)
-            if meta.get("numeric", True) is False:
+            if f.metadata.get("numeric", True) is False:
                 continue
-            values = value if isinstance(value, tuple) else (value,)
-            low, high, inclusive = meta.get("low"), meta.get("high"), meta.get("inclusive", False)
-            ok = bool(values) and all(_is_number(v) for v in values)
-            if ok and low is not None:
-                ok = all(v >= low if inclusive else v > low for v in values)
-            if ok and high is not None:
-                ok = all(v <= high for v in values)
-            if not ok:
-                raise ValueError(f"{type(self).__name__} parameter {f.name} must be {self._rule(meta)}; got {value!r}"
-                                 f"{self._about(meta)}")
-            if isinstance(value, int) and not isinstance(value, bool):
-                object.__setattr__(self, f.name, float(value))
-            elif isinstance(value, tuple):
-                object.__setattr__(self, f.name, tuple(float(v) for v in value))
+            object.__setattr__(self, f.name, type(self).checked(f.name, value))
+
+    @classmethod
+    def checked(cls, name: str, value: Any) -> Any:
+        """``value`` checked against parameter ``name``'s rule (as floats), or ``ValueError`` naming
+        it; the one validation, used without making a set too (e.g. a density that also holds a
+        network)."""
+        f = {f.name: f for f in dataclasses.fields(cls)}[name]
+        meta = f.metadata
+        if isinstance(value, list):
+            value = tuple(value)
+        values = value if isinstance(value, tuple) else (value,)
+        low, high, inclusive = meta.get("low"), meta.get("high"), meta.get("inclusive", False)
+        ok = bool(values) and all(_is_number(v) for v in values)
+        if ok and low is not None:
+            ok = all(v >= low if inclusive else v > low for v in values)
+        if ok and high is not None:
+            ok = all(v <= high for v in values)
+        if not ok:
+            raise ValueError(f"{cls.__name__} parameter {name} must be {cls._rule(meta)}; got {value!r}{cls._about(meta)}")
+        if isinstance(value, tuple):
+            return tuple(float(v) for v in value)
+        return float(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+    @classmethod
+    def default(cls, name: str) -> Any:
+        """Parameter ``name``'s default."""
+        f = {f.name: f for f in dataclasses.fields(cls)}[name]
+        return f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
 
     @staticmethod
     def _rule(meta: Mapping[str, Any]) -> str:
