@@ -219,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     from pgm_snake.reproduce import EXPERIMENTS
 
     training = {"table-6.1": "episodes to convergence, CCRL against MFRL (issue 13; pgm_snake/rl/experiment.py)",
+                "table-7.1": "episodes to convergence, DCRL and DLDC beside CCRL and MFRL (the per-link methods of chapter 7)",
                 "table-6.2": "routing time and collisions of the trained CCRL and MFRL policies on peg-array (trains them first where "
                              "--runs lacks them)",
                 "fig-7.7": "training compute per episode of DCRL and CCRL on snakes of 5-12 joints (--seconds: not used; "
@@ -636,13 +637,14 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pgm_snake.reproduce import reproduce
 
-    if args.name == "table-6.1":
+    if args.name in ("table-6.1", "table-7.1"):
         from pgm_snake.rl.experiment import convergence_experiment
 
         if args.seconds is not None or args.engine != "local" or args.densities is not None:
-            raise ValueError("table-6.1 trains agents: it takes --seeds, --jobs, --out and --runs")
-        paths = convergence_experiment(seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl", out=args.out,
-                                       echo=not args.no_progress)
+            raise ValueError(f"{args.name} trains agents: it takes --seeds, --jobs, --out and --runs")
+        methods = ("mfrl", "ccrl") if args.name == "table-6.1" else ("ccrl", "mfrl", "dcrl", "dldc")
+        paths = convergence_experiment(methods, seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl",
+                                       out=args.out, echo=not args.no_progress)
         print(Path(paths[0]).read_text())
         print("wrote " + ", ".join(str(p) for p in paths))
         return 0
