@@ -20,6 +20,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from pgm_snake.files import write_text_atomic
 from pgm_snake.runs import (
@@ -634,37 +635,36 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _training_experiments() -> dict[str, tuple[str, Any]]:
+    """The experiments that train agents: name -> (the options they take, the run)."""
+    from pgm_snake.rl import experiment as rx
+
+    def runs(a: argparse.Namespace, default: str = "runs/coach-rl") -> str:
+        return a.runs or default
+
+    return {
+        "table-6.1": ("trains agents: it takes --seeds, --jobs, --out and --runs", lambda a: rx.convergence_experiment(
+            ("mfrl", "ccrl"), seeds=a.seeds or 10, jobs=a.jobs, runs=runs(a), out=a.out, echo=not a.no_progress)),
+        "table-7.1": ("trains agents: it takes --seeds, --jobs, --out and --runs", lambda a: rx.convergence_experiment(
+            ("ccrl", "mfrl", "dcrl", "dldc"), seeds=a.seeds or 10, jobs=a.jobs, runs=runs(a), out=a.out, echo=not a.no_progress)),
+        "table-6.2": ("runs trained policies: it takes --seeds (training seeds), --jobs, --out and --runs",
+                      lambda a: rx.routing_experiment(training_seeds=a.seeds or 10, jobs=a.jobs, runs=runs(a), out=a.out,
+                                                      echo=not a.no_progress)),
+        "fig-7.7": ("trains agents: it takes --seeds (episodes per setting), --jobs, --out and --runs",
+                    lambda a: rx.link_scaling_experiment(episodes=a.seeds or 20, jobs=a.jobs, runs=runs(a, "runs/coach-rl-links"),
+                                                         out=a.out)),
+    }
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pgm_snake.reproduce import reproduce
 
-    if args.name in ("table-6.1", "table-7.1"):
-        from pgm_snake.rl.experiment import convergence_experiment
-
+    training = _training_experiments().get(args.name)
+    if training is not None:
+        takes, run = training
         if args.seconds is not None or args.engine != "local" or args.densities is not None:
-            raise ValueError(f"{args.name} trains agents: it takes --seeds, --jobs, --out and --runs")
-        methods = ("mfrl", "ccrl") if args.name == "table-6.1" else ("ccrl", "mfrl", "dcrl", "dldc")
-        paths = convergence_experiment(methods, seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl",
-                                       out=args.out, echo=not args.no_progress)
-        print(Path(paths[0]).read_text())
-        print("wrote " + ", ".join(str(p) for p in paths))
-        return 0
-    if args.name == "fig-7.7":
-        from pgm_snake.rl.experiment import link_scaling_experiment
-
-        if args.seconds is not None or args.engine != "local" or args.densities is not None:
-            raise ValueError("fig-7.7 trains agents: it takes --seeds (episodes per setting), --jobs, --out and --runs")
-        paths = link_scaling_experiment(episodes=args.seeds or 20, jobs=args.jobs, runs=args.runs or "runs/coach-rl-links",
-                                        out=args.out)
-        print(Path(paths[0]).read_text())
-        print("wrote " + ", ".join(str(p) for p in paths))
-        return 0
-    if args.name == "table-6.2":
-        from pgm_snake.rl.experiment import routing_experiment
-
-        if args.seconds is not None or args.engine != "local" or args.densities is not None:
-            raise ValueError("table-6.2 runs trained policies: it takes --seeds (training seeds), --jobs, --out and --runs")
-        paths = routing_experiment(training_seeds=args.seeds or 10, jobs=args.jobs, runs=args.runs or "runs/coach-rl",
-                                   out=args.out, echo=not args.no_progress)
+            raise ValueError(f"{args.name} {takes}")
+        paths = run(args)
         print(Path(paths[0]).read_text())
         print("wrote " + ", ".join(str(p) for p in paths))
         return 0

@@ -63,9 +63,7 @@ def fit_image_density(data: str | Path | Sequence[str | Path], out: str | Path, 
                       passes: int = 30, name: str | None = None, progress: bool = True, **fit_options: Any) -> dict[str, Any]:
     """Train the image observation model on ``data`` (collected with ``images``; a folder, or several
     pooled: :class:`pgm_snake.density_data.Pooled`), write it to ``out`` and return its manifest."""
-    from tqdm import tqdm
-
-    from pgm_snake.learned_densities import _plots
+    from pgm_snake.learned_densities import _plots, epoch_bar
 
     folder = check_output_folder(out)
     pool = Pooled(data)
@@ -75,12 +73,7 @@ def fit_image_density(data: str | Path | Sequence[str | Path], out: str | Path, 
     tr, va, te = (_split_arrays(pool.trials, idx, image) for idx in (pool.train, pool.validation, pool.test))
     if min(len(tr["x"]), len(va["x"]), len(te["x"])) < 2:
         raise DataError(f"{data}: too few images (training {len(tr['x'])}, validation {len(va['x'])}, test {len(te['x'])})")
-    bar = tqdm(disable=not progress, desc=f"fit {IMAGE_KIND} ({variant})", unit="epoch")
-
-    def tick(row: dict[str, float]) -> None:
-        bar.update(1)
-        bar.set_postfix(val_log_lik=f"{row['val_log_lik']:.3f}")
-
+    bar, tick = epoch_bar(f"fit {IMAGE_KIND} ({variant})", progress)
     with torch.random.fork_rng(devices=[]):
         res = fit_image(tr["images"], tr["x"], va["images"], va["x"], variant, hidden=hidden, features=features, epochs=epochs,
                         seed=seed, passes=passes, progress=tick, **fit_options)

@@ -134,6 +134,19 @@ def _plots(curve: list[dict[str, float]], calibration: list[tuple[float, float]]
     return lc, _png(fig)
 
 
+def epoch_bar(desc: str, progress: bool) -> tuple[Any, Callable[[dict[str, float]], None]]:
+    """A progress bar over a fit's epochs and the callback that advances it (with the validation score)."""
+    from tqdm import tqdm
+
+    bar = tqdm(disable=not progress, desc=desc, unit="epoch")
+
+    def tick(row: dict[str, float]) -> None:
+        bar.update(1)
+        bar.set_postfix(val_log_lik=f"{row['val_log_lik']:.3f}")
+
+    return bar, tick
+
+
 def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | Path, variant: str = "dropout", *, hidden: tuple[int, ...] = (256, 256),
                 epochs: int | None = None, seed: int = 0, grid: int = 64, passes: int | None = None, name: str | None = None,
                 progress: bool = True, **fit_options: Any) -> dict[str, Any]:
@@ -142,7 +155,6 @@ def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | P
     ``epochs`` (default 40) and ``passes`` (MC passes, default 100) per candidate; for
     ``"image-observation"`` :func:`pgm_snake.image_fit.fit_image_density` runs with these options
     (``epochs`` default 15, ``passes`` 30; ``grid`` does not apply)."""
-    from tqdm import tqdm
 
     from models.bnn import coverage_curve, fit, score
 
@@ -162,12 +174,7 @@ def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | P
     (x, y), (xv, yv), (xt, yt) = _stack(parts, pool.train), _stack(parts, pool.validation), _stack(parts, pool.test)
     if min(len(x), len(xv), len(xt)) < 2:
         raise DataError(f"{data}: too few samples for {kind} (training {len(x)}, validation {len(xv)}, test {len(xt)})")
-    bar = tqdm(disable=not progress, desc=f"fit {kind} ({variant})", unit="epoch")
-
-    def tick(row: dict[str, float]) -> None:
-        bar.update(1)
-        bar.set_postfix(val_log_lik=f"{row['val_log_lik']:.3f}")
-
+    bar, tick = epoch_bar(f"fit {kind} ({variant})", progress)
     with torch.random.fork_rng(devices=[]):
         res = fit(x, y, xv, yv, variant, hidden=hidden, epochs=epochs, seed=seed, passes=passes, progress=tick, **fit_options)
         lo, hi = input_box(x)
