@@ -223,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
                 "table-7.1": "episodes to convergence, DCRL and DLDC beside CCRL and MFRL (the per-link methods of chapter 7)",
                 "table-6.2": "routing time and collisions of the trained CCRL and MFRL policies on peg-array (trains them first where "
                              "--runs lacks them)",
+                "table-7.2": "routing time and collisions of the trained DCRL, DLDC, CCRL and MFRL policies on peg-array",
                 "fig-7.7": "training compute per episode of DCRL and CCRL on snakes of 5-12 joints (--seconds: not used; "
                            "--seeds: the training episodes per setting, default 20)"}
     p = sub.add_parser("reproduce", help="reproduce one of the thesis's comparisons into docs/results/",
@@ -650,6 +651,9 @@ def _training_experiments() -> dict[str, tuple[str, Any]]:
         "table-6.2": ("runs trained policies: it takes --seeds (training seeds), --jobs, --out and --runs",
                       lambda a: rx.routing_experiment(training_seeds=a.seeds or 10, jobs=a.jobs, runs=runs(a), out=a.out,
                                                       echo=not a.no_progress)),
+        "table-7.2": ("runs trained policies: it takes --seeds (training seeds), --jobs, --out and --runs",
+                      lambda a: rx.routing_experiment(rx.TABLE_7_2, training_seeds=a.seeds or 10, jobs=a.jobs, runs=runs(a),
+                                                      out=a.out, echo=not a.no_progress, name="table-7.2")),
         "fig-7.7": ("trains agents: it takes --seeds (episodes per setting), --jobs, --out and --runs",
                     lambda a: rx.link_scaling_experiment(episodes=a.seeds or 20, jobs=a.jobs, runs=runs(a, "runs/coach-rl-links"),
                                                          out=a.out)),
