@@ -398,7 +398,10 @@ class DistributedFilter:
             q = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
             if tuple(q.shape) != self.observation_density.observation_shape:
                 raise ValueError(f"observation must be an image {list(self.observation_density.observation_shape)}, got {list(q.shape)}")
-            obs_lp = self.observation_density.link_log_prob(q, x_new)  # [L, N]; zeros for a frame the model flags
+            if bool(torch.isfinite(q).all()):
+                obs_lp = self.observation_density.link_log_prob(q, x_new)  # [L, N]; zeros for a frame the model flags
+            else:  # a corrupt frame: a lost reading
+                obs_lp = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
         elif observation is not None:
             q = torch.as_tensor(observation, device=self.device, dtype=self.dtype)
             if q.shape != (self.L, self.D):

@@ -235,3 +235,6 @@ def test_an_image_observation_is_refused_in_the_fused_step_and_checked_for_its_s
         f.init(Prior(torch.full((4, 2), 0.4), torch.full((4, 2), 0.1)))
         with pytest.raises(ValueError, match=r"32, 32, 3"):
             f.step(torch.zeros(4, 2), None)
+        bad = torch.full((32, 32, 3), float("nan"))
+        a = f.step(bad, None)  # a corrupt frame weighs by the other factors only
+        assert torch.isfinite(a.state).all() and torch.isfinite(a.log_weights).all()
