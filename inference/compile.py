@@ -700,9 +700,6 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                            f"{len(couplings) + len(learned_lines)} ({', '.join(f.describe() for f in fs.lines)})")
     learned = {"observation_density": obs if isinstance(obs, (LearnedObservation, ImageObservation)) else None,
                "coupling_density": next(iter(learned_lines.values()), None)}
-    if isinstance(obs, ImageObservation) and workers != "batched":
-        raise CompileError(f"the image observation model runs in the batched distributed filter: it decodes one image for "
-                           f"all links, and workers={workers!r} hands each worker its own links' observations")
     g = model.unroll(1)
     members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == roles.state}
     neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)

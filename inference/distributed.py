@@ -399,7 +399,9 @@ class DistributedFilter:
             if tuple(q.shape) != self.observation_density.observation_shape:
                 raise ValueError(f"observation must be an image {list(self.observation_density.observation_shape)}, got {list(q.shape)}")
             if bool(torch.isfinite(q).all()):
-                obs_lp = self.observation_density.link_log_prob(q, x_new)  # [L, N]; zeros for a frame the model flags
+                # [L, N]; zeros for a frame the model flags; a worker's filter reads its own links' rows
+                links = self.link_index if self.L != self.observation_density.density.joints else None
+                obs_lp = self.observation_density.link_log_prob(q, x_new, links)
             else:  # a corrupt frame: a lost reading
                 obs_lp = torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device)
         elif observation is not None:

@@ -87,6 +87,9 @@ class RayDistributedFilter:
         from inference.distributed import message_scheme_for
 
         kwargs["messages"] = message_scheme_for(kwargs.get("messages", "auto"), self.n, self.L)  # an actor sees one link
+        from models.image_density import ImageObservation
+
+        self._image = isinstance(kwargs.get("observation_density"), ImageObservation)  # an image goes whole to every actor
         if not ray.is_initialized():
             address = address or os.environ.get("RAY_ADDRESS")
             local = {} if address else {"num_cpus": os.cpu_count() or 1, "object_store_memory": 256 * 2**20}
@@ -147,7 +150,8 @@ class RayDistributedFilter:
         failed = {int(j) for j in failed}
         self._restore()
         calls = {i: self._actors[i].propagate.options(num_returns=3).remote(
-            None if observation is None else observation[i : i + 1]) for i in range(self.L) if i not in self.dead}
+            None if observation is None else observation if self._image else observation[i : i + 1])
+            for i in range(self.L) if i not in self.dead}
         done = set(self._results({i: c[2] for i, c in calls.items()}))  # the flags only: the particles stay put
         missing, phase2 = [], {}
         for i in range(self.L):

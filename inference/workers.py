@@ -34,6 +34,7 @@ import torch
 from inference.base import Estimate, Prior, Surroundings, checked_prior, positive_int
 from inference.distributed import DistributedFilter, gaussian_message, message, subsampled_message
 from models.densities import RandomWalk
+from models.image_density import ImageObservation
 
 __all__ = ["ProcessDistributedFilter", "link_filter", "group_filter", "receive_messages", "weigh_link", "gather_estimate",
            "link_groups"]
@@ -179,6 +180,7 @@ class ProcessDistributedFilter:
     def __init__(self, n_particles: int, neighbours: dict[int, tuple[int, ...]], proposal: RandomWalk, seed: int = 0,
                  timeout: float = 30.0, processes: int | None = None, **kwargs: Any) -> None:
         self.L, self.n, self.timeout = len(neighbours), positive_int("particles", n_particles), timeout
+        self._image = isinstance(kwargs.get("observation_density"), ImageObservation)
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
         self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
@@ -265,7 +267,8 @@ class ProcessDistributedFilter:
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = ()) -> Estimate:
         failed = {int(j) for j in failed}
-        phase1 = self._ask_all({w: ("propagate", None if observation is None else observation[g])
+        whole = observation is not None and self._image  # an image goes whole to every worker: each decodes it
+        phase1 = self._ask_all({w: ("propagate", None if observation is None else observation if whole else observation[g])
                                 for w, g in enumerate(self.groups)})
         up = {i for w in phase1 for i in self.groups[w]}
         missing = sorted((i, j) for i in range(self.L) for j in self.neighbours[i] if j in failed or j not in up)

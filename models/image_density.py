@@ -239,10 +239,19 @@ class ImageObservation(ParameterSet):
             lp = self.observation_weight * normal_log_prob(x, mean, std).sum(-1)
         return lp.sum(-1) if event_dims == 2 else lp
 
-    def link_log_prob(self, q: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-        """DisBC's form: particles ``[L, N, D]`` -> ``[L, N]``."""
-        self._check(x, 0)
-        return self.log_prob(q, x.transpose(0, 1), event_dims=1).transpose(0, 1)
+    def link_log_prob(self, q: torch.Tensor, x: torch.Tensor, links: torch.Tensor | None = None) -> torch.Tensor:
+        """DisBC's form: particles ``[L, N, D]`` -> ``[L, N]``; ``links`` (indices into the decoded
+        links) when ``x`` holds some of them only (a worker hosting a group of links)."""
+        if links is None:
+            self._check(x, 0)
+            return self.log_prob(q, x.transpose(0, 1), event_dims=1).transpose(0, 1)
+        got = self.density.frame(q)
+        if got is None:
+            return torch.zeros(x.shape[:2], dtype=x.dtype, device=x.device)
+        mean, std = (t[links.cpu()].to(x.device, x.dtype) for t in got)
+        if mean.shape != x.shape[::2]:
+            raise ValueError(f"links {links.tolist()} of the image model {self.density.name} do not match particles {list(x.shape)}")
+        return self.observation_weight * normal_log_prob(x, mean[:, None, :], std[:, None, :]).sum(-1)
 
 
 register_parameter_set(ImageObservation)

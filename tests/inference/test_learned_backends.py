@@ -9,7 +9,6 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior
-from inference.compile import CompileError
 from inference.distributed import gaussian_message, message, pair_log_likelihood, subsampled_message
 from models.densities import GaussianObservation
 from models.kinematics import SnakeGeometry
@@ -159,13 +158,8 @@ def test_a_tighter_learned_coupling_moves_the_messages_more():
 
 
 def test_learned_densities_are_refused_where_they_cannot_run():
-    from models.image_density import ImageObservation
-
     with pytest.raises(ValueError, match="learned"):
         compiled(with_learned("cenbc", obs=learned_obs()), "sis", fused=True)
-    image = ImageObservation(constant_image_model(torch.zeros(4, 2), 0.1))
-    with pytest.raises(CompileError, match="batched distributed filter"):
-        compile_filter(with_learned("disbc", obs=image), backend="distributed", particles=16, workers="processes")
 
 
 def test_worker_processes_with_learned_densities_give_the_batched_numbers():
@@ -183,6 +177,28 @@ def test_worker_processes_with_learned_densities_give_the_batched_numbers():
         batched.init(prior)
         procs.init(prior)
         assert_same_steps(batched, procs, None, links=4, steps=3)
+    finally:
+        procs.close()
+
+
+def test_worker_processes_with_the_image_model_give_the_batched_numbers():
+    """Every worker decodes the whole frame and weighs its own links by their rows."""
+    from models.image_density import ImageObservation
+
+    g = torch.Generator().manual_seed(7)
+    obs = ImageObservation(constant_image_model(0.3 + 0.1 * torch.randn(4, 2, generator=g), 0.12), observation_weight=0.7)
+    model = with_learned("disbc", obs=obs, coupling=learned_coupling(std=0.15))
+    batched = compile_filter(model, backend="distributed", particles=32, seed=5, messages="exact")
+    procs = compile_filter(model, backend="distributed", particles=32, seed=5, messages="exact", workers="processes")
+    try:
+        prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
+        batched.init(prior)
+        procs.init(prior)
+        image = torch.zeros(32, 32, 3)
+        for _ in range(3):
+            a, b = batched.step(image, None), procs.step(image, None)
+            torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
+            torch.testing.assert_close(a.log_weights, b.log_weights, atol=1e-4, rtol=1e-4)
     finally:
         procs.close()
 

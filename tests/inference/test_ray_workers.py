@@ -58,13 +58,23 @@ def test_ray_actors_with_learned_densities_give_the_batched_numbers(local_ray):
     import inference
     from tests.inference.test_learned_backends import learned_coupling, learned_obs, with_learned
 
-    model = with_learned("disbc", obs=learned_obs(shift=(0.05, -0.02), std=0.08, tilt=0.4), coupling=learned_coupling(std=0.15))
-    batched = inference.compile(model, backend="distributed", particles=32, seed=5, messages="exact")
-    actors = inference.compile(model, backend="distributed", particles=32, seed=5, messages="exact", workers="ray")
-    try:
-        prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
-        batched.init(prior)
-        actors.init(prior)
-        assert_same_steps(batched, actors, None, links=4, steps=2)
-    finally:
-        actors.close()
+    from models.image_density import ImageObservation
+    from tests.inference.test_learned_backends import constant_image_model
+
+    tabled = learned_obs(shift=(0.05, -0.02), std=0.08, tilt=0.4)
+    image = ImageObservation(constant_image_model(torch.full((4, 2), 0.35), 0.1))
+    for obs, frame in ((tabled, None), (image, torch.zeros(32, 32, 3))):
+        model = with_learned("disbc", obs=obs, coupling=learned_coupling(std=0.15))
+        batched = inference.compile(model, backend="distributed", particles=32, seed=5, messages="exact")
+        actors = inference.compile(model, backend="distributed", particles=32, seed=5, messages="exact", workers="ray")
+        try:
+            prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
+            batched.init(prior)
+            actors.init(prior)
+            if frame is None:
+                assert_same_steps(batched, actors, None, links=4, steps=2)
+            else:  # every actor decodes the whole frame and weighs its own link
+                a, b = batched.step(frame, None), actors.step(frame, None)
+                torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
+        finally:
+            actors.close()
