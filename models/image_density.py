@@ -224,33 +224,21 @@ class ImageObservation(ParameterSet):
     def observation_shape(self) -> tuple[int, int, int]:
         return self.density.image_shape
 
-    def _check(self, x: torch.Tensor, link_axis: int) -> None:
-        if x.shape[link_axis] != self.density.joints or x.shape[-1] != 2:
-            raise ValueError(f"the image model {self.density.name} decodes {self.density.joints} links of 2 numbers; "
-                             f"the particles are {list(x.shape)}")
-
     def log_prob(self, q: torch.Tensor, x: torch.Tensor, event_dims: int = 2) -> torch.Tensor:
-        self._check(x, -2)
-        got = self.density.frame(q)
-        if got is None:
-            lp = torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)
-        else:
-            mean, std = (t.to(x.device, x.dtype) for t in got)
-            lp = self.observation_weight * normal_log_prob(x, mean, std).sum(-1)
+        lp = self.link_log_prob(q, x.transpose(0, 1)).transpose(0, 1)  # [N, L]
         return lp.sum(-1) if event_dims == 2 else lp
 
     def link_log_prob(self, q: torch.Tensor, x: torch.Tensor, links: torch.Tensor | None = None) -> torch.Tensor:
         """DisBC's form: particles ``[L, N, D]`` -> ``[L, N]``; ``links`` (indices into the decoded
-        links) when ``x`` holds some of them only (a worker hosting a group of links)."""
-        if links is None:
-            self._check(x, 0)
-            return self.log_prob(q, x.transpose(0, 1), event_dims=1).transpose(0, 1)
+        links, default all) when ``x`` holds some of them only (a worker hosting a group of links)."""
+        idx = torch.arange(self.density.joints) if links is None else links.cpu()
+        if x.dim() != 3 or x.shape[0] != len(idx) or x.shape[-1] != 2:
+            raise ValueError(f"the image model {self.density.name} decodes {self.density.joints} links of 2 numbers; "
+                             f"the particles are {list(x.shape)} for links {idx.tolist()}")
         got = self.density.frame(q)
         if got is None:
             return torch.zeros(x.shape[:2], dtype=x.dtype, device=x.device)
-        mean, std = (t[links.cpu()].to(x.device, x.dtype) for t in got)
-        if mean.shape != x.shape[::2]:
-            raise ValueError(f"links {links.tolist()} of the image model {self.density.name} do not match particles {list(x.shape)}")
+        mean, std = (t[idx].to(x.device, x.dtype) for t in got)
         return self.observation_weight * normal_log_prob(x, mean[:, None, :], std[:, None, :]).sum(-1)
 
 

@@ -56,10 +56,8 @@ def test_compile_builds_the_ray_mode(local_ray):
 
 def test_ray_actors_with_learned_densities_give_the_batched_numbers(local_ray):
     import inference
-    from tests.inference.test_learned_backends import learned_coupling, learned_obs, with_learned
-
     from models.image_density import ImageObservation
-    from tests.inference.test_learned_backends import constant_image_model
+    from tests.inference.test_learned_backends import constant_image_model, learned_coupling, learned_obs, with_learned
 
     tabled = learned_obs(shift=(0.05, -0.02), std=0.08, tilt=0.4)
     image = ImageObservation(constant_image_model(torch.full((4, 2), 0.35), 0.1))
