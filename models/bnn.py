@@ -37,7 +37,8 @@ from torch import nn
 
 from models.densities import normal_log_prob
 
-__all__ = ["DropoutNet", "FitResult", "fit", "score", "coverage_curve", "VARIANTS", "gaussian_log_lik"]
+__all__ = ["DropoutNet", "FitResult", "fit", "score", "coverage_curve", "VARIANTS", "gaussian_log_lik", "gaussian_head",
+           "mc_dropout"]
 
 VARIANTS = ("dropout", "pyro")
 Moments = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
@@ -47,6 +48,20 @@ def gaussian_log_lik(y: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> 
     """Per-sample ``log N(y; mean, diag std^2)``, summed over the last axis (the toolkit's one
     Gaussian, :func:`models.densities.normal_log_prob`)."""
     return normal_log_prob(y, mean, std).sum(-1)
+
+
+def gaussian_head(out: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A network's raw output ``[..., 2D]`` -> the Gaussian's mean and std ``[..., D]`` on the scale
+    ``scale`` around ``loc``: ``loc + scale * out[:D]``, ``scale * (softplus(out[D:]) + 1e-3)``."""
+    d = out.shape[-1] // 2
+    return loc + scale * out[..., :d], scale * (torch.nn.functional.softplus(out[..., d:]) + 1e-3)
+
+
+def mc_dropout(h: torch.Tensor, p: float, generator: torch.Generator | None) -> torch.Tensor:
+    """Dropout with rate ``p`` (kept at test time: MC dropout), masks from ``generator``."""
+    if p == 0.0:
+        return h
+    return h * torch.bernoulli(torch.full_like(h, 1.0 - p), generator=generator) / (1.0 - p)
 
 
 class _Standard(nn.Module):
@@ -76,21 +91,14 @@ class DropoutNet(nn.Module):
         self.head = nn.Linear(dims[-1], 2 * y.shape[1])
 
     def _drop(self, h: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
-        if self.p == 0.0:
-            return h
-        keep = torch.bernoulli(torch.full_like(h, 1.0 - self.p), generator=generator)
-        return h * keep / (1.0 - self.p)
+        return mc_dropout(h, self.p, generator)
 
     def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         s = self.standard
         h = self._drop((x - s.x_loc) / s.x_scale, generator)
         for layer in self.layers:
             h = self._drop(torch.relu(layer(h)), generator)
-        out = self.head(h)
-        d = out.shape[-1] // 2
-        mean = x + s.r_loc + s.r_scale * out[..., :d]
-        std = s.r_scale * (torch.nn.functional.softplus(out[..., d:]) + 1e-3)
-        return mean, std
+        return gaussian_head(self.head(h), x + s.r_loc, s.r_scale)
 
 
 def _combine(means: torch.Tensor, stds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -192,8 +200,7 @@ def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes
             for layer in self.layers[:-1]:
                 h = torch.relu(layer(h))
             out = self.layers[-1](h)
-            loc = xb + standard.r_loc + standard.r_scale * out[..., :d_out]
-            scale = standard.r_scale * (torch.nn.functional.softplus(out[..., d_out:]) + 1e-3)
+            loc, scale = gaussian_head(out, xb + standard.r_loc, standard.r_scale)
             pyro.deterministic("loc", loc)
             pyro.deterministic("scale", scale)
             with pyro.plate("data", size=n_total, subsample=torch.arange(len(xb))):

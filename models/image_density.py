@@ -44,6 +44,7 @@ from typing import Any
 import torch
 from torch import nn
 
+from models.bnn import gaussian_head, mc_dropout
 from models.densities import normal_log_prob, register_parameter_set
 from models.parameters import ParameterSet, param
 
@@ -91,12 +92,6 @@ def _head(x: torch.Tensor, weights: Sequence[tuple[torch.Tensor, torch.Tensor]])
         if i < len(weights) - 1:
             h = torch.relu(h)
     return h
-
-
-def _gaussian(out: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The head's raw output -> the shape's mean and std (the targets standardised by ``loc``, ``scale``)."""
-    d = out.shape[-1] // 2
-    return loc + scale * out[..., :d], scale * (torch.nn.functional.softplus(out[..., d:]) + 1e-3)
 
 
 @dataclass(eq=False)
@@ -173,7 +168,7 @@ class ImageGaussian:
         """Features ``[B, F]`` -> the shape's predictive mean and std ``[B, J, 2]``."""
         with torch.no_grad():
             out = _head(feats[None].expand(self.passes, -1, -1), self._sets)  # [T, B, 4J]
-            means, stds = _gaussian(out, self.r_loc, self.r_scale)
+            means, stds = gaussian_head(out, self.r_loc, self.r_scale)
             mean = means.mean(0)
             var = (stds * stds).mean(0) + means.var(0, unbiased=False)
         return mean.reshape(-1, self.joints, 2), var.sqrt().reshape(-1, self.joints, 2)
@@ -258,9 +253,7 @@ class _DropoutImageNet(nn.Module):
     def forward(self, images: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         h = self.encoder(images)
         for i, layer in enumerate(self.layers):
-            if self.p > 0:
-                h = h * torch.bernoulli(torch.full_like(h, 1.0 - self.p), generator=generator) / (1.0 - self.p)
-            h = layer(h)
+            h = layer(mc_dropout(h, self.p, generator))
             if i < len(self.layers) - 1:
                 h = torch.relu(h)
         return h
@@ -336,7 +329,7 @@ def fit_image(images: torch.Tensor, x: torch.Tensor, images_val: torch.Tensor, x
             yield order[s : s + batch]
 
     def nll(out: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        mean, std = _gaussian(out, torch.zeros_like(loc), torch.ones_like(scale))
+        mean, std = gaussian_head(out, torch.zeros_like(loc), torch.ones_like(scale))
         return -normal_log_prob(target[idx], mean, std).sum(-1).mean()
 
     if variant == "dropout":
@@ -390,7 +383,7 @@ def fit_image(images: torch.Tensor, x: torch.Tensor, images_val: torch.Tensor, x
                 h = layer(h)
                 if i < len(self.layers) - 1:
                     h = torch.relu(h)
-            mean, std = _gaussian(h, torch.zeros_like(loc), torch.ones_like(scale))
+            mean, std = gaussian_head(h, torch.zeros_like(loc), torch.ones_like(scale))
             with pyro.plate("data", size=n, subsample=torch.arange(len(im))):
                 pyro.sample("x", dist.Normal(mean, std).to_event(1), obs=None if idx is None else target[idx])
             return mean

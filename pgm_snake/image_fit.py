@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from models.densities import GaussianObservation, normal_log_prob
+from models.bnn import coverage_curve, score
+from models.densities import GaussianObservation
 from models.image_density import IMAGE_KIND, fit_image, image_score, load_image_density, save_image_density
 from pgm_snake.density_data import DataError, Pooled, image_pairs
 from pgm_snake.files import write_bytes_atomic
@@ -46,16 +47,13 @@ def _split_arrays(trials: Mapping[Any, dict[str, np.ndarray]], idx: list[Any], i
 
 
 def _gaussian_score(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> dict[str, float]:
-    z = ((x - mean) / std).abs()
-    return {"log_lik": float(normal_log_prob(x, mean, std).sum(-1).mean()), "coverage_95": float((z <= 1.959964).float().mean()),
-            "samples": int(x[..., 0].numel())}
+    """:func:`models.bnn.score` of fixed moments, per joint sample (two numbers)."""
+    return score(lambda _: (mean.reshape(-1, 2), std.reshape(-1, 2)), x.reshape(-1, 2), x.reshape(-1, 2))
 
 
 def _coverage(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor) -> list[tuple[float, float]]:
-    z = ((x - mean) / std).abs()
-    normal = torch.distributions.Normal(0.0, 1.0)
-    levels = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
-    return [(lv, float((z <= float(normal.icdf(torch.tensor(0.5 + lv / 2)))).float().mean())) for lv in levels]
+    """:func:`models.bnn.coverage_curve` of fixed moments."""
+    return coverage_curve(lambda _: (mean, std), x, x)
 
 
 def fit_image_density(data: str | Path | Sequence[str | Path], out: str | Path, variant: str = "dropout", *, image: str = "lidar",
