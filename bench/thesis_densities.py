@@ -17,7 +17,12 @@ thesis's size (256 features, two layers of 256) and reported; the set that ships
 dropout model (128 features, two layers of 128, narrower convolutions: 0.3 MB instead of 1.3 MB)
 beside the shipped inter-link likelihood.
 
-    python bench/thesis_densities.py [--work runs/densities] [--only image|tables]
+The object-link stimulus (``thesis-stimulus``): the same three training scenes and seeds collected
+again without images (the collection now records each link's contacts), pooled, both variants
+fitted at the thesis's size (two layers of 256) with a Bernoulli head; the dropout one ships (its
+probability table, 32 kB).
+
+    python bench/thesis_densities.py [--work runs/densities] [--only image|tables|stimulus]
 """
 
 from __future__ import annotations
@@ -81,13 +86,15 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--work", default="runs/densities")
     ap.add_argument("--report", default=None, help="also write the scores table to this file")
-    ap.add_argument("--only", choices=["image", "tables"], default=None,
-                    help="only the image observation model, or only the tabulated densities")
+    ap.add_argument("--only", choices=["image", "tables", "stimulus"], default=None,
+                    help="only the image observation model, only the tabulated densities, or only the object-link stimulus")
     a = ap.parse_args()
     work = Path(a.work)
-    rows = {} if a.only == "image" else tabulated(work)
-    if a.only != "tables":
+    rows = tabulated(work) if a.only in (None, "tables") else {}
+    if a.only in (None, "image"):
         rows.update(image_models(work))
+    if a.only in (None, "stimulus"):
+        rows.update(stimulus_models(work))
     text = ("Held-out scores of the learned densities (`python bench/thesis_densities.py`): 25 trials of CenBC on "
             "`train-2`, the last five the test set; log-likelihood per sample (nats, two numbers per sample), and "
             "the share of test components inside the central 95 % predictive interval. The image observation model's "
@@ -98,6 +105,34 @@ def main() -> int:
         write_text_atomic(a.report, text)
     print(text)
     return 0
+
+
+STIMULUS_COMMAND = "; ".join(f"pgm-snake collect --scene {s} --trials {n} --out WORK/{s}-contacts" for s, n in IMAGE_SCENES.items())
+STIMULUS_FILES = ("manifest.json", "moments.pt", "curve.csv", "learning_curve.png", "calibration.png", "stimulus.png")
+
+
+def stimulus_models(work: Path) -> dict[str, Path]:
+    """Collect the contacts, fit the object-link stimulus with both variants, ship the dropout one."""
+    data = [work / f"{scene}-contacts" for scene in IMAGE_SCENES]
+    for (scene, n), folder in zip(IMAGE_SCENES.items(), data, strict=True):
+        if not complete(folder):
+            collect(scene, n, folder)
+    rows = {}
+    for variant in VARIANTS:
+        out = work / f"full-{variant}" / "object-link"
+        if not (out / "manifest.json").is_file():
+            fit_density("object-link", data, out, variant, name=f"thesis-object-link-{variant}")
+        rows[f"object-link ({variant})"] = out
+    dst = SHIPPED_SETS["thesis-stimulus"] / "object-link"
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in STIMULUS_FILES:
+        shutil.copyfile(work / "full-dropout" / "object-link" / name, dst / name)
+    m = json.loads((dst / "manifest.json").read_text())
+    m["name"] = "thesis-object-link"
+    m["data"]["folder"] = STIMULUS_COMMAND
+    m["shipped"] = "probability table and manifest; the network's weights stay with bench/thesis_densities.py's work folder"
+    write_text_atomic(dst / "manifest.json", json.dumps(m, indent=2) + "\n")
+    return rows
 
 
 def tabulated(work: Path) -> dict[str, Path]:

@@ -424,6 +424,7 @@ def compile_filter(
     messages: str = "auto",
     message_samples: int = 128,
     near: str | None = None,
+    stimulus_link: str | None = None,
     action_shape: tuple[int, ...] | None = None,
 ) -> CompiledFilter:
     """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
@@ -450,6 +451,8 @@ def compile_filter(
     ``"auto"`` (exact while links x particles^2 <= 2e6, e.g. 8 links x 500, Gaussian above);
     ``.factors`` says which. ``near`` (``"current"`` or ``"predicted"``) sets where the snake
     input densities look for the obstacles near a link (their ``near`` field; Section 3.2.1).
+    ``stimulus_link`` (``"first"`` or ``"nearest"``) sets which link of an interaction group the
+    decoupled MNSF's object-link stimulus acts on (the snake input density's field).
 
     A model with an *action* (a variable with role ``"action"`` and an edge ``a[t] -> x[t+1]``,
     the coach models of chapters 6-7) compiles to a filter whose step takes it:
@@ -534,6 +537,12 @@ def compile_filter(
         try:
             fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(near=near))
                                                       if isinstance(f.density, _GEOMETRIC) else f for f in fs.inputs))
+        except ValueError as err:
+            raise CompileError(str(err)) from None
+    if stimulus_link is not None:
+        try:
+            fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(stimulus_link=stimulus_link))
+                                                      if isinstance(f.density, SnakeInput) else f for f in fs.inputs))
         except ValueError as err:
             raise CompileError(str(err)) from None
     snake_inputs = [f for f in fs.inputs if isinstance(f.density, _GEOMETRIC)]
@@ -635,10 +644,13 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
             given("input", text)
         elif isinstance(f.density, SnakeInput):
             p = f.density
-            mnsf = MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach) if backend == "decoupled" else None
+            mnsf = (MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach, stimulus=p.stimulus,
+                         stimulus_link=p.stimulus_link)
+                    if backend == "decoupled" else None)
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
-                                                                    near=p.near, near_margin=p.near_margin)))
-            described.append(f"input influence {text}" + (" (3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)"))
+                                                                    near=p.near, near_margin=p.near_margin, stimulus=p.stimulus)))
+            described.append(f"input influence {text}" + (" (3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)")
+                             + (f", the learned object-link stimulus {p.stimulus.name}" if p.stimulus is not None else ""))
         else:
             if backend == "decoupled":
                 raise CompileError(f"the decoupled backend's MNSF (4.19) is built on the snake input density; "
@@ -699,7 +711,8 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
         raise CompileError(f"the distributed backend takes one inter-link likelihood; {model.name} has "
                            f"{len(couplings) + len(learned_lines)} ({', '.join(f.describe() for f in fs.lines)})")
     learned = {"observation_density": obs if isinstance(obs, (LearnedObservation, ImageObservation)) else None,
-               "coupling_density": next(iter(learned_lines.values()), None)}
+               "coupling_density": next(iter(learned_lines.values()), None),
+               "stimulus_density": inp.stimulus if inp is not None else None}
     g = model.unroll(1)
     members = {int(g.attributes(n)["member"]): n for n in g.nodes if g.attributes(n)["variable"] == roles.state}
     neighbours = {m - 1: tuple(sorted(int(g.attributes(u)["member"]) - 1 for u in g.neighbours(n)
@@ -740,7 +753,8 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                          + {"exact": "exact, O(L N^2)", "gaussian": "the sending cloud moment-matched (gaussian), O(L N)",
                             "subsample": f"{message_samples} sending particles drawn by weight (subsample), O(L N M)"}[scheme])
     for fi in fs.inputs:
-        described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)")
+        described.append(f"environmental input p({fi.family}) per link (5.19)-(5.20)"
+                         + (f", the learned object-link stimulus {inp.stimulus.name}" if inp.stimulus is not None else ""))
     if fs.observation is not None:
         described.append(f"observation p({roles.observation}[t] | {x}[t]) "
                          + (f"learned {obs.density.name}" if isinstance(obs, (LearnedObservation, ImageObservation)) else "(5.2.3)"))

@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
-from models.densities import link_constraint, object_link_stimulus, stimulus_propagation
+from models.densities import link_constraint, object_link_stimulus, relative_posture, stimulus_log_factor, stimulus_propagation
 from models.kinematics import SnakeGeometry
 
 __all__ = ["InteractionGroup", "group_interactions", "MNSF"]
@@ -68,10 +68,16 @@ class MNSF:
 
     Called by :class:`inference.terms.InputInfluence` with the predicted links and the
     ``[links, K]`` mask of objects near each link; ``last_groups`` keeps the step's grouping.
+    ``stimulus`` (a learned object-link stimulus) replaces the (3.14) kernel of the object-link
+    stimulus by ``log P(no contact)`` at the link's predicted posture (gap and bearing).
+    ``stimulus_link="first"`` evaluates the stimulus on the head-most link of ``L(k)`` (the
+    thesis's ``v^0``), ``"nearest"`` on each particle's link of ``L(k)`` nearest the object (Fig.
+    4.5; the head link counts, and the propagation ratio is unchanged).
     """
 
-    def __init__(self, geometry: SnakeGeometry, radius: float, sigma_c: float, sigma_r: float, alpha_r: float, reach: float):
-        self.geometry, self.radius = geometry, radius
+    def __init__(self, geometry: SnakeGeometry, radius: float, sigma_c: float, sigma_r: float, alpha_r: float, reach: float,
+                 stimulus=None, stimulus_link: str = "first"):
+        self.geometry, self.radius, self.stimulus, self.stimulus_link = geometry, radius, stimulus, stimulus_link
         self.sigma_c, self.sigma_r, self.alpha_r, self.reach = sigma_c, sigma_r, alpha_r, reach
         self.last_groups: list[InteractionGroup] = []
         self._plan_for: torch.Tensor | None = None
@@ -114,18 +120,35 @@ class MNSF:
         return plan
 
     def evaluate(self, x_new: torch.Tensor, x_old: torch.Tensor, link_xy_pred: torch.Tensor, objects: Surroundings,
-                 near: torch.Tensor) -> torch.Tensor:
-        """``log MNSF`` ``[N]``; ``link_xy_pred`` ``[N, links, 2]``, ``near`` ``[links, K]``."""
+                 near: torch.Tensor, link_heading: torch.Tensor | None = None) -> torch.Tensor:
+        """``log MNSF`` ``[N]``; ``link_xy_pred`` ``[N, links, 2]``, ``near`` ``[links, K]``; the
+        predicted links' headings ``[N, links]`` (a learned stimulus needs them)."""
         n, L = x_new.shape[0], x_new.shape[1]
         xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
+        if self.stimulus is not None and link_heading is None:
+            raise ValueError("the MNSF's learned object-link stimulus needs the predicted links' headings")
+        if self.stimulus_link == "nearest" and link_heading is None:
+            raise ValueError("the MNSF's stimulus on the nearest link needs the predicted links' headings")
         groups, objs, first, pair_obj, pair_a, pair_b, member = self.groups_for(near, L)
         if not groups:
             return torch.zeros(n, dtype=x_new.dtype, device=x_new.device)
         dev = x_new.device
         objs, first, member = objs.to(dev), first.to(dev), member.to(dev)
         centres, radii = objects.obstacles[objs], objects.radii[objs]  # [K']
-        # the object-link stimulus of each group's first link (4.15): the (3.14) kernel, [N, K']
-        term = object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r)
+        # the object-link stimulus of each group's first link (4.15): the (3.14) kernel or the learned one, [N, K']
+        if self.stimulus_link == "nearest":  # per particle, the link of L(k) nearest the object k
+            touch = near[:, objs]  # [links, K'] (with the head link where the mask has it)
+            gap, bearing = relative_posture(link_xy_pred[:, :, None, :], link_heading[:, :, None], centres, radii)  # [N, links, K']
+            gap = torch.where(touch[None], gap, torch.full_like(gap, float("inf")))
+            nearest = gap.argmin(1, keepdim=True)  # [N, 1, K']
+            gap, bearing = gap.gather(1, nearest)[:, 0], bearing.gather(1, nearest)[:, 0]
+            term = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
+        elif self.stimulus is None:
+            term = object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r)
+        else:
+            hd = link_heading[:, 1:] if near.shape[0] == L + 1 else link_heading
+            gap, bearing = relative_posture(xy[:, first, :], hd[:, first], centres, radii)
+            term = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
         if pair_obj.numel():
             pair_obj, pair_a, pair_b = pair_obj.to(dev), pair_a.to(dev), pair_b.to(dev)
             v = x_new - x_old

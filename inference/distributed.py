@@ -47,11 +47,13 @@ from models.densities import (
     inter_link_log_kernel,
     near_obstacles,
     near_predicted_obstacles,
+    relative_posture,
     repulsion_log_factor,
+    stimulus_log_factor,
 )
 from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
-from models.learned import LearnedCoupling, LearnedObservation
+from models.learned import LearnedCoupling, LearnedObservation, LearnedStimulus
 
 __all__ = ["DistributedFilter", "message", "pair_log_likelihood", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_BUDGET",
            "MESSAGE_ERRORS", "message_scheme_for"]
@@ -177,6 +179,7 @@ class DistributedFilter:
         takes_action: bool = False,
         observation_density: LearnedObservation | None = None,
         coupling_density: LearnedCoupling | None = None,
+        stimulus_density: LearnedStimulus | None = None,
     ) -> None:
         positive_int("particles", n_particles)
         positive_int("state_dim", state_dim)
@@ -211,7 +214,12 @@ class DistributedFilter:
                              f"ImageObservation, got {type(observation_density).__name__}")
         if coupling_density is not None and not isinstance(coupling_density, LearnedCoupling):
             raise ValueError(f"coupling_density must be a models.learned.LearnedCoupling, got {type(coupling_density).__name__}")
+        if stimulus_density is not None and not isinstance(stimulus_density, LearnedStimulus):
+            raise ValueError(f"stimulus_density must be a models.learned.LearnedStimulus, got {type(stimulus_density).__name__}")
         self.observation_density, self.coupling_density = observation_density, coupling_density
+        self.stimulus_density = stimulus_density
+        if stimulus_density is not None and combine != "product":
+            raise ValueError("a learned object-link stimulus multiplies the target factor (combine='product'), not combine='sum'")
         self.message_kernel = coupling_density if coupling_density is not None else sigma_c
         self.geometry = geometry
         self.sigma_a, self.sigma_r, self.alpha_r, self.radius = sigma_a, sigma_r, alpha_r, radius
@@ -335,8 +343,13 @@ class DistributedFilter:
                 near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
             if bool(near.any()) and self.combine == "product":
                 li, ki = near.nonzero(as_tuple=True)  # only the near (link, obstacle) pairs: [P, N]
-                gap = torch.linalg.vector_norm(xy[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
-                rep = repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
+                if self.stimulus_density is None:
+                    gap = torch.linalg.vector_norm(xy[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
+                    rep = repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
+                else:  # the learned stimulus at the link's predicted posture, its heading the body's travel direction
+                    gap, bearing = relative_posture(xy[li], link_yaw[li][:, None], objects.obstacles[ki][:, None, :],
+                                                    objects.radii[ki][:, None])
+                    rep = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus_density)
                 terms.append(torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device).index_add_(0, li, rep))
                 self.last_input_parts["obstacles"] = terms[-1]
             elif bool(near.any()):  # combine="sum": a sum over the link's near objects

@@ -88,6 +88,10 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
     for t in terms:
         if not t.every_round:
             return None, f"term {t.name!r}: a proposal other than the dynamics"
+        if isinstance(t.fn, InputInfluence) and t.fn.stimulus is not None:
+            return None, "the fused step evaluates the analytic (3.14) kernel only, not a learned object-link stimulus"
+        if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.stimulus_link != "first":
+            return None, "the native MNSF evaluates the object-link stimulus on each group's first link only"
         if isinstance(t.fn, InputInfluence) and "input" not in parts and t.sign == 1.0:
             parts["input"] = t.fn
         elif isinstance(t.fn, Measurement) and t.fn.kind == "learned":

@@ -18,6 +18,8 @@ from models.densities import (
     near_obstacles,
     near_predicted_obstacles,
     obstacle_repulsion_xy,
+    relative_posture,
+    stimulus_log_factor,
 )
 from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry, link_centres, predicted_pose, travel_heading
@@ -29,12 +31,14 @@ __all__ = ["InputInfluence", "Measurement"]
 class InputInfluence:
     """(3.12): ``p(O | X_{t+1}, X_t) = p(O_a | .) p(O_r | .)``, target attraction and obstacle repulsion,
     on links predicted by :func:`models.kinematics.predict_links`; ``mnsf`` (DecBC) replaces the
-    obstacle factor by the multi-neural-stimulus function (4.19)."""
+    obstacle factor by the multi-neural-stimulus function (4.19). ``stimulus`` (a learned
+    object-link stimulus) replaces the (3.14) kernel on each near (link, obstacle) pair by ``log
+    P(no contact)`` at the predicted link's posture (gap and bearing, Fig. 4.5)."""
 
     def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
-                 mnsf=None, near: str = "current", near_margin: float = 0.0):
+                 mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None):
         self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
-        self.mnsf = mnsf
+        self.mnsf, self.stimulus = mnsf, stimulus
         self.near, self.near_margin = near, near_margin
         self._mask_x: torch.Tensor | None = None
         #: the last call's parts (``"target"``, ``"obstacles"``: log-factors ``[N]``), for the factor spreads
@@ -90,7 +94,11 @@ class InputInfluence:
             mask = self.mask(s, xo)
             rep = None
             if self.mnsf is not None:
-                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask)
+                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask, heading)
+            elif self._pairs[0].numel() and self.stimulus is not None:
+                li, ki = self._pairs
+                gap, bearing = relative_posture(link_centres(hx, hy, heading, geo)[:, li], heading[:, li], s.obstacles[ki], s.radii[ki])
+                rep = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus).sum(-1)
             elif self._pairs[0].numel():
                 cx, cy = link_centres(hx, hy, heading, geo, stacked=False)  # x and y apart: contiguous gathers
                 rep = obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)

@@ -15,6 +15,11 @@ predictive moments the filters use (:class:`models.learned.MomentTable`):
 
 The predictive moments combine the passes: ``mean = E[mu]``, ``var = E[s^2] + Var[mu]``.
 
+``head="bernoulli"`` fits a probability instead, ``p(y = 1 | x) = sigmoid(f(x))`` for labels
+``y`` in {0, 1} (the learned object-link stimulus's contact probability, :mod:`models.learned`),
+by the same two recipes; its "moments" are the predictive probability ``E[sigmoid(f)]`` over
+the passes and the passes' std of it.
+
 >>> import torch
 >>> g = torch.Generator().manual_seed(0)
 >>> x = torch.rand(2000, 2, generator=g)
@@ -37,10 +42,12 @@ from torch import nn
 
 from models.densities import normal_log_prob
 
-__all__ = ["DropoutNet", "FitResult", "fit", "score", "coverage_curve", "VARIANTS", "gaussian_log_lik", "gaussian_head",
-           "mc_dropout"]
+__all__ = ["DropoutNet", "FitResult", "fit", "score", "coverage_curve", "VARIANTS", "HEADS", "gaussian_log_lik", "gaussian_head",
+           "mc_dropout", "bernoulli_log_lik", "bernoulli_score", "reliability_curve", "predictive_log_lik"]
 
 VARIANTS = ("dropout", "pyro")
+#: the likelihoods a network can end in: a heteroscedastic Gaussian on ``y - x``, or a probability of ``y = 1``
+HEADS = ("gaussian", "bernoulli")
 Moments = Callable[[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]
 
 
@@ -55,6 +62,32 @@ def gaussian_head(out: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor) -> 
     ``scale`` around ``loc``: ``loc + scale * out[:D]``, ``scale * (softplus(out[D:]) + 1e-3)``."""
     d = out.shape[-1] // 2
     return loc + scale * out[..., :d], scale * (torch.nn.functional.softplus(out[..., d:]) + 1e-3)
+
+
+def bernoulli_log_lik(y: torch.Tensor, prob: torch.Tensor, floor: float = 1e-6) -> torch.Tensor:
+    """Per-sample ``log p(y)`` of labels ``y`` in {0, 1} under probabilities ``prob`` (clamped to
+    ``[floor, 1 - floor]``), summed over the last axis."""
+    p = prob.clamp(floor, 1.0 - floor)
+    return (y * torch.log(p) + (1.0 - y) * torch.log1p(-p)).sum(-1)
+
+
+def predictive_log_lik(y: torch.Tensor, moments: tuple[torch.Tensor, torch.Tensor], head: str = "gaussian") -> torch.Tensor:
+    """Per-sample predictive log-likelihood of ``y`` under a density's ``moments`` (mean and std, or
+    for ``head="bernoulli"`` the probability and its std over the passes)."""
+    return bernoulli_log_lik(y, moments[0]) if head == "bernoulli" else gaussian_log_lik(y, *moments)
+
+
+def _head_out(out: torch.Tensor, x: torch.Tensor, standard: _Standard, head: str) -> tuple[torch.Tensor, ...]:
+    """A network's raw output -> its likelihood's parameters: (mean, std), or (logit,)."""
+    if head == "bernoulli":
+        return (out,)
+    return gaussian_head(out, x + standard.r_loc, standard.r_scale)
+
+
+def _train_log_lik(y: torch.Tensor, params: tuple[torch.Tensor, ...], head: str) -> torch.Tensor:
+    if head == "bernoulli":
+        return -torch.nn.functional.binary_cross_entropy_with_logits(params[0], y, reduction="none").sum(-1)
+    return gaussian_log_lik(y, *params)
 
 
 def mc_dropout(h: torch.Tensor, p: float, generator: torch.Generator | None) -> torch.Tensor:
@@ -80,25 +113,25 @@ class DropoutNet(nn.Module):
     standardised residual's mean and log-std. :meth:`forward` draws the masks from ``generator``
     (the training loop's and the moments' alike)."""
 
-    def __init__(self, x: torch.Tensor, y: torch.Tensor, hidden: Sequence[int], p: float):
+    def __init__(self, x: torch.Tensor, y: torch.Tensor, hidden: Sequence[int], p: float, head: str = "gaussian"):
         super().__init__()
         if not 0.0 <= p < 1.0:
             raise ValueError(f"the dropout rate must be in [0, 1), got {p}")
-        self.p = float(p)
-        self.standard = _Standard(x, y - x)
+        self.p, self.likelihood = float(p), head
+        self.standard = _Standard(x, y - x if head == "gaussian" else torch.zeros_like(y))
         dims = [x.shape[1], *hidden]
         self.layers = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:], strict=False))
-        self.head = nn.Linear(dims[-1], 2 * y.shape[1])
+        self.head = nn.Linear(dims[-1], (2 if head == "gaussian" else 1) * y.shape[1])
 
     def _drop(self, h: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
         return mc_dropout(h, self.p, generator)
 
-    def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> tuple[torch.Tensor, ...]:
         s = self.standard
         h = self._drop((x - s.x_loc) / s.x_scale, generator)
         for layer in self.layers:
             h = self._drop(torch.relu(layer(h)), generator)
-        return gaussian_head(self.head(h), x + s.r_loc, s.r_scale)
+        return _head_out(self.head(h), x, s, self.likelihood)
 
 
 def _combine(means: torch.Tensor, stds: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -106,6 +139,15 @@ def _combine(means: torch.Tensor, stds: torch.Tensor) -> tuple[torch.Tensor, tor
     mean = means.mean(0)
     var = (stds * stds).mean(0) + means.var(0, unbiased=False)
     return mean, var.sqrt()
+
+
+def _combine_passes(passes: list[tuple[torch.Tensor, ...]], head: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """The passes' likelihood parameters -> the predictive moments (:func:`_combine`; for a
+    Bernoulli head the mean probability and the passes' std of it)."""
+    if head == "bernoulli":
+        probs = torch.sigmoid(torch.stack([p[0] for p in passes]))
+        return probs.mean(0), probs.std(0, unbiased=False)
+    return _combine(torch.stack([m for m, _ in passes]), torch.stack([s for _, s in passes]))
 
 
 @dataclass
@@ -145,36 +187,35 @@ def _dropout_moments(net: DropoutNet, passes: int, seed: int) -> Moments:
         g = torch.Generator().manual_seed(seed)
         with torch.no_grad():
             outs = [net(x.float(), g) for _ in range(passes)]
-        return _combine(torch.stack([m for m, _ in outs]), torch.stack([s for _, s in outs]))
+        return _combine_passes(outs, net.likelihood)
 
     return moments
 
 
-def _fit_dropout(x, y, xv, yv, hidden, p, length_scale, epochs, batch, lr, seed, passes, progress):
+def _fit_dropout(x, y, xv, yv, hidden, p, length_scale, epochs, batch, lr, seed, passes, progress, head="gaussian"):
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
-    net = DropoutNet(x, y, hidden, p)
+    net = DropoutNet(x, y, hidden, p, head)
     decay = length_scale**2 * (1.0 - p) / (2.0 * len(x))
     opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=decay)
     curve = []
     for epoch in range(epochs):
         total = 0.0
         for idx in _batches(len(x), batch, g):
-            mean, std = net(x[idx], g)
-            loss = -gaussian_log_lik(y[idx], mean, std).mean()
+            loss = -_train_log_lik(y[idx], net(x[idx], g), head).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(idx)
         xc, yc = _checked_subset(xv, yv)
-        val = float(gaussian_log_lik(yc, *_dropout_moments(net, VALIDATION_PASSES, seed)(xc)).mean())
+        val = float(predictive_log_lik(yc, _dropout_moments(net, VALIDATION_PASSES, seed)(xc), head).mean())
         curve.append({"epoch": epoch + 1, "train_nll": total / len(x), "val_log_lik": val})
         if progress is not None:
             progress(curve[-1])
     return net, curve
 
 
-def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes, progress):
+def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes, progress, head="gaussian"):
     import pyro
     import pyro.distributions as dist
     from pyro.infer import SVI, Predictive, Trace_ELBO
@@ -183,13 +224,14 @@ def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes
 
     pyro.clear_param_store()
     pyro.set_rng_seed(seed)
-    standard = _Standard(x, y - x)
+    standard = _Standard(x, y - x if head == "gaussian" else torch.zeros_like(y))
     n_total, d_out = len(x), y.shape[1]
+    sites = ("loc", "scale") if head == "gaussian" else ("logit",)
 
     class Net(PyroModule):
         def __init__(self):
             super().__init__()
-            dims = [x.shape[1], *hidden, 2 * d_out]
+            dims = [x.shape[1], *hidden, (2 if head == "gaussian" else 1) * d_out]
             self.layers = PyroModule[nn.ModuleList]([PyroModule[nn.Linear](a, b) for a, b in zip(dims[:-1], dims[1:], strict=False)])
             for layer, (a, b) in zip(self.layers, zip(dims[:-1], dims[1:], strict=False), strict=False):
                 layer.weight = PyroSample(dist.Normal(0.0, prior_scale).expand([b, a]).to_event(2))
@@ -199,13 +241,13 @@ def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes
             h = (xb - standard.x_loc) / standard.x_scale
             for layer in self.layers[:-1]:
                 h = torch.relu(layer(h))
-            out = self.layers[-1](h)
-            loc, scale = gaussian_head(out, xb + standard.r_loc, standard.r_scale)
-            pyro.deterministic("loc", loc)
-            pyro.deterministic("scale", scale)
+            params = _head_out(self.layers[-1](h), xb, standard, head)
+            for site, value in zip(sites, params, strict=True):
+                pyro.deterministic(site, value)
+            like = dist.Normal(*params) if head == "gaussian" else dist.Bernoulli(logits=params[0])
             with pyro.plate("data", size=n_total, subsample=torch.arange(len(xb))):
-                pyro.sample("y", dist.Normal(loc, scale).to_event(1), obs=yb)
-            return loc
+                pyro.sample("y", like.to_event(1), obs=yb)
+            return params[0]
 
     model = Net()
     guide = AutoNormal(model, init_scale=0.01)
@@ -216,10 +258,11 @@ def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes
     def moments_of(n_passes: int) -> Moments:
         def moments(xq: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
             pyro.set_rng_seed(seed)
-            pred = Predictive(model, guide=guide, num_samples=n_passes, return_sites=("loc", "scale"))
+            pred = Predictive(model, guide=guide, num_samples=n_passes, return_sites=sites)
             with torch.no_grad():
                 got = pred(xq.float())
-            return _combine(got["loc"].reshape(n_passes, len(xq), d_out), got["scale"].reshape(n_passes, len(xq), d_out))
+            per_pass = [got[site].reshape(n_passes, len(xq), d_out) for site in sites]
+            return _combine_passes(list(zip(*per_pass, strict=True)), head)
 
         return moments
 
@@ -228,7 +271,7 @@ def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes
         for idx in _batches(len(x), batch, g):
             total += svi.step(x[idx], y[idx])
         xc, yc = _checked_subset(xv, yv)
-        val = float(gaussian_log_lik(yc, *moments_of(VALIDATION_PASSES)(xc)).mean())
+        val = float(predictive_log_lik(yc, moments_of(VALIDATION_PASSES)(xc), head).mean())
         curve.append({"epoch": epoch + 1, "train_nll": total / len(x), "val_log_lik": val})
         if progress is not None:
             progress(curve[-1])
@@ -239,24 +282,33 @@ def _fit_pyro(x, y, xv, yv, hidden, prior_scale, epochs, batch, lr, seed, passes
 def fit(x: torch.Tensor, y: torch.Tensor, x_val: torch.Tensor, y_val: torch.Tensor, variant: str = "dropout", *,
         hidden: Sequence[int] = (256, 256), epochs: int = 40, batch: int = 512, lr: float = 1e-3, seed: int = 0,
         passes: int = 100, rates: Sequence[float] = (0.05, 0.1, 0.2), length_scales: Sequence[float] = (1e-2,),
-        prior_scales: Sequence[float] = (1.0,), progress: Callable[[dict[str, float]], None] | None = None) -> FitResult:
+        prior_scales: Sequence[float] = (1.0,), progress: Callable[[dict[str, float]], None] | None = None,
+        head: str = "gaussian") -> FitResult:
     """Fit ``p(y | x)`` on ``(x, y)`` ``[N, D]``; the hyperparameters (dropout rate and length scale,
     or the prior scale for ``"pyro"``) are chosen by the validation log-likelihood on
-    ``(x_val, y_val)``. ``passes`` MC passes give the predictive moments."""
+    ``(x_val, y_val)``. ``passes`` MC passes give the predictive moments. ``head="bernoulli"``:
+    ``y`` ``[N, 1]`` labels in {0, 1}, the probability of 1 (any number of inputs)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    if head not in HEADS:
+        raise ValueError(f"head must be one of {', '.join(HEADS)}, got {head!r}")
     for name, (a, b) in {"training": (x, y), "validation": (x_val, y_val)}.items():
-        if a.dim() != 2 or b.shape != a.shape or len(a) < 2:
+        same = b.shape == a.shape if head == "gaussian" else (b.dim() == 2 and len(b) == len(a))
+        if a.dim() != 2 or not same or len(a) < 2:
             raise ValueError(f"the {name} data must be two [N, D] arrays of the same shape with N >= 2, "
+                             f"got {list(a.shape)} and {list(b.shape)}" if head == "gaussian" else
+                             f"the {name} data must be inputs [N, D] and labels [N, K] with N >= 2, "
                              f"got {list(a.shape)} and {list(b.shape)}")
         if not (torch.isfinite(a).all() and torch.isfinite(b).all()):
             raise ValueError(f"the {name} data hold non-finite values")
+        if head == "bernoulli" and not ((b == 0) | (b == 1)).all():
+            raise ValueError(f"the {name} labels of a Bernoulli head must be 0 or 1")
     x, y, x_val, y_val = (t.float() for t in (x, y, x_val, y_val))
     candidates, best = [], None
     if variant == "dropout":
         for p in rates:
             for ls in length_scales:
-                net, curve = _fit_dropout(x, y, x_val, y_val, hidden, p, ls, epochs, batch, lr, seed, passes, progress)
+                net, curve = _fit_dropout(x, y, x_val, y_val, hidden, p, ls, epochs, batch, lr, seed, passes, progress, head)
                 val = curve[-1]["val_log_lik"]
                 candidates.append({"dropout": p, "length_scale": ls, "val_log_lik": val})
                 if best is None or val > best[0]:
@@ -266,7 +318,7 @@ def fit(x: torch.Tensor, y: torch.Tensor, x_val: torch.Tensor, y_val: torch.Tens
         return FitResult(variant, _dropout_moments(net, passes, seed), {**hyper, "hidden": list(hidden), "passes": passes},
                          curve, candidates, {k: v.detach().clone() for k, v in net.state_dict().items()})
     for ps in prior_scales:
-        moments, curve, state = _fit_pyro(x, y, x_val, y_val, hidden, ps, epochs, batch, lr, seed, passes, progress)
+        moments, curve, state = _fit_pyro(x, y, x_val, y_val, hidden, ps, epochs, batch, lr, seed, passes, progress, head)
         val = curve[-1]["val_log_lik"]
         candidates.append({"prior_scale": ps, "val_log_lik": val})
         if best is None or val > best[0]:
@@ -294,4 +346,28 @@ def coverage_curve(moments: Moments, x: torch.Tensor, y: torch.Tensor,
     for lv in levels:
         half = float(normal.icdf(torch.tensor(0.5 + lv / 2)))
         out.append((float(lv), float((z <= half).float().mean())))
+    return out
+
+
+def bernoulli_score(prob: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, y: torch.Tensor) -> dict[str, float]:
+    """Held-out scores of a probability model ``prob(x) -> [N, 1]``: the mean Bernoulli
+    log-likelihood per sample, the Brier score and the observed and predicted rates of 1."""
+    p = prob(x.float()).reshape(y.shape)
+    yf = y.float()
+    return {"log_lik": float(bernoulli_log_lik(yf, p).mean()), "brier": float(((p - yf) ** 2).mean()),
+            "rate": float(yf.mean()), "predicted_rate": float(p.mean()), "samples": len(x)}
+
+
+def reliability_curve(prob: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, y: torch.Tensor,
+                      bins: Sequence[float] = (0.0, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.7, 1.0)) -> list[tuple[float, float, int]]:
+    """(mean predicted probability, observed rate, samples) per bin of predicted probability: the
+    calibration plot of a probability model (empty bins left out)."""
+    p = prob(x.float()).reshape(-1)
+    yf = y.float().reshape(-1)
+    out = []
+    edges = list(bins)
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        m = (p >= lo) & ((p < hi) if i < len(edges) - 2 else (p <= hi))
+        if int(m.sum()):
+            out.append((float(p[m].mean()), float(yf[m].mean()), int(m.sum())))
     return out

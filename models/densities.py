@@ -46,9 +46,12 @@ __all__ = [
     "near_obstacles",
     "near_predicted_obstacles",
     "NEAR_MODES",
+    "STIMULUS_LINKS",
     "link_constraint",
     "stimulus_propagation",
     "object_link_stimulus",
+    "relative_posture",
+    "stimulus_log_factor",
     "inter_link_likelihood",
     "inter_link_log_kernel",
     "modulated_dynamics",
@@ -70,6 +73,9 @@ __all__ = [
 #: neighbouring obstacles"): around the links' current centres, or around the links the particles
 #: predict (the neighbours of the sample X_{t+1})
 NEAR_MODES = ("current", "predicted")
+#: which link of an interaction group L(k) the MNSF's object-link stimulus (4.15) acts on: the
+#: head-most one (the thesis's v^0), or, per particle, the one nearest the object (Fig. 4.5)
+STIMULUS_LINKS = ("first", "nearest")
 
 
 def check_near(owner: str, near: object) -> None:
@@ -88,7 +94,11 @@ class SnakeInput(ParameterSet):
     target attraction (3.13)/(5.19) and obstacle repulsion (3.14)/(5.20) over the obstacles within
     ``radius`` of a link; the decoupled backend replaces the repulsion by the MNSF (4.15)-(4.19),
     whose link constraint has std ``sigma_c`` and whose stimulus propagation acts within ``reach``. ``geometry`` is the kinematic model
-    (:class:`models.kinematics.SnakeGeometry`; ``compile(geometry=...)`` supplies it)."""
+    (:class:`models.kinematics.SnakeGeometry`; ``compile(geometry=...)`` supplies it). ``stimulus``
+    (a learned object-link stimulus, :class:`models.learned.LearnedStimulus`) replaces the (3.14)
+    kernel, in the repulsion and in the MNSF's object-link stimulus, by ``log P(no contact)`` at
+    each predicted link's posture (:func:`stimulus_log_factor`). ``stimulus_link`` is the link of a
+    group the MNSF's object-link stimulus acts on (:data:`STIMULUS_LINKS`)."""
 
     sigma_a: float = param(0.2, "m", "target attraction length (3.13)", low=0.0)
     sigma_r: float = param(0.15, "m", "obstacle repulsion length (3.14)", low=0.0)
@@ -101,11 +111,19 @@ class SnakeInput(ParameterSet):
                                "links may lie (the proposal moves them)", low=0.0, inclusive=True)
     near: str = field(default="current", metadata={"numeric": False})
     geometry: Any = field(default=None, metadata={"numeric": False})
+    stimulus: Any = field(default=None, metadata={"numeric": False})
+    stimulus_link: str = field(default="first", metadata={"numeric": False})
     label = "(3.12)-(3.14)"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_near(type(self).__name__, self.near)
+        if self.stimulus_link not in STIMULUS_LINKS:
+            raise ValueError(f"SnakeInput parameter stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, "
+                             f"got {self.stimulus_link!r}")
+        if self.stimulus is not None and not callable(getattr(self.stimulus, "log_free", None)):
+            raise ValueError(f"SnakeInput's stimulus must be a learned object-link stimulus (models.learned.LearnedStimulus), "
+                             f"got {type(self.stimulus).__name__}")
 
 
 @dataclass(frozen=True)
@@ -431,6 +449,36 @@ def repulsion_log_factor(distance: torch.Tensor, sigma_r: float, alpha_r: float)
         return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r))
     # the same arithmetic in place (no temporaries; the hot path of every filter step)
     return d.mul_(d).mul_(1.0 / sigma_r**2).clamp_(max=_MAX_EXP).neg_().exp_().mul_(1.0 / alpha_r).neg_().add_(1.0).log_()
+
+
+def relative_posture(link_xy: torch.Tensor, link_heading: torch.Tensor, centres: torch.Tensor,
+                     radii: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Fig. 4.5's relative posture of obstacles and links: the gap (m) from the link's centre to
+    the obstacle's edge and the bearing (rad, in [-pi, pi)) of the obstacle's centre from the
+    link's heading. ``link_xy`` ``[..., 2]``, ``link_heading`` ``[...]``, ``centres`` ``[..., 2]``
+    and ``radii`` ``[...]`` broadcast. The one definition: the collected data
+    (:mod:`pgm_snake.density_data`) and the learned object-link stimulus's call sites use it.
+
+    >>> import torch
+    >>> gap, bearing = relative_posture(torch.zeros(2), torch.tensor(0.0), torch.tensor([0.0, 1.0]), torch.tensor(0.25))
+    >>> round(float(gap), 4), round(float(bearing), 4)
+    (0.75, 1.5708)
+    """
+    rel = centres - link_xy
+    gap = torch.linalg.vector_norm(rel, dim=-1) - radii
+    bearing = torch.remainder(torch.atan2(rel[..., 1], rel[..., 0]) - link_heading + math.pi, 2 * math.pi) - math.pi
+    return gap, bearing
+
+
+def stimulus_log_factor(gap: torch.Tensor, bearing: torch.Tensor | None, sigma_r: float, alpha_r: float,
+                        stimulus: Any = None) -> torch.Tensor:
+    """The log-factor of a link at ``gap`` (m) and ``bearing`` (rad) from an obstacle: the (3.14)
+    kernel (:func:`repulsion_log_factor`, which ignores the bearing) or, with a learned
+    object-link ``stimulus`` (:class:`models.learned.LearnedStimulus`), ``log P(no contact |
+    bearing, gap)``, which falls back to (3.14) outside its box."""
+    if stimulus is None:
+        return repulsion_log_factor(gap, sigma_r, alpha_r)
+    return stimulus.log_free(gap, bearing, lambda g: repulsion_log_factor(g, sigma_r, alpha_r))
 
 
 def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:

@@ -17,6 +17,12 @@ Two kinds plug into the factor layer (:mod:`models.factors`):
   :class:`models.densities.GaussianCoupling`); as a potential on a line it is the geometric mean
   of both directions, in DisBC's messages (5.17) the direction the thesis writes.
 
+A third kind is not a Gaussian: the object-link stimulus (:class:`LearnedStimulus`, (4.15), Fig.
+4.5), the probability that a link at a relative posture ``<phi_o, d_o>`` to an obstacle touches
+it, tabulated over the posture; the snake input density (:class:`models.densities.SnakeInput`'s
+``stimulus``) then weighs a particle by ``log P(no contact)`` of its predicted links in place of
+the (3.14) kernel, in every backend.
+
 >>> import torch
 >>> table = MomentTable.from_function(lambda x: (0.9 * x, 0.05 + 0.0 * x), low=(0.0, -1.0), high=(1.0, 1.0), size=(5, 5))
 >>> d = LearnedGaussian("observation", table, fallback_std=0.3)
@@ -48,7 +54,7 @@ from models.densities import SIGMA_C, GaussianObservation, normal_log_prob, regi
 from models.parameters import ParameterSet, param
 
 __all__ = ["MomentTable", "LearnedGaussian", "LearnedObservation", "LearnedCoupling", "LEARNED_KINDS", "DensityFileError",
-           "save_density", "load_density", "as_factor_density"]
+           "save_density", "load_density", "as_factor_density", "LearnedStimulus", "STIMULUS_KIND", "MIN_FREE"]
 
 #: the kinds of learned density the toolkit attaches, with their analytic stand-in's std (rad)
 LEARNED_KINDS: dict[str, dict[str, Any]] = {
@@ -57,6 +63,14 @@ LEARNED_KINDS: dict[str, dict[str, Any]] = {
     "inter-link": {"what": "inter-link likelihood p(x^j | x^i) of neighbouring links' shapes (5.9), (5.18)",
                    "fallback_std": SIGMA_C, "stand_in": "GaussianCoupling"},
 }
+
+#: the learned object-link stimulus's kind (:class:`LearnedStimulus`)
+STIMULUS_KIND = "object-link"
+STIMULUS_WHAT = ("object-link stimulus p(o^k | v^0) (4.15): the probability that a link at bearing phi_o and gap d_o "
+                 "(Fig. 4.5) from its nearest obstacle touches it before the next update")
+#: the least probability of no contact a learned stimulus gives (``log`` of it is its lowest log-factor;
+#: the (3.14) kernel's at its default ``alpha_r`` = 1.001 is about the same)
+MIN_FREE = 1e-3
 
 _TABLE_FILE, _MANIFEST_FILE = "moments.pt", "manifest.json"
 
@@ -189,6 +203,63 @@ class LearnedGaussian:
         return self.stats["out_of_range"] / n if n else 0.0
 
 
+@dataclass(frozen=True, eq=False)
+class LearnedStimulus:
+    """The learned object-link stimulus (4.15): ``P(contact | phi_o, d_o)`` of a link at bearing
+    ``phi_o`` (rad) and gap ``d_o`` (m) from an obstacle (Fig. 4.5,
+    :func:`models.densities.relative_posture`), tabulated over the box ``table.low``-``table.high``
+    of (bearing, gap) (``table.mean`` the predictive probability, ``table.log_std`` the log of its
+    std over the MC passes). :meth:`log_free` is the factor a filter weighs by; ``stats`` counts the
+    evaluations and those outside the box (which fall back to the analytic kernel).
+
+    >>> import torch
+    >>> near = lambda x: (torch.exp(-(x[:, 1:] / 0.1) ** 2), torch.zeros_like(x[:, 1:]) + 0.01)
+    >>> table = MomentTable.from_function(near, (-3.1416, 0.0), (3.1416, 0.5), (9, 51))
+    >>> d = LearnedStimulus(table)
+    >>> d.log_free(torch.tensor([0.0, 0.3, 2.0]), torch.zeros(3), lambda g: torch.full_like(g, -9.0)).round(decimals=3)
+    tensor([-6.9080, -0.0000, -9.0000])
+    >>> d.stats
+    {'evaluations': 3, 'out_of_range': 1}
+    """
+
+    table: MomentTable
+    manifest: Mapping[str, Any] = field(default_factory=dict)
+    stats: dict[str, int] = field(default_factory=lambda: {"evaluations": 0, "out_of_range": 0})
+    kind = STIMULUS_KIND
+
+    def __post_init__(self) -> None:
+        if self.table.in_dim != 2 or self.table.out_dim != 1:
+            raise ValueError(f"an object-link stimulus maps (bearing, gap) to a probability; its table maps "
+                             f"{self.table.in_dim} numbers to {self.table.out_dim}")
+        if not ((self.table.mean >= 0).all() and (self.table.mean <= 1).all()):
+            raise ValueError("an object-link stimulus's table must hold probabilities in [0, 1]")
+
+    @property
+    def name(self) -> str:
+        return str(self.manifest.get("name", self.kind))
+
+    def contact_probability(self, gap: torch.Tensor, bearing: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``P(contact)`` and whether each posture lies inside the table's box (both ``gap``'s shape)."""
+        p, _, inside = self.table.lookup(torch.stack([bearing, gap], -1))
+        return p[..., 0], inside
+
+    def log_free(self, gap: torch.Tensor, bearing: torch.Tensor, fallback: Callable[[torch.Tensor], torch.Tensor]) -> torch.Tensor:
+        """``log max(1 - P(contact), MIN_FREE)`` per posture; ``fallback(gap)`` (the (3.14) kernel)
+        outside the box."""
+        p, inside = self.contact_probability(gap, bearing)
+        out = torch.log(torch.clamp(1.0 - p, min=MIN_FREE))
+        self.stats["evaluations"] += int(inside.numel())
+        n_out = int((~inside).sum())
+        if n_out:
+            self.stats["out_of_range"] += n_out
+            out = torch.where(inside, out, fallback(gap))
+        return out
+
+    def out_of_range_fraction(self) -> float:
+        n = self.stats["evaluations"]
+        return self.stats["out_of_range"] / n if n else 0.0
+
+
 def _learned_field() -> Any:
     return field(default=None, metadata={"numeric": False})
 
@@ -246,7 +317,7 @@ def as_factor_density(d: LearnedGaussian) -> LearnedObservation | LearnedCouplin
     return LearnedObservation(d) if d.kind == "observation" else LearnedCoupling(d)
 
 
-def save_density(folder: str | Path, density: LearnedGaussian, write: Callable[[Path, bytes], Any] | None = None,
+def save_density(folder: str | Path, density: LearnedGaussian | LearnedStimulus, write: Callable[[Path, bytes], Any] | None = None,
                  extra: Mapping[str, bytes] | None = None) -> Path:
     """Write ``density`` to ``folder``: ``moments.pt`` (tensors only, read back with
     ``torch.load(weights_only=True)``) and ``manifest.json`` (written last). ``write(path, bytes)``
@@ -263,13 +334,14 @@ def save_density(folder: str | Path, density: LearnedGaussian, write: Callable[[
     write(folder / _TABLE_FILE, buf.getvalue())
     for name, data in (extra or {}).items():
         write(folder / name, data)
-    manifest = {**dict(density.manifest), "kind": density.kind, "fallback_std": density.fallback_std,
+    fallback = {"fallback_std": density.fallback_std} if isinstance(density, LearnedGaussian) else {}
+    manifest = {**dict(density.manifest), "kind": density.kind, **fallback,
                 "table": {"low": list(density.table.low), "high": list(density.table.high), "size": list(density.table.size)}}
     write(folder / _MANIFEST_FILE, (json.dumps(manifest, indent=2, default=float) + "\n").encode())
     return folder
 
 
-def load_density(folder: str | Path) -> LearnedGaussian:
+def load_density(folder: str | Path) -> LearnedGaussian | LearnedStimulus:
     """Read a density :func:`save_density` wrote (tensors only: nothing is unpickled)."""
     folder = Path(folder)
     man, tab = folder / _MANIFEST_FILE, folder / _TABLE_FILE
@@ -282,6 +354,8 @@ def load_density(folder: str | Path) -> LearnedGaussian:
         manifest = json.loads(man.read_text())
         raw = torch.load(tab, map_location="cpu", weights_only=True)  # tensors only: never unpickles code
         table = MomentTable(tuple(raw["low"].tolist()), tuple(raw["high"].tolist()), raw["mean"].float(), raw["log_std"].float())
+        if manifest.get("kind") == STIMULUS_KIND:
+            return LearnedStimulus(table, manifest)
         return LearnedGaussian(manifest["kind"], table, float(manifest["fallback_std"]), manifest)
     except (ValueError, KeyError, TypeError, RuntimeError, pickle.UnpicklingError, EOFError) as err:
         raise DensityFileError(f"{folder}: not a learned density the toolkit can read ({type(err).__name__}: {err})") from None

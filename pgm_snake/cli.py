@@ -144,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="cenbc, decbc: run the filter's fused step (native C built at install; cenbc falls back to torch.compile)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="cenbc, decbc, disbc: learned densities, 'thesis' or 'thesis-image' (shipped) or a folder of pgm-snake fit-density")
+                   help="cenbc, decbc, disbc: learned densities, 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     hw = p.add_argument_group("the JAW-I robot (with --robot jaw-i)")
     hw.add_argument("--port", default=None, help="serial port of the servo bus, e.g. /dev/ttyUSB0: run on the robot")
@@ -187,9 +187,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
     p.add_argument("--reflect", action="store_true",
                    help="the filters' particles kept inside the gait's range (a reflected random walk)")
+    p.add_argument("--stimulus-link", choices=["first", "nearest"], default=None,
+                   help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
+                        "link nearest the object (Fig. 4.5)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="the Bayesian controllers with learned densities: 'thesis' or 'thesis-image' (shipped) or a folder of pgm-snake fit-density")
+                   help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("train", help="train coach-based RL agents (CCRL, DCRL) or their baselines (MFRL, DLDC) with A2C",
@@ -240,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", default=None, metavar="DIR",
                    help="folder that keeps each finished run, to resume from (default runs/reproduce-NAME)")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="the Bayesian controllers with learned densities ('thesis', 'thesis-image' or a folder); writes NAME-densities-SET.*")
+                   help="the Bayesian controllers with learned densities ('thesis', 'thesis-image', 'thesis-stimulus' or a folder); writes NAME-densities-SET.*")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("collect", help="collect training data for the learned densities (closed-loop rollouts on a training scene)",
@@ -265,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("fit-density", help="train a learned density (MC dropout or a Pyro BNN) on collected data",
                        description="Kinds: " + "; ".join(f"{k}: {v['what']}" for k, v in LEARNED_KINDS.items())
+                                   + "; object-link: the object-link stimulus (4.15), the probability that a link at a posture "
+                                     "(bearing, gap) to an obstacle touches it (a Bernoulli BNN on the collected contacts)"
                                    + "; image-observation: the shape read off a sensor image by a convolutional BNN (4.2.4; "
                                      "data collected with --images)"
                                    + ". Writes moments.pt, network.pt, curve.csv, learning_curve.png, calibration.png and "
@@ -620,7 +625,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
                           progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
-                          settings={**({"near": args.near} if args.near else {}), **({"reflect": True} if args.reflect else {})} or None,
+                          settings={**({"near": args.near} if args.near else {}), **({"reflect": True} if args.reflect else {}),
+                                    **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {})} or None,
                           policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)

@@ -10,7 +10,11 @@ filter update (``update_period``, 0.1 s), what the learned densities condition o
   the first fit);
 - ``link_poses`` ``[T, J + 1, 3]``, and per link the nearest obstacle's gap (m, from its edge) and
   bearing relative to the link's heading (rad): ``obstacle_gap``, ``obstacle_bearing``
-  ``[T, J + 1]`` (the relative pose of Fig. 4.5; inf and 0 without obstacles);
+  ``[T, J + 1]`` (the relative pose of Fig. 4.5, :func:`models.densities.relative_posture`; inf
+  and 0 without obstacles);
+- ``link_contact`` ``[T, J + 1]`` bool: whether each link touched an obstacle (walls not
+  counted) at some control step since the previous update (the labels of the learned
+  object-link stimulus);
 - with ``images``, the sensor images at the update, ``image_lidar`` / ``image_camera``
   ``[T, H, W, 3]`` uint8 (Section 2.1; the camera needs an OpenGL backend), the input of the
   image observation model (:mod:`models.image_density`).
@@ -38,7 +42,7 @@ from pgm_snake.controllers.shape import ShapeFitter
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.runs import check_output_folder, scene_label
 
-__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "DataError", "is_training_scene", "read_manifest",
+__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "stimulus_pairs", "STIMULUS_RANGE", "DataError", "is_training_scene", "read_manifest",
            "IMAGES", "split_trials", "Pooled"]
 
 _MANIFEST = "manifest.json"
@@ -74,8 +78,9 @@ class _Recorder:
     constant ``EXPLORE_TAU`` s, from ``np.random.default_rng(seed)``), so that the data cover the
     shapes the filters' particles visit and not only the ones a controller settles on."""
 
-    def __init__(self, controller: Any, update_period: float, explore: float = 0.0, seed: int = 0):
-        self.controller, self.period = controller, update_period
+    def __init__(self, controller: Any, update_period: float, explore: float = 0.0, seed: int = 0,
+                 touching: Any = None):
+        self.controller, self.period, self.touching = controller, update_period, touching
         self.rows: list[dict[str, np.ndarray]] = []
         self.explore, self.rng = float(explore), np.random.default_rng(seed)
         if self.explore > 0:
@@ -98,9 +103,12 @@ class _Recorder:
         self.fitter.add(observation.time, observation.joint_angles)
         self._executed = np.array(self.controller.shape, dtype=float, copy=True)
         self._next = observation.time + self.period
+        self._contact = np.zeros(robot.n_joints + 1, dtype=bool)
 
     def act(self, observation: Any) -> Any:
         self.fitter.add(observation.time, observation.joint_angles)
+        if self.touching is not None:
+            self._contact |= self.touching()
         if observation.time + 1e-9 >= self._next:
             self._next += self.period
             q = self.fitter.shape()
@@ -109,7 +117,10 @@ class _Recorder:
                               "observed": np.full_like(self._executed, np.nan) if q is None else np.asarray(q, dtype=float),
                               "link_poses": np.asarray(observation.link_poses, dtype=float), "obstacle_gap": gap,
                               "obstacle_bearing": bearing,
+                              **({"link_contact": self._contact.copy()} if self.touching is not None else {}),
                               **{f"image_{k}": np.asarray(v, dtype=np.uint8) for k, v in observation.images.items()}})
+            if self.touching is not None:
+                self._contact = np.zeros_like(self._contact)  # the next interval's contacts
         out = self.controller.act(observation)
         self._executed = np.array(self.controller.shape, dtype=float, copy=True)
         return out
@@ -121,20 +132,24 @@ class _Recorder:
 
 
 def _obstacle_pose(obs: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Per link: the nearest obstacle's gap (m) and its bearing from the link's heading (rad)."""
+    """Per link: the nearest obstacle's gap (m) and its bearing from the link's heading (rad), Fig.
+    4.5's relative posture (:func:`models.densities.relative_posture`)."""
+    import torch
+
+    from models.densities import relative_posture
+
     poses = np.asarray(obs.link_poses, dtype=float)
     n = len(poses)
     obstacles = obs.obstacles
     if not obstacles:
         return np.full(n, np.inf), np.zeros(n)
-    centres = np.array([o.position[:2] for o in obstacles], dtype=float)
-    radii = np.array([o.radius for o in obstacles], dtype=float)
-    d = centres[None] - poses[:, None, :2]  # [links, K, 2]
-    gaps = np.linalg.norm(d, axis=-1) - radii[None]
+    centres = torch.as_tensor(np.array([o.position[:2] for o in obstacles], dtype=float))
+    radii = torch.as_tensor(np.array([o.radius for o in obstacles], dtype=float))
+    p = torch.as_tensor(poses)
+    gaps, bearings = relative_posture(p[:, None, :2], p[:, None, 2], centres[None], radii[None])  # [links, K]
     k = gaps.argmin(1)
-    rel = d[np.arange(n), k]
-    bearing = np.arctan2(rel[:, 1], rel[:, 0]) - poses[:, 2]
-    return gaps[np.arange(n), k], (bearing + np.pi) % (2 * np.pi) - np.pi
+    rows = torch.arange(n)
+    return gaps[rows, k].numpy(), bearings[rows, k].numpy()
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any]:
@@ -197,6 +212,7 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
                                            "link_poses": "[T, J+1, 3] x, y (m), yaw (rad)",
                                            "obstacle_gap": "[T, J+1] nearest obstacle's gap (m)",
                                            "obstacle_bearing": "[T, J+1] its bearing from the link's heading (rad)",
+                                           "link_contact": "[T, J+1] link touched an obstacle since the previous update",
                                            "time": "[T] s",
                                            **{f"image_{k}": "[T, H, W, 3] uint8 sensor image" for k in images}}}
     bar = tqdm(range(first_seed, first_seed + trials), disable=not progress, desc=f"collect {scene_label(scene)}", unit="trial")
@@ -209,6 +225,7 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
         rec = _Recorder(ctl, period, explore, seed)
         sensors = SensorConfig(images=images, image_period=period) if images else None  # images only where recorded
         sim = SnakeSim(robot, scene, seed=seed, sensors=sensors)
+        rec.touching = sim.touching_links
         try:
             run_loop(sim, rec, float(seconds or sim.scene.duration), reset_seed=seed)
         finally:
@@ -243,11 +260,14 @@ def density_pairs(trial: dict[str, np.ndarray], kind: str) -> tuple[np.ndarray, 
     """``(x, y)`` pairs ``[M, 2]`` of one trial for a density ``kind``:
 
     - ``"observation"``: ``x`` the executed shape of a joint, ``y`` its fitted shape;
-    - ``"inter-link"``: ``x`` a joint's fitted shape, ``y`` a neighbour's (both directions), (5.18).
+    - ``"inter-link"``: ``x`` a joint's fitted shape, ``y`` a neighbour's (both directions), (5.18);
+    - ``"object-link"``: :func:`stimulus_pairs` (``y`` ``[M, 1]`` contact labels).
 
     Updates before the first fit (NaN) are dropped."""
+    if kind == "object-link":
+        return stimulus_pairs(trial)
     if kind not in ("observation", "inter-link"):
-        raise DataError(f"the collected data train the 'observation' and 'inter-link' densities, not {kind!r}")
+        raise DataError(f"the collected data train the 'observation', 'inter-link' and 'object-link' densities, not {kind!r}")
     if "observed" not in trial:
         return np.zeros((0, 2)), np.zeros((0, 2))
     q, x = trial["observed"], trial["commanded"]
@@ -257,6 +277,25 @@ def density_pairs(trial: dict[str, np.ndarray], kind: str) -> tuple[np.ndarray, 
         return x.reshape(-1, 2), q.reshape(-1, 2)
     a, b = q[:, :-1].reshape(-1, 2), q[:, 1:].reshape(-1, 2)
     return np.concatenate([a, b]), np.concatenate([b, a])
+
+
+#: the gap (m) up to which a link's posture to its nearest obstacle is a sample of the object-link
+#: stimulus: the near set's radius and margin (``SnakeInput``'s defaults, 0.5 + 0.1 m)
+STIMULUS_RANGE = 0.6
+
+
+def stimulus_pairs(trial: dict[str, np.ndarray], max_gap: float = STIMULUS_RANGE) -> tuple[np.ndarray, np.ndarray]:
+    """``(x [M, 2], y [M, 1])`` of one trial for the object-link stimulus (4.15): ``x`` a link's
+    posture to its nearest obstacle at an update (bearing rad, gap m; Fig. 4.5), ``y`` 1 if the
+    link touched an obstacle before the next update, else 0; links farther than ``max_gap`` left
+    out. A trial collected before the contacts were recorded is refused by name."""
+    if "obstacle_gap" not in trial:
+        return np.zeros((0, 2)), np.zeros((0, 1))
+    if "link_contact" not in trial:
+        raise DataError("the data hold no contact labels (link_contact): collected by an older pgm-snake; collect them again")
+    gap, bearing, contact = trial["obstacle_gap"][:-1], trial["obstacle_bearing"][:-1], trial["link_contact"][1:]
+    ok = np.isfinite(gap) & (gap <= max_gap)
+    return np.stack([bearing[ok], gap[ok]], -1), contact[ok].astype(float)[:, None]
 
 
 def image_pairs(trial: dict[str, np.ndarray], image: str = "lidar") -> tuple[np.ndarray, np.ndarray]:

@@ -18,15 +18,18 @@ The image observation model (``"image-observation"``, :mod:`models.image_density
 :func:`pgm_snake.image_fit.fit_image_density`, which :func:`fit_density` calls for that kind.
 
 A *density set* is a folder with one subfolder per kind (``observation/``, ``inter-link/``,
-``image-observation/``), or one density's folder; ``"thesis"`` and ``"thesis-image"`` name the
+``image-observation/``), or one density's folder; ``"thesis"``, ``"thesis-image"`` and ``"thesis-stimulus"`` name the
 sets that ship with the package (:data:`SHIPPED_SETS`: the learned observation and inter-link
-likelihood; the image observation model with the same inter-link likelihood). :func:`attach_learned` puts a set's densities on a model in place of its
-observation density and the potentials on its state's lines, so every backend compiles them.
+likelihood; the image observation model with the same inter-link likelihood; the object-link
+stimulus alone). :func:`attach_learned` puts a set's densities on a model in place of its
+observation density, the potentials on its state's lines and the snake input's (3.14) kernel
+(``object-link``), so every backend compiles them.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -36,11 +39,14 @@ import numpy as np
 import torch
 
 from models.dbn import DBN
+from models.densities import SnakeInput
 from models.image_density import IMAGE_KIND, ImageGaussian, ImageObservation, load_image_density
 from models.learned import (
     LEARNED_KINDS,
+    STIMULUS_KIND,
     DensityFileError,
     LearnedGaussian,
+    LearnedStimulus,
     MomentTable,
     as_factor_density,
     load_density,
@@ -57,12 +63,14 @@ __all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "
 #: the learned densities that ship with the package (``--densities thesis``): small networks trained
 #: on the training scenes (``bench/learned_densities.py`` remakes them; their manifests say how)
 THESIS_SET = Path(__file__).parent / "data" / "densities" / "thesis"
-#: the sets that ship, by name (``--densities NAME``); ``bench/thesis_densities.py`` makes both
-SHIPPED_SETS = {"thesis": THESIS_SET, "thesis-image": THESIS_SET.parent / "thesis-image"}
+#: the sets that ship, by name (``--densities NAME``); ``bench/thesis_densities.py`` makes them
+#: (``thesis-stimulus``: the learned object-link stimulus alone, on the analytic observation)
+SHIPPED_SETS = {"thesis": THESIS_SET, "thesis-image": THESIS_SET.parent / "thesis-image",
+                "thesis-stimulus": THESIS_SET.parent / "thesis-stimulus"}
 
-DensitySet = dict[str, LearnedGaussian | ImageGaussian]
+DensitySet = dict[str, LearnedGaussian | LearnedStimulus | ImageGaussian]
 #: every kind :func:`fit_density` trains
-FIT_KINDS = (*LEARNED_KINDS, IMAGE_KIND)
+FIT_KINDS = (*LEARNED_KINDS, STIMULUS_KIND, IMAGE_KIND)
 
 
 #: the narrowest side (rad) of the box the moments are tabulated on
@@ -164,6 +172,11 @@ def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | P
         return fit_image_density(data, out, variant, hidden=hidden, seed=seed, name=name, progress=progress,
                                  epochs=15 if epochs is None else epochs, passes=30 if passes is None else passes, **fit_options)
     epochs, passes = (40 if epochs is None else epochs), (100 if passes is None else passes)
+    if kind == STIMULUS_KIND:
+        from pgm_snake.stimulus_fit import fit_stimulus
+
+        return fit_stimulus(data, out, variant, hidden=hidden, epochs=epochs, seed=seed, grid=grid, passes=passes, name=name,
+                            progress=progress, **fit_options)
     if kind not in LEARNED_KINDS:
         raise DataError(f"unknown density kind {kind!r}; the toolkit learns: {', '.join(FIT_KINDS)}")
     if not (isinstance(grid, int) and grid >= 2):
@@ -230,7 +243,7 @@ def load_density_set(spec: str | Path | Mapping[str, LearnedGaussian]) -> Densit
             if not out:
                 raise DensityFileError(f"{path} holds no learned density (no manifest.json in it or in its subfolders)")
     for kind, d in out.items():
-        if not isinstance(d, (LearnedGaussian, ImageGaussian)) or d.kind != kind:
+        if not isinstance(d, (LearnedGaussian, LearnedStimulus, ImageGaussian)) or d.kind != kind:
             raise DensityFileError(f"the density set's {kind!r} entry is a {getattr(d, 'kind', type(d).__name__)!r} density")
     if "observation" in out and IMAGE_KIND in out:
         raise DensityFileError("a density set holds one observation likelihood: an 'observation' or an 'image-observation' "
@@ -238,7 +251,7 @@ def load_density_set(spec: str | Path | Mapping[str, LearnedGaussian]) -> Densit
     return out
 
 
-def load_any_density(folder: str | Path) -> LearnedGaussian | ImageGaussian:
+def load_any_density(folder: str | Path) -> LearnedGaussian | LearnedStimulus | ImageGaussian:
     """A learned density of any kind, by its manifest's ``kind``."""
     import json
 
@@ -259,6 +272,11 @@ def attach_learned(model: DBN, densities: DensitySet) -> tuple[DBN, list[str]]:
     roles = model_roles(out)
     done: list[str] = []
     for kind, d in densities.items():
+        if kind == STIMULUS_KIND:  # the snake input density's (3.14) kernel becomes the learned stimulus
+            for f in [f for f in out.factors if f.kind == "density" and isinstance(f.density, SnakeInput)]:
+                out.density(f.text, dataclasses.replace(f.density, stimulus=d))
+                done.append(f"{f.family}: learned {d.name}")
+            continue
         fd = ImageObservation(d) if kind == IMAGE_KIND else as_factor_density(d)
         if kind in ("observation", IMAGE_KIND):
             for f in [f for f in out.factors if f.kind == "density" and f.child is not None and f.child.name == roles.observation]:
@@ -292,6 +310,11 @@ def density_report(folders: Mapping[str, str | Path]) -> str:
     for label, folder in folders.items():
         m = load_any_density(folder).manifest
         s = m["scores"]
+        if m["kind"] == STIMULUS_KIND:  # a probability: no intervals (its report is stimulus_report)
+            rows.append(f"| {label} | {m['variant']} | {m['data']['samples']['train']} | {m['data']['samples']['test']} | "
+                        f"{s['learned']['log_lik']:.3f} | {s['analytic']['log_lik']:.3f} | - | - | - | "
+                        f"{100 * s['test_inside_range_fraction']:.0f} % |")
+            continue
         inside = s.get("learned_inside_range") or {}
         rows.append(f"| {label} | {m['variant']} | {m['data']['samples']['train']} | {m['data']['samples']['test']} | "
                     f"{s['learned']['log_lik']:.3f} | {s['analytic']['log_lik']:.3f} | {100 * s['learned']['coverage_95']:.1f} % | "

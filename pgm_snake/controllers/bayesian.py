@@ -21,7 +21,7 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
-from models.densities import NEAR_MODES, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
+from models.densities import NEAR_MODES, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
 from models.kinematics import SnakeGeometry
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
@@ -63,7 +63,8 @@ class BayesianSettings:
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
     near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool = False  # keep the particles inside the gait's range (a reflected random walk, issue 12)
-    densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image" or a folder of fit-density
+    stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
+    densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def __post_init__(self) -> None:
         try:
@@ -77,6 +78,8 @@ class BayesianSettings:
             raise ControllerError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {self.fused!r}")
         if self.near not in NEAR_MODES:
             raise ControllerError(f"near must be one of {', '.join(NEAR_MODES)}, got {self.near!r}")
+        if self.stimulus_link not in STIMULUS_LINKS:
+            raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.densities is not None and not isinstance(self.densities, str):
             raise ControllerError(f"densities names a learned density set ('thesis', 'thesis-image' or a folder), got {self.densities!r}")
 
@@ -240,7 +243,7 @@ class BayesianController(GaitController):
         return compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
                               seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
-                              fused=s.fused, near=s.near)
+                              fused=s.fused, near=s.near, stimulus_link=s.stimulus_link)
 
     def _filter_step(self, q: torch.Tensor | None, objects: Any):
         """One filter update (a subclass adds what else the step takes, e.g. the coach's action)."""

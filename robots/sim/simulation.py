@@ -265,6 +265,10 @@ class SnakeSim(ClosedOnExit):
         robot_geoms = {m.geom(f"{link_body(i)}_geom").id for i in range(n)}
         self._robot_geom = np.zeros(m.ngeom, dtype=bool)
         self._robot_geom[list(robot_geoms)] = True
+        self._geom_link = np.full(m.ngeom, -1, dtype=int)  # geom id -> link index (robot geoms only)
+        for i in range(n):
+            self._geom_link[m.geom(f"{link_body(i)}_geom").id] = i
+        self._obstacle_geom = np.array([m.geom(g).name.startswith("obstacle:") for g in range(m.ngeom)], dtype=bool)
         self._object_index = np.full(m.ngeom, -1, dtype=int)  # geom id -> index into _geom_object_names
         self._geom_object_names: list[str] = []
         for g in range(m.ngeom):
@@ -294,6 +298,20 @@ class SnakeSim(ClosedOnExit):
         if hits.size == 0:
             return frozenset()
         return frozenset(self._geom_object_names[i] for i in np.unique(hits))
+
+    def touching_links(self) -> np.ndarray:
+        """``(n_links,)`` bool: which links touch an obstacle now (walls not counted): the contact
+        labels of the learned object-link stimulus (:mod:`pgm_snake.density_data`)."""
+        d = self.data
+        out = np.zeros(self.robot.n_links, dtype=bool)
+        if d.ncon == 0:
+            return out
+        pairs = d.contact.geom[: d.ncon]
+        a, b = pairs[:, 0], pairs[:, 1]
+        for robot, other in ((a, b), (b, a)):
+            hit = self._robot_geom[robot] & self._obstacle_geom[other]
+            out[self._geom_link[robot[hit]]] = True
+        return out
 
     def _link_poses(self) -> np.ndarray:
         """(n_links, 3) ground-truth link-centre poses, computed once per step."""

@@ -83,3 +83,41 @@ def test_fit_refuses_bad_data(bad, match):
         fit(*bad, torch.zeros(4, 2), torch.zeros(4, 2))
     with pytest.raises(ValueError, match="variant"):
         fit(torch.zeros(4, 2), torch.zeros(4, 2), torch.zeros(4, 2), torch.zeros(4, 2), variant="gp")
+
+
+@pytest.mark.parametrize("variant", ["dropout", "pyro"])
+def test_a_bernoulli_head_learns_a_contact_probability(variant):
+    """Labels drawn from a known logistic function of two inputs: both variants beat the base rate
+    on held-out data and come near the true function's log-likelihood."""
+    from models.bnn import bernoulli_score
+
+    g = torch.Generator().manual_seed(1)
+    x = torch.rand(3000, 2, generator=g) * torch.tensor([6.28, 0.5]) - torch.tensor([3.14, 0.0])
+    truth = lambda z: torch.sigmoid(8 * (0.15 - z[:, 1:]) + 2 * torch.cos(z[:, :1]))  # noqa: E731
+    y = torch.bernoulli(truth(x), generator=g)
+    res = fit(x[:2000], y[:2000], x[2000:2500], y[2000:2500], variant, hidden=(32, 32), epochs=15 if variant == "dropout" else 40,
+              seed=0, head="bernoulli",
+              rates=(0.05,), passes=20, lr=3e-3)
+    p, sd = res.moments(x[2500:])
+    assert p.shape == (500, 1) and ((p >= 0) & (p <= 1)).all() and (sd >= 0).all()
+    learned = bernoulli_score(lambda z: res.moments(z)[0], x[2500:], y[2500:])["log_lik"]
+    best = bernoulli_score(truth, x[2500:], y[2500:])["log_lik"]
+    base = bernoulli_score(lambda z: torch.full((len(z), 1), float(y[:2000].mean())), x[2500:], y[2500:])["log_lik"]
+    assert learned > base + 0.1 and learned > best - 0.08, (learned, best, base)
+
+
+def test_a_bernoulli_head_refuses_labels_that_are_not_0_or_1():
+    x = torch.rand(10, 2)
+    with pytest.raises(ValueError, match="0 or 1"):
+        fit(x, torch.full((10, 1), 0.5), x, torch.zeros(10, 1), head="bernoulli", epochs=1)
+    with pytest.raises(ValueError, match="head"):
+        fit(x, x, x, x, head="poisson")
+
+
+def test_the_reliability_curve_bins_the_predicted_probabilities():
+    from models.bnn import reliability_curve
+
+    x = torch.linspace(0, 1, 1000)[:, None]
+    y = (torch.arange(1000) % 10 == 0).float()[:, None]  # a 10 % rate everywhere
+    rows = reliability_curve(lambda z: torch.full((len(z), 1), 0.1), x, y)
+    assert len(rows) == 1 and rows[0][0] == pytest.approx(0.1) and rows[0][1] == pytest.approx(0.1) and rows[0][2] == 1000

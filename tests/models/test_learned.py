@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 import pickle
 
 import pytest
@@ -153,3 +155,74 @@ def test_loading_refuses_missing_and_foreign_files(tmp_path):
     (bad / "moments.pt").write_bytes(pickle.dumps({"low": Evil()}, protocol=2))
     with pytest.raises(DensityFileError, match="not a learned density the toolkit can read"):
         load_density(bad)
+
+
+# ------------------------------------------------------------------ the learned object-link stimulus
+def _stimulus_table(prob, size=(33, 61), low=(-math.pi, -0.1), high=(math.pi, 0.6)):
+    from models.learned import MomentTable
+
+    return MomentTable.from_function(lambda x: (prob(x), torch.full_like(x[:, :1], 0.01)), low, high, size)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-3.0, 3.0), st.floats(0.0, 0.5), st.floats(0.0, 0.9))
+def test_the_stimulus_reads_its_probability_and_weighs_by_no_contact(bearing, gap, top):
+    """An affine probability is tabulated exactly; the log-factor is log(1 - p), never below log(MIN_FREE)."""
+    from models.learned import MIN_FREE, LearnedStimulus
+
+    d = LearnedStimulus(_stimulus_table(lambda x: top * (0.6 - x[:, 1:]) / 0.7))
+    p, inside = d.contact_probability(torch.tensor([gap]), torch.tensor([bearing]))
+    assert bool(inside[0])
+    assert float(p[0]) == pytest.approx(top * (0.6 - gap) / 0.7, abs=1e-5)
+    lf = d.log_free(torch.tensor([gap]), torch.tensor([bearing]), lambda g: torch.zeros_like(g))
+    assert float(lf[0]) == pytest.approx(math.log(max(1 - float(p[0]), MIN_FREE)), abs=1e-5)
+
+
+def test_the_stimulus_depends_on_the_bearing_and_falls_back_outside_its_box():
+    from models.learned import LearnedStimulus
+
+    left = lambda x: 0.9 * (x[:, :1] > 0).float() * (x[:, 1:] < 0.3).float()  # noqa: E731
+    d = LearnedStimulus(_stimulus_table(left, size=(129, 71)))
+    gap = torch.tensor([0.1, 0.1, 2.0])
+    lf = d.log_free(gap, torch.tensor([1.5, -1.5, 1.5]), lambda g: torch.full_like(g, -3.0))
+    assert float(lf[0]) == pytest.approx(math.log(0.1), abs=1e-4)  # the obstacle on the left: contact likely
+    assert float(lf[1]) == pytest.approx(0.0, abs=1e-6)  # on the right: no contact
+    assert float(lf[2]) == -3.0  # beyond the box: the fallback (the (3.14) kernel in the filters)
+    assert d.stats == {"evaluations": 3, "out_of_range": 1}
+    assert d.out_of_range_fraction() == pytest.approx(1 / 3)
+
+
+def test_the_stimulus_refuses_tables_that_are_not_probabilities():
+    from models.learned import LearnedStimulus, MomentTable
+
+    with pytest.raises(ValueError, match="probabilities"):
+        LearnedStimulus(_stimulus_table(lambda x: 1.5 + 0 * x[:, :1]))
+    two = MomentTable.from_function(lambda x: (x, 0.1 + 0 * x), (-1.0, 0.0), (1.0, 1.0), (3, 3))
+    with pytest.raises(ValueError, match="bearing, gap"):
+        LearnedStimulus(two)
+
+
+def test_the_stimulus_saves_and_loads_as_tensors(tmp_path):
+    from models.learned import LearnedStimulus, load_density, save_density
+
+    d = LearnedStimulus(_stimulus_table(lambda x: 0.5 * torch.exp(-x[:, 1:] / 0.1).clamp(max=1.0)), {"name": "s"})
+    save_density(tmp_path / "s", d)
+    back = load_density(tmp_path / "s")
+    assert isinstance(back, LearnedStimulus) and back.name == "s" and back.kind == "object-link"
+    assert torch.equal(back.table.mean, d.table.mean)
+    assert "fallback_std" not in json.loads((tmp_path / "s" / "manifest.json").read_text())
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-2, 2), st.floats(-2, 2), st.floats(-3.1, 3.1), st.floats(-2, 2), st.floats(-2, 2), st.floats(0.0, 0.5))
+def test_relative_posture_is_the_gap_to_the_edge_and_the_bearing_from_the_heading(px, py, yaw, cx, cy, r):
+    from models.densities import relative_posture
+
+    gap, bearing = relative_posture(torch.tensor([px, py], dtype=torch.float64), torch.tensor(yaw, dtype=torch.float64),
+                                    torch.tensor([cx, cy], dtype=torch.float64), torch.tensor(r, dtype=torch.float64))
+    d = math.hypot(cx - px, cy - py)
+    assert float(gap) == pytest.approx(d - r, abs=1e-9)
+    assert -math.pi <= float(bearing) < math.pi
+    if d > 1e-6:  # the obstacle's centre lies at that bearing from the link's heading
+        assert px + d * math.cos(yaw + float(bearing)) == pytest.approx(cx, abs=1e-7)
+        assert py + d * math.sin(yaw + float(bearing)) == pytest.approx(cy, abs=1e-7)

@@ -261,3 +261,68 @@ def test_collections_of_several_scenes_pool_with_each_split_on_its_own(data, tmp
     collect("train-1", 1, tmp_path / "jaw", robot="jaw-i", seconds=0.5, progress=False)
     with pytest.raises(DataError, match="different robots"):
         Pooled([data, tmp_path / "jaw"])
+
+
+# ------------------------------------------------------------------ the learned object-link stimulus (4.15)
+@pytest.fixture(scope="module")
+def peg_data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pegs") / "train-pegs"
+    collect("train-pegs", 5, out, seconds=5.0, progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def stimulus_set(peg_data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("stimulus")
+    fit_density("object-link", peg_data, root / "object-link", "dropout", rates=(0.1,), **TINY)
+    return root
+
+
+def test_collect_records_each_link_s_contacts_and_the_stimulus_pairs(peg_data):
+    from pgm_snake.density_data import STIMULUS_RANGE, stimulus_pairs
+
+    trials = list(load_trials(peg_data))
+    t = trials[0]
+    T = len(t["time"])
+    assert t["link_contact"].shape == (T, 9) and t["link_contact"].dtype == bool
+    assert any(tr["link_contact"].any() for tr in trials)  # the robot touches the pegs
+    x, y = stimulus_pairs(t)
+    near = t["obstacle_gap"][:-1] <= STIMULUS_RANGE
+    assert x.shape == (int(near.sum()), 2) and y.shape == (int(near.sum()), 1)
+    np.testing.assert_array_equal(y[:, 0], t["link_contact"][1:][near])  # the label: a contact before the next update
+    np.testing.assert_allclose(x[:, 0], t["obstacle_bearing"][:-1][near])
+    np.testing.assert_allclose(x[:, 1], t["obstacle_gap"][:-1][near])
+    assert np.array_equal(density_pairs(t, "object-link")[1], y)
+    with pytest.raises(DataError, match="collect them again"):
+        stimulus_pairs({k: v for k, v in t.items() if k != "link_contact"})
+
+
+def test_fit_object_link_writes_the_stimulus_with_its_scores(stimulus_set):
+    from models.learned import LearnedStimulus
+
+    d = load_density(stimulus_set / "object-link")
+    assert isinstance(d, LearnedStimulus) and d.kind == "object-link"
+    m = d.manifest
+    assert set(m["scores"]) >= {"learned", "analytic", "base_rate"} and m["architecture"]["hidden"] == [16, 16]
+    assert d.table.low[0] == pytest.approx(-np.pi) and d.table.high[0] == pytest.approx(np.pi)
+    for name in ("moments.pt", "network.pt", "curve.csv", "learning_curve.png", "calibration.png", "stimulus.png"):
+        assert (stimulus_set / "object-link" / name).is_file()
+    s = load_density_set(stimulus_set)
+    model, done = attach_learned(controller_model("decbc", 8), s)
+    assert done == ["O[t+1] | X[t+1], X[t]: learned object-link-dropout"]
+    inp = [f.density for f in model.factors if f.kind == "density" and getattr(f.density, "stimulus", None) is not None]
+    assert len(inp) == 1 and inp[0].stimulus is s["object-link"]
+
+
+@pytest.mark.parametrize("name", ["cenbc", "decbc", "disbc"])
+def test_controllers_run_with_the_learned_stimulus_and_count_its_evaluations(stimulus_set, name):
+    m = run_in_simulation(RunSpec(name, "peg-array", seconds=2.0,
+                                  settings={"densities": str(stimulus_set), "near": "predicted", "stimulus_link": "nearest"}))
+    assert 0.0 <= m["learned_object-link_out_of_range"] <= 1.0
+    ctl = make_controller(name, densities=str(stimulus_set))
+    assert set(ctl.learned) == {"object-link"}
+
+
+def test_a_bad_stimulus_link_is_refused():
+    with pytest.raises(ControllerError, match="stimulus_link"):
+        make_controller("decbc", stimulus_link="middle")

@@ -137,3 +137,24 @@ def test_sensor_noise_delay_and_dropout():
         SensorConfig(dropout=1.5)
     with pytest.raises(ValueError, match="unknown image"):
         SensorConfig(images=("sonar",))
+
+
+def test_the_links_touching_an_obstacle_agree_with_the_recorded_contacts():
+    """touching_links (the learned stimulus's labels) names a link exactly when the robot touches an
+    obstacle, and the link touching it is one of the nearest to it."""
+    sim = SnakeSim("acm-r5", "train-pegs", seed=0)
+    touched = 0
+    for _ in range(round(10.0 / sim.control_period)):
+        sim.command(serpenoid(sim.time, 0.6, 0.1, sim.n_joints))
+        sim.advance()
+        links = sim.touching_links()
+        obstacles = {n for n in sim.trajectory.contacts[-1] if n.startswith("obstacle:")}
+        assert links.shape == (sim.robot.n_links,)
+        assert bool(links.any()) == bool(obstacles)
+        if links.any():
+            touched += 1
+            xy = sim.trajectory.link_xy[-1]
+            for k in np.flatnonzero(links):
+                gaps = [np.linalg.norm(xy[k] - np.asarray(o.position[:2])) - o.radius for o in sim.scene.obstacles]
+                assert min(gaps) < sim.robot.link_length  # within a link length of an obstacle's edge
+    assert touched > 0  # the gait runs into the pegs
