@@ -645,7 +645,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         elif isinstance(f.density, SnakeInput):
             p = f.density
             mnsf = (MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach, stimulus=p.stimulus,
-                         stimulus_link=p.stimulus_link)
+                         stimulus_link=p.stimulus_link, constraint=p.constraint, propagation=p.propagation)
                     if backend == "decoupled" else None)
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
                                                                     near=p.near, near_margin=p.near_margin, stimulus=p.stimulus)))

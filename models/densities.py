@@ -98,7 +98,10 @@ class SnakeInput(ParameterSet):
     (a learned object-link stimulus, :class:`models.learned.LearnedStimulus`) replaces the (3.14)
     kernel, in the repulsion and in the MNSF's object-link stimulus, by ``log P(no contact)`` at
     each predicted link's posture (:func:`stimulus_log_factor`). ``stimulus_link`` is the link of a
-    group the MNSF's object-link stimulus acts on (:data:`STIMULUS_LINKS`)."""
+    group the MNSF's object-link stimulus acts on (:data:`STIMULUS_LINKS`). ``constraint`` and
+    ``propagation`` (learned ``link-constraint`` and ``stimulus-propagation`` densities,
+    :class:`models.learned.LearnedGaussian`) replace the MNSF's :func:`link_constraint` and
+    :func:`stimulus_propagation` (the decoupled backend's only)."""
 
     sigma_a: float = param(0.2, "m", "target attraction length (3.13)", low=0.0)
     sigma_r: float = param(0.15, "m", "obstacle repulsion length (3.14)", low=0.0)
@@ -113,11 +116,18 @@ class SnakeInput(ParameterSet):
     geometry: Any = field(default=None, metadata={"numeric": False})
     stimulus: Any = field(default=None, metadata={"numeric": False})
     stimulus_link: str = field(default="first", metadata={"numeric": False})
+    constraint: Any = field(default=None, metadata={"numeric": False})
+    propagation: Any = field(default=None, metadata={"numeric": False})
     label = "(3.12)-(3.14)"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_near(type(self).__name__, self.near)
+        for name, kind in (("constraint", "link-constraint"), ("propagation", "stimulus-propagation")):
+            d = getattr(self, name)
+            if d is not None and getattr(d, "kind", None) != kind:
+                raise ValueError(f"SnakeInput's {name} must be a learned {kind} density (models.learned.LearnedGaussian), "
+                                 f"got {getattr(d, 'kind', type(d).__name__)!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ValueError(f"SnakeInput parameter stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, "
                              f"got {self.stimulus_link!r}")

@@ -54,7 +54,7 @@ from models.densities import SIGMA_C, GaussianObservation, normal_log_prob, regi
 from models.parameters import ParameterSet, param
 
 __all__ = ["MomentTable", "LearnedGaussian", "LearnedObservation", "LearnedCoupling", "LEARNED_KINDS", "DensityFileError",
-           "save_density", "load_density", "as_factor_density", "LearnedStimulus", "STIMULUS_KIND", "MIN_FREE"]
+           "save_density", "load_density", "as_factor_density", "LearnedStimulus", "STIMULUS_KIND", "MIN_FREE", "MNSF_KINDS"]
 
 #: the kinds of learned density the toolkit attaches, with their analytic stand-in's std (rad)
 LEARNED_KINDS: dict[str, dict[str, Any]] = {
@@ -62,7 +62,16 @@ LEARNED_KINDS: dict[str, dict[str, Any]] = {
                     "fallback_std": GaussianObservation().sigma_o, "stand_in": "GaussianObservation"},
     "inter-link": {"what": "inter-link likelihood p(x^j | x^i) of neighbouring links' shapes (5.9), (5.18)",
                    "fallback_std": SIGMA_C, "stand_in": "GaussianCoupling"},
+    "link-constraint": {"what": "link constraint (the spring joint) p(v^{l+1} | v^l) of (4.15): a joint's shape increment "
+                                "between updates given its head-side neighbour's, for DecBC's MNSF",
+                        "fallback_std": SIGMA_C, "stand_in": "link_constraint (4.15), N(v^{l+1}; v^l, sigma_c^2)"},
+    "stimulus-propagation": {"what": "stimulus propagation p(v^{l+1} | v^l, o) of (4.15): the same for joints whose link lies "
+                                     "within reach (0.3 m) of an obstacle, for DecBC's MNSF",
+                             "fallback_std": SIGMA_C * math.sqrt(0.75),
+                             "stand_in": "stimulus_propagation (4.15) at half the reach, N(v^{l+1}; v^l, 0.75 sigma_c^2)"},
 }
+#: the learned kinds that replace a term of DecBC's MNSF (4.15), and the SnakeInput field each sets
+MNSF_KINDS = {"link-constraint": "constraint", "stimulus-propagation": "propagation"}
 
 #: the learned object-link stimulus's kind (:class:`LearnedStimulus`)
 STIMULUS_KIND = "object-link"

@@ -42,7 +42,7 @@ from pgm_snake.controllers.shape import ShapeFitter
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.runs import check_output_folder, scene_label
 
-__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "stimulus_pairs", "STIMULUS_RANGE", "DataError", "is_training_scene", "read_manifest",
+__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "stimulus_pairs", "STIMULUS_RANGE", "increment_pairs", "DataError", "is_training_scene", "read_manifest",
            "IMAGES", "split_trials", "Pooled"]
 
 _MANIFEST = "manifest.json"
@@ -261,13 +261,17 @@ def density_pairs(trial: dict[str, np.ndarray], kind: str) -> tuple[np.ndarray, 
 
     - ``"observation"``: ``x`` the executed shape of a joint, ``y`` its fitted shape;
     - ``"inter-link"``: ``x`` a joint's fitted shape, ``y`` a neighbour's (both directions), (5.18);
-    - ``"object-link"``: :func:`stimulus_pairs` (``y`` ``[M, 1]`` contact labels).
+    - ``"object-link"``: :func:`stimulus_pairs` (``y`` ``[M, 1]`` contact labels);
+    - ``"link-constraint"``, ``"stimulus-propagation"``: :func:`increment_pairs`.
 
     Updates before the first fit (NaN) are dropped."""
     if kind == "object-link":
         return stimulus_pairs(trial)
+    if kind in ("link-constraint", "stimulus-propagation"):
+        return increment_pairs(trial, near_only=kind == "stimulus-propagation")
     if kind not in ("observation", "inter-link"):
-        raise DataError(f"the collected data train the 'observation', 'inter-link' and 'object-link' densities, not {kind!r}")
+        raise DataError(f"the collected data train the 'observation', 'inter-link', 'object-link', 'link-constraint' and "
+                        f"'stimulus-propagation' densities, not {kind!r}")
     if "observed" not in trial:
         return np.zeros((0, 2)), np.zeros((0, 2))
     q, x = trial["observed"], trial["commanded"]
@@ -296,6 +300,29 @@ def stimulus_pairs(trial: dict[str, np.ndarray], max_gap: float = STIMULUS_RANGE
     gap, bearing, contact = trial["obstacle_gap"][:-1], trial["obstacle_bearing"][:-1], trial["link_contact"][1:]
     ok = np.isfinite(gap) & (gap <= max_gap)
     return np.stack([bearing[ok], gap[ok]], -1), contact[ok].astype(float)[:, None]
+
+
+#: the gap (m) within which a link's obstacle makes a pair of increments a stimulus-propagation
+#: sample (``SnakeInput``'s default ``reach``)
+PROPAGATION_REACH = 0.3
+
+
+def increment_pairs(trial: dict[str, np.ndarray], near_only: bool = False,
+                    reach: float = PROPAGATION_REACH) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` ``[M, 2]`` of one trial for the MNSF's link constraint (4.15): ``x`` joint ``l``'s
+    executed shape increment between consecutive updates ``v^l``, ``y`` joint ``l + 1``'s
+    (the head-side neighbour first, as (4.15) writes ``p(v^{l+1} | v^l)``). ``near_only``: only the
+    pairs whose joint ``l + 1`` drives a link within ``reach`` of an obstacle at the first update
+    (the stimulus propagation)."""
+    x = trial.get("commanded")
+    if x is None or len(x) < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    v = np.diff(x, axis=0)  # [T-1, J, 2]
+    a, b = v[:, :-1], v[:, 1:]
+    keep = np.isfinite(a).all(-1) & np.isfinite(b).all(-1)
+    if near_only:
+        keep &= trial["obstacle_gap"][:-1, 2:] <= reach  # joint l+1 drives link l+2
+    return a[keep], b[keep]
 
 
 def image_pairs(trial: dict[str, np.ndarray], image: str = "lidar") -> tuple[np.ndarray, np.ndarray]:

@@ -43,6 +43,7 @@ from models.densities import SnakeInput
 from models.image_density import IMAGE_KIND, ImageGaussian, ImageObservation, load_image_density
 from models.learned import (
     LEARNED_KINDS,
+    MNSF_KINDS,
     STIMULUS_KIND,
     DensityFileError,
     LearnedGaussian,
@@ -272,9 +273,10 @@ def attach_learned(model: DBN, densities: DensitySet) -> tuple[DBN, list[str]]:
     roles = model_roles(out)
     done: list[str] = []
     for kind, d in densities.items():
-        if kind == STIMULUS_KIND:  # the snake input density's (3.14) kernel becomes the learned stimulus
+        if kind == STIMULUS_KIND or kind in MNSF_KINDS:  # a term of the snake input density becomes the learned one
+            field = MNSF_KINDS.get(kind, "stimulus")
             for f in [f for f in out.factors if f.kind == "density" and isinstance(f.density, SnakeInput)]:
-                out.density(f.text, dataclasses.replace(f.density, stimulus=d))
+                out.density(f.text, dataclasses.replace(f.density, **{field: d}))
                 done.append(f"{f.family}: learned {d.name}")
             continue
         fd = ImageObservation(d) if kind == IMAGE_KIND else as_factor_density(d)

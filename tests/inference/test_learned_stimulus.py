@@ -182,3 +182,53 @@ def test_the_mnsf_s_nearest_link_is_each_particle_s_link_nearest_the_object():
     first_expected = parts["first"] - parts["first"].mean()
     assert torch.allclose(parts["nearest"] - parts["nearest"].mean(), expected - expected.mean(), atol=1e-4)
     assert not torch.allclose(first_expected, expected - expected.mean(), atol=1e-2)  # the first link is another one
+
+
+def _increment_density(kind: str, std: float):
+    """A learned density of ``v^{l+1}`` given ``v^l``: ``N(v^{l+1}; v^l, std^2)`` (affine: tabulated exactly)."""
+    from models.learned import LearnedGaussian
+
+    table = MomentTable.from_function(lambda v: (v, torch.full_like(v, std)), (-1.0, -1.0), (1.0, 1.0), (9, 9))
+    return LearnedGaussian(kind, table, std)
+
+
+def _decbc_weights(constraint=None, propagation=None, sigma_c=0.1):
+    m = controller_model("decbc", L)
+    for f in list(m.factors):
+        if f.kind == "density" and isinstance(f.density, SnakeInput):
+            m.density(f.text, dataclasses.replace(f.density, constraint=constraint, propagation=propagation))
+    f = inference.compile(m, backend="decoupled", particles=N, geometry=GEO, seed=3, rounds=1, params={"sigma_c": sigma_c})
+    f.init(Prior(torch.full((L, 2), 0.5), torch.full((L, 2), 0.15)))
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, torch.tensor([3.0, 0.0]), torch.tensor([[-0.5, 0.12], [-0.9, -0.15]]),
+                     torch.tensor([0.05, 0.05]))
+    out = [f.step(torch.full((L, 2), 0.5), s) for _ in range(2)]
+    inp = [t for t in f.terms if t.name.startswith("input")][0].fn
+    return out, inp
+
+
+def test_a_learned_link_constraint_equal_to_the_analytic_one_reproduces_decbc():
+    sigma_c = 0.07
+    (a, b), _ = _decbc_weights(sigma_c=sigma_c)
+    (c, d), inp = _decbc_weights(constraint=_increment_density("link-constraint", sigma_c), sigma_c=sigma_c)
+    assert inp.mnsf.last_groups  # the obstacles interact: the ratio is evaluated
+    assert torch.allclose(b.log_weights, d.log_weights, atol=1e-4) and torch.allclose(b.particles, d.particles)
+
+
+def test_a_learned_propagation_equal_to_the_learned_constraint_cancels_the_ratio():
+    """With p(v' | v, o) = p(v' | v) the MNSF is the object-link stimulus alone: the same weights as an
+    MNSF whose ratio is zero, whatever sigma_c is."""
+    same = _increment_density("link-constraint", 0.05)
+    prop = _increment_density("stimulus-propagation", 0.05)
+    (_, b), _ = _decbc_weights(constraint=same, propagation=prop, sigma_c=0.05)
+    (_, d), _ = _decbc_weights(constraint=same, propagation=prop, sigma_c=0.3)
+    assert torch.allclose(b.log_weights, d.log_weights, atol=1e-5)
+    (_, e), _ = _decbc_weights(sigma_c=0.05)  # the analytic ratio does move them
+    assert not torch.allclose(b.log_weights, e.log_weights, atol=1e-3)
+    with pytest.raises(ValueError, match="stimulus-propagation"):
+        SnakeInput(propagation=same)
+    with pytest.raises(ValueError, match="learned constraint|analytic link constraint"):
+        m = controller_model("decbc", L)
+        for f in list(m.factors):
+            if f.kind == "density" and isinstance(f.density, SnakeInput):
+                m.density(f.text, dataclasses.replace(f.density, constraint=same))
+        inference.compile(m, backend="decoupled", particles=N, geometry=GEO, fused="eager")

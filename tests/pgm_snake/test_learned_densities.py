@@ -326,3 +326,26 @@ def test_controllers_run_with_the_learned_stimulus_and_count_its_evaluations(sti
 def test_a_bad_stimulus_link_is_refused():
     with pytest.raises(ControllerError, match="stimulus_link"):
         make_controller("decbc", stimulus_link="middle")
+
+
+def test_the_increment_pairs_and_the_mnsf_kinds_fit_and_attach(peg_data, tmp_path):
+    from pgm_snake.density_data import PROPAGATION_REACH, increment_pairs
+
+    t = next(load_trials(peg_data))
+    v = np.diff(t["commanded"], axis=0)
+    x, y = increment_pairs(t)
+    assert x.shape == y.shape == ((len(t["time"]) - 1) * 7, 2)
+    np.testing.assert_array_equal(x[:7], v[0, :-1])  # joint l's increment, then joint l+1's
+    np.testing.assert_array_equal(y[:7], v[0, 1:])
+    xn, _ = increment_pairs(t, near_only=True)
+    assert len(xn) == int((t["obstacle_gap"][:-1, 2:] <= PROPAGATION_REACH).sum()) < len(x)
+    for kind in ("link-constraint", "stimulus-propagation"):
+        m = fit_density(kind, peg_data, tmp_path / kind, "dropout", rates=(0.1,), **TINY)
+        assert m["kind"] == kind and set(m["scores"]) >= {"learned", "analytic"}
+    s = load_density_set(tmp_path)
+    assert set(s) == {"link-constraint", "stimulus-propagation"}
+    model, done = attach_learned(controller_model("decbc", 8), s)
+    inp = [f.density for f in model.factors if f.kind == "density" and getattr(f.density, "constraint", None) is not None][0]
+    assert inp.constraint is s["link-constraint"] and inp.propagation is s["stimulus-propagation"] and len(done) == 2
+    r = run_in_simulation(RunSpec("decbc", "peg-array", seconds=2.0, settings={"densities": str(tmp_path)}))
+    assert 0.0 <= r["learned_link-constraint_out_of_range"] <= 1.0
