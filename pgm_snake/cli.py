@@ -192,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "link nearest the object (Fig. 4.5)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
+                   help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) "
+                        "or a folder of pgm-snake fit-density")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("train", help="train coach-based RL agents (CCRL, DCRL) or their baselines (MFRL, DLDC) with A2C",
@@ -243,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", default=None, metavar="DIR",
                    help="folder that keeps each finished run, to resume from (default runs/reproduce-NAME)")
     p.add_argument("--densities", default=None, metavar="NAME",
-                   help="the Bayesian controllers with learned densities ('thesis', 'thesis-image', 'thesis-stimulus' or a folder); writes NAME-densities-SET.*")
+                   help="the Bayesian controllers with learned densities ('thesis', 'thesis-image', 'thesis-stimulus' or a folder); "
+                        "writes NAME-densities-SET.*")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("collect", help="collect training data for the learned densities (closed-loop rollouts on a training scene)",

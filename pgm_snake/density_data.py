@@ -42,7 +42,8 @@ from pgm_snake.controllers.shape import ShapeFitter
 from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.runs import check_output_folder, scene_label
 
-__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "stimulus_pairs", "STIMULUS_RANGE", "increment_pairs", "DataError", "is_training_scene", "read_manifest",
+__all__ = ["collect", "load_trials", "density_pairs", "image_pairs", "stimulus_pairs", "STIMULUS_RANGE",
+           "increment_pairs", "DataError", "is_training_scene", "read_manifest",
            "IMAGES", "split_trials", "Pooled"]
 
 _MANIFEST = "manifest.json"
