@@ -11,6 +11,10 @@ on one core.
    weighing 500 particles x 8 links, for the shipped model (``thesis-image``) and, where
    ``--image-full`` names one, the thesis-size model; and a DecBC step (300 particles) with it
    against the Gaussian observation. Goal: under 5 ms per frame.
+4. The learned object-link stimulus (``thesis-stimulus``) for 500 particles x 8 links, each link
+   against one obstacle: the posture (gap and bearing) and the table lookup against the (3.14)
+   kernel on the gap; and CenBC and DecBC steps (300 particles) among pegs with it against the
+   kernel. Goal: the learned one within 1 ms.
 
     python bench/learned_densities.py [--densities thesis] [--repeats 200] [--image-full FOLDER]
 """
@@ -96,7 +100,46 @@ def main() -> int:
     t0 = filter_step_ms(base, "decoupled", 300, a.repeats // 4)
     t1 = filter_step_ms(with_image, "decoupled", 300, a.repeats // 4, frames)
     print(f"decbc step, 300 particles, 8 links: Gaussian observation {t0:.3f} ms, image model {t1:.3f} ms (ratio {t1 / t0:.2f})")
+    stimulus_timings(a.repeats)
     return 0
+
+
+def stimulus_timings(repeats: int) -> None:
+    """Part 4: the learned object-link stimulus against the (3.14) kernel."""
+    from inference.base import Surroundings
+    from models.densities import relative_posture, repulsion_log_factor, stimulus_log_factor
+
+    st = load_density_set("thesis-stimulus")["object-link"]
+    g = torch.Generator().manual_seed(1)
+    xy = torch.randn(500, 8, 2, generator=g) * 0.3
+    heading = torch.randn(500, 8, generator=g)
+    centres, radii = torch.randn(8, 2, generator=g) * 0.3, torch.full((8,), 0.05)
+
+    def kernel():
+        return repulsion_log_factor(torch.linalg.vector_norm(centres - xy, dim=-1) - radii, 0.15, 1.001)
+
+    def learned():
+        gap, bearing = relative_posture(xy, heading, centres, radii)
+        return stimulus_log_factor(gap, bearing, 0.15, 1.001, st)
+
+    t0, t1 = timed(kernel, repeats), timed(learned, repeats)
+    print(f"object-link stimulus, 500 particles x 8 links: (3.14) kernel {t0:.3f} ms, learned {t1:.3f} ms "
+          f"(ratio {t1 / t0:.1f}; goal: learned <= 1 ms)")
+    body = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(9)])
+    pegs = torch.tensor([[0.4, 0.2], [0.5, -0.25], [-0.4, 0.3], [-1.0, -0.3], [0.9, 0.0]])
+    s = Surroundings(body, torch.zeros(9), 0.0, torch.tensor([3.0, 0.0]), pegs, torch.full((5,), 0.05))
+    for name, backend, extra in (("cenbc", "sis", {}), ("decbc", "decoupled", {"stimulus_link": "nearest"})):
+        times = []
+        for densities in (None, {"object-link": st}):
+            model = controller_model(name, 8)
+            if densities:
+                model, _ = attach_learned(model, densities)
+            f = compile_filter(model, backend=backend, particles=300, seed=0, geometry=SnakeGeometry(n_joints=8), near="predicted",
+                               **extra)
+            f.init(Prior(torch.full((8, 2), 0.4), torch.full((8, 2), 0.05)))
+            times.append(timed(lambda f=f: f.step(torch.full((8, 2), 0.4), s), repeats // 4))
+        print(f"{name} step among 5 pegs, 300 particles, 8 links: (3.14) kernel {times[0]:.3f} ms, learned stimulus "
+              f"{times[1]:.3f} ms (ratio {times[1] / times[0]:.2f})")
 
 
 def lidar_frames(n: int) -> list[torch.Tensor]:

@@ -2,13 +2,15 @@
 
 The protocol, fixed before any result was seen:
 
-- scenes ``peg-array`` (Table 4.2's and 5.1's) and ``random``, the ACM-R5, seeds 0-39, the
+- the scene ``peg-array`` (Table 4.2's and 5.1's), the ACM-R5, seeds 0-39, the
   thesis's particles; every run with the particles kept in the gait's range (``reflect``) and the
   near set from the predicted links (``near="predicted"``), the two fixes of issue 12;
 - CenBC, DecBC and DisBC with the analytic kernel; DecBC also with the kernel on each particle's
   nearest link (``stimulus_link="nearest"``); the three with the shipped learned stimulus
   (``--densities thesis-stimulus``, DecBC on the nearest link: the learned stimulus is a function
-  of the posture of Fig. 4.5, which the nearest link has); nothing tuned;
+  of the posture of Fig. 4.5, which the nearest link has), and DecBC with all three learned MNSF
+  terms (``--densities thesis-mnsf``: the stimulus, the link constraint and the propagation);
+  nothing tuned;
 - each controller also run with the obstacles hidden from it (the physics keeps them): the
   collisions seen over hidden with a 95 % bootstrap interval over the paired seeds (issue 12's
   ablation; the hidden runs do not depend on the stimulus, so one set serves both densities).
@@ -29,7 +31,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pgm_snake.experiments import RunSpec, collision_ratio, run_many  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
-SCENES = ("peg-array", "random")
+#: the Table 4.2 / 5.1 scene; ``random`` is the JAW-I's (the ACM-R5 does not fit its start pose), and the
+#: shipped stimulus is the ACM-R5's (its contact labels depend on the link's shape), so it is not run there
+SCENES = ("peg-array",)
 #: (label, controller, settings beyond the common ones)
 CONFIGS = (
     ("analytic (3.14)", "cenbc", {}),
@@ -39,6 +43,7 @@ CONFIGS = (
     ("learned stimulus", "cenbc", {"densities": "thesis-stimulus"}),
     ("learned stimulus", "decbc", {"densities": "thesis-stimulus", "stimulus_link": "nearest"}),
     ("learned stimulus", "disbc", {"densities": "thesis-stimulus"}),
+    ("learned MNSF (stimulus, link constraint, propagation)", "decbc", {"densities": "thesis-mnsf", "stimulus_link": "nearest"}),
 )
 COMMON = {"reflect": True, "near": "predicted"}
 

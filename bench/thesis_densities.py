@@ -20,7 +20,10 @@ beside the shipped inter-link likelihood.
 The object-link stimulus (``thesis-stimulus``): the same three training scenes and seeds collected
 again without images (the collection now records each link's contacts), pooled, both variants
 fitted at the thesis's size (two layers of 256) with a Bernoulli head; the dropout one ships (its
-probability table, 32 kB).
+probability table, 32 kB). The MNSF's link constraint and stimulus propagation (``thesis-mnsf``):
+the same collections, the increments of neighbouring joints between updates (the propagation's
+where the joint's link lies within 0.3 m of an obstacle), both variants at the thesis's size;
+the set ships the dropout ones with the object-link stimulus, DecBC's three learned terms.
 
     python bench/thesis_densities.py [--work runs/densities] [--only image|tables|stimulus]
 """
@@ -108,6 +111,8 @@ def main() -> int:
 
 
 STIMULUS_COMMAND = "; ".join(f"pgm-snake collect --scene {s} --trials {n} --out WORK/{s}-contacts" for s, n in IMAGE_SCENES.items())
+#: DecBC's learned MNSF terms (4.15): the object-link stimulus, the link constraint, the stimulus propagation
+MNSF_KINDS = ("object-link", "link-constraint", "stimulus-propagation")
 STIMULUS_FILES = ("manifest.json", "moments.pt", "curve.csv", "learning_curve.png", "calibration.png", "stimulus.png")
 
 
@@ -118,20 +123,24 @@ def stimulus_models(work: Path) -> dict[str, Path]:
         if not complete(folder):
             collect(scene, n, folder)
     rows = {}
-    for variant in VARIANTS:
-        out = work / f"full-{variant}" / "object-link"
-        if not (out / "manifest.json").is_file():
-            fit_density("object-link", data, out, variant, name=f"thesis-object-link-{variant}")
-        rows[f"object-link ({variant})"] = out
-    dst = SHIPPED_SETS["thesis-stimulus"] / "object-link"
-    dst.mkdir(parents=True, exist_ok=True)
-    for name in STIMULUS_FILES:
-        shutil.copyfile(work / "full-dropout" / "object-link" / name, dst / name)
-    m = json.loads((dst / "manifest.json").read_text())
-    m["name"] = "thesis-object-link"
-    m["data"]["folder"] = STIMULUS_COMMAND
-    m["shipped"] = "probability table and manifest; the network's weights stay with bench/thesis_densities.py's work folder"
-    write_text_atomic(dst / "manifest.json", json.dumps(m, indent=2) + "\n")
+    for kind in MNSF_KINDS:
+        for variant in VARIANTS:
+            out = work / f"full-{variant}" / kind
+            if not (out / "manifest.json").is_file():
+                fit_density(kind, data, out, variant, name=f"thesis-{kind}-{variant}")
+            rows[f"{kind} ({variant})"] = out
+    for set_name, kinds in (("thesis-stimulus", MNSF_KINDS[:1]), ("thesis-mnsf", MNSF_KINDS)):
+        for kind in kinds:
+            dst = SHIPPED_SETS[set_name] / kind
+            dst.mkdir(parents=True, exist_ok=True)
+            files = STIMULUS_FILES if kind == "object-link" else SHIPPED
+            for name in files:
+                shutil.copyfile(work / "full-dropout" / kind / name, dst / name)
+            m = json.loads((dst / "manifest.json").read_text())
+            m["name"] = f"thesis-{kind}"
+            m["data"]["folder"] = STIMULUS_COMMAND
+            m["shipped"] = "table and manifest; the network's weights stay with bench/thesis_densities.py's work folder"
+            write_text_atomic(dst / "manifest.json", json.dumps(m, indent=2) + "\n")
     return rows
 
 

@@ -65,9 +65,10 @@ __all__ = ["fit_density", "load_density_set", "load_any_density", "FIT_KINDS", "
 #: on the training scenes (``bench/learned_densities.py`` remakes them; their manifests say how)
 THESIS_SET = Path(__file__).parent / "data" / "densities" / "thesis"
 #: the sets that ship, by name (``--densities NAME``); ``bench/thesis_densities.py`` makes them
-#: (``thesis-stimulus``: the learned object-link stimulus alone, on the analytic observation)
+#: (``thesis-stimulus``: the learned object-link stimulus alone, on the analytic observation;
+#: ``thesis-mnsf``: DecBC's three learned MNSF terms, the stimulus, link constraint and propagation)
 SHIPPED_SETS = {"thesis": THESIS_SET, "thesis-image": THESIS_SET.parent / "thesis-image",
-                "thesis-stimulus": THESIS_SET.parent / "thesis-stimulus"}
+                "thesis-stimulus": THESIS_SET.parent / "thesis-stimulus", "thesis-mnsf": THESIS_SET.parent / "thesis-mnsf"}
 
 DensitySet = dict[str, LearnedGaussian | LearnedStimulus | ImageGaussian]
 #: every kind :func:`fit_density` trains

@@ -349,3 +349,40 @@ def test_the_increment_pairs_and_the_mnsf_kinds_fit_and_attach(peg_data, tmp_pat
     assert inp.constraint is s["link-constraint"] and inp.propagation is s["stimulus-propagation"] and len(done) == 2
     r = run_in_simulation(RunSpec("decbc", "peg-array", seconds=2.0, settings={"densities": str(tmp_path)}))
     assert 0.0 <= r["learned_link-constraint_out_of_range"] <= 1.0
+
+
+@pytest.mark.parametrize("per_link", [False, True])
+def test_the_coach_s_interaction_function_takes_the_learned_stimulus(per_link):
+    """The coach's interaction function (6.2.2, 7.2.2) is the snake input density: the shipped
+    stimulus replaces its (3.14) kernel, in CCRL's and DCRL's coach alike."""
+    from pgm_snake.controllers import BayesianSettings, CoachController
+    from pgm_snake.loop import run_loop
+    from robots.sim import SnakeSim
+
+    coach = CoachController(1.0, BayesianSettings(particles=32, densities="thesis-stimulus", near="predicted"), per_link=per_link)
+    sim = SnakeSim("acm-r5", "train-coach", seed=0)
+    try:
+        run_loop(sim, coach, 3.0, reset_seed=0)
+        assert any("object-link stimulus" in line for line in coach.filter.factors), coach.filter.factors
+        assert set(coach.attached) == {"object-link"}
+        assert coach.learned["object-link"].stats["evaluations"] > 0
+    finally:
+        coach.close()
+        sim.close()
+
+
+def test_the_shipped_stimulus_and_mnsf_sets_load_and_beat_their_stand_ins():
+    from pgm_snake.learned_densities import SHIPPED_SETS
+
+    assert set(load_density_set("thesis-stimulus")) == {"object-link"}
+    s = load_density_set("thesis-mnsf")
+    assert set(s) == {"object-link", "link-constraint", "stimulus-propagation"}
+    for kind, d in s.items():
+        scores = d.manifest["scores"]
+        assert scores["learned"]["log_lik"] > scores["analytic"]["log_lik"], kind
+        assert d.manifest["data"]["scene"] == "train-2+train-pegs+train-1" and d.manifest["data"]["robot"] == "acm-r5"
+    assert s["object-link"].manifest["scores"]["learned"]["log_lik"] > s["object-link"].manifest["scores"]["base_rate"]["log_lik"]
+    for name in ("thesis-stimulus", "thesis-mnsf"):
+        assert sum(p.stat().st_size for p in SHIPPED_SETS[name].rglob("*") if p.is_file()) < 600_000
+    model, done = attach_learned(controller_model("decbc", 8), s)
+    assert len(done) == 3
