@@ -1,0 +1,127 @@
+"""Experiment (issue 12): the obstacle factor's parameters chosen on a training scene, reported on peg-array.
+
+With the particles kept in the gait's range and the near set from the predicted links, CenBC's
+(3.14) repulsion spreads about 6 nats over the particles per update, more than the target term's
+4, and CenBC wanders (a path twice as long as with the obstacles hidden) and collides three times
+as often (docs/results/learned-stimulus-closed-loop.md). The repulsion's strength is set by
+``sigma_r`` (its length) and ``alpha_r`` (its depth: ``log(1 - 1/alpha_r)`` at contact), which
+were chosen by a sweep on peg-array for the ACM-R5 at 3 seeds, before issue 12's fixes. The
+protocol, fixed before any result was seen:
+
+1. On the training scene ``train-pegs``, seeds 0-9, the ACM-R5, the thesis's particles, every
+   run with ``reflect`` and ``near="predicted"``: PFC, CenBC, DecBC and DisBC at every
+   ``sigma_r`` in (0.08, 0.15, 0.25) m and ``alpha_r`` in (1.001, 1.1, 2.0); DecBC also with the
+   stimulus on the first and on each particle's nearest link.
+2. Per controller, the setting with the highest success, ties broken by the fewest collisions.
+3. That setting on ``peg-array``, seeds 0-39, beside the defaults, each with the obstacles also
+   hidden (the seen / hidden collision ratio with its 95 % bootstrap interval).
+
+    python bench/interaction_params.py [--jobs 2] [--work runs/interaction-params] [--out docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pgm_snake.experiments import RunSpec, collision_ratio, run_many  # noqa: E402
+from pgm_snake.files import write_text_atomic  # noqa: E402
+
+CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
+SIGMA_R, ALPHA_R = (0.08, 0.15, 0.25), (1.001, 1.1, 2.0)
+COMMON = {"reflect": True, "near": "predicted"}
+DEFAULT = {"sigma_r": 0.15, "alpha_r": 1.001}
+
+
+def settings_of(controller: str) -> list[tuple[dict, dict]]:
+    """(params, extra settings) of the sweep for a controller."""
+    links = [{"stimulus_link": "first"}, {"stimulus_link": "nearest"}] if controller == "decbc" else [{}]
+    return [({"sigma_r": s, "alpha_r": a}, extra) for s, a in itertools.product(SIGMA_R, ALPHA_R) for extra in links]
+
+
+def tag(params: dict, extra: dict) -> str:
+    return "-".join([f"s{params['sigma_r']:g}", f"a{params['alpha_r']:g}", *(f"{v}" for v in extra.values())])
+
+
+def runs(controller: str, scene: str, seeds: int, params: dict, extra: dict, jobs: int, store: Path, hidden: bool = False):
+    specs = [RunSpec(controller, scene, seed=s, params=dict(params), settings={**COMMON, **extra}, hide_obstacles=hidden)
+             for s in range(seeds)]
+    name = f"{controller}-{scene}-" + ("hidden" if hidden else tag(params, extra))
+    return run_many(specs, jobs=jobs, progress=False, store=store / name)
+
+
+def summary(got: list[dict]) -> dict:
+    ok = [r for r in got if r["success"]]
+    return {"success": sum(r["success"] for r in got) / len(got),
+            "collisions": statistics.mean(r["unexpected_collisions"] for r in got),
+            "collisions_successful": statistics.mean(r["unexpected_collisions"] for r in ok) if ok else None,
+            "path": statistics.mean(r["path_length"] for r in got),
+            "obstacle_spread": statistics.mean(r.get("spread_input_obstacles_median", 0.0) for r in got),
+            "target_spread": statistics.mean(r.get("spread_input_target_median", 0.0) for r in got)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--work", default="runs/interaction-params")
+    ap.add_argument("--out", default="docs/results")
+    a = ap.parse_args()
+    work = Path(a.work)
+    sweep, chosen, report = [], {}, []
+    for c in CONTROLLERS:
+        rows = []
+        for params, extra in settings_of(c):
+            rows.append({"controller": c, "params": params, "settings": extra,
+                         **summary(runs(c, "train-pegs", 10, params, extra, a.jobs, work))})
+            print(f"train-pegs {c} {tag(params, extra)}: {rows[-1]['success']:.2f} {rows[-1]['collisions']:.1f}", flush=True)
+        sweep += rows
+        best = max(rows, key=lambda r: (r["success"], -r["collisions"]))
+        chosen[c] = {"params": best["params"], "settings": best["settings"]}
+        hidden = runs(c, "peg-array", 40, DEFAULT, {}, a.jobs, work, hidden=True)
+        default_extra = {"stimulus_link": "first"} if c == "decbc" else {}
+        for label, params, extra in (("defaults", DEFAULT, default_extra), ("chosen on train-pegs", best["params"], best["settings"])):
+            got = runs(c, "peg-array", 40, params, extra, a.jobs, work)
+            ratio = collision_ratio([r["unexpected_collisions"] for r in got], [r["unexpected_collisions"] for r in hidden])
+            report.append({"controller": c, "label": label, "params": params, "settings": extra, **summary(got),
+                           "seen_over_hidden": ratio, "success_hidden": summary(hidden)["success"],
+                           "collisions_hidden": summary(hidden)["collisions"]})
+            r = report[-1]
+            print(f"peg-array {c} {label}: {r['success']:.2f} {r['collisions']:.1f} ratio {ratio['ratio']:.2f}", flush=True)
+    lines = ["# The obstacle factor's parameters chosen on a training scene (issue 12)", "",
+             "Generated by `python bench/interaction_params.py`; the protocol is in its docstring, fixed before any result was "
+             "seen. Every run: the ACM-R5, the thesis's particles, `reflect`, `near=\"predicted\"`.", "",
+             "## Chosen on `train-pegs` (10 seeds per setting)", "",
+             "| controller | sigma_r (m) | alpha_r | stimulus link | success | collisions | path (m) | obstacle / target spread (nats) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in sweep:
+        mark = " **(chosen)**" if chosen[r["controller"]] == {"params": r["params"], "settings": r["settings"]} else ""
+        lines.append(f"| {r['controller']}{mark} | {r['params']['sigma_r']:g} | {r['params']['alpha_r']:g} | "
+                     f"{r['settings'].get('stimulus_link', '-')} | {100 * r['success']:.0f} % | {r['collisions']:.1f} | "
+                     f"{r['path']:.1f} | {r['obstacle_spread']:.2f} / {r['target_spread']:.2f} |")
+    lines += ["", "## Reported on `peg-array` (40 seeds; each controller also with the obstacles hidden)", "",
+              "| controller | setting | sigma_r | alpha_r | stimulus link | success (hidden) | collisions all / successful (hidden) | "
+              "seen / hidden (95 % CI) | path (m) | obstacle / target spread |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in report:
+        q = r["seen_over_hidden"]
+        cs = "-" if r["collisions_successful"] is None else f"{r['collisions_successful']:.1f}"
+        lines.append(f"| {r['controller']} | {r['label']} | {r['params']['sigma_r']:g} | {r['params']['alpha_r']:g} | "
+                     f"{r['settings'].get('stimulus_link', '-')} | {100 * r['success']:.0f} % ({100 * r['success_hidden']:.0f} %) | "
+                     f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
+                     f"{r['path']:.1f} | {r['obstacle_spread']:.2f} / {r['target_spread']:.2f} |")
+    out = Path(a.out)
+    write_text_atomic(out / "interaction-params.md", "\n".join(lines) + "\n")
+    write_text_atomic(out / "interaction-params.json", json.dumps({"common": COMMON, "chosen": chosen, "sweep": sweep,
+                                                                   "report": report}, indent=1, default=float) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
