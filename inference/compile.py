@@ -533,16 +533,13 @@ def compile_filter(
         obs = GaussianObservation() if measurement == "gaussian" else BhattacharyyaMeasurement()
         fs = dataclasses.replace(fs, observation=_replace_density(fs.observation, obs))
     fs = _apply_params(model, fs, params)
-    if near is not None:
+    # the snake input densities' settings given here: where they look for obstacles, the MNSF's stimulus link
+    for field_name, value, owners in (("near", near, _GEOMETRIC), ("stimulus_link", stimulus_link, SnakeInput)):
+        if value is None:
+            continue
         try:
-            fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(near=near))
-                                                      if isinstance(f.density, _GEOMETRIC) else f for f in fs.inputs))
-        except ValueError as err:
-            raise CompileError(str(err)) from None
-    if stimulus_link is not None:
-        try:
-            fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(stimulus_link=stimulus_link))
-                                                      if isinstance(f.density, SnakeInput) else f for f in fs.inputs))
+            fs = dataclasses.replace(fs, inputs=tuple(_replace_density(f, f.density.replace(**{field_name: value}))
+                                                      if isinstance(f.density, owners) else f for f in fs.inputs))
         except ValueError as err:
             raise CompileError(str(err)) from None
     snake_inputs = [f for f in fs.inputs if isinstance(f.density, _GEOMETRIC)]

@@ -115,8 +115,20 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
-def _plots(curve: list[dict[str, float]], calibration: list[tuple[float, float]], analytic_cal: list[tuple[float, float]],
-           title: str) -> tuple[bytes, bytes]:
+def fit_files(curve: list[dict[str, float]], state: Mapping[str, torch.Tensor]) -> dict[str, bytes]:
+    """A fit's ``curve.csv`` (epoch, training loss, validation log-likelihood) and ``network.pt``
+    (the trained tensors) as the bytes of a density's folder."""
+    rows = io.StringIO()
+    w = csv.DictWriter(rows, fieldnames=["epoch", "train_nll", "val_log_lik"])
+    w.writeheader()
+    w.writerows(curve)
+    net = io.BytesIO()
+    torch.save(dict(state), net)
+    return {"network.pt": net.getvalue(), "curve.csv": rows.getvalue().encode()}
+
+
+def learning_curve_png(curve: list[dict[str, float]], title: str, ylabel: str = "log-likelihood per sample") -> bytes:
+    """A fit's learning curve (training and validation log-likelihood per epoch) as PNG bytes."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -127,11 +139,18 @@ def _plots(curve: list[dict[str, float]], calibration: list[tuple[float, float]]
     ax.plot(ep, [-c["train_nll"] for c in curve], label="training (log-lik per sample)")
     ax.plot(ep, [c["val_log_lik"] for c in curve], label="validation (predictive log-lik)")
     ax.set_xlabel("epoch")
-    ax.set_ylabel("log-likelihood per sample")
+    ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    lc = _png(fig)
+    return _png(fig)
+
+
+def _plots(curve: list[dict[str, float]], calibration: list[tuple[float, float]], analytic_cal: list[tuple[float, float]],
+           title: str) -> tuple[bytes, bytes]:
+    import matplotlib.pyplot as plt
+
+    lc = learning_curve_png(curve, title)
     fig, ax = plt.subplots(figsize=(4, 4))
     ax.plot([0, 1], [0, 1], "k:", lw=1, label="ideal")
     ax.plot(*zip(*calibration, strict=False), "o-", label="learned")
@@ -205,12 +224,6 @@ def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | P
     cal, cal_analytic = coverage_curve(tabled, xt, yt), coverage_curve(analytic_moments(kind), xt, yt)
     title = f"{kind}, {variant}: {len(x)} training samples"
     lc_png, cal_png = _plots(res.curve, cal, cal_analytic, title)
-    rows = io.StringIO()
-    w = csv.DictWriter(rows, fieldnames=["epoch", "train_nll", "val_log_lik"])
-    w.writeheader()
-    w.writerows(res.curve)
-    net = io.BytesIO()
-    torch.save(res.state, net)
     manifest = {
         "name": name or f"{kind}-{variant}", "kind": kind, "what": LEARNED_KINDS[kind]["what"], "variant": variant,
         "stand_in": LEARNED_KINDS[kind]["stand_in"], "seed": seed,
@@ -222,8 +235,7 @@ def fit_density(kind: str, data: str | Path | Sequence[str | Path], out: str | P
     }
     density = LearnedGaussian(kind, table, density.fallback_std, manifest)
     save_density(folder, density, write_bytes_atomic,
-                 extra={"network.pt": net.getvalue(), "curve.csv": rows.getvalue().encode(),
-                        "learning_curve.png": lc_png, "calibration.png": cal_png})
+                 extra={**fit_files(res.curve, res.state), "learning_curve.png": lc_png, "calibration.png": cal_png})
     return load_density(folder).manifest  # as stored
 
 

@@ -23,8 +23,6 @@ learned and the analytic contact probability over the posture) and ``manifest.js
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -86,32 +84,13 @@ def _tabled(density: LearnedStimulus) -> Probability:
     return prob
 
 
-def _png(fig: Any) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
-
-
 def _plots(curve: list[dict[str, float]], reliability: dict[str, list[tuple[float, float, int]]], density: LearnedStimulus,
            title: str) -> tuple[bytes, bytes, bytes]:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 3.5))
-    ep = [c["epoch"] for c in curve]
-    ax.plot(ep, [-c["train_nll"] for c in curve], label="training (log-lik per sample)")
-    ax.plot(ep, [c["val_log_lik"] for c in curve], label="validation (predictive log-lik)")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("Bernoulli log-likelihood per sample")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    lc = _png(fig)
+    from pgm_snake.learned_densities import _png, learning_curve_png
+
+    lc = learning_curve_png(curve, title, "Bernoulli log-likelihood per sample")
     fig, ax = plt.subplots(figsize=(4, 4))
     ax.plot([0, 1], [0, 1], "k:", lw=1, label="ideal")
     for (label, rows), style in zip(reliability.items(), ("o-", "s--"), strict=False):
@@ -144,7 +123,7 @@ def fit_stimulus(data: str | Path | Sequence[str | Path], out: str | Path, varia
                  name: str | None = None, progress: bool = True, **fit_options: Any) -> dict[str, Any]:
     """Train the object-link stimulus on ``data`` (a folder, or several pooled), write it to ``out``
     and return its manifest (``pgm-snake fit-density object-link``)."""
-    from pgm_snake.learned_densities import epoch_bar
+    from pgm_snake.learned_densities import epoch_bar, fit_files
 
     if not (isinstance(grid, int) and grid >= 2):
         raise DataError(f"grid must be a whole number of at least 2 nodes per input, got {grid!r}")
@@ -173,12 +152,6 @@ def fit_stimulus(data: str | Path | Sequence[str | Path], out: str | Path, varia
     reliability = {"learned": reliability_curve(tabled, xt, yt), "analytic (3.14)": reliability_curve(analytic_contact(), xt, yt)}
     title = f"{STIMULUS_KIND}, {variant}: {len(x)} training postures, {100 * rate:.1f} % contacts"
     lc_png, cal_png, stim_png = _plots(res.curve, reliability, density, title)
-    rows = io.StringIO()
-    w = csv.DictWriter(rows, fieldnames=["epoch", "train_nll", "val_log_lik"])
-    w.writeheader()
-    w.writerows(res.curve)
-    net = io.BytesIO()
-    torch.save(res.state, net)
     manifest = {
         "name": name or f"{STIMULUS_KIND}-{variant}", "kind": STIMULUS_KIND, "what": STIMULUS_WHAT, "variant": variant,
         "stand_in": "the (3.14) kernel at SnakeInput's defaults, read as the probability of no contact", "seed": seed,
@@ -191,6 +164,6 @@ def fit_stimulus(data: str | Path | Sequence[str | Path], out: str | Path, varia
     }
     density = LearnedStimulus(table, manifest)
     save_density(folder, density, write_bytes_atomic,
-                 extra={"network.pt": net.getvalue(), "curve.csv": rows.getvalue().encode(), "learning_curve.png": lc_png,
-                        "calibration.png": cal_png, "stimulus.png": stim_png})
+                 extra={**fit_files(res.curve, res.state), "learning_curve.png": lc_png, "calibration.png": cal_png,
+                        "stimulus.png": stim_png})
     return load_density(folder).manifest
