@@ -22,7 +22,7 @@ from models.densities import (
     stimulus_log_factor,
 )
 from models.image_density import ImageObservation
-from models.kinematics import SnakeGeometry, link_centres, predicted_pose, travel_heading
+from models.kinematics import SnakeGeometry, centroid_offset, link_centres, predicted_pose, travel_heading
 from models.learned import LearnedObservation
 
 __all__ = ["InputInfluence", "Measurement"]
@@ -63,7 +63,8 @@ class InputInfluence:
             raise ValueError("the predicted near set needs the previous particles")
         if self._mask_for is not s or (self.near == "predicted" and self._mask_x is not x_old):
             if self.near == "predicted":
-                xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, self.geometry), self.geometry)
+                xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, self.geometry,
+                                                  offset=centroid_offset(s.link_xy)), self.geometry)
                 self._mask = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
             else:
                 self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
@@ -83,7 +84,7 @@ class InputInfluence:
             raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has {xn.shape[1]} joints "
                              f"({xn.shape[1] + 1} links)")
         geo = self.geometry
-        hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo)
+        hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=centroid_offset(s.link_xy))
         if s.target is None:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly

@@ -28,7 +28,7 @@ from typing import Any
 import torch
 from torch.distributions import Normal
 
-from models.kinematics import predict_links, travel_heading
+from models.kinematics import centroid_offset, predict_links, travel_heading
 from models.parameters import ParameterSet, param
 
 __all__ = [
@@ -198,7 +198,8 @@ class HeadInput(ParameterSet):
         if objects is None:
             return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device)
         full = x_new.expand(-1, self.geometry.n_joints, -1)  # the followers take the head's shape
-        xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry)
+        xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry,
+                           offset=centroid_offset(objects.link_xy))
         out = target_attraction(xy, objects.target, self.sigma_a)
         if self.avoid_obstacles and objects.obstacles.numel():
             if self.near == "predicted":  # the obstacles near any particle's predicted head

@@ -14,7 +14,12 @@ shape parameters, which mix spaces; we evaluate them on predicted link positions
   simulation);
 - the body is then laid out from the head by chaining rigid links of length ``link_length``
   with the predicted joint angles (joint ``i`` turns link ``i`` relative to link ``i-1``),
-  rotated so that the links' mean heading is the predicted direction of travel.
+  rotated so that the links' mean heading is the predicted direction of travel;
+- ``anchor`` says which point of the body moves as above: the head (``"head"``, the default),
+  or the body's centroid (``"centroid"``): the centroid advances along the direction of travel
+  and the predicted layout, head included, is placed around it, so the head swings with the
+  gait's wave as it does on the robot. Measured in closed loop (CenBC on peg-array, 1 s ahead),
+  this more than halves the links' median miss, 0.46 m to 0.17 m (``bench/prediction_accuracy.py``).
 
 The gains are calibrated per robot (``pgm_snake`` does so from the simulation); the defaults
 fit the ACM-R5 preset.
@@ -35,7 +40,10 @@ from functools import lru_cache
 import torch
 
 __all__ = ["SnakeGeometry", "predict_links", "predicted_pose", "link_centres", "layout_matrix", "predict_head", "predict_link_local",
-           "travel_heading"]
+           "travel_heading", "ANCHORS", "centroid_offset", "layout_centroid"]
+
+#: which point of the body the kinematic model moves along the direction of travel
+ANCHORS = ("head", "centroid")
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,11 @@ class SnakeGeometry:
     speed_gain: float = 1.05  # m/s per rad of mean amplitude
     turn_gain: float = 3.7  # rad/s per rad of mean offset
     horizon: float = 0.5  # s
+    anchor: str = "head"  # "head" or "centroid": the point that advances along the direction of travel
+
+    def __post_init__(self) -> None:
+        if self.anchor not in ANCHORS:
+            raise ValueError(f"SnakeGeometry anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
 
     @property
     def phase_lag(self) -> float:
@@ -64,13 +77,32 @@ def travel_heading(link_yaw: torch.Tensor) -> float:
     return float(torch.atan2(torch.sin(link_yaw).mean(), torch.cos(link_yaw).mean()))
 
 
+def centroid_offset(link_xy: torch.Tensor) -> torch.Tensor:
+    """The body's centroid minus its head centre ``[2]``, from the current links ``[L+1, 2]``."""
+    return link_xy.mean(0) - link_xy[0]
+
+
+def layout_centroid(link_heading: torch.Tensor, geo: SnakeGeometry) -> tuple[torch.Tensor, torch.Tensor]:
+    """The centroid of :func:`link_centres`'s layout relative to its head, x and y ``[N]``:
+    ``-(l/2) mean_i (2 S_i - d_i - d_0)``."""
+    half = 0.5 * geo.link_length
+    out = []
+    for trig in (torch.cos, torch.sin):
+        d = trig(link_heading)
+        out.append(-half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]).mean(-1))
+    return out[0], out[1]
+
+
 def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: float | torch.Tensor, t: float | torch.Tensor,
-                   geo: SnakeGeometry, phases: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                   geo: SnakeGeometry, phases: torch.Tensor | None = None,
+                   offset: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The body ``geo.horizon`` seconds ahead for shape particles ``x`` ``[N, L, 2]``: the predicted
     head centre (x ``[N]``, y ``[N]``) and the link headings ``[N, L+1]``. The head moves
     ``speed_gain * h * mean(A)`` along the mean of the current and the new heading, which turns by
     ``turn_gain * h * mean(gamma)``; the joint angles are the serpenoid's at ``t + h``. ``phases``
-    (``l * beta``) may be given ready-made (the fused step does)."""
+    (``l * beta``) may be given ready-made (the fused step does). With ``geo.anchor ==
+    "centroid"`` the body's centroid moves so instead (``offset``: the current centroid minus the
+    head, :func:`centroid_offset`) and the head is placed where the predicted layout puts it."""
     amp, off = x[..., 0], x[..., 1]
     h = geo.horizon
     means = x.mean(dim=1)  # [N, 2]: one reduction for both parameters
@@ -83,7 +115,13 @@ def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: floa
     theta = torch.addcmul(off, amp, wave)  # amp * wave + off, [N, L]
     relative = torch.nn.functional.pad(torch.cumsum(theta, dim=-1), (1, 0))  # [N, L+1], link 0 at 0
     link_heading = (new_heading[:, None] - relative.mean(dim=-1, keepdim=True)) + relative
-    return head_xy[0] + step * torch.cos(mid), head_xy[1] + step * torch.sin(mid), link_heading
+    hx, hy = head_xy[0] + step * torch.cos(mid), head_xy[1] + step * torch.sin(mid)
+    if geo.anchor == "centroid":
+        if offset is None:
+            raise ValueError("a centroid-anchored prediction needs the body's current centroid offset (offset=)")
+        cx, cy = layout_centroid(link_heading, geo)
+        hx, hy = hx + (offset[0] - cx), hy + (offset[1] - cy)
+    return hx, hy, link_heading
 
 
 def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch.Tensor, geo: SnakeGeometry,
@@ -120,12 +158,13 @@ def layout_matrix(n_joints: int, dtype: torch.dtype = torch.float32, device: tor
     return M.to(device=device, dtype=dtype)
 
 
-def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: float, geo: SnakeGeometry) -> torch.Tensor:
+def predict_links(x: torch.Tensor, head_xy: torch.Tensor, heading: float, t: float, geo: SnakeGeometry,
+                  offset: torch.Tensor | None = None) -> torch.Tensor:
     """Predicted link-centre positions ``[N, n_joints + 1, 2]`` for shape particles ``x`` ``[N, L, 2]``
     (``L = n_joints``; the last axis is amplitude, offset), from the current head centre and the
     direction of travel ``heading`` (rad, see :func:`travel_heading`): :func:`predicted_pose`, then
-    :func:`link_centres`."""
-    return link_centres(*predicted_pose(x, head_xy, heading, t, geo), geo)
+    :func:`link_centres` (``offset``: the centroid offset a centroid-anchored geometry needs)."""
+    return link_centres(*predicted_pose(x, head_xy, heading, t, geo, offset=offset), geo)
 
 
 def predict_head(x: torch.Tensor, head_xy: torch.Tensor, heading: float, geo: SnakeGeometry) -> torch.Tensor:

@@ -22,7 +22,7 @@ import torch
 from inference.base import Prior, positive_int
 from inference.compile import compile_filter
 from models.densities import NEAR_MODES, check_density_params
-from models.kinematics import travel_heading
+from models.kinematics import ANCHORS, travel_heading
 from models.zoo import SNAKE_DYNAMICS, head_filter_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, gait_dynamics, geometry_for, scaled_params, surroundings_from
@@ -104,7 +104,7 @@ class HeadFilterController(GaitController):
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
                  dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma, params: dict[str, Any] | None = None,
                  gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0, near: str = "current",
-                 reflect: bool = False):
+                 reflect: bool = False, anchor: str = "head"):
         super().__init__(gait)
         try:
             positive_int("particles", particles)
@@ -116,6 +116,9 @@ class HeadFilterController(GaitController):
         if near not in NEAR_MODES:
             raise ControllerError(f"{name}: near must be one of {', '.join(NEAR_MODES)}, got {near!r}")
         self.near, self.reflect = near, reflect
+        if anchor not in ANCHORS:
+            raise ControllerError(f"{name}: anchor must be one of {', '.join(ANCHORS)}, got {anchor!r}")
+        self.anchor = anchor
         try:
             self.user_params = check_density_params(params)
         except ValueError as err:
@@ -124,7 +127,7 @@ class HeadFilterController(GaitController):
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
-        self.geometry = geometry_for(robot, self.gait, self.horizon)
+        self.geometry = geometry_for(robot, self.gait, self.horizon, self.anchor)
         self.params = {**scaled_params(self.geometry), **self.user_params}
         model = head_filter_model(self.avoid, gait_dynamics(self.dynamics_sigma, self.gait, self.reflect))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,

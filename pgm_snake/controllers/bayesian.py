@@ -22,7 +22,7 @@ import torch
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
 from models.densities import NEAR_MODES, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
-from models.kinematics import SnakeGeometry
+from models.kinematics import ANCHORS, SnakeGeometry
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.shape import ShapeFitter
@@ -64,6 +64,7 @@ class BayesianSettings:
     near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool = False  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
+    anchor: str = "head"  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def __post_init__(self) -> None:
@@ -78,6 +79,8 @@ class BayesianSettings:
             raise ControllerError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {self.fused!r}")
         if self.near not in NEAR_MODES:
             raise ControllerError(f"near must be one of {', '.join(NEAR_MODES)}, got {self.near!r}")
+        if self.anchor not in ANCHORS:
+            raise ControllerError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.densities is not None and not isinstance(self.densities, str):
@@ -95,17 +98,17 @@ def scaled_params(geometry: SnakeGeometry) -> dict[str, float]:
     return {name: v * k if name in LENGTH_PARAMS else v for name, v in DEFAULT_PARAMS.items()}
 
 
-def geometry_for(robot: Robot, gait: GaitSettings, horizon: float) -> SnakeGeometry:
+def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str = "head") -> SnakeGeometry:
     """The kinematic model for ``robot``: its link length (``robot.link_length`` or, for the
     simulation, ``robot.robot.link_length``), the gait's frequency and phase lag; the forward
     speed per radian of amplitude scales with the link length (both presets were measured at
     0.35 body lengths per second under the same gait), the turn rate per radian of offset is
-    geometric and kept."""
+    geometric and kept. ``anchor``: the point the model moves (:class:`models.kinematics.SnakeGeometry`)."""
     link = getattr(robot, "link_length", None) or getattr(getattr(robot, "robot", None), "link_length", None)
     base = SnakeGeometry(n_joints=robot.n_joints)
     link = float(link) if link else base.link_length
     return SnakeGeometry(n_joints=robot.n_joints, link_length=link, omega=gait.omega, beta=gait.beta, horizon=horizon,
-                         speed_gain=base.speed_gain * link / base.link_length)
+                         speed_gain=base.speed_gain * link / base.link_length, anchor=anchor)
 
 
 def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool) -> RandomWalk | ReflectedRandomWalk:
@@ -213,12 +216,13 @@ class BayesianController(GaitController):
             if self._geometry.n_joints != robot.n_joints:
                 raise ControllerError(f"geometry has {self._geometry.n_joints} joints, the robot {robot.n_joints}")
             return self._geometry
-        return geometry_for(robot, self.gait, self.settings.horizon)
+        return geometry_for(robot, self.gait, self.settings.horizon, self.settings.anchor)
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
         s = self.settings
         geometry = self.geometry_for(robot)
+        self.filter_geometry = geometry  # the kinematic model the filter predicts the links with
         if self.filter is None or getattr(self.filter, "geometry", None) != geometry:
             self.close()
             self.filter = self._compile(robot, geometry)

@@ -113,3 +113,25 @@ def test_pfc_an_obstacle_on_a_particle_s_predicted_head_lowers_its_weight(near):
         assert hit < clear - 0.5, (float(hit), float(clear))
     else:
         assert abs(float(hit - clear)) < 1e-6
+
+
+@pytest.mark.parametrize("backend", ["sis", "decoupled"])
+def test_with_the_centroid_anchor_an_obstacle_on_a_particle_s_predicted_links_lowers_its_weight(backend):
+    import dataclasses
+
+    from models.kinematics import centroid_offset
+
+    geo = dataclasses.replace(GEO, anchor="centroid")
+    name = "cenbc" if backend == "sis" else "decbc"
+    # DecBC's stimulus on each particle's nearest link: on a group's first link the analytic propagation ratio,
+    # which rewards nearness (issue 12), outweighs it here
+    extra = {"stimulus_link": "nearest"} if backend == "decoupled" else {}
+    f = inference.compile(controller_model(name, L), backend=backend, particles=N, rounds=1, geometry=geo,
+                          dynamics=RandomWalk(1e-5), near="predicted", params={"sigma_r": 0.15}, **extra)
+    off = centroid_offset(BODY)
+    head = predict_links(HIT.expand(1, L, 2), BODY[0], 0.0, 0.0, geo, offset=off)[0, 0]
+    clear = predict_links(CLEAR.expand(1, L, 2), BODY[0], 0.0, 0.0, geo, offset=off)[0]
+    assert torch.cdist(head[None], clear).min() > 0.5 and torch.cdist(head[None], BODY).min() > 0.55
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, head[None], torch.tensor([0.05]))
+    lw = weights_of(f, joint_particles(), s)
+    assert lw[: N // 2].mean() < lw[N // 2:].mean() - 0.5
