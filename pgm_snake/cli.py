@@ -190,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stimulus-link", choices=["first", "nearest"], default=None,
                    help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
                         "link nearest the object (Fig. 4.5)")
+    p.add_argument("--anchor", choices=["head", "centroid"], default=None,
+                   help="BF, PFC, CenBC, DecBC: the kinematic model moves the head (default) or the body's centroid along "
+                        "the direction of travel (docs/results/anchor-closed-loop.md)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) "
@@ -628,7 +631,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
                           progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
                           settings={**({"near": args.near} if args.near else {}), **({"reflect": True} if args.reflect else {}),
-                                    **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {})} or None,
+                                    **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {}),
+                                    **({"anchor": args.anchor} if args.anchor else {})} or None,
                           policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)

@@ -434,8 +434,10 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     def own(c: str) -> dict[str, Any]:
         if c == "policy":
             return {"policy": str(policy)} if policy is not None else {}
-        learned = {"densities": str(densities)} if densities is not None and c in ("cenbc", "decbc", "disbc") else {}
-        return {**settings, **learned} if c in filters else {}
+        bayesian = c in ("cenbc", "decbc", "disbc")
+        learned = {"densities": str(densities)} if densities is not None and bayesian else {}
+        mine = {k: v for k, v in settings.items() if bayesian or k not in ("stimulus_link",)}  # BF and PFC have no MNSF
+        return {**mine, **learned} if c in filters else {}
 
     for c in controllers:  # fail early on bad names and settings
         make_controller(c, particles=particles if c not in NO_PARTICLES else None, **own(c))
