@@ -116,6 +116,18 @@ def test_compare_prints_and_saves_a_table(tmp_path, capsys):
     assert (out / "table.md").read_text().count("|") > 20
 
 
+def test_compare_passes_the_interaction_settings_to_the_controllers_that_take_them(tmp_path, capsys):
+    """--anchor reaches BF/PFC and the Bayesian controllers, --stimulus-link only the Bayesian ones."""
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "pfc,decbc", "--scene", "peg-array", "--seeds", "1", "--seconds", "1",
+                 "--particles", "30", "--anchor", "centroid", "--stimulus-link", "nearest", "--near", "predicted",
+                 "--out", str(out), "--no-progress"]) == 0
+    specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
+    by = {s["controller"]: s["settings"] for s in specs}
+    assert by["pfc"] == {"near": "predicted", "anchor": "centroid"}
+    assert by["decbc"] == {"near": "predicted", "anchor": "centroid", "stimulus_link": "nearest"}
+
+
 def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
     assert main(["reproduce", "table-5.1", "--seeds", "1", "--seconds", "1", "--out", str(tmp_path), "--no-progress"]) == 0
     md = (tmp_path / "table-5.1.md").read_text()
