@@ -26,7 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import summary  # noqa: E402
+from interaction_params import spreads, summary  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, collision_ratio, run_many  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
@@ -85,7 +85,7 @@ def main() -> int:
         p = (p or "defaults") + (" (*exploratory*)" if r["exploratory"] else "")
         lines.append(f"| {r['controller']} | {p} | {r['anchor']} | {100 * r['success']:.0f} % ({100 * r['success_hidden']:.0f} %) | "
                      f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
-                     f"{r['path']:.1f} ({r['path_hidden']:.1f}) | {r['obstacle_spread']:.2f} / {r['target_spread']:.2f} |")
+                     f"{r['path']:.1f} ({r['path_hidden']:.1f}) | {spreads(r)} |")
     out = Path(a.out)
     write_text_atomic(out / "anchor-closed-loop.md", "\n".join(lines) + "\n")
     write_text_atomic(out / "anchor-closed-loop.json", json.dumps({"common": COMMON, "seeds": a.seeds, "rows": rows}, indent=1,

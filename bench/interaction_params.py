@@ -62,8 +62,19 @@ def summary(got: list[dict]) -> dict:
             "collisions": statistics.mean(r["unexpected_collisions"] for r in got),
             "collisions_successful": statistics.mean(r["unexpected_collisions"] for r in ok) if ok else None,
             "path": statistics.mean(r["path_length"] for r in got),
-            "obstacle_spread": statistics.mean(r.get("spread_input_obstacles_median", 0.0) for r in got),
-            "target_spread": statistics.mean(r.get("spread_input_target_median", 0.0) for r in got)}
+            "obstacle_spread": _spread(got, "spread_input_obstacles_median"),
+            "target_spread": _spread(got, "spread_input_target_median")}
+
+
+def _spread(got: list[dict], key: str) -> float | None:
+    """The mean over runs of a factor spread; None where the controller records none (BF, PFC)."""
+    values = [r[key] for r in got if key in r]
+    return statistics.mean(values) if values else None
+
+
+def spreads(r: dict) -> str:
+    """``obstacle / target`` spread for a table cell (``-`` where none was recorded)."""
+    return " / ".join("-" if v is None else f"{v:.2f}" for v in (r["obstacle_spread"], r["target_spread"]))
 
 
 def main() -> int:
@@ -103,7 +114,7 @@ def main() -> int:
         mark = " **(chosen)**" if chosen[r["controller"]] == {"params": r["params"], "settings": r["settings"]} else ""
         lines.append(f"| {r['controller']}{mark} | {r['params']['sigma_r']:g} | {r['params']['alpha_r']:g} | "
                      f"{r['settings'].get('stimulus_link', '-')} | {100 * r['success']:.0f} % | {r['collisions']:.1f} | "
-                     f"{r['path']:.1f} | {r['obstacle_spread']:.2f} / {r['target_spread']:.2f} |")
+                     f"{r['path']:.1f} | {spreads(r)} |")
     lines += ["", "## Reported on `peg-array` (40 seeds; each controller also with the obstacles hidden)", "",
               "| controller | setting | sigma_r | alpha_r | stimulus link | success (hidden) | collisions all / successful (hidden) | "
               "seen / hidden (95 % CI) | path (m) | obstacle / target spread |",
@@ -114,7 +125,7 @@ def main() -> int:
         lines.append(f"| {r['controller']} | {r['label']} | {r['params']['sigma_r']:g} | {r['params']['alpha_r']:g} | "
                      f"{r['settings'].get('stimulus_link', '-')} | {100 * r['success']:.0f} % ({100 * r['success_hidden']:.0f} %) | "
                      f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
-                     f"{r['path']:.1f} | {r['obstacle_spread']:.2f} / {r['target_spread']:.2f} |")
+                     f"{r['path']:.1f} | {spreads(r)} |")
     out = Path(a.out)
     write_text_atomic(out / "interaction-params.md", "\n".join(lines) + "\n")
     write_text_atomic(out / "interaction-params.json", json.dumps({"common": COMMON, "chosen": chosen, "sweep": sweep,
