@@ -35,7 +35,7 @@ from pgm_snake.files import write_text_atomic  # noqa: E402
 
 CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 SIGMA_R, ALPHA_R = (0.08, 0.15, 0.25), (1.001, 1.1, 2.0)
-COMMON = {"reflect": True, "near": "predicted"}
+COMMON = {"reflect": True, "near": "predicted", "anchor": "head"}  # as measured (the head anchor was then the default)
 DEFAULT = {"sigma_r": 0.15, "alpha_r": 1.001}
 
 

@@ -45,7 +45,7 @@ CONFIGS = (
     ("learned stimulus", "disbc", {"densities": "thesis-stimulus"}),
     ("learned MNSF (stimulus, link constraint, propagation)", "decbc", {"densities": "thesis-mnsf", "stimulus_link": "nearest"}),
 )
-COMMON = {"reflect": True, "near": "predicted"}
+COMMON = {"reflect": True, "near": "predicted", "anchor": "head"}  # as measured (the head anchor was then the default)
 
 
 def _mean(v: list[float]) -> float | None:

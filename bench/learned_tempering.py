@@ -32,7 +32,7 @@ CONTROLLERS = ("decbc", "disbc")
 
 def runs(controller: str, scene: str, seeds: int, weight: float, densities: str, jobs: int, store: Path) -> dict[str, float]:
     specs = [RunSpec(controller, scene, seed=s, params={"observation_weight": weight},
-                     settings={"reflect": True, "densities": densities}) for s in range(seeds)]
+                     settings={"reflect": True, "near": "current", "anchor": "head", "densities": densities}) for s in range(seeds)]
     got = run_many(specs, jobs=jobs, progress=False, store=store / f"{controller}-{scene}-w{weight:g}")
     ok = [r for r in got if r["success"]]
     return {"controller": controller, "scene": scene, "weight": weight, "seeds": seeds,

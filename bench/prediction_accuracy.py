@@ -79,7 +79,7 @@ def main() -> int:
     ap.add_argument("--out", default="docs/results")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    settings = {"reflect": True, "near": "predicted"}
+    settings = {"reflect": True, "near": "predicted", "anchor": "head"}  # as measured: the head anchor commands the shapes
     errs: dict[str, list[np.ndarray]] = {}
     for seed in range(a.seeds):
         for k, v in errors(one_run(a.controller, a.scene, seed, settings)).items():

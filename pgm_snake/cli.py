@@ -142,6 +142,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="run folder (default runs/<controller>-<scene>-<robot>-seed<seed>)")
     p.add_argument("--fused", action="store_true",
                    help="cenbc, decbc: run the filter's fused step (native C built at install; cenbc falls back to torch.compile)")
+    p.add_argument("--near", choices=["current", "predicted"], default=None,
+                   help="filters: look for the obstacles near the current or the predicted links (default: predicted)")
+    p.add_argument("--reflect", action=argparse.BooleanOptionalAction, default=None,
+                   help="filters: keep the particles inside the gait's range (default: on; off with --fused)")
+    p.add_argument("--anchor", choices=["head", "centroid"], default=None,
+                   help="BF, PFC, CenBC, DecBC: the kinematic model moves the head or the body's centroid (default: centroid)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="cenbc, decbc, disbc: learned densities, 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
@@ -184,15 +190,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ablate", action="store_true",
                    help="also run every controller with the obstacles hidden from it, and report collisions seen / hidden")
     p.add_argument("--near", choices=["current", "predicted"], default=None,
-                   help="where the filters look for the obstacles near a link: around the current links (default) or the predicted ones")
-    p.add_argument("--reflect", action="store_true",
-                   help="the filters' particles kept inside the gait's range (a reflected random walk)")
+                   help="where the filters look for the obstacles near a link: around the current links or the predicted ones "
+                        "(the default; current with --fused)")
+    p.add_argument("--reflect", action=argparse.BooleanOptionalAction, default=None,
+                   help="keep the filters' particles inside the gait's range, a reflected random walk (default: on; "
+                        "off with --fused and for the coach)")
     p.add_argument("--stimulus-link", choices=["first", "nearest"], default=None,
                    help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
                         "link nearest the object (Fig. 4.5)")
     p.add_argument("--anchor", choices=["head", "centroid"], default=None,
-                   help="BF, PFC, CenBC, DecBC: the kinematic model moves the head (default) or the body's centroid along "
-                        "the direction of travel (docs/results/anchor-closed-loop.md)")
+                   help="BF, PFC, CenBC, DecBC: the kinematic model moves the head or the body's centroid (the default; "
+                        "head with --fused) along the direction of travel (docs/results/anchor-closed-loop.md)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) "
@@ -507,6 +515,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_scene(args.scene)
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
+    settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor)) if v is not None})
     if args.densities is not None:
         settings["densities"] = args.densities
     if args.policy is not None or args.controller == "policy":
@@ -630,7 +639,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         _, rows = compare(args.controllers, args.scene, args.seeds, args.robot, args.particles, args.seconds, args.jobs, folder,
                           progress=not args.no_progress, engine=args.engine, ablate=args.ablate,
-                          settings={**({"near": args.near} if args.near else {}), **({"reflect": True} if args.reflect else {}),
+                          settings={**({"near": args.near} if args.near else {}),
+                                    **({"reflect": args.reflect} if args.reflect is not None else {}),
                                     **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {}),
                                     **({"anchor": args.anchor} if args.anchor else {})} or None,
                           policy=args.policy, densities=args.densities)

@@ -195,13 +195,18 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
     if not allow_any_scene and not is_training_scene(scene):
         raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
                         f"train-pegs, train-coach), never on the scenes the tables report")
+    from pgm_snake.controllers.bayesian import PLAIN_SETTINGS
+
     folder = Path(out)
+    # the filter controllers collect with the plain interaction settings, those the shipped sets were collected with
+    settings = dict(PLAIN_SETTINGS) if controller in ("bf", "pfc", "cenbc", "decbc", "disbc") else {}
     setup = {"scene": str(scene), "robot": robot, "controller": controller, "seconds": seconds, "particles": particles,
-             "explore": float(explore), "images": list(images)}
+             "explore": float(explore), "images": list(images), "controller_settings": settings}
     done: dict[str, Any] = {}
     if (folder / _MANIFEST).is_file():
         old = read_manifest(folder)
-        before = {k: old.get(k, [] if k == "images" else None) for k in setup}  # older manifests recorded no images
+        # older manifests recorded no images and no controller settings (they were the plain ones)
+        before = {k: old.get(k, {"images": [], "controller_settings": settings}.get(k)) for k in setup}
         if before != setup:
             raise DataError(f"{folder} holds data of another collection ({before}); choose another --out")
         done = {t["file"]: t for t in old["trials"] if (folder / t["file"]).is_file()}
@@ -221,7 +226,7 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
         name = f"trial-{seed:03d}.npz"
         if name in done:
             continue
-        ctl = make_controller(controller, particles=particles, seed=seed)
+        ctl = make_controller(controller, particles=particles, seed=seed, **settings)
         period = getattr(getattr(ctl, "settings", None), "update_period", 0.1)
         rec = _Recorder(ctl, period, explore, seed)
         sensors = SensorConfig(images=images, image_period=period) if images else None  # images only where recorded

@@ -25,7 +25,14 @@ from models.densities import NEAR_MODES, check_density_params
 from models.kinematics import ANCHORS, travel_heading
 from models.zoo import SNAKE_DYNAMICS, head_filter_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
-from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, gait_dynamics, geometry_for, scaled_params, surroundings_from
+from pgm_snake.controllers.bayesian import (
+    DEFAULT_PARAMS,
+    INTERACTION_DEFAULTS,
+    gait_dynamics,
+    geometry_for,
+    scaled_params,
+    surroundings_from,
+)
 from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
@@ -99,12 +106,14 @@ class ShapeCompliantController(GaitController):
 
 class HeadFilterController(GaitController):
     """BF (``avoid_obstacles=False``) or PFC (``True``): a particle filter over the head joint's
-    shape ``[N, 1, 2]``, the other joints following it."""
+    shape ``[N, 1, 2]``, the other joints following it. ``near``, ``reflect`` and ``anchor``
+    default to the Bayesian controllers' interaction settings (``INTERACTION_DEFAULTS``)."""
 
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
                  dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma, params: dict[str, Any] | None = None,
-                 gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0, near: str = "current",
-                 reflect: bool = False, anchor: str = "head"):
+                 gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0,
+                 near: str = INTERACTION_DEFAULTS["near"], reflect: bool = INTERACTION_DEFAULTS["reflect"],
+                 anchor: str = INTERACTION_DEFAULTS["anchor"]):
         super().__init__(gait)
         try:
             positive_int("particles", particles)

@@ -12,6 +12,7 @@ that the 10 ms control step would catch, and leaves the control step its time.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,7 +30,7 @@ from pgm_snake.controllers.shape import ShapeFitter
 from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
-           "BAYESIAN", "gait_dynamics"]
+           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -49,7 +50,13 @@ DEFAULT_PARAMS: dict[str, float] = {k: v for k, v in default_density_params().it
 @dataclass(frozen=True)
 class BayesianSettings:
     """The filter's size and densities; ``params`` overrides the density parameters of
-    :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...)."""
+    :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...).
+
+    ``near``, ``reflect`` and ``anchor`` left as None take the controller's defaults: the
+    interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the near set from the predicted
+    links, the particles kept in the gait's range, the kinematic model anchored at the body's
+    centroid; chosen on the training scene ``train-pegs``), except where the step has no form for
+    them, the fused steps and the coach's modulated dynamics, which take :data:`PLAIN_SETTINGS`."""
 
     particles: int = 300
     rounds: int = 3
@@ -61,11 +68,15 @@ class BayesianSettings:
     horizon: float = 1.0  # s: how far ahead the kinematic model predicts the links
     seed: int = 0
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
-    near: str = "current"  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
-    reflect: bool = False  # keep the particles inside the gait's range (a reflected random walk, issue 12)
+    near: str | None = None  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
+    reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
-    anchor: str = "head"  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
+    anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
+
+    def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
+        """These settings with ``near``, ``reflect`` and ``anchor`` that are None taken from ``defaults``."""
+        return dataclasses.replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
     def __post_init__(self) -> None:
         try:
@@ -77,14 +88,25 @@ class BayesianSettings:
             raise ControllerError(f"update_period must be a positive number of seconds, got {self.update_period!r}")
         if self.fused not in (False, True, "native", "compiled", "eager"):
             raise ControllerError(f"fused must be False, True, 'native', 'compiled' or 'eager', got {self.fused!r}")
-        if self.near not in NEAR_MODES:
+        if self.near is not None and self.near not in NEAR_MODES:
             raise ControllerError(f"near must be one of {', '.join(NEAR_MODES)}, got {self.near!r}")
-        if self.anchor not in ANCHORS:
+        if self.reflect is not None and not isinstance(self.reflect, bool):
+            raise ControllerError(f"reflect must be True or False, got {self.reflect!r}")
+        if self.anchor is not None and self.anchor not in ANCHORS:
             raise ControllerError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.densities is not None and not isinstance(self.densities, str):
             raise ControllerError(f"densities names a learned density set ('thesis', 'thesis-image' or a folder), got {self.densities!r}")
+
+
+#: the controllers' interaction settings (issue 12): chosen on the training scene train-pegs, where
+#: against PLAIN_SETTINGS they raised or kept every controller's success and lowered its collisions
+#: (docs/results/interaction-defaults.md)
+INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid"}
+#: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection and anchor (the
+#: fused steps; the coach's modulated dynamics, with which the coach RL experiments were measured)
+PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head"}
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -142,7 +164,13 @@ class BayesianController(GaitController):
         super().__init__(gait)
         self.name = name
         self.backend = BAYESIAN[name]
-        self.settings = settings or BayesianSettings()
+        settings = settings or BayesianSettings()
+        if settings.fused is not False:
+            if settings.reflect or settings.anchor == "centroid":
+                raise ControllerError(f"{name}: the fused step has no reflected walk and no centroid anchor; give reflect=False "
+                                      f"and anchor='head' (or leave them to default) with fused")
+            settings = settings.resolved(PLAIN_SETTINGS)
+        self.settings = settings.resolved(INTERACTION_DEFAULTS)
         if self.settings.fused is not False and self.backend == "distributed":
             raise ControllerError(f"{name}: the fused step exists for cenbc and decbc, not for the distributed backend")
         self._geometry = geometry

@@ -25,7 +25,7 @@ from inference import compile_filter
 from models.kinematics import SnakeGeometry
 from models.zoo import coach_model, link_coach_model
 from pgm_snake.controllers.base import ControllerError, GaitSettings
-from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
+from pgm_snake.controllers.bayesian import PLAIN_SETTINGS, BayesianController, BayesianSettings
 from robots.protocol import Robot
 
 __all__ = ["CoachController"]
@@ -38,6 +38,9 @@ class CoachController(BayesianController):
     def __init__(self, modulation: float | tuple[float, float] = 1.0, settings: BayesianSettings | None = None,
                  gait: GaitSettings | None = None, geometry: SnakeGeometry | None = None, device: str = "cpu",
                  per_link: bool = False):
+        # the coach's modulated dynamics has no reflected form: its settings default to PLAIN_SETTINGS,
+        # those the coach RL experiments were measured with
+        settings = (settings or BayesianSettings()).resolved(PLAIN_SETTINGS)
         super().__init__("disbc" if per_link else "cenbc", settings, gait, geometry, device)
         self.per_link = per_link
         ks = modulation if isinstance(modulation, tuple) else (modulation,)
