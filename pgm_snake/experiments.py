@@ -230,9 +230,19 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
     return run_in_simulation(spec)
 
 
+def _run_defaults() -> dict[str, Any]:
+    """What a spec leaves to the toolkit's defaults: the density parameters and the controllers'
+    interaction settings. A stored run counts only while these are unchanged."""
+    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, PLAIN_SETTINGS
+
+    return json.loads(json.dumps({"params": DEFAULT_PARAMS, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS}))
+
+
 def _stored_path(store: Path, spec: RunSpec) -> Path:
-    """Where a finished run of ``spec`` is kept: its label and a digest of the whole spec."""
-    digest = hashlib.sha256(json.dumps(asdict(spec), sort_keys=True).encode()).hexdigest()[:10]
+    """Where a finished run of ``spec`` is kept: its label and a digest of the whole spec and of
+    the defaults it relies on."""
+    key = {"spec": asdict(spec), "defaults": _run_defaults()}
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     return store / f"{spec.label()}-{digest}.json"
 
 
@@ -242,7 +252,9 @@ def _load_stored(store: Path, spec: RunSpec) -> dict[str, Any] | None:
         data = json.loads(path.read_text())
     except (OSError, ValueError):
         return None  # not run yet (or unreadable: run again)
-    return data["metrics"] if isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(asdict(spec))) else None
+    same = (isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(asdict(spec)))
+            and data.get("defaults") == _run_defaults())
+    return data["metrics"] if same else None
 
 
 ENGINES = ("local", "ray")
@@ -275,7 +287,8 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
     def keep(i: int, metrics: dict[str, Any]) -> None:
         results[i] = metrics
         if folder is not None:
-            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "metrics": metrics}, indent=1))
+            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "defaults": _run_defaults(),
+                                                                       "metrics": metrics}, indent=1))
         bar.update(1)
 
     if engine not in ENGINES:

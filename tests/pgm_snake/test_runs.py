@@ -168,6 +168,13 @@ def test_an_interrupted_batch_keeps_its_finished_runs_and_resumes(tmp_path, monk
     ran.clear()
     run_many(changed, progress=False, store=tmp_path / "runs")
     assert ran == [0]
+    # the same specs under other defaults (the controllers' interaction settings): not taken from the store either
+    from pgm_snake.controllers import bayesian
+
+    monkeypatch.setitem(bayesian.INTERACTION_DEFAULTS, "anchor", "head")
+    ran.clear()
+    run_many(specs[:1], progress=False, store=tmp_path / "runs")
+    assert ran == [specs[0].seed]
 
 
 def test_compare_resumes_from_the_runs_it_kept(tmp_path, capsys):
