@@ -51,7 +51,13 @@ class InputInfluence:
         """The body's direction of travel, computed once per step."""
         if self._heading_for is not s:
             self._heading, self._heading_for = travel_heading(s.link_yaw), s
+            self._offset = centroid_offset(s.link_xy)  # the body's centroid from its head (a centroid-anchored model)
         return self._heading
+
+    def offset(self, s: Surroundings) -> torch.Tensor:
+        """The current centroid minus the head (:func:`models.kinematics.centroid_offset`), once per step."""
+        self.heading(s)
+        return self._offset
 
     def mask(self, s: Surroundings, x_old: torch.Tensor | None = None) -> torch.Tensor:
         """``[links, K]``: the obstacles near each link, around the links' current centres
@@ -64,7 +70,7 @@ class InputInfluence:
         if self._mask_for is not s or (self.near == "predicted" and self._mask_x is not x_old):
             if self.near == "predicted":
                 xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, self.geometry,
-                                                  offset=centroid_offset(s.link_xy)), self.geometry)
+                                                  offset=self.offset(s)), self.geometry)
                 self._mask = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
             else:
                 self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
@@ -84,7 +90,7 @@ class InputInfluence:
             raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has {xn.shape[1]} joints "
                              f"({xn.shape[1] + 1} links)")
         geo = self.geometry
-        hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=centroid_offset(s.link_xy))
+        hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s))
         if s.target is None:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
