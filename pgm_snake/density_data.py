@@ -196,10 +196,11 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
         raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
                         f"train-pegs, train-coach), never on the scenes the tables report")
     from pgm_snake.controllers.bayesian import PLAIN_SETTINGS
+    from pgm_snake.controllers.registry import DEFAULT_PARTICLES
 
     folder = Path(out)
     # the filter controllers collect with the plain interaction settings, those the shipped sets were collected with
-    settings = dict(PLAIN_SETTINGS) if controller in ("bf", "pfc", "cenbc", "decbc", "disbc") else {}
+    settings = dict(PLAIN_SETTINGS) if controller in DEFAULT_PARTICLES else {}  # the particle filters
     setup = {"scene": str(scene), "robot": robot, "controller": controller, "seconds": seconds, "particles": particles,
              "explore": float(explore), "images": list(images), "controller_settings": settings}
     done: dict[str, Any] = {}
