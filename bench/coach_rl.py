@@ -2,7 +2,10 @@
 MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.experiment`'s
 (``pgm-snake reproduce table-6.1`` runs the same).
 
-    python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--out docs/results]
+    python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--out docs/results]
+
+``--observe-coach`` gives CCRL's agent the coach's presence in its state
+(:class:`pgm_snake.rl.coach.CoachWrapper`), written to ``coach-rl-convergence[-kK]-observed.md``.
 """
 
 from __future__ import annotations
@@ -24,8 +27,10 @@ def main() -> int:
     ap.add_argument("--out", default="docs/results")
     ap.add_argument("--runs", default="runs/coach-rl")
     ap.add_argument("--methods", default="mfrl,ccrl", help="comma-separated (MFRL and DLDC do not depend on k)")
+    ap.add_argument("--observe-coach", action="store_true", help="CCRL's agent state says whether the episode is coached")
     a = ap.parse_args()
-    paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out)
+    paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
+                                   observe_coach=a.observe_coach)
     print(paths[0].read_text())
     return 0
 

@@ -150,7 +150,7 @@ class NumpySIS:
         travel = np.arctan2(np.sin(yaw).mean(), np.cos(yaw).mean())  # the body's direction of travel
         heading = travel - g.turn_gain * off.mean(-1) * g.horizon
         mid = 0.5 * (travel + heading)
-        step = g.speed_gain * amp.mean(-1) * g.horizon
+        step = (g.speed_offset + g.speed_gain * amp.mean(-1)) * g.horizon  # models.kinematics.forward_speed, in numpy
         head = self.s["link_xy"][0] + np.stack([step * np.cos(mid), step * np.sin(mid)], -1)
         lidx = np.arange(1, g.n_joints + 1, dtype=np.float32)
         theta = amp * np.sin(g.omega * g.horizon + lidx * g.phase_lag) + off

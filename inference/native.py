@@ -32,7 +32,7 @@ __all__ = ["NativeKernelUnavailable", "NativeStep", "load_kernel", "kernel_sourc
 
 _SOURCE = Path(__file__).with_name("kernels") / "sis_step.c"
 _EXTENSION = "inference._sis_step"
-_ABI = 2
+_ABI = 3
 
 
 class NativeKernelUnavailable(RuntimeError):
@@ -42,7 +42,7 @@ class NativeKernelUnavailable(RuntimeError):
 class _Plan(ctypes.Structure):
     _fields_ = [(name, ctypes.c_int32) for name in ("n", "links", "dim", "rounds", "stratified", "has_input", "measurement",
                                                     "mnsf")] + [
-        (name, ctypes.c_float) for name in ("ess_threshold", "speed_gain", "turn_gain", "horizon", "omega", "phase_lag",
+        (name, ctypes.c_float) for name in ("ess_threshold", "speed_gain", "speed_offset", "turn_gain", "horizon", "omega", "phase_lag",
                                             "link_length", "sigma_a", "sigma_r", "alpha_r", "max_exp", "sigma_m",
                                             "particle_var", "sigma_o", "sigma_c", "reach")]
 
@@ -114,7 +114,7 @@ class NativeStep(NearPairs):
         self.lib = load_kernel()
         self.plan, self.input_term = plan, input_term
         geo = plan.geometry
-        g = dict(speed_gain=geo.speed_gain, turn_gain=geo.turn_gain, horizon=geo.horizon, omega=geo.omega,
+        g = dict(speed_gain=geo.speed_gain, speed_offset=geo.speed_offset, turn_gain=geo.turn_gain, horizon=geo.horizon, omega=geo.omega,
                  phase_lag=geo.phase_lag, link_length=geo.link_length) if geo is not None else {}
         kind = {None: 0, "bhattacharyya": 1, "gaussian": 2}[plan.measurement]
         self._plan = _Plan(n=plan.n, links=plan.links, dim=plan.dim, rounds=plan.rounds, stratified=int(plan.stratified),

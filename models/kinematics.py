@@ -8,8 +8,8 @@ shape parameters, which mix spaces; we evaluate them on predicted link positions
   ``A^l sin(omega (t + h) + l beta) + gamma^l`` at the end of the horizon ``h``;
 - the direction of travel is the body's mean heading (the circular mean of the link yaws,
   :func:`travel_heading`; the head's own yaw swings with the gait and is not it);
-- over the horizon the head advances along the direction of travel by ``speed_gain * mean(A) * h``
-  (lateral undulation: forward speed grows with the amplitude) while that direction turns by
+- over the horizon the head advances along the direction of travel by
+  ``(speed_offset + speed_gain * mean(A)) * h`` (:func:`forward_speed`) while that direction turns by
   ``-turn_gain * mean(gamma) * h`` (a positive offset turns clockwise, as measured in the
   simulation);
 - the body is then laid out from the head by chaining rigid links of length ``link_length``
@@ -21,8 +21,10 @@ shape parameters, which mix spaces; we evaluate them on predicted link positions
   gait's wave as it does on the robot. Measured in closed loop (CenBC on peg-array, 1 s ahead),
   this more than halves the links' median miss, 0.46 m to 0.17 m (``bench/prediction_accuracy.py``).
 
-The gains are calibrated per robot (``pgm_snake`` does so from the simulation); the defaults
-fit the ACM-R5 preset.
+The defaults are the nominal model: a speed proportional to the amplitude, ``1.05 A`` m/s for
+the ACM-R5, right at the gait's A = 0.6 only. Measured on the simulation
+(``pgm_snake.gait_calibration``, ``bench/gait_calibration.py``), the speed is nearly flat over
+A in [0.2, 0.6] (0.61-0.68 m/s); the controllers take either (their ``gains`` setting).
 
 >>> import torch
 >>> geo = SnakeGeometry(n_joints=3, link_length=0.2, omega=0.0, beta=0.0, horizon=0.0)
@@ -40,7 +42,7 @@ from functools import lru_cache
 import torch
 
 __all__ = ["SnakeGeometry", "predict_links", "predicted_pose", "link_centres", "layout_matrix", "predict_head", "predict_link_local",
-           "travel_heading", "ANCHORS", "centroid_offset", "layout_centroid"]
+           "travel_heading", "forward_speed", "ANCHORS", "centroid_offset", "layout_centroid"]
 
 #: which point of the body the kinematic model moves along the direction of travel
 ANCHORS = ("head", "centroid")
@@ -53,6 +55,7 @@ class SnakeGeometry:
     omega: float = math.pi  # rad/s
     beta: float | None = None  # rad; None: -2 pi / n_joints
     speed_gain: float = 1.05  # m/s per rad of mean amplitude
+    speed_offset: float = 0.0  # m/s at zero amplitude: the forward speed is speed_offset + speed_gain * A
     turn_gain: float = 3.7  # rad/s per rad of mean offset
     horizon: float = 0.5  # s
     anchor: str = "head"  # "head" or "centroid": the point that advances along the direction of travel
@@ -64,6 +67,17 @@ class SnakeGeometry:
     @property
     def phase_lag(self) -> float:
         return -2 * math.pi / self.n_joints if self.beta is None else self.beta
+
+
+def forward_speed(amplitude: torch.Tensor, geo: SnakeGeometry) -> torch.Tensor:
+    """The forward speed (m/s) the model gives a (mean) amplitude ``A`` (rad):
+    ``speed_offset + speed_gain * A``, an affine fit of the robot's measured speed over the
+    gait's amplitude range.
+
+    >>> float(forward_speed(torch.tensor(0.5), SnakeGeometry(3, speed_gain=0.1, speed_offset=0.6)))
+    0.65
+    """
+    return geo.speed_offset + geo.speed_gain * amplitude
 
 
 @lru_cache(maxsize=32)
@@ -98,7 +112,7 @@ def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: floa
                    offset: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The body ``geo.horizon`` seconds ahead for shape particles ``x`` ``[N, L, 2]``: the predicted
     head centre (x ``[N]``, y ``[N]``) and the link headings ``[N, L+1]``. The head moves
-    ``speed_gain * h * mean(A)`` along the mean of the current and the new heading, which turns by
+    ``forward_speed(mean(A)) * h`` along the mean of the current and the new heading, which turns by
     ``turn_gain * h * mean(gamma)``; the joint angles are the serpenoid's at ``t + h``. ``phases``
     (``l * beta``) may be given ready-made (the fused step does). With ``geo.anchor ==
     "centroid"`` the body's centroid moves so instead (``offset``: the current centroid minus the
@@ -108,7 +122,7 @@ def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: floa
     means = x.mean(dim=1)  # [N, 2]: one reduction for both parameters
     new_heading = heading - (geo.turn_gain * h) * means[:, 1]  # [N]
     mid = 0.5 * (heading + new_heading)
-    step = (geo.speed_gain * h) * means[:, 0]
+    step = forward_speed(means[:, 0], geo) * h
     if phases is None:
         phases = _phases(geo.n_joints, geo.phase_lag, x.dtype, x.device)
     wave = torch.sin(phases + geo.omega * (t + h))  # [L]
@@ -174,17 +188,17 @@ def predict_head(x: torch.Tensor, head_xy: torch.Tensor, heading: float, geo: Sn
     h = geo.horizon
     new_heading = heading - (geo.turn_gain * h) * x[..., 1]
     mid = 0.5 * (heading + new_heading)
-    step = (geo.speed_gain * h) * x[..., 0]
+    step = forward_speed(x[..., 0], geo) * h
     return torch.stack([head_xy[0] + step * torch.cos(mid), head_xy[1] + step * torch.sin(mid)], dim=-1)
 
 
 def predict_link_local(x: torch.Tensor, link_xy: torch.Tensor, link_yaw: torch.Tensor, geo: SnakeGeometry,
                        lateral_gain: float = 0.5) -> torch.Tensor:
     """Per-link prediction for the distributed backend: link ``i`` moves along its heading by
-    ``speed_gain * A^i * h`` and to its right by ``lateral_gain * gamma^i * h`` (m), from its own
+    ``forward_speed(A^i) * h`` and to its right by ``lateral_gain * gamma^i * h`` (m), from its own
     state only. ``x`` is ``[L, N, 2]``, ``link_xy`` ``[L, 2]``, ``link_yaw`` ``[L]``; returns ``[L, N, 2]``."""
     h = geo.horizon
-    fwd = geo.speed_gain * x[..., 0] * h
+    fwd = forward_speed(x[..., 0], geo) * h
     side = -lateral_gain * x[..., 1] * h  # a positive offset moves the link to its right
     c, s = torch.cos(link_yaw)[:, None], torch.sin(link_yaw)[:, None]
     dx = fwd * c - side * s

@@ -27,7 +27,7 @@ from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
 from pgm_snake.runs import check_output_folder, deferred_signals, open_run_folder, safe_name, scene_label
 
-__all__ = ["RunSpec", "RunsInterrupted", "run_in_simulation", "run_many", "compare", "summarise", "format_table", "METRICS"]
+__all__ = ["run_defaults", "RunSpec", "RunsInterrupted", "run_in_simulation", "run_many", "compare", "summarise", "format_table", "METRICS"]
 
 #: the columns of a comparison: (key in a run's metrics, heading, format)
 METRICS: tuple[tuple[str, str, str], ...] = (
@@ -230,18 +230,22 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
     return run_in_simulation(spec)
 
 
-def _run_defaults() -> dict[str, Any]:
-    """What a spec leaves to the toolkit's defaults: the density parameters and the controllers'
-    interaction settings. A stored run counts only while these are unchanged."""
+def run_defaults() -> dict[str, Any]:
+    """What a spec leaves to the toolkit's defaults: the density parameters, the controllers'
+    interaction settings and the kinematic model's measured gains. A stored run counts only
+    while these are unchanged."""
+    from models.kinematics import SnakeGeometry
     from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, PLAIN_SETTINGS
+    from pgm_snake.gait_calibration import MEASURED_GAINS
 
-    return json.loads(json.dumps({"params": DEFAULT_PARAMS, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS}))
+    return json.loads(json.dumps({"params": DEFAULT_PARAMS, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
+                                  "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1))}))
 
 
 def _stored_path(store: Path, spec: RunSpec) -> Path:
     """Where a finished run of ``spec`` is kept: its label and a digest of the whole spec and of
     the defaults it relies on."""
-    key = {"spec": asdict(spec), "defaults": _run_defaults()}
+    key = {"spec": asdict(spec), "defaults": run_defaults()}
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     return store / f"{spec.label()}-{digest}.json"
 
@@ -253,7 +257,7 @@ def _load_stored(store: Path, spec: RunSpec) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None  # not run yet (or unreadable: run again)
     same = (isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(asdict(spec)))
-            and data.get("defaults") == _run_defaults())
+            and data.get("defaults") == run_defaults())
     return data["metrics"] if same else None
 
 
@@ -287,7 +291,7 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
     def keep(i: int, metrics: dict[str, Any]) -> None:
         results[i] = metrics
         if folder is not None:
-            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "defaults": _run_defaults(),
+            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "defaults": run_defaults(),
                                                                        "metrics": metrics}, indent=1))
         bar.update(1)
 

@@ -29,7 +29,7 @@ typedef struct {
     int32_t n, links, dim, rounds, stratified, has_input, measurement; /* 0 none, 1 (3.15), 2 (5.2.3) */
     int32_t mnsf; /* 1: the obstacle factor is the MNSF (4.19) of DecBC instead of (3.14) */
     float ess_threshold;
-    float speed_gain, turn_gain, horizon, omega, phase_lag, link_length;
+    float speed_gain, speed_offset, turn_gain, horizon, omega, phase_lag, link_length; /* speed: offset + gain * A */
     float sigma_a, sigma_r, alpha_r, max_exp;
     float sigma_m, particle_var, sigma_o;
     float sigma_c, reach; /* the MNSF's link-constraint and stimulus-propagation (4.15) */
@@ -51,7 +51,7 @@ int64_t pgm_sis_work_floats(const Plan *p) { /* x', incr, lw, w; then input_fact
     return (int64_t)p->n * (p->links * p->dim + 3 + 2 * p->links + 5 * (p->links + 1) + 10);
 }
 int64_t pgm_sis_work_ints(const Plan *p) { return 3 * (int64_t)p->n; }
-int32_t pgm_sis_abi(void) { return 2; }
+int32_t pgm_sis_abi(void) { return 3; }
 
 /* the first 16 hex digits of this file's SHA-256, put in by the build (setup.py) */
 #ifndef PGM_SIS_SOURCE_DIGEST
@@ -160,7 +160,7 @@ static void input_factor(const Plan *p, const float *restrict xn, const float *r
         const float mean_off = mo[i] / (float)L;
         shift[i] = (heading - c_turn * mean_off) - shift[i] / (float)K;
         mid[i] = heading - 0.5f * c_turn * mean_off;
-        stp[i] = p->speed_gain * h * (ma[i] / (float)L);
+        stp[i] = (p->speed_offset + p->speed_gain * (ma[i] / (float)L)) * h; /* models.kinematics.forward_speed */
     }
     for (int k = 0; k < K; k++) {
         float *row = lh + (int64_t)k * n;

@@ -29,7 +29,10 @@ class GaitSettings:
     The amplitude is capped at the nominal gait's: the target attraction (3.13) rewards speed,
     and a wider swing hits more pegs (measured on peg-array, 5 seeds: with a cap of 0.9 rad
     CenBC and DecBC averaged 10 and 11 collisions, with 0.6 rad 3.6 and 3.8, and reached the
-    target sooner). The filters still lower it near obstacles and steer with the offsets."""
+    target sooner). The filters steer with the offsets; they do not lower the amplitude near
+    obstacles (CenBC on peg-array, seeds 0-7: a mean amplitude of 0.571 rad seeing the obstacles
+    and 0.571 with them hidden), though a narrower wave is as fast and collides less
+    (``docs/results/gait-calibration.md``, ``speed-model-closed-loop.md``)."""
 
     amplitude: float = 0.6  # the initial amplitude A (rad)
     omega: float = math.pi  # temporal frequency (rad/s)

@@ -27,9 +27,11 @@ from models.kinematics import ANCHORS, SnakeGeometry
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.shape import ShapeFitter
+from pgm_snake.gait_calibration import MEASURED_GAINS
 from robots.protocol import Observation, Robot
 
-__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
+__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS",
+           "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
            "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
@@ -72,6 +74,7 @@ class BayesianSettings:
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
+    gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
@@ -94,6 +97,8 @@ class BayesianSettings:
             raise ControllerError(f"reflect must be True or False, got {self.reflect!r}")
         if self.anchor is not None and self.anchor not in ANCHORS:
             raise ControllerError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
+        if self.gains not in GAINS:
+            raise ControllerError(f"gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.densities is not None and not isinstance(self.densities, str):
@@ -120,17 +125,42 @@ def scaled_params(geometry: SnakeGeometry) -> dict[str, float]:
     return {name: v * k if name in LENGTH_PARAMS else v for name, v in DEFAULT_PARAMS.items()}
 
 
-def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str = "head") -> SnakeGeometry:
+#: the kinematic model's speed and turn gains a controller can take (its ``gains`` setting):
+#: ``"nominal"``, ``SnakeGeometry``'s defaults (the speed proportional to the amplitude, right at
+#: A = 0.6), or ``"measured"``, those of ``pgm_snake.gait_calibration.MEASURED_GAINS`` for the
+#: robot's preset (docs/results/gait-calibration.md, speed-model-closed-loop.md)
+GAINS = ("nominal", "measured")
+
+
+def robot_preset_name(robot: Robot) -> str | None:
+    """The preset a robot is (``"acm-r5"``, ``"jaw-i"``), where it says: a simulation's
+    ``robot.robot.name`` or the hardware's ``preset_name``."""
+    return getattr(robot, "preset_name", None) or getattr(getattr(robot, "robot", None), "name", None)
+
+
+def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str = "head", gains: str = "nominal") -> SnakeGeometry:
     """The kinematic model for ``robot``: its link length (``robot.link_length`` or, for the
-    simulation, ``robot.robot.link_length``), the gait's frequency and phase lag; the forward
-    speed per radian of amplitude scales with the link length (both presets were measured at
-    0.35 body lengths per second under the same gait), the turn rate per radian of offset is
-    geometric and kept. ``anchor``: the point the model moves (:class:`models.kinematics.SnakeGeometry`)."""
+    simulation, ``robot.robot.link_length``), the gait's frequency and phase lag, and the speed
+    and turn gains (:data:`GAINS`): ``"nominal"``, the ACM-R5's nominal forward speed per radian
+    of amplitude scaled by the link length (turn rate per radian of offset kept), or
+    ``"measured"``, the gains measured for the robot's preset
+    (:data:`pgm_snake.gait_calibration.MEASURED_GAINS`; a robot of another preset is refused).
+    ``anchor``: the point the model moves (:class:`models.kinematics.SnakeGeometry`)."""
+    if gains not in GAINS:
+        raise ControllerError(f"gains must be one of {', '.join(GAINS)}, got {gains!r}")
     link = getattr(robot, "link_length", None) or getattr(getattr(robot, "robot", None), "link_length", None)
     base = SnakeGeometry(n_joints=robot.n_joints)
     link = float(link) if link else base.link_length
+    if gains == "measured":
+        name = robot_preset_name(robot)
+        chosen = MEASURED_GAINS.get(name or "")
+        if chosen is None:
+            raise ControllerError(f"gains='measured': no gains were measured for robot {name or type(robot).__name__!r} "
+                                  f"(measured: {', '.join(MEASURED_GAINS)}; bench/gait_calibration.py measures a preset)")
+    else:
+        chosen = {"speed_gain": base.speed_gain * link / base.link_length, "speed_offset": 0.0, "turn_gain": base.turn_gain}
     return SnakeGeometry(n_joints=robot.n_joints, link_length=link, omega=gait.omega, beta=gait.beta, horizon=horizon,
-                         speed_gain=base.speed_gain * link / base.link_length, anchor=anchor)
+                         anchor=anchor, **chosen)
 
 
 def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool) -> RandomWalk | ReflectedRandomWalk:
@@ -244,7 +274,7 @@ class BayesianController(GaitController):
             if self._geometry.n_joints != robot.n_joints:
                 raise ControllerError(f"geometry has {self._geometry.n_joints} joints, the robot {robot.n_joints}")
             return self._geometry
-        return geometry_for(robot, self.gait, self.settings.horizon, self.settings.anchor)
+        return geometry_for(robot, self.gait, self.settings.horizon, self.settings.anchor, self.settings.gains)
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)

@@ -47,7 +47,9 @@ class PolicyController(GaitController):
             raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
         space = self.model.action_space
         self.per_link = self.model.observation_space.shape == (8,)
-        if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape not in ((6,), (8,)):
+        # a CCRL policy trained with observe_coach=True takes one more state component, 0 here (uncoached)
+        self.coach_flag = self.model.observation_space.shape == (7,)
+        if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape not in ((6,), (7,), (8,)):
             raise ControllerError(f"{str(zip_path)!r} is not a shape-action policy (its action space is {space})")
         super().__init__(GaitSettings(amplitude=START_AMPLITUDE, min_amplitude=MIN_AMPLITUDE, max_amplitude=MAX_AMPLITUDE,
                                       max_offset=MAX_OFFSET))
@@ -75,6 +77,8 @@ class PolicyController(GaitController):
             return
         amp, off = float(self.shape[:, 0].mean()), float(self.shape[:, 1].mean())
         state = shape_observation(observation, (amp, off), MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET)
+        if self.coach_flag:
+            state = np.append(state, np.float32(0.0)).astype(np.float32)
         action, _ = self.model.predict(state, deterministic=True)
         da, dg = ((int(action[0]) - 1) * self.increment, (int(action[1]) - 1) * self.increment)
         amp = float(np.clip(amp + da, g.min_amplitude, g.max_amplitude))

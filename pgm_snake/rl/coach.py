@@ -7,6 +7,13 @@ leaves them to the agent's own increments. The schedule ``"always"`` coaches eve
 thesis's "commutative mechanism". ``info["coached"]`` says which. A coached step hands the
 agent's increments to the coach, whose modulated dynamics (6.7) shifts its particles by ``k``
 times them; the shape executed is then the coach's estimate.
+
+With ``observe_coach=True`` the agent's state gains a last component, 1 in a coached episode and
+0 otherwise. The coach is part of the world the agent acts in: a coached episode returns more
+(on train-coach, CCRL's coached episodes reached the target about three times as often as its
+uncoached ones), and a critic that cannot tell them apart values both alike, so the advantages
+of coached steps come out high and those of uncoached steps low whatever the actions were
+(``docs/results/coach-rl-convergence-observed.md``).
 """
 
 from __future__ import annotations
@@ -47,8 +54,13 @@ class CoachWrapper(gym.Wrapper):
     """Coach the episodes of ``env`` (a shape-action SnakeNav) by ``schedule`` with ``coach``."""
 
     def __init__(self, env: gym.Env, coach: CoachController | None = None, schedule: str = "alternate",
-                 modulation: float = 1.0, settings: BayesianSettings | None = None):
+                 modulation: float = 1.0, settings: BayesianSettings | None = None, observe_coach: bool = False):
         super().__init__(env)
+        self.observe_coach = bool(observe_coach)
+        if self.observe_coach:  # the agent's state says whether the coach is there (the module docstring)
+            box = env.observation_space
+            self.observation_space = gym.spaces.Box(np.append(box.low, 0.0).astype(np.float32),
+                                                    np.append(box.high, 1.0).astype(np.float32), dtype=np.float32)
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
         base = env.unwrapped
@@ -73,7 +85,10 @@ class CoachWrapper(gym.Wrapper):
         self.episodes += 1
         obs, info = self.env.reset(seed=seed, options=options)
         info["coached"] = self.coached
-        return obs, info
+        return self._state(obs), info
+
+    def _state(self, obs: np.ndarray) -> np.ndarray:
+        return np.append(obs, np.float32(self.coached)).astype(np.float32) if self.observe_coach else obs
 
     def step(self, action: Any):
         base = self.env.unwrapped
@@ -82,7 +97,7 @@ class CoachWrapper(gym.Wrapper):
         info["coached"] = self.coached
         if self.coached:  # what the coach executed, on the agent's action grid
             info["realised_action"] = realised_action(before, np.asarray(base.shape, dtype=float), base.increment)
-        return obs, reward, terminated, truncated, info
+        return self._state(obs), reward, terminated, truncated, info
 
     def close(self) -> None:
         if self.coach is not None:

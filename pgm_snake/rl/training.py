@@ -90,6 +90,8 @@ class TrainConfig:
     credit: str = "agent"
     #: the robot's joints (None: the preset's), e.g. Fig. 7.7's 5-12 links
     joints: int | None = None
+    #: CCRL: the agent's state says whether the episode is coached (pgm_snake.rl.coach.CoachWrapper)
+    observe_coach: bool = False
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -125,6 +127,8 @@ class TrainConfig:
             raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
         if self.credit == "realised" and (self.method != "ccrl" or self.coach_schedule == "never"):
             raise ValueError("credit='realised' relabels CCRL's coached steps; it is for method 'ccrl' with a coach")
+        if self.observe_coach and (self.method != "ccrl" or self.coach_schedule == "never"):
+            raise ValueError("observe_coach adds the coach's presence to CCRL's state; it is for method 'ccrl' with a coach")
 
     @property
     def coach_schedule(self) -> str:
@@ -165,7 +169,8 @@ def _eval_env(config: TrainConfig):
         from robots.sim.links_env import SnakeLinksEnv
 
         return SnakeLinksEnv(config.robot_spec, config.scene, config.max_steps, increment=config.increment)
-    return make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment)
+    env = make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment)
+    return CoachWrapper(env, schedule="never", observe_coach=True) if config.observe_coach else env
 
 
 def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
@@ -270,11 +275,23 @@ def _complete(folder: Path, config: TrainConfig) -> bool:
     return bool(saved.get("complete")) and _same_config(saved, config)
 
 
+def coach_defaults(config: TrainConfig) -> dict[str, Any] | None:
+    """What a coached run's coach takes from the toolkit's defaults (the density parameters, the
+    interaction settings, the kinematic model's measured gains: ``pgm_snake.experiments``'s run
+    defaults); None for a method with no coach."""
+    if config.coach_schedule == "never":
+        return None
+    from pgm_snake.experiments import run_defaults
+
+    return run_defaults()
+
+
 def _same_config(saved: dict[str, Any], config: TrainConfig) -> bool:
-    """Whether a saved run's config is ``config``; a field the run predates counts as its default."""
+    """Whether a saved run's config is ``config``; a field the run predates counts as its default.
+    A coached run counts only while the coach's defaults are those it was trained with."""
     want = asdict(config)
     fields = {f.name: f.default for f in dataclasses.fields(TrainConfig)}
-    return {k: saved.get(k, fields[k]) for k in want} == want
+    return {k: saved.get(k, fields[k]) for k in want} == want and saved.get("coach_defaults") == coach_defaults(config)
 
 
 def _resume_state(folder: Path, config: TrainConfig) -> dict[str, Any] | None:
@@ -304,7 +321,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
                           f"(resume=False) or into another folder")
     state = _resume_state(folder, config) if resume and folder.is_dir() else None
     if state is None:
-        folder = open_run_folder(out, {"kind": "train", **asdict(config)})
+        folder = open_run_folder(out, {"kind": "train", **asdict(config), "coach_defaults": coach_defaults(config)})
         state = {"episodes": 0, "curve": [], "evaluations": [], "seconds": 0.0, "timesteps": 0}
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small MLP: one thread is faster, and the run is reproducible
@@ -321,7 +338,8 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         env.seed(config.seed)
     else:
         env = CoachWrapper(make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
-                           schedule=config.coach_schedule, modulation=config.modulation, settings=settings)
+                           schedule=config.coach_schedule, modulation=config.modulation, settings=settings,
+                           observe_coach=config.observe_coach)
         env.episodes = state["episodes"]  # the schedule goes on where it stopped
     eval_env = _eval_env(config)
     if (folder / "checkpoint.zip").is_file() and state["episodes"]:
@@ -404,8 +422,10 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             model.save(buf)
             write_bytes_atomic(folder / "policy.zip", buf.getvalue())
             write_text_atomic(folder / "config.json", json.dumps({"kind": "train", **asdict(config), "complete": True,
-                                                                  "status": "complete"}, indent=1))
+                                                                  "status": "complete", "coach_defaults": coach_defaults(config)},
+                                                                 indent=1))
         else:
             write_text_atomic(folder / "config.json", json.dumps({"kind": "train", **asdict(config), "complete": False,
-                                                                  "status": "interrupted", "stopped_by": "signal"}, indent=1))
+                                                                  "status": "interrupted", "stopped_by": "signal",
+                                                                  "coach_defaults": coach_defaults(config)}, indent=1))
     return TrainResult(folder, len(curve), converged, seconds, curve, evaluations, interrupted)

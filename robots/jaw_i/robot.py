@@ -109,6 +109,7 @@ class JawI(ClosedOnExit):
     """The JAW-I robot on a serial port; see the module docstring."""
 
     realtime = True  # the run loop holds the last safe command when a step misses its deadline
+    preset_name = "jaw-i"  # the simulation preset it matches (the controllers take its measured gait gains)
 
     def __init__(self, port: str, baud: int = 57600, ids: tuple[int, ...] = (1, 2, 3, 4, 5, 6), camera=None,
                  calibration: Calibration | str | Path | None = None, joint_limit: float = math.radians(90),

@@ -5,6 +5,7 @@ observation, the Gaussian measurement, stratified resampling, a per-component pr
 degenerate weights)."""
 
 import ctypes
+import dataclasses
 import math
 from pathlib import Path
 
@@ -307,10 +308,10 @@ _params = st.fixed_dictionaries({
     "radius": st.floats(0.05, 1.0), "sigma_m": st.floats(0.1, 2.0), "sigma_o": st.floats(0.03, 1.0),
     "sigma_c": st.floats(0.03, 0.5), "reach": st.floats(0.05, 1.0),
 })
-_geometry = st.builds(lambda link, omega, beta, speed, turn, horizon: SnakeGeometry(
-    n_joints=6, link_length=link, omega=omega, beta=beta, speed_gain=speed, turn_gain=turn, horizon=horizon),
-    st.floats(0.05, 0.3), st.floats(0.5, 6.0), st.one_of(st.none(), st.floats(-2.0, -0.3)), st.floats(0.2, 2.0),
-    st.floats(0.5, 6.0), st.floats(0.1, 1.5))
+_geometry = st.builds(lambda link, omega, beta, speed, offset, turn, horizon: SnakeGeometry(
+    n_joints=6, link_length=link, omega=omega, beta=beta, speed_gain=speed, speed_offset=offset, turn_gain=turn, horizon=horizon),
+    st.floats(0.05, 0.3), st.floats(0.5, 6.0), st.one_of(st.none(), st.floats(-2.0, -0.3)), st.floats(0.0, 2.0),
+    st.floats(0.0, 1.0), st.floats(0.5, 6.0), st.floats(0.1, 1.5))
 _dynamics = st.one_of(st.floats(0.005, 0.2).map(RandomWalk),
                       st.tuples(st.floats(0.005, 0.2), st.floats(0.005, 0.2)).map(RandomWalk))
 
@@ -337,8 +338,7 @@ def test_fused_sis_equals_the_generic_step_at_random_parameters(form, params, ge
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(params=_params, geometry=_geometry, seed=st.integers(0, 2**16))
 def test_native_decbc_equals_the_generic_mnsf_at_random_parameters(params, geometry, seed):
-    geometry = SnakeGeometry(8, geometry.link_length, geometry.omega, geometry.beta, geometry.speed_gain, geometry.turn_gain,
-                             geometry.horizon)
+    geometry = dataclasses.replace(geometry, n_joints=8)
     kw = dict(params=params, geometry=geometry, measurement="gaussian")
     generic = inference.compile(snake_model(8), backend="decoupled", particles=200, check=False, seed=seed, **kw)
     fused = inference.compile(snake_model(8), backend="decoupled", particles=200, check=False, seed=seed, fused="native", **kw)

@@ -20,7 +20,9 @@ from models.learned import LearnedStimulus, MomentTable
 from models.zoo import controller_model
 
 L, N = 6, 64
-GEO = SnakeGeometry(n_joints=L, horizon=1.0)
+# a speed proportional to the amplitude (not the measured, nearly flat one), so that a particle
+# with a tiny amplitude stays where the body is while one with a wide wave moves well ahead
+GEO = SnakeGeometry(n_joints=L, horizon=1.0, speed_gain=1.05, speed_offset=0.0)
 BODY = torch.stack([torch.tensor([-GEO.link_length * i, 0.0]) for i in range(L + 1)])
 LOW, HIGH = (-math.pi, -0.2), (math.pi, 1.2)
 

@@ -56,8 +56,8 @@ def test_attraction_prefers_the_particle_heading_to_the_target():
     xy = predict_links(x, torch.tensor([0.0, 0.0]), 0.0, 0.0, geo)
     lp = target_attraction(xy, torch.tensor([3.0, 0.0]), 2.0)
     assert lp[1] > lp[0]
-    assert math.isclose(xy[1, 0, 0].item(), 0.6 * geo.speed_gain * 1.0, rel_tol=1e-6)
-    assert math.isclose(xy[0, -1, 0].item(), -0.8, abs_tol=1e-6)
+    assert math.isclose(xy[1, 0, 0].item(), (geo.speed_offset + 0.6 * geo.speed_gain) * 1.0, rel_tol=1e-6)
+    assert math.isclose(xy[0, -1, 0].item(), geo.speed_offset * 1.0 - 0.8, abs_tol=1e-6)
 
 
 def test_random_walk_log_prob_shapes():

@@ -274,3 +274,48 @@ def test_fig_7_7_times_training_on_snakes_of_several_sizes(tmp_path):
     assert cfg["joints"] == 12
     with pytest.raises(ValueError, match="n_joints must be between"):
         TrainConfig(method="dcrl", joints=2)
+
+
+def test_a_finished_coached_run_counts_only_while_the_coach_s_defaults_are_unchanged(monkeypatch):
+    """A coached run is read back only if its coach would still be built the same way (the
+    kinematic model's measured gains, the density parameters); an uncoached run does not care."""
+    from dataclasses import asdict
+
+    import pgm_snake.gait_calibration as gc
+    from pgm_snake.rl.training import _same_config, coach_defaults
+
+    for method in ("ccrl", "mfrl"):
+        config = TrainConfig(method=method, scene="train-1", episodes=4, seed=0)
+        saved = {"kind": "train", **asdict(config), "complete": True, "coach_defaults": coach_defaults(config)}
+        assert _same_config(saved, config)
+        monkeypatch.setitem(gc.MEASURED_GAINS, "acm-r5", {**gc.MEASURED_GAINS["acm-r5"], "speed_gain": 1.05})
+        assert _same_config(saved, config) == (method == "mfrl")
+        monkeypatch.undo()
+    assert coach_defaults(TrainConfig(method="mfrl", scene="train-1")) is None
+
+
+def test_the_agent_can_observe_whether_the_coach_is_there(tmp_path):
+    """``observe_coach``: the state's last component is 1 in coached episodes and 0 in the others
+    and in the evaluation; a policy trained so runs as a controller (uncoached, the flag 0)."""
+    from pgm_snake.controllers import make_controller
+
+    env = CoachWrapper(make_nav_env("jaw-i", "train-2", max_steps=3), schedule="alternate", settings=SETTINGS, observe_coach=True)
+    plain = make_nav_env("jaw-i", "train-2", max_steps=3)
+    assert env.observation_space.shape == (plain.observation_space.shape[0] + 1,)
+    flags = []
+    for i in range(4):
+        obs, _ = env.reset(seed=i)
+        obs2, *_ = env.step(np.array([1, 1]))
+        assert env.observation_space.contains(obs) and env.observation_space.contains(obs2)
+        flags.append((obs[-1], obs2[-1]))
+    assert flags == [(1.0, 1.0), (0.0, 0.0), (1.0, 1.0), (0.0, 0.0)]
+    env.close()
+    with pytest.raises(ValueError, match="observe_coach"):
+        TrainConfig(method="mfrl", observe_coach=True)
+    folder = tmp_path / "flagged"
+    r = train(small(observe_coach=True, episodes=2, eval_every=2), folder)
+    assert r.episodes == 2 and len(r.evaluations) == 1
+    c = make_controller("policy", policy=str(folder))
+    assert c.coach_flag
+    stats = run_loop(SnakeSim("jaw-i", "train-2", seed=0), c, seconds=0.5, reset_seed=0, stop_at_target=False)
+    assert stats.steps == 50 and c.decisions == 5
