@@ -46,10 +46,11 @@ class PolicyController(GaitController):
         except Exception as err:  # a file that is not an SB3 archive: say which
             raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
         space = self.model.action_space
-        self.per_link = self.model.observation_space.shape == (8,)
-        # a CCRL policy trained with observe_coach=True takes one more state component, 0 here (uncoached)
-        self.coach_flag = self.model.observation_space.shape == (7,)
-        if tuple(getattr(space, "nvec", ())) != (3, 3) or self.model.observation_space.shape not in ((6,), (7,), (8,)):
+        shape = self.model.observation_space.shape
+        self.per_link = shape in ((8,), (9,))
+        # a policy trained with observe_coach=True takes one more state component, 0 here (uncoached)
+        self.coach_flag = shape in ((7,), (9,))
+        if tuple(getattr(space, "nvec", ())) != (3, 3) or shape not in ((6,), (7,), (8,), (9,)):
             raise ControllerError(f"{str(zip_path)!r} is not a shape-action policy (its action space is {space})")
         super().__init__(GaitSettings(amplitude=START_AMPLITUDE, min_amplitude=MIN_AMPLITUDE, max_amplitude=MAX_AMPLITUDE,
                                       max_offset=MAX_OFFSET))
@@ -66,7 +67,8 @@ class PolicyController(GaitController):
         g = self.gait
         if self.per_link:  # every joint's agent, one shared policy
             states = np.array([[*self._link(observation, i), np.clip(self.shape[i, 0] / MAX_AMPLITUDE, 0, 1),
-                                np.clip(self.shape[i, 1] / MAX_OFFSET, -1, 1)] for i in range(self.n_joints)], dtype=np.float32)
+                                np.clip(self.shape[i, 1] / MAX_OFFSET, -1, 1), *([0.0] if self.coach_flag else [])]
+                               for i in range(self.n_joints)], dtype=np.float32)
             actions, _ = self.model.predict(states, deterministic=True)
             inc = (np.asarray(actions, dtype=float) - 1.0) * self.increment
             shape = self.shape + inc

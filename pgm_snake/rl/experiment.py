@@ -77,10 +77,10 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     """Run (or read back) every run of the protocol and write ``coach-rl-convergence[-kK][-SCHEDULE].md``
     and ``.json`` into ``out``; returns their paths. ``schedule`` replaces the coached methods'
     alternation (``"always"``: every episode coached); ``credit="realised"`` credits CCRL's coached
-    steps with the coach's executed increment (``-realised``); ``observe_coach`` gives CCRL's agent
-    the coach's presence in its state (``-observed``). A failed run raises ``RuntimeError`` naming it."""
+    steps with the coach's executed increment (``-realised``); ``observe_coach`` gives the coached
+    methods' agents the coach's presence in their state (``-observed``). A failed run raises ``RuntimeError`` naming it."""
     jobs_ = [(m, s, modulation, str(runs), schedule if m in ("ccrl", "dcrl") else None, credit if m == "ccrl" else "agent",
-              observe_coach and m == "ccrl") for s in range(seeds) for m in methods]
+              observe_coach and m in ("ccrl", "dcrl")) for s in range(seeds) for m in methods]
     rows: list[dict[str, Any]] = []
     with get_context("spawn").Pool(max(1, jobs)) as pool:
         for r in pool.imap_unordered(_one, jobs_):

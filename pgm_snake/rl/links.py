@@ -5,7 +5,8 @@ together, when the head reaches the target or at the time limit, and start the n
 
 With a ``coach`` (DCRL's per-link coaches, :class:`~pgm_snake.controllers.CoachController` with
 ``per_link=True``) the episodes are coached by ``schedule`` as :class:`~pgm_snake.rl.coach.CoachWrapper`
-does it; each link's info says ``coached``.
+does it; each link's info says ``coached``, and with ``observe_coach`` every link's state gains
+a last component, 1 in a coached episode and 0 otherwise (as :class:`~pgm_snake.rl.coach.CoachWrapper`'s).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from pgm_snake.rl.coach import SCHEDULES
@@ -24,19 +26,27 @@ __all__ = ["LinksVecEnv"]
 class LinksVecEnv(VecEnv):
     """``env``'s link agents as the sub-environments of one vectorised environment."""
 
-    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never"):
+    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False):
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
         self.env = env
         agents = env.possible_agents
-        super().__init__(len(agents), env.observation_space(agents[0]), env.action_space(agents[0]))
+        space = env.observation_space(agents[0])
+        self.observe_coach = bool(observe_coach)
+        if self.observe_coach:
+            space = spaces.Box(np.append(space.low, 0.0).astype(np.float32), np.append(space.high, 1.0).astype(np.float32),
+                               dtype=np.float32)
+        super().__init__(len(agents), space, env.action_space(agents[0]))
         self._actions: np.ndarray | None = None
         self.coach, self.schedule = coach, schedule
         self.episodes = 0
         self.coached = False
 
     def _stack(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        return np.stack([obs[a] for a in self.env.possible_agents])
+        o = np.stack([obs[a] for a in self.env.possible_agents])
+        if self.observe_coach:
+            o = np.concatenate([o, np.full((len(o), 1), float(self.coached), dtype=o.dtype)], axis=1)
+        return o
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]

@@ -90,7 +90,7 @@ class TrainConfig:
     credit: str = "agent"
     #: the robot's joints (None: the preset's), e.g. Fig. 7.7's 5-12 links
     joints: int | None = None
-    #: CCRL: the agent's state says whether the episode is coached (pgm_snake.rl.coach.CoachWrapper)
+    #: CCRL, DCRL: the agent's state says whether the episode is coached (pgm_snake.rl.coach.CoachWrapper)
     observe_coach: bool = False
 
     def __post_init__(self) -> None:
@@ -127,8 +127,8 @@ class TrainConfig:
             raise ValueError(f"credit must be one of {', '.join(CREDITS)}, got {self.credit!r}")
         if self.credit == "realised" and (self.method != "ccrl" or self.coach_schedule == "never"):
             raise ValueError("credit='realised' relabels CCRL's coached steps; it is for method 'ccrl' with a coach")
-        if self.observe_coach and (self.method != "ccrl" or self.coach_schedule == "never"):
-            raise ValueError("observe_coach adds the coach's presence to CCRL's state; it is for method 'ccrl' with a coach")
+        if self.observe_coach and self.coach_schedule == "never":
+            raise ValueError(f"observe_coach adds the coach's presence to the agent's state; {self.method.upper()} has no coach")
 
     @property
     def coach_schedule(self) -> str:
@@ -186,7 +186,10 @@ def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
             while not done:
                 if config.method in PER_LINK:
                     agents = env.possible_agents
-                    actions, _ = model.predict(np.stack([obs[a] for a in agents]), deterministic=True)
+                    states = np.stack([obs[a] for a in agents])
+                    if config.observe_coach:  # uncoached: the coach flag 0
+                        states = np.concatenate([states, np.zeros((len(states), 1), dtype=states.dtype)], axis=1)
+                    actions, _ = model.predict(states, deterministic=True)
                     obs, _, term, trunc, infos = env.step({a: actions[j] for j, a in enumerate(agents)})
                     done = not env.agents
                     info = infos[agents[0]]
@@ -333,7 +336,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
 
         coach = CoachController(config.modulation, settings, per_link=True) if config.coach_schedule != "never" else None
         env = LinksVecEnv(SnakeLinksEnv(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
-                          coach=coach, schedule=config.coach_schedule)
+                          coach=coach, schedule=config.coach_schedule, observe_coach=config.observe_coach)
         env.episodes = state["episodes"]
         env.seed(config.seed)
     else:

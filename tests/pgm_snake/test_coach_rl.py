@@ -319,3 +319,25 @@ def test_the_agent_can_observe_whether_the_coach_is_there(tmp_path):
     assert c.coach_flag
     stats = run_loop(SnakeSim("jaw-i", "train-2", seed=0), c, seconds=0.5, reset_seed=0, stop_at_target=False)
     assert stats.steps == 50 and c.decisions == 5
+
+
+def test_dcrl_s_links_can_observe_whether_the_coach_is_there(tmp_path):
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.rl.links import LinksVecEnv
+    from robots.sim.links_env import SnakeLinksEnv
+
+    vec = LinksVecEnv(SnakeLinksEnv("jaw-i", "train-2", 4), coach=CoachController(1.0, SETTINGS, per_link=True),
+                      schedule="alternate", observe_coach=True)
+    vec.seed(0)
+    first = vec.reset()
+    assert first.shape == (vec.num_envs, vec.observation_space.shape[0]) and np.all(first[:, -1] == 1.0)
+    for _ in range(4):  # the coached episode ends at its time limit; the next one is uncoached
+        obs, _, done, _ = vec.step(np.ones((vec.num_envs, 2), dtype=np.int64))
+    assert done.all() and np.all(obs[:, -1] == 0.0)
+    vec.close()
+    folder = tmp_path / "dcrl"
+    train(small(method="dcrl", observe_coach=True, episodes=2, eval_every=2, eval_seeds=1, eval_needed=1, max_steps=6), folder)
+    c = make_controller("policy", policy=str(folder))
+    assert c.per_link and c.coach_flag
+    stats = run_loop(SnakeSim("jaw-i", "train-2", seed=0), c, seconds=0.3, reset_seed=0, stop_at_target=False)
+    assert stats.steps == 30 and c.decisions == 3
