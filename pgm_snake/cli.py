@@ -230,6 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--particles", type=_positive(int), default=100, help="the coach filter's particles (default 100)")
     p.add_argument("--credit", choices=["agent", "realised"], default="agent",
                    help="CCRL: credit a coached step with the agent's sampled action (default) or the coach's realised increment")
+    p.add_argument("--observe-coach", action="store_true",
+                   help="CCRL, DCRL: the agent's state says whether the episode is coached (docs/results/coach-rl-convergence-observed.md)")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
     p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
     p.add_argument("--joints", type=_positive(int), default=None, help="the robot's joints (default: the preset's; e.g. 5-12 for Fig. 7.7)")
@@ -743,7 +745,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.method not in ("ccrl", "dcrl") and args.schedule is not None:
         raise ValueError(f"--schedule is CCRL's and DCRL's: {args.method.upper()} never coaches")
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
-                         modulation=args.modulation, schedule=args.schedule, credit=args.credit, particles=args.particles,
+                         modulation=args.modulation, schedule=args.schedule, credit=args.credit, observe_coach=args.observe_coach,
+                         particles=args.particles,
                          hidden=args.hidden, joints=args.joints,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going)
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}"))

@@ -146,6 +146,8 @@ def test_the_train_command(tmp_path, capsys):
     assert "mfrl on train-2, seed 0: 2 episodes, not converged" in capsys.readouterr().out
     assert main(["train", "--method", "mfrl", "--schedule", "always", "--out", str(tmp_path / "x")]) == 2
     assert "MFRL never coaches" in capsys.readouterr().err
+    assert main(["train", "--method", "mfrl", "--observe-coach", "--out", str(tmp_path / "y")]) == 2
+    assert "observe_coach adds the coach's presence to the agent's state; MFRL has no coach" in capsys.readouterr().err
 
 
 def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
