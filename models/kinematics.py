@@ -74,7 +74,7 @@ def forward_speed(amplitude: torch.Tensor, geo: SnakeGeometry) -> torch.Tensor:
     ``speed_offset + speed_gain * A``, an affine fit of the robot's measured speed over the
     gait's amplitude range.
 
-    >>> float(forward_speed(torch.tensor(0.5), SnakeGeometry(3, speed_gain=0.1, speed_offset=0.6)))
+    >>> round(float(forward_speed(torch.tensor(0.5), SnakeGeometry(3, speed_gain=0.1, speed_offset=0.6))), 6)
     0.65
     """
     return geo.speed_offset + geo.speed_gain * amplitude
