@@ -20,7 +20,16 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from pgm_snake.rl.coach import SCHEDULES
 from robots.sim.links_env import SnakeLinksEnv
 
-__all__ = ["LinksVecEnv"]
+__all__ = ["LinksVecEnv", "with_coach_flag"]
+
+
+def with_coach_flag(states: np.ndarray, coached: bool) -> np.ndarray:
+    """The links' states ``[links, d]`` with the coach's presence (1 or 0) as a last column.
+
+    >>> with_coach_flag(np.zeros((2, 1), dtype=np.float32), True).tolist()
+    [[0.0, 1.0], [0.0, 1.0]]
+    """
+    return np.concatenate([states, np.full((len(states), 1), float(coached), dtype=states.dtype)], axis=1)
 
 
 class LinksVecEnv(VecEnv):
@@ -44,9 +53,7 @@ class LinksVecEnv(VecEnv):
 
     def _stack(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         o = np.stack([obs[a] for a in self.env.possible_agents])
-        if self.observe_coach:
-            o = np.concatenate([o, np.full((len(o), 1), float(self.coached), dtype=o.dtype)], axis=1)
-        return o
+        return with_coach_flag(o, self.coached) if self.observe_coach else o
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]

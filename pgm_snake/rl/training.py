@@ -188,7 +188,9 @@ def evaluate_policy(model: Any, config: TrainConfig, env=None) -> int:
                     agents = env.possible_agents
                     states = np.stack([obs[a] for a in agents])
                     if config.observe_coach:  # uncoached: the coach flag 0
-                        states = np.concatenate([states, np.zeros((len(states), 1), dtype=states.dtype)], axis=1)
+                        from pgm_snake.rl.links import with_coach_flag
+
+                        states = with_coach_flag(states, False)
                     actions, _ = model.predict(states, deterministic=True)
                     obs, _, term, trunc, infos = env.step({a: actions[j] for j, a in enumerate(agents)})
                     done = not env.agents
