@@ -1013,6 +1013,18 @@ def _structural(graphs: Mapping[str, ChainGraph], ev: _Evaluator, before: Expr, 
     return None
 
 
+def _ties_first(deviation: np.ndarray) -> np.ndarray:
+    """``deviation`` rounded to 9 significant digits, so that the witness of a failed comparison
+    (its argmax) is the first of entries that differ only by rounding: the same on every numpy
+    build, whose summation order differs in the last bits.
+
+    >>> int(np.argmax(_ties_first(np.array([0.5, 0.5 + 1e-15]))))
+    0
+    """
+    scale = float(deviation.max()) if deviation.size else 0.0
+    return np.round(deviation / scale, 9) if scale > 0 else deviation
+
+
 def _compare(relation: str, left: _Factor, right: _Factor, propto_in: tuple[str, ...], rtol: float
              ) -> tuple[bool, dict[str, int] | None, tuple[float, float] | None, str]:
     order = tuple(dict.fromkeys((*left.vars, *right.vars)))
@@ -1021,7 +1033,7 @@ def _compare(relation: str, left: _Factor, right: _Factor, propto_in: tuple[str,
         bad = ~np.isclose(a, b, rtol=rtol, atol=1e-12)
         if not bad.any():
             return True, None, None, ""
-        idx = np.unravel_index(np.argmax(np.abs(a - b) * bad), a.shape)
+        idx = np.unravel_index(np.argmax(_ties_first(np.abs(a - b) * bad)), a.shape)
         return False, {v: int(i) for v, i in zip(order, idx, strict=True)}, (float(a[idx]), float(b[idx])), ""
     ratio = a / b
     vary = tuple(i for i, v in enumerate(order) if not propto_in or v in propto_in)
@@ -1029,7 +1041,7 @@ def _compare(relation: str, left: _Factor, right: _Factor, propto_in: tuple[str,
     bad = ~np.isclose(ratio, ref, rtol=rtol, atol=0.0)
     if not bad.any():
         return True, None, None, ""
-    idx = np.unravel_index(np.argmax(np.abs(ratio / ref - 1) * bad), ratio.shape)
+    idx = np.unravel_index(np.argmax(_ties_first(np.abs(ratio / ref - 1) * bad)), ratio.shape)
     return False, {v: int(i) for v, i in zip(order, idx, strict=True)}, (float(a[idx]), float(b[idx])), \
         f"the ratio left / right is {float(ratio[idx]):.6g} here but not the same for every value of " + \
         (", ".join(v for v in order if not propto_in or v in propto_in) or "the variables")
