@@ -14,6 +14,7 @@ with ``v^l = x^l_{t+1} - x^l_t`` the state increment of link ``l`` and ``v^0`` t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,10 +123,33 @@ class MNSF:
         self.last_groups = plan[0]
         return plan
 
+    def _stimulus(self, link_xy_pred: torch.Tensor, link_heading: torch.Tensor | None, near: torch.Tensor, L: int,
+                  objs: torch.Tensor, first: torch.Tensor, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
+        """The object-link stimulus (4.15) of each interacting object ``[N, K']`` on one predicted
+        body: the (3.14) kernel or the learned one, on the group's first link or each particle's
+        nearest."""
+        xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
+        if self.stimulus_link == "nearest":  # per particle, the link of L(k) nearest the object k
+            touch = near[:, objs]  # [links, K'] (with the head link where the mask has it)
+            gap, bearing = relative_posture(link_xy_pred[:, :, None, :], link_heading[:, :, None], centres, radii)  # [N, links, K']
+            gap = torch.where(touch[None], gap, torch.full_like(gap, float("inf")))
+            nearest = gap.argmin(1, keepdim=True)  # [N, 1, K']
+            gap, bearing = gap.gather(1, nearest)[:, 0], bearing.gather(1, nearest)[:, 0]
+            return stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
+        if self.stimulus is None:
+            return object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r)
+        hd = link_heading[:, 1:] if near.shape[0] == L + 1 else link_heading
+        gap, bearing = relative_posture(xy[:, first, :], hd[:, first], centres, radii)
+        return stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
+
     def evaluate(self, x_new: torch.Tensor, x_old: torch.Tensor, link_xy_pred: torch.Tensor, objects: Surroundings,
-                 near: torch.Tensor, link_heading: torch.Tensor | None = None) -> torch.Tensor:
+                 near: torch.Tensor, link_heading: torch.Tensor | None = None,
+                 earlier: Sequence[tuple[torch.Tensor, torch.Tensor]] = ()) -> torch.Tensor:
         """``log MNSF`` ``[N]``; ``link_xy_pred`` ``[N, links, 2]``, ``near`` ``[links, K]``; the
-        predicted links' headings ``[N, links]`` (a learned stimulus needs them)."""
+        predicted links' headings ``[N, links]`` (a learned stimulus needs them). ``earlier``: the
+        links and headings predicted at the sweep's earlier instants
+        (:func:`models.kinematics.swept`); the object-link stimulus is scored at each and they
+        multiply, the propagation ratio stays on the horizon's end."""
         n, L = x_new.shape[0], x_new.shape[1]
         xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
         if self.stimulus is not None and link_heading is None:
@@ -138,20 +162,9 @@ class MNSF:
         dev = x_new.device
         objs, first, member = objs.to(dev), first.to(dev), member.to(dev)
         centres, radii = objects.obstacles[objs], objects.radii[objs]  # [K']
-        # the object-link stimulus of each group's first link (4.15): the (3.14) kernel or the learned one, [N, K']
-        if self.stimulus_link == "nearest":  # per particle, the link of L(k) nearest the object k
-            touch = near[:, objs]  # [links, K'] (with the head link where the mask has it)
-            gap, bearing = relative_posture(link_xy_pred[:, :, None, :], link_heading[:, :, None], centres, radii)  # [N, links, K']
-            gap = torch.where(touch[None], gap, torch.full_like(gap, float("inf")))
-            nearest = gap.argmin(1, keepdim=True)  # [N, 1, K']
-            gap, bearing = gap.gather(1, nearest)[:, 0], bearing.gather(1, nearest)[:, 0]
-            term = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
-        elif self.stimulus is None:
-            term = object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r)
-        else:
-            hd = link_heading[:, 1:] if near.shape[0] == L + 1 else link_heading
-            gap, bearing = relative_posture(xy[:, first, :], hd[:, first], centres, radii)
-            term = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
+        term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii)
+        for xy_k, heading_k in earlier:
+            term = term + self._stimulus(xy_k, heading_k, near, L, objs, first, centres, radii)
         if pair_obj.numel():
             pair_obj, pair_a, pair_b = pair_obj.to(dev), pair_a.to(dev), pair_b.to(dev)
             v = x_new - x_old

@@ -31,6 +31,7 @@ Measured errors (the largest total-variation distance of a link's weights from t
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 
@@ -306,7 +307,9 @@ class DistributedFilter:
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
 
-        Obstacles repel each link's own predicted centre (:func:`predict_link_local`, (3.14)).
+        Obstacles repel each link's own predicted centre (:func:`predict_link_local`, (3.14)), and,
+        with ``geometry.sweep = S > 1``, its centre at the ``S - 1`` earlier instants of its
+        straight path there (the factors multiply).
         With ``predictor="body"`` (the default) the target attracts the head that the body model
         predicts if every joint took the link's own state (:func:`predict_head`, (3.13)): only
         the link's own particles and the current poses (which every link receives with the
@@ -337,23 +340,30 @@ class DistributedFilter:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
             self.last_input_parts["target"] = terms[-1]
         if objects.obstacles.numel():
+            # the sweep's instants (models.kinematics.swept): the link's straight path, at h k / S for k = 1..S
+            S = self.geometry.sweep
+            path = [link_xy[:, None, :] + (k / S) * (xy - link_xy[:, None, :]) for k in range(1, S)] + [xy]
             if self.near == "predicted":  # around the links the particles predict (the neighbours of X_{t+1})
-                near = near_predicted_obstacles(xy.transpose(0, 1), objects.obstacles, objects.radii, self.radius)
+                near = functools.reduce(torch.logical_or, [near_predicted_obstacles(p.transpose(0, 1), objects.obstacles,
+                                                                                    objects.radii, self.radius) for p in path])
             else:
                 near = near_obstacles(link_xy, objects.obstacles, objects.radii, self.radius)  # [L, K] now
             if bool(near.any()) and self.combine == "product":
                 li, ki = near.nonzero(as_tuple=True)  # only the near (link, obstacle) pairs: [P, N]
-                if self.stimulus_density is None:
-                    gap = torch.linalg.vector_norm(xy[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
-                    rep = repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
-                else:  # the learned stimulus at the link's predicted posture, its heading the body's travel direction
-                    gap, bearing = relative_posture(xy[li], link_yaw[li][:, None], objects.obstacles[ki][:, None, :],
-                                                    objects.radii[ki][:, None])
-                    rep = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus_density)
+                rep = 0.0
+                for p in path:
+                    if self.stimulus_density is None:
+                        gap = torch.linalg.vector_norm(p[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
+                        rep = rep + repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
+                    else:  # the learned stimulus at the link's predicted posture, its heading the body's travel direction
+                        gap, bearing = relative_posture(p[li], link_yaw[li][:, None], objects.obstacles[ki][:, None, :],
+                                                        objects.radii[ki][:, None])
+                        rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus_density)
                 terms.append(torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device).index_add_(0, li, rep))
                 self.last_input_parts["obstacles"] = terms[-1]
             elif bool(near.any()):  # combine="sum": a sum over the link's near objects
-                rep = repulsion_log_factor(torch.cdist(xy, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r)  # [L, N, K]
+                rep = sum(repulsion_log_factor(torch.cdist(p, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r)
+                          for p in path)  # [L, N, K]
                 rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
                 terms.append(torch.logsumexp(rep, dim=-1))
         if not terms:

@@ -22,7 +22,7 @@ from models.densities import (
     stimulus_log_factor,
 )
 from models.image_density import ImageObservation
-from models.kinematics import SnakeGeometry, centroid_offset, link_centres, predicted_pose, travel_heading
+from models.kinematics import SnakeGeometry, centroid_offset, link_centres, predicted_pose, swept, travel_heading
 from models.learned import LearnedObservation
 
 __all__ = ["InputInfluence", "Measurement"]
@@ -33,7 +33,10 @@ class InputInfluence:
     on links predicted by :func:`models.kinematics.predict_links`; ``mnsf`` (DecBC) replaces the
     obstacle factor by the multi-neural-stimulus function (4.19). ``stimulus`` (a learned
     object-link stimulus) replaces the (3.14) kernel on each near (link, obstacle) pair by ``log
-    P(no contact)`` at the predicted link's posture (gap and bearing, Fig. 4.5)."""
+    P(no contact)`` at the predicted link's posture (gap and bearing, Fig. 4.5). With
+    ``geometry.sweep = S > 1`` the obstacle factor is scored on the body predicted at ``S``
+    instants over the horizon (:func:`models.kinematics.swept`) and the factors multiply; the
+    target factor stays on the horizon's end."""
 
     def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
                  mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None):
@@ -68,10 +71,12 @@ class InputInfluence:
         if self.near == "predicted" and x_old is None:
             raise ValueError("the predicted near set needs the previous particles")
         if self._mask_for is not s or (self.near == "predicted" and self._mask_x is not x_old):
-            if self.near == "predicted":
-                xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, self.geometry,
-                                                  offset=self.offset(s)), self.geometry)
-                self._mask = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
+            if self.near == "predicted":  # around the links predicted at any of the sweep's instants
+                self._mask = None
+                for g in swept(self.geometry):
+                    xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, g, offset=self.offset(s)), g)
+                    m = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
+                    self._mask = m if self._mask is None else self._mask | m
             else:
                 self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
             self._pairs = self._mask.nonzero(as_tuple=True)
@@ -91,6 +96,8 @@ class InputInfluence:
                              f"({xn.shape[1] + 1} links)")
         geo = self.geometry
         hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s))
+        earlier = [predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, g, offset=self.offset(s)) for g in swept(geo)[:-1]] \
+            if geo.sweep > 1 and s.obstacles.numel() else []  # the sweep's instants before the horizon's end
         if s.target is None:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
@@ -101,14 +108,19 @@ class InputInfluence:
             mask = self.mask(s, xo)
             rep = None
             if self.mnsf is not None:
-                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask, heading)
+                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask, heading,
+                                         earlier=[(link_centres(*p, geo), p[2]) for p in earlier])
             elif self._pairs[0].numel() and self.stimulus is not None:
                 li, ki = self._pairs
-                gap, bearing = relative_posture(link_centres(hx, hy, heading, geo)[:, li], heading[:, li], s.obstacles[ki], s.radii[ki])
-                rep = stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus).sum(-1)
+                rep = 0.0
+                for px, py, ph in (*earlier, (hx, hy, heading)):
+                    gap, bearing = relative_posture(link_centres(px, py, ph, geo)[:, li], ph[:, li], s.obstacles[ki], s.radii[ki])
+                    rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus).sum(-1)
             elif self._pairs[0].numel():
-                cx, cy = link_centres(hx, hy, heading, geo, stacked=False)  # x and y apart: contiguous gathers
-                rep = obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)
+                rep = 0.0
+                for px, py, ph in (*earlier, (hx, hy, heading)):
+                    cx, cy = link_centres(px, py, ph, geo, stacked=False)  # x and y apart: contiguous gathers
+                    rep = rep + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)
             if rep is not None:
                 out = out + rep
                 self.last_parts["obstacles"] = rep

@@ -20,6 +20,7 @@ torch.Size([4])
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -28,7 +29,7 @@ from typing import Any
 import torch
 from torch.distributions import Normal
 
-from models.kinematics import centroid_offset, predict_links, travel_heading
+from models.kinematics import centroid_offset, predict_links, swept, travel_heading
 from models.parameters import ParameterSet, param
 
 __all__ = [
@@ -177,7 +178,8 @@ class HeadInput(ParameterSet):
     """The baselines' input density on the head joint's shape (BF, PFC: Section 4.3.1): the body
     predicted with every joint taking the head's shape, its head attracted to the target (3.13);
     with ``avoid_obstacles`` (PFC) also the (3.14) repulsion of the head link from the obstacles
-    within ``radius`` of it. ``objects`` are the step's surroundings, the state ``[N, 1, 2]``."""
+    within ``radius`` of it, at each of the geometry's sweep instants (:func:`models.kinematics.swept`).
+    ``objects`` are the step's surroundings, the state ``[N, 1, 2]``."""
 
     sigma_a: float = param(SnakeInput().sigma_a, "m", "target attraction length (3.13)", low=0.0)
     sigma_r: float = param(SnakeInput().sigma_r, "m", "obstacle repulsion length (3.14)", low=0.0)
@@ -202,11 +204,16 @@ class HeadInput(ParameterSet):
                            offset=centroid_offset(objects.link_xy))
         out = target_attraction(xy, objects.target, self.sigma_a)
         if self.avoid_obstacles and objects.obstacles.numel():
-            if self.near == "predicted":  # the obstacles near any particle's predicted head
-                mask = near_predicted_obstacles(xy[:, :1], objects.obstacles, objects.radii, self.radius + self.near_margin)
+            heads = [xy[:, :1]]  # the head at the horizon's end, and at the sweep's earlier instants (kinematics.swept)
+            heads += [predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, g,
+                                    offset=centroid_offset(objects.link_xy))[:, :1] for g in swept(self.geometry)[:-1]]
+            if self.near == "predicted":  # the obstacles near any particle's predicted head, at any instant
+                mask = functools.reduce(torch.logical_or, [near_predicted_obstacles(h, objects.obstacles, objects.radii,
+                                                                                    self.radius + self.near_margin) for h in heads])
             else:
                 mask = near_obstacles(objects.link_xy[:1], objects.obstacles, objects.radii, self.radius)
-            out = out + obstacle_repulsion(xy[:, :1], objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r)
+            for h in heads:
+                out = out + obstacle_repulsion(h, objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r)
         return out
 
 

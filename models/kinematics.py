@@ -15,6 +15,8 @@ shape parameters, which mix spaces; we evaluate them on predicted link positions
 - the body is then laid out from the head by chaining rigid links of length ``link_length``
   with the predicted joint angles (joint ``i`` turns link ``i`` relative to link ``i-1``),
   rotated so that the links' mean heading is the predicted direction of travel;
+- ``sweep`` instants, evenly spaced over the horizon, at which the obstacle factors score the
+  predicted body (:func:`swept`; 1, the default, is the horizon's end only);
 - ``anchor`` says which point of the body moves as above: the head (``"head"``, the default),
   or the body's centroid (``"centroid"``): the centroid advances along the direction of travel
   and the predicted layout, head included, is placed around it, so the head swings with the
@@ -36,13 +38,13 @@ A in [0.2, 0.6] (0.61-0.68 m/s); the controllers take either (their ``gains`` se
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import torch
 
 __all__ = ["SnakeGeometry", "predict_links", "predicted_pose", "link_centres", "layout_matrix", "predict_head", "predict_link_local",
-           "travel_heading", "forward_speed", "ANCHORS", "centroid_offset", "layout_centroid"]
+           "travel_heading", "forward_speed", "swept", "ANCHORS", "centroid_offset", "layout_centroid"]
 
 #: which point of the body the kinematic model moves along the direction of travel
 ANCHORS = ("head", "centroid")
@@ -59,14 +61,31 @@ class SnakeGeometry:
     turn_gain: float = 3.7  # rad/s per rad of mean offset
     horizon: float = 0.5  # s
     anchor: str = "head"  # "head" or "centroid": the point that advances along the direction of travel
+    sweep: int = 1  # instants, evenly spaced over the horizon, at which the obstacle factors score the body (1: its end)
 
     def __post_init__(self) -> None:
         if self.anchor not in ANCHORS:
             raise ValueError(f"SnakeGeometry anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
+        if isinstance(self.sweep, bool) or not isinstance(self.sweep, int) or self.sweep < 1:
+            raise ValueError(f"SnakeGeometry sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
 
     @property
     def phase_lag(self) -> float:
         return -2 * math.pi / self.n_joints if self.beta is None else self.beta
+
+
+def swept(geo: SnakeGeometry) -> list[SnakeGeometry]:
+    """The geometries of the sweep's instants: horizons ``h k / S`` for ``k = 1..S`` (``S =
+    geo.sweep``), the last ``geo`` itself. The obstacle factors (3.14) score the body at each and
+    multiply (the body must clear an obstacle all along the horizon, not only at its end: with
+    ``S = 1``, the thesis's single prediction, a body predicted past a peg is not repelled by it,
+    and a wider wave, whose links sweep a wider band, costs nothing).
+
+    >>> [g.horizon for g in swept(SnakeGeometry(3, horizon=1.0, sweep=4))]
+    [0.25, 0.5, 0.75, 1.0]
+    """
+    S = geo.sweep
+    return [replace(geo, horizon=geo.horizon * k / S) for k in range(1, S)] + [geo]
 
 
 def forward_speed(amplitude: torch.Tensor, geo: SnakeGeometry) -> torch.Tensor:

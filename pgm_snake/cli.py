@@ -151,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", choices=["nominal", "measured"], default=None,
                    help="filters: the kinematic model's speed and turn gains, nominal (default) or measured on the "
                         "simulation (docs/results/gait-calibration.md)")
+    p.add_argument("--sweep", type=int, default=None, metavar="S",
+                   help="filters: score the obstacles on the body predicted at S instants over the horizon "
+                        "(docs/results/sweep-closed-loop.md; 1 with --fused)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="cenbc, decbc, disbc: learned densities, 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
@@ -207,6 +210,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", choices=["nominal", "measured"], default=None,
                    help="the filters' kinematic model: nominal speed and turn gains (default) or those measured on the "
                         "simulation (docs/results/gait-calibration.md, speed-model-closed-loop.md)")
+    p.add_argument("--sweep", type=int, default=None, metavar="S",
+                   help="the filters score the obstacles on the body predicted at S instants over the horizon "
+                        "(docs/results/sweep-closed-loop.md; 1 with --fused)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) "
@@ -524,7 +530,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
     settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor),
-                                       ("gains", args.gains)) if v is not None})
+                                       ("gains", args.gains), ("sweep", args.sweep)) if v is not None})
     if args.densities is not None:
         settings["densities"] = args.densities
     if args.policy is not None or args.controller == "policy":
@@ -652,7 +658,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"reflect": args.reflect} if args.reflect is not None else {}),
                                     **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {}),
                                     **({"anchor": args.anchor} if args.anchor else {}),
-                                    **({"gains": args.gains} if args.gains else {})} or None,
+                                    **({"gains": args.gains} if args.gains else {}),
+                                    **({"sweep": args.sweep} if args.sweep is not None else {})} or None,
                           policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)

@@ -107,15 +107,16 @@ class ShapeCompliantController(GaitController):
 
 class HeadFilterController(GaitController):
     """BF (``avoid_obstacles=False``) or PFC (``True``): a particle filter over the head joint's
-    shape ``[N, 1, 2]``, the other joints following it. ``near``, ``reflect`` and ``anchor``
-    default to the Bayesian controllers' interaction settings (``INTERACTION_DEFAULTS``);
+    shape ``[N, 1, 2]``, the other joints following it. ``near``, ``reflect``, ``anchor`` and
+    ``sweep`` default to the Bayesian controllers' interaction settings (``INTERACTION_DEFAULTS``);
     ``gains`` picks the kinematic model's speed and turn gains (``bayesian.GAINS``)."""
 
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
                  dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma, params: dict[str, Any] | None = None,
                  gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0,
                  near: str = INTERACTION_DEFAULTS["near"], reflect: bool = INTERACTION_DEFAULTS["reflect"],
-                 anchor: str = INTERACTION_DEFAULTS["anchor"], gains: str = "nominal"):
+                 anchor: str = INTERACTION_DEFAULTS["anchor"], gains: str = "nominal",
+                 sweep: int = INTERACTION_DEFAULTS["sweep"]):
         super().__init__(gait)
         try:
             positive_int("particles", particles)
@@ -133,6 +134,9 @@ class HeadFilterController(GaitController):
         if gains not in GAINS:
             raise ControllerError(f"{name}: gains must be one of {', '.join(GAINS)}, got {gains!r}")
         self.gains = gains
+        if isinstance(sweep, bool) or not isinstance(sweep, int) or sweep < 1:
+            raise ControllerError(f"{name}: sweep must be a whole number of instants, at least 1, got {sweep!r}")
+        self.sweep = sweep
         try:
             self.user_params = check_density_params(params)
         except ValueError as err:
@@ -141,7 +145,7 @@ class HeadFilterController(GaitController):
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
-        self.geometry = geometry_for(robot, self.gait, self.horizon, self.anchor, self.gains)
+        self.geometry = geometry_for(robot, self.gait, self.horizon, self.anchor, self.gains, self.sweep)
         self.params = {**scaled_params(self.geometry), **self.user_params}
         model = head_filter_model(self.avoid, gait_dynamics(self.dynamics_sigma, self.gait, self.reflect))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,

@@ -54,10 +54,11 @@ class BayesianSettings:
     """The filter's size and densities; ``params`` overrides the density parameters of
     :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...).
 
-    ``near``, ``reflect`` and ``anchor`` left as None take the controller's defaults: the
+    ``near``, ``reflect``, ``anchor`` and ``sweep`` left as None take the controller's defaults: the
     interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the near set from the predicted
     links, the particles kept in the gait's range, the kinematic model anchored at the body's
-    centroid; chosen on the training scene ``train-pegs``), except where the step has no form for
+    centroid, the obstacles scored at ``sweep`` instants over the horizon; chosen on the
+    training scene ``train-pegs``), except where the step has no form for
     them, the fused steps and the coach's modulated dynamics, which take :data:`PLAIN_SETTINGS`."""
 
     particles: int = 300
@@ -74,11 +75,12 @@ class BayesianSettings:
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
+    sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
-        """These settings with ``near``, ``reflect`` and ``anchor`` that are None taken from ``defaults``."""
+        """These settings with ``near``, ``reflect``, ``anchor`` and ``sweep`` that are None taken from ``defaults``."""
         return dataclasses.replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
     def __post_init__(self) -> None:
@@ -99,6 +101,8 @@ class BayesianSettings:
             raise ControllerError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
         if self.gains not in GAINS:
             raise ControllerError(f"gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
+        if self.sweep is not None and (isinstance(self.sweep, bool) or not isinstance(self.sweep, int) or self.sweep < 1):
+            raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.densities is not None and not isinstance(self.densities, str):
@@ -108,10 +112,10 @@ class BayesianSettings:
 #: the controllers' interaction settings (issue 12): chosen on the training scene train-pegs, where
 #: against PLAIN_SETTINGS they raised or kept every controller's success and lowered its collisions
 #: (docs/results/interaction-defaults.md)
-INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid"}
+INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1}
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection and anchor (the
 #: fused steps; the coach's modulated dynamics, with which the coach RL experiments were measured)
-PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head"}
+PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1}
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -138,14 +142,16 @@ def robot_preset_name(robot: Robot) -> str | None:
     return getattr(robot, "preset_name", None) or getattr(getattr(robot, "robot", None), "name", None)
 
 
-def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str = "head", gains: str = "nominal") -> SnakeGeometry:
+def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str = "head", gains: str = "nominal",
+                 sweep: int = 1) -> SnakeGeometry:
     """The kinematic model for ``robot``: its link length (``robot.link_length`` or, for the
     simulation, ``robot.robot.link_length``), the gait's frequency and phase lag, and the speed
     and turn gains (:data:`GAINS`): ``"nominal"``, the ACM-R5's nominal forward speed per radian
     of amplitude scaled by the link length (turn rate per radian of offset kept), or
     ``"measured"``, the gains measured for the robot's preset
     (:data:`pgm_snake.gait_calibration.MEASURED_GAINS`; a robot of another preset is refused).
-    ``anchor``: the point the model moves (:class:`models.kinematics.SnakeGeometry`)."""
+    ``anchor``: the point the model moves, ``sweep``: the instants at which the obstacle factors
+    score the body (:class:`models.kinematics.SnakeGeometry`)."""
     if gains not in GAINS:
         raise ControllerError(f"gains must be one of {', '.join(GAINS)}, got {gains!r}")
     link = getattr(robot, "link_length", None) or getattr(getattr(robot, "robot", None), "link_length", None)
@@ -160,7 +166,7 @@ def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str =
     else:
         chosen = {"speed_gain": base.speed_gain * link / base.link_length, "speed_offset": 0.0, "turn_gain": base.turn_gain}
     return SnakeGeometry(n_joints=robot.n_joints, link_length=link, omega=gait.omega, beta=gait.beta, horizon=horizon,
-                         anchor=anchor, **chosen)
+                         anchor=anchor, sweep=sweep, **chosen)
 
 
 def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool) -> RandomWalk | ReflectedRandomWalk:
@@ -196,9 +202,9 @@ class BayesianController(GaitController):
         self.backend = BAYESIAN[name]
         settings = settings or BayesianSettings()
         if settings.fused is not False:
-            if settings.reflect or settings.anchor == "centroid":
-                raise ControllerError(f"{name}: the fused step has no reflected walk and no centroid anchor; give reflect=False "
-                                      f"and anchor='head' (or leave them to default) with fused")
+            if settings.reflect or settings.anchor == "centroid" or settings.sweep not in (None, 1):
+                raise ControllerError(f"{name}: the fused step has no reflected walk, no centroid anchor and no sweep; give "
+                                      f"reflect=False, anchor='head' and sweep=1 (or leave them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
         self.settings = settings.resolved(INTERACTION_DEFAULTS)
         if self.settings.fused is not False and self.backend == "distributed":
@@ -274,7 +280,7 @@ class BayesianController(GaitController):
             if self._geometry.n_joints != robot.n_joints:
                 raise ControllerError(f"geometry has {self._geometry.n_joints} joints, the robot {robot.n_joints}")
             return self._geometry
-        return geometry_for(robot, self.gait, self.settings.horizon, self.settings.anchor, self.settings.gains)
+        return geometry_for(robot, self.gait, self.settings.horizon, self.settings.anchor, self.settings.gains, self.settings.sweep)
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)

@@ -117,3 +117,26 @@ def test_the_jaw_i_hardware_names_its_preset():
     from robots.jaw_i.robot import JawI
 
     assert JawI.preset_name in MEASURED_GAINS
+
+
+def test_the_controllers_take_the_sweep_setting():
+    """``sweep`` reaches the kinematic model of PFC and the Bayesian controllers; a bad one, or one
+    with the fused step (which scores the horizon's end only), is refused by name."""
+    from pgm_snake.controllers import ControllerError, make_controller
+    from robots.sim import SnakeSim
+
+    for name in ("pfc", "cenbc", "decbc", "disbc"):
+        c = make_controller(name, particles=16, sweep=3)
+        sim = SnakeSim("acm-r5", "peg-array", seed=0)
+        try:
+            c.reset(sim, sim.reset(seed=0))
+            geo = c.geometry if name == "pfc" else c.filter_geometry
+            assert geo.sweep == 3, name
+        finally:
+            c.close()
+            sim.close()
+        for bad in (0, 2.5, True):
+            with pytest.raises(ControllerError, match="sweep must be a whole number"):
+                make_controller(name, particles=16, sweep=bad)
+    with pytest.raises(ControllerError, match="no sweep"):
+        make_controller("cenbc", particles=16, fused=True, sweep=2)
