@@ -232,14 +232,18 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
 
 def run_defaults() -> dict[str, Any]:
     """What a spec leaves to the toolkit's defaults: the density parameters, the controllers'
-    interaction settings and the kinematic model's measured gains. A stored run counts only
-    while these are unchanged."""
+    interaction settings, the kinematic model's measured gains, and the physics engine's version
+    (the closed loop is chaotic: another MuJoCo gives other figures per seed). A stored run counts
+    only while these are unchanged."""
+    import mujoco
+
     from models.kinematics import SnakeGeometry
     from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, PLAIN_SETTINGS
     from pgm_snake.gait_calibration import MEASURED_GAINS
 
     return json.loads(json.dumps({"params": DEFAULT_PARAMS, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
-                                  "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1))}))
+                                  "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
+                                  "mujoco": mujoco.__version__}))
 
 
 def _stored_path(store: Path, spec: RunSpec) -> Path:

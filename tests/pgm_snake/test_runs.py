@@ -175,6 +175,17 @@ def test_an_interrupted_batch_keeps_its_finished_runs_and_resumes(tmp_path, monk
     ran.clear()
     run_many(specs[:1], progress=False, store=tmp_path / "runs")
     assert ran == [specs[0].seed]
+    # nor under another MuJoCo (another physics: other figures per seed)
+    import mujoco
+
+    monkeypatch.setitem(bayesian.INTERACTION_DEFAULTS, "anchor", "centroid")  # back to the defaults it was stored under
+    ran.clear()
+    run_many(specs[:1], progress=False, store=tmp_path / "runs")
+    assert ran == []
+    monkeypatch.setattr(mujoco, "__version__", "0.0-other")
+    ran.clear()
+    run_many(specs[:1], progress=False, store=tmp_path / "runs")
+    assert ran == [specs[0].seed]
 
 
 def test_compare_resumes_from_the_runs_it_kept(tmp_path, capsys):
