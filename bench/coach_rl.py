@@ -2,7 +2,16 @@
 MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.experiment`'s
 (``pgm-snake reproduce table-6.1`` runs the same).
 
-    python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--out docs/results]
+    python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--update stable]
+        [--out docs/results]
+
+``--update stable`` trains every method with the lower-variance A2C update of
+:data:`pgm_snake.rl.experiment.UPDATES` (16 steps per update, GAE lambda 0.95, normalised
+advantages), written to ``coach-rl-convergence[-kK]-stable.md``. Protocol of that comparison,
+fixed before it ran: 10 training seeds of MFRL and CCRL (k = 1) with each update, under the
+same convergence criterion and budget as Table 6.1; the question is whether the lower-variance
+update makes the checks steadier (more seeds converged) and whether CCRL then converges in
+fewer episodes than MFRL. Both updates run in one session, on one machine.
 
 ``--observe-coach`` gives CCRL's agent the coach's presence in its state
 (:class:`pgm_snake.rl.coach.CoachWrapper`), written to ``coach-rl-convergence[-kK]-observed.md``.
@@ -16,7 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pgm_snake.rl.experiment import convergence_experiment  # noqa: E402
+from pgm_snake.rl.experiment import UPDATES, convergence_experiment  # noqa: E402
 
 
 def main() -> int:
@@ -28,9 +37,11 @@ def main() -> int:
     ap.add_argument("--runs", default="runs/coach-rl")
     ap.add_argument("--methods", default="mfrl,ccrl", help="comma-separated (MFRL and DLDC do not depend on k)")
     ap.add_argument("--observe-coach", action="store_true", help="CCRL's agent state says whether the episode is coached")
+    ap.add_argument("--update", choices=sorted(UPDATES), default="sb3",
+                    help="the agent's update: SB3's A2C defaults (the protocol's) or the lower-variance 'stable' one")
     a = ap.parse_args()
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
-                                   observe_coach=a.observe_coach)
+                                   observe_coach=a.observe_coach, update=a.update)
     print(paths[0].read_text())
     return 0
 

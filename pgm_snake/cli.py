@@ -239,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--observe-coach", action="store_true",
                    help="CCRL, DCRL: the agent's state says whether the episode is coached (docs/results/coach-rl-convergence-observed.md)")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
+    p.add_argument("--update", choices=["sb3", "stable"], default="sb3",
+                   help="the A2C update: SB3's defaults (5 steps, no GAE; default) or 'stable' (16 steps, GAE lambda 0.95, "
+                        "normalised advantages)")
     p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
     p.add_argument("--joints", type=_positive(int), default=None, help="the robot's joints (default: the preset's; e.g. 5-12 for Fig. 7.7)")
     p.add_argument("--keep-going", action="store_true", help="train the whole budget, not only until convergence")
@@ -748,6 +751,7 @@ def _cmd_fit_density(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from pgm_snake.rl import TrainConfig, train
+    from pgm_snake.rl.training import UPDATES
 
     if args.method not in ("ccrl", "dcrl") and args.schedule is not None:
         raise ValueError(f"--schedule is CCRL's and DCRL's: {args.method.upper()} never coaches")
@@ -755,7 +759,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          modulation=args.modulation, schedule=args.schedule, credit=args.credit, observe_coach=args.observe_coach,
                          particles=args.particles,
                          hidden=args.hidden, joints=args.joints,
-                         max_steps=args.max_steps, stop_at_convergence=not args.keep_going)
+                         max_steps=args.max_steps, stop_at_convergence=not args.keep_going, **UPDATES[args.update])
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}"))
     result = train(config, out, progress=not args.no_progress, resume=not args.fresh)
     conv = f"converged at episode {result.converged_at}" if result.converged_at is not None else "not converged"

@@ -44,7 +44,7 @@ from pgm_snake.files import write_bytes_atomic, write_text_atomic
 from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
 from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interruptible, open_run_folder
 
-__all__ = ["METHODS", "TrainConfig", "TrainResult", "train", "evaluate_policy"]
+__all__ = ["METHODS", "UPDATES", "TrainConfig", "TrainResult", "train", "evaluate_policy"]
 
 #: method -> the coach schedule it trains with
 METHODS = {"ccrl": "alternate", "mfrl": "never", "dcrl": "alternate", "dldc": "never"}
@@ -56,6 +56,11 @@ PER_LINK = ("dcrl", "dldc")
 EVAL_SEED_BASE = 100_000
 #: what a coached step credits as the action taken (TrainConfig.credit)
 CREDITS = ("agent", "realised")
+
+#: named A2C update settings (TrainConfig fields): "sb3" is SB3's A2C defaults (the protocol's
+#: update); "stable" a lower-variance one: 16 steps per update, GAE lambda 0.95, advantages
+#: normalised per update
+UPDATES: dict[str, dict[str, Any]] = {"sb3": {}, "stable": {"n_steps": 16, "gae_lambda": 0.95, "normalize_advantage": True}}
 
 
 @dataclass(frozen=True)
@@ -75,6 +80,10 @@ class TrainConfig:
     hidden: int = 64
     learning_rate: float = 7e-4
     n_steps: int = 5
+    #: A2C's advantage: GAE's lambda (1.0, SB3's A2C default: the n-step return) and whether each
+    #: update's advantages are normalised (False, SB3's A2C default)
+    gae_lambda: float = 1.0
+    normalize_advantage: bool = False
     gamma: float = 0.99
     entropy: float = 0.01
     max_steps: int = 150
@@ -113,6 +122,10 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a finite number {'>=' if name in ('modulation', 'entropy') else '>'} {low}, got {v!r}")
         if not (0.0 < self.gamma <= 1.0):
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        if isinstance(self.gae_lambda, bool) or not (isinstance(self.gae_lambda, (int, float)) and 0.0 <= self.gae_lambda <= 1.0):
+            raise ValueError(f"gae_lambda must be a number in [0, 1], got {self.gae_lambda!r}")
+        if not isinstance(self.normalize_advantage, bool):
+            raise ValueError(f"normalize_advantage must be True or False, got {self.normalize_advantage!r}")
         if self.joints is not None:
             from robots.errors import PresetError
             from robots.sim.presets import make_robot
@@ -160,7 +173,7 @@ def _agent(config: TrainConfig, env):
 
     h = config.hidden
     return A2C("MlpPolicy", env, learning_rate=config.learning_rate, n_steps=config.n_steps, gamma=config.gamma,
-               ent_coef=config.entropy, seed=config.seed, device="cpu", verbose=0,
+               gae_lambda=config.gae_lambda, normalize_advantage=config.normalize_advantage, ent_coef=config.entropy, seed=config.seed, device="cpu", verbose=0,
                policy_kwargs=dict(net_arch=dict(pi=[h, h], vf=[h]), activation_fn=torch.nn.ReLU))
 
 

@@ -134,6 +134,26 @@ def test_bad_training_configs_are_refused_by_name():
         TrainConfig(eval_seeds=3, eval_needed=5)
     with pytest.raises(ValueError, match="modulation"):
         TrainConfig(modulation=float("nan"))
+    for bad in (1.5, -0.1, True, "0.9"):
+        with pytest.raises(ValueError, match="gae_lambda"):
+            TrainConfig(gae_lambda=bad)
+    with pytest.raises(ValueError, match="normalize_advantage"):
+        TrainConfig(normalize_advantage=1)
+
+
+def test_the_agent_takes_the_update_settings_and_the_experiment_names_them():
+    """TrainConfig's update settings reach SB3's A2C, and UPDATES' "stable" is what the
+    convergence experiment's ``update="stable"`` trains with (an unknown one is refused)."""
+    from pgm_snake.rl.experiment import UPDATES, convergence_experiment
+    from pgm_snake.rl.training import _agent
+
+    config = TrainConfig(method="mfrl", **UPDATES["stable"])
+    model = _agent(config, make_nav_env("jaw-i", "train-2", max_steps=3))
+    assert (model.n_steps, model.gae_lambda, model.normalize_advantage) == (16, 0.95, True)
+    plain = _agent(TrainConfig(method="mfrl"), make_nav_env("jaw-i", "train-2", max_steps=3))
+    assert (plain.n_steps, plain.gae_lambda, plain.normalize_advantage) == (5, 1.0, False)  # SB3's A2C defaults
+    with pytest.raises(ValueError, match="update must be one of"):
+        convergence_experiment(("mfrl",), seeds=1, update="ppo")
 
 
 def test_the_train_command(tmp_path, capsys):
@@ -144,6 +164,12 @@ def test_the_train_command(tmp_path, capsys):
                  "--out", str(out), "--no-progress"])
     assert code == 0 and (out / "policy.zip").is_file()
     assert "mfrl on train-2, seed 0: 2 episodes, not converged" in capsys.readouterr().out
+    stable = tmp_path / "stable"
+    assert main(["train", "--method", "mfrl", "--robot", "jaw-i", "--scene", "train-2", "--episodes", "1", "--max-steps", "10",
+                 "--update", "stable", "--out", str(stable), "--no-progress"]) == 0
+    saved = json.loads((stable / "config.json").read_text())
+    assert (saved["n_steps"], saved["gae_lambda"], saved["normalize_advantage"]) == (16, 0.95, True)
+    capsys.readouterr()
     assert main(["train", "--method", "mfrl", "--schedule", "always", "--out", str(tmp_path / "x")]) == 2
     assert "MFRL never coaches" in capsys.readouterr().err
     assert main(["train", "--method", "mfrl", "--observe-coach", "--out", str(tmp_path / "y")]) == 2
