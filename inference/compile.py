@@ -425,6 +425,7 @@ def compile_filter(
     message_samples: int = 128,
     near: str | None = None,
     stimulus_link: str | None = None,
+    propagation_ratio: str | None = None,
     action_shape: tuple[int, ...] | None = None,
 ) -> CompiledFilter:
     """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
@@ -452,7 +453,8 @@ def compile_filter(
     ``.factors`` says which. ``near`` (``"current"`` or ``"predicted"``) sets where the snake
     input densities look for the obstacles near a link (their ``near`` field; Section 3.2.1).
     ``stimulus_link`` (``"first"`` or ``"nearest"``) sets which link of an interaction group the
-    decoupled MNSF's object-link stimulus acts on (the snake input density's field).
+    decoupled MNSF's object-link stimulus acts on (the snake input density's field);
+    ``propagation_ratio`` (``"density"`` or ``"kernel"``) the form of its propagation ratio (4.15).
 
     A model with an *action* (a variable with role ``"action"`` and an edge ``a[t] -> x[t+1]``,
     the coach models of chapters 6-7) compiles to a filter whose step takes it:
@@ -534,7 +536,8 @@ def compile_filter(
         fs = dataclasses.replace(fs, observation=_replace_density(fs.observation, obs))
     fs = _apply_params(model, fs, params)
     # the snake input densities' settings given here: where they look for obstacles, the MNSF's stimulus link
-    for field_name, value, owners in (("near", near, _GEOMETRIC), ("stimulus_link", stimulus_link, SnakeInput)):
+    for field_name, value, owners in (("near", near, _GEOMETRIC), ("stimulus_link", stimulus_link, SnakeInput),
+                                          ("propagation_ratio", propagation_ratio, SnakeInput)):
         if value is None:
             continue
         try:
@@ -642,7 +645,8 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
         elif isinstance(f.density, SnakeInput):
             p = f.density
             mnsf = (MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach, stimulus=p.stimulus,
-                         stimulus_link=p.stimulus_link, constraint=p.constraint, propagation=p.propagation)
+                         stimulus_link=p.stimulus_link, constraint=p.constraint, propagation=p.propagation,
+                         propagation_ratio=p.propagation_ratio)
                     if backend == "decoupled" else None)
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
                                                                     near=p.near, near_margin=p.near_margin, stimulus=p.stimulus)))

@@ -23,7 +23,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
-from models.densities import link_constraint, object_link_stimulus, relative_posture, stimulus_log_factor, stimulus_propagation
+from models.densities import link_constraint, object_link_stimulus, propagation_kernel_ratio, relative_posture, stimulus_log_factor, stimulus_propagation
 from models.kinematics import SnakeGeometry
 
 __all__ = ["InteractionGroup", "group_interactions", "MNSF"]
@@ -75,13 +75,15 @@ class MNSF:
     thesis's ``v^0``), ``"nearest"`` on each particle's link of ``L(k)`` nearest the object (Fig.
     4.5; the head link counts, and the propagation ratio is unchanged). ``constraint`` and
     ``propagation`` (learned densities of ``v^{l+1}`` given ``v^l``) replace the ratio's analytic
-    link constraint and stimulus propagation.
+    link constraint and stimulus propagation. ``propagation_ratio="kernel"`` takes the analytic
+    ratio's exponents only (:func:`models.densities.propagation_kernel_ratio`: it cannot reward
+    nearness), ``"density"`` the two normalised Gaussians.
     """
 
     def __init__(self, geometry: SnakeGeometry, radius: float, sigma_c: float, sigma_r: float, alpha_r: float, reach: float,
-                 stimulus=None, stimulus_link: str = "first", constraint=None, propagation=None):
+                 stimulus=None, stimulus_link: str = "first", constraint=None, propagation=None, propagation_ratio: str = "density"):
         self.geometry, self.radius, self.stimulus, self.stimulus_link = geometry, radius, stimulus, stimulus_link
-        self.constraint, self.propagation = constraint, propagation
+        self.constraint, self.propagation, self.propagation_ratio = constraint, propagation, propagation_ratio
         self.sigma_c, self.sigma_r, self.alpha_r, self.reach = sigma_c, sigma_r, alpha_r, reach
         self.last_groups: list[InteractionGroup] = []
         self._plan_for: torch.Tensor | None = None
@@ -170,10 +172,13 @@ class MNSF:
             v = x_new - x_old
             va, vb = v[:, pair_a, :], v[:, pair_b, :]  # [N, P, D]
             gap = torch.linalg.vector_norm(xy[:, pair_b, :] - centres[pair_obj], dim=-1) - radii[pair_obj]
-            num = (stimulus_propagation(vb, va, gap, self.sigma_c, self.reach) if self.propagation is None
-                   else self.propagation.log_prob(vb, va))
-            den = link_constraint(vb, va, self.sigma_c) if self.constraint is None else self.constraint.log_prob(vb, va)
-            ratio = num - den
+            if self.propagation_ratio == "kernel":
+                ratio = propagation_kernel_ratio(vb, va, gap, self.sigma_c, self.reach)
+            else:
+                num = (stimulus_propagation(vb, va, gap, self.sigma_c, self.reach) if self.propagation is None
+                       else self.propagation.log_prob(vb, va))
+                den = link_constraint(vb, va, self.sigma_c) if self.constraint is None else self.constraint.log_prob(vb, va)
+                ratio = num - den
             term = term.index_add(1, pair_obj, ratio)
         masked = torch.where(member[None, :, :], term[:, None, :], torch.full_like(term[:, None, :], float("-inf")))
         return torch.logsumexp(masked, dim=-1).sum(-1)  # product over groups of sums over their objects

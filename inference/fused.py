@@ -96,6 +96,8 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
             return None, "the fused step evaluates the analytic (3.14) kernel only, not a learned object-link stimulus"
         if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.stimulus_link != "first":
             return None, "the native MNSF evaluates the object-link stimulus on each group's first link only"
+        if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.propagation_ratio != "density":
+            return None, "the native MNSF evaluates the propagation ratio (4.15) as two normalised Gaussians only (propagation_ratio 'density')"
         if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and (t.fn.mnsf.constraint or t.fn.mnsf.propagation):
             return None, "the native MNSF evaluates the analytic link constraint and propagation only, not learned ones"
         if isinstance(t.fn, InputInfluence) and "input" not in parts and t.sign == 1.0:

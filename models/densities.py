@@ -48,8 +48,11 @@ __all__ = [
     "near_predicted_obstacles",
     "NEAR_MODES",
     "STIMULUS_LINKS",
+    "PROPAGATION_RATIOS",
     "link_constraint",
     "stimulus_propagation",
+    "propagation_scale",
+    "propagation_kernel_ratio",
     "object_link_stimulus",
     "relative_posture",
     "stimulus_log_factor",
@@ -77,6 +80,11 @@ NEAR_MODES = ("current", "predicted")
 #: which link of an interaction group L(k) the MNSF's object-link stimulus (4.15) acts on: the
 #: head-most one (the thesis's v^0), or, per particle, the one nearest the object (Fig. 4.5)
 STIMULUS_LINKS = ("first", "nearest")
+#: the MNSF's propagation ratio p(v^{l+1} | v^l, o) / p(v^{l+1} | v^l) (4.15), SnakeInput.propagation_ratio:
+#: "density", the two normalised Gaussians (whose narrower one rewards nearness at small
+#: increments), or "kernel", their exponents only, the propagation's variance capped at the
+#: constraint's (:func:`propagation_kernel_ratio`: at most 1, and never larger nearer the object)
+PROPAGATION_RATIOS = ("density", "kernel")
 
 
 def check_near(owner: str, near: object) -> None:
@@ -119,6 +127,7 @@ class SnakeInput(ParameterSet):
     stimulus_link: str = field(default="first", metadata={"numeric": False})
     constraint: Any = field(default=None, metadata={"numeric": False})
     propagation: Any = field(default=None, metadata={"numeric": False})
+    propagation_ratio: str = field(default="density", metadata={"numeric": False})
     label = "(3.12)-(3.14)"
 
     def __post_init__(self) -> None:
@@ -132,6 +141,12 @@ class SnakeInput(ParameterSet):
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ValueError(f"SnakeInput parameter stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, "
                              f"got {self.stimulus_link!r}")
+        if self.propagation_ratio not in PROPAGATION_RATIOS:
+            raise ValueError(f"SnakeInput parameter propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, "
+                             f"got {self.propagation_ratio!r}")
+        if self.propagation_ratio == "kernel" and (self.constraint is not None or self.propagation is not None):
+            raise ValueError("SnakeInput's propagation_ratio 'kernel' is the analytic (4.15) pair's; learned link-constraint "
+                             "and stimulus-propagation densities give their own ratio")
         if self.stimulus is not None and not callable(getattr(self.stimulus, "log_free", None)):
             raise ValueError(f"SnakeInput's stimulus must be a learned object-link stimulus (models.learned.LearnedStimulus), "
                              f"got {type(self.stimulus).__name__}")
@@ -572,8 +587,33 @@ def stimulus_propagation(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.
     """(4.15) "stimulus-propagation" ``p(v^{l+1} | v^l, o^k)``: near the object the coupling tightens,
     ``v^{l+1} ~ N(v^l, sigma_c^2 (1 + gap / reach) / 2)`` with ``gap`` the next link's distance to the
     object's edge (m): the stimulus propagates along the body where the object presses."""
-    scale = sigma_c * torch.sqrt(0.5 * (1.0 + torch.clamp(gap_next, min=0.0) / reach))
-    return normal_log_prob(v_next, v, scale.unsqueeze(-1)).sum(-1)
+    return normal_log_prob(v_next, v, propagation_scale(gap_next, sigma_c, reach).unsqueeze(-1)).sum(-1)
+
+
+def propagation_scale(gap_next: torch.Tensor, sigma_c: float, reach: float) -> torch.Tensor:
+    """The std of (4.15)'s stimulus propagation at the next link's gap to the object (m):
+    ``sigma_c sqrt((1 + gap / reach) / 2)``, the gap clamped at 0; ``sigma_c / sqrt(2)`` at
+    contact, ``sigma_c`` at ``gap = reach``."""
+    return sigma_c * torch.sqrt(0.5 * (1.0 + torch.clamp(gap_next, min=0.0) / reach))
+
+
+def propagation_kernel_ratio(v_next: torch.Tensor, v: torch.Tensor, gap_next: torch.Tensor, sigma_c: float,
+                             reach: float) -> torch.Tensor:
+    """(4.15)'s propagation ratio ``p(v^{l+1} | v^l, o) / p(v^{l+1} | v^l)`` as a kernel ratio (the
+    ``"kernel"`` form, issue 12): the two Gaussians' exponents without their normalisers, the
+    propagation's std :func:`propagation_scale` at the gap clamped to ``reach`` (so never wider than
+    the constraint's ``sigma_c``). Its log, ``-|v^{l+1} - v^l|^2 (1/s^2 - 1/sigma_c^2) / 2``, is at
+    most 0, 0 for coherent increments or beyond ``reach``, and never larger nearer the object: near
+    an object the body is asked to move coherently, and nearness itself earns nothing.
+    Increments ``[N, D]``, gaps ``[N]`` -> ``[N]``.
+
+    >>> v = torch.tensor([[0.1, 0.0]]); w = torch.tensor([[0.0, 0.0]])
+    >>> [round(float(propagation_kernel_ratio(v, w, torch.tensor([g]), 0.1, 0.3)), 3) for g in (0.0, 0.15, 0.3, 1.0)]
+    [-0.5, -0.167, 0.0, 0.0]
+    """
+    s = propagation_scale(torch.clamp(gap_next, max=reach), sigma_c, reach)
+    d = v_next - v
+    return -0.5 * (d * d).sum(-1) * (1.0 / (s * s) - 1.0 / sigma_c**2)
 
 
 def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float | torch.Tensor, sigma_r: float,

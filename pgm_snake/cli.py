@@ -204,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stimulus-link", choices=["first", "nearest"], default=None,
                    help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
                         "link nearest the object (Fig. 4.5)")
+    p.add_argument("--propagation-ratio", choices=["density", "kernel"], default=None,
+                   help="DecBC: the MNSF's propagation ratio (4.15) as two normalised Gaussians (default) or their exponents "
+                        "only, which cannot reward nearness (docs/results/mnsf-propagation.md)")
     p.add_argument("--anchor", choices=["head", "centroid"], default=None,
                    help="BF, PFC, CenBC, DecBC: the kinematic model moves the head or the body's centroid (the default; "
                         "head with --fused) along the direction of travel (docs/results/anchor-closed-loop.md)")
@@ -660,6 +663,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                           settings={**({"near": args.near} if args.near else {}),
                                     **({"reflect": args.reflect} if args.reflect is not None else {}),
                                     **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {}),
+                                    **({"propagation_ratio": args.propagation_ratio} if args.propagation_ratio else {}),
                                     **({"anchor": args.anchor} if args.anchor else {}),
                                     **({"gains": args.gains} if args.gains else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {})} or None,

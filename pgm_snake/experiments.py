@@ -457,7 +457,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
             return {"policy": str(policy)} if policy is not None else {}
         bayesian = c in ("cenbc", "decbc", "disbc")
         learned = {"densities": str(densities)} if densities is not None and bayesian else {}
-        mine = {k: v for k, v in settings.items() if bayesian or k not in ("stimulus_link",)}  # BF and PFC have no MNSF
+        mine = {k: v for k, v in settings.items() if bayesian or k not in ("stimulus_link", "propagation_ratio")}  # BF and PFC have no MNSF
         return {**mine, **learned} if c in filters else {}
 
     for c in controllers:  # fail early on bad names and settings

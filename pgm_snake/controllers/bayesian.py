@@ -22,7 +22,7 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
-from models.densities import NEAR_MODES, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
+from models.densities import NEAR_MODES, PROPAGATION_RATIOS, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
 from models.kinematics import ANCHORS, SnakeGeometry
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
@@ -74,6 +74,7 @@ class BayesianSettings:
     near: str | None = None  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
+    propagation_ratio: str = "density"  # DecBC: the MNSF's propagation ratio (4.15), normalised Gaussians or the "kernel" form
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
@@ -105,6 +106,8 @@ class BayesianSettings:
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
+        if self.propagation_ratio not in PROPAGATION_RATIOS:
+            raise ControllerError(f"propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, got {self.propagation_ratio!r}")
         if self.densities is not None and not isinstance(self.densities, str):
             raise ControllerError(f"densities names a learned density set ('thesis', 'thesis-image' or a folder), got {self.densities!r}")
 
@@ -311,7 +314,8 @@ class BayesianController(GaitController):
         return compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
                               seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
-                              fused=s.fused, near=s.near, stimulus_link=s.stimulus_link)
+                              fused=s.fused, near=s.near, stimulus_link=s.stimulus_link,
+                              propagation_ratio=s.propagation_ratio)
 
     def _filter_step(self, q: torch.Tensor | None, objects: Any):
         """One filter update (a subclass adds what else the step takes, e.g. the coach's action)."""

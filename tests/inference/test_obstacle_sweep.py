@@ -67,7 +67,7 @@ def test_swept_instants_and_validation():
 # DecBC with the stimulus on each particle's nearest link of the group (Fig. 4.5). On a group's
 # first link (the default) the sweep brings the obstacle into the near set and its group, and the
 # analytic propagation ratio, which rewards nearness (docs/design.md), raises this particle's
-# weight instead (+1.7 nats here): the sweep does not mend that term.
+# weight instead (+1.7 nats here): the sweep does not mend that term (the next test).
 @pytest.mark.parametrize("name, extra", [("cenbc", {}), ("decbc", {"stimulus_link": "nearest"})])
 def test_an_obstacle_passed_half_way_lowers_the_weight_only_with_the_sweep(name, extra):
     backend = "sis" if name == "cenbc" else "decoupled"
@@ -82,6 +82,21 @@ def test_an_obstacle_passed_half_way_lowers_the_weight_only_with_the_sweep(name,
     if name == "cenbc":
         assert abs(gaps[1]) < 0.05, gaps  # the end of the horizon alone does not see it
     assert gaps[2] < gaps[1] - 0.5 and gaps[4] < gaps[1] - 0.5, gaps
+
+
+@pytest.mark.parametrize("ratio", ["density", "kernel"])
+def test_decbc_on_a_group_s_first_link_the_density_ratio_rewards_the_obstacle_and_the_kernel_ratio_does_not(ratio):
+    """The +1.7 nats of the comment above, and the kernel form of the propagation ratio
+    (``propagation_ratio="kernel"``) that cannot reward nearness: the particles' joints move
+    alike, so its coherence penalty is 0 and the group's first link is clear of the obstacle,
+    and the weight is unmoved (nothing here lowers it either: that needs the nearest link)."""
+    s = surroundings(obstacle_half_way())
+    f = inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, rounds=1,
+                          geometry=dataclasses.replace(GEO, sweep=2), dynamics=RandomWalk(1e-5), near="predicted",
+                          params={"sigma_r": 0.15}, propagation_ratio=ratio)
+    lw = step_weights(f, particles((L, 2)), s, (L, 2))
+    gap = float(lw[: N // 2].mean() - lw[N // 2:].mean())
+    assert gap > 1.0 if ratio == "density" else abs(gap) < 0.05, gap
 
 
 def test_pfc_an_obstacle_passed_half_way_by_the_head_lowers_its_weight_only_with_the_sweep():
@@ -123,6 +138,12 @@ def test_distributed_an_obstacle_on_a_link_s_path_lowers_that_link_s_particle_on
         drop = link_weights(sweep, half[None]) - link_weights(sweep, torch.zeros(0, 2))  # the obstacle's own effect
         gaps[sweep] = float(drop[: N // 2].mean() - drop[N // 2:].mean())
     assert gaps[2] < gaps[1] - 0.5, gaps
+
+
+def test_the_fused_steps_refuse_the_kernel_propagation_ratio():
+    with pytest.raises(ValueError, match="propagation_ratio 'density'"):
+        inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, geometry=GEO,
+                          dynamics=RandomWalk(1e-5), fused="native", propagation_ratio="kernel")
 
 
 def test_the_fused_steps_refuse_a_sweep():

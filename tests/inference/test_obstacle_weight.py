@@ -115,17 +115,18 @@ def test_pfc_an_obstacle_on_a_particle_s_predicted_head_lowers_its_weight(near):
         assert abs(float(hit - clear)) < 1e-6
 
 
-@pytest.mark.parametrize("backend", ["sis", "decoupled"])
-def test_with_the_centroid_anchor_an_obstacle_on_a_particle_s_predicted_links_lowers_its_weight(backend):
+@pytest.mark.parametrize("backend, extra", [("sis", {}), ("decoupled", {"stimulus_link": "nearest"}),
+                                            ("decoupled", {"propagation_ratio": "kernel"})])
+def test_with_the_centroid_anchor_an_obstacle_on_a_particle_s_predicted_links_lowers_its_weight(backend, extra):
     import dataclasses
 
     from models.kinematics import centroid_offset
 
     geo = dataclasses.replace(GEO, anchor="centroid")
     name = "cenbc" if backend == "sis" else "decbc"
-    # DecBC's stimulus on each particle's nearest link: on a group's first link the analytic propagation ratio,
-    # which rewards nearness (issue 12), outweighs it here
-    extra = {"stimulus_link": "nearest"} if backend == "decoupled" else {}
+    # DecBC: on a group's first link the density form of the propagation ratio, which rewards nearness
+    # (issue 12), outweighs the stimulus here; the stimulus on each particle's nearest link, or the
+    # kernel form of the ratio, lets the obstacle lower the weight
     f = inference.compile(controller_model(name, L), backend=backend, particles=N, rounds=1, geometry=geo,
                           dynamics=RandomWalk(1e-5), near="predicted", params={"sigma_r": 0.15}, **extra)
     off = centroid_offset(BODY)

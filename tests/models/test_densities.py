@@ -66,3 +66,50 @@ def test_random_walk_log_prob_shapes():
     x = torch.zeros(5, 3, 2)
     assert rw.log_prob(rw.sample(x, g), x).shape == (5,)
     assert rw.log_prob(x, x, event_dims=1).shape == (5, 3)
+
+
+# ------------------------------------------------------------------ the MNSF's propagation ratio (4.15)
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from models.densities import SnakeInput, link_constraint, propagation_kernel_ratio, stimulus_propagation  # noqa: E402
+
+_finite = st.floats(-1.0, 1.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(v=st.lists(_finite, min_size=4, max_size=4), gaps=st.tuples(st.floats(-0.1, 2.0), st.floats(-0.1, 2.0)),
+       sigma_c=st.floats(0.01, 1.0), reach=st.floats(0.01, 1.0))
+def test_the_kernel_propagation_ratio_cannot_reward_nearness(v, gaps, sigma_c, reach):
+    """At any increments, drawn gaps and parameters: at most 0, never larger at the nearer gap,
+    0 beyond ``reach`` and for coherent increments."""
+    v_next, v_prev = torch.tensor([v[:2]], dtype=torch.float64), torch.tensor([v[2:]], dtype=torch.float64)
+    near, far = sorted(gaps)
+    r_near, r_far = (float(propagation_kernel_ratio(v_next, v_prev, torch.tensor([g], dtype=torch.float64), sigma_c, reach))
+                     for g in (near, far))
+    assert r_near <= r_far + 1e-12 and r_far <= 1e-12
+    if near >= reach:
+        assert r_near == 0.0
+    assert float(propagation_kernel_ratio(v_prev, v_prev, torch.tensor([near], dtype=torch.float64), sigma_c, reach)) == 0.0
+
+
+def test_the_density_propagation_ratio_rewards_nearness_at_coherent_increments():
+    """What the kernel form is for: the normalised ratio is positive at contact for equal increments
+    (``D log sqrt(2)`` with D = 2), and larger there than at the reach."""
+    v = torch.zeros(1, 2)
+    ratio = lambda g: float(stimulus_propagation(v, v, torch.tensor([g]), 0.1, 0.3) - link_constraint(v, v, 0.1))  # noqa: E731
+    assert math.isclose(ratio(0.0), math.log(2.0), rel_tol=1e-5) and ratio(0.0) > ratio(0.3) + 0.5
+
+
+def test_snake_input_checks_its_propagation_ratio():
+    import pytest
+
+    assert SnakeInput().propagation_ratio == "density" and SnakeInput(propagation_ratio="kernel").propagation_ratio == "kernel"
+    with pytest.raises(ValueError, match="propagation_ratio must be one of density, kernel"):
+        SnakeInput(propagation_ratio="flat")
+
+    class Learned:
+        kind = "stimulus-propagation"
+
+    with pytest.raises(ValueError, match="'kernel' is the analytic"):
+        SnakeInput(propagation_ratio="kernel", propagation=Learned())

@@ -117,15 +117,17 @@ def test_compare_prints_and_saves_a_table(tmp_path, capsys):
 
 
 def test_compare_passes_the_interaction_settings_to_the_controllers_that_take_them(tmp_path, capsys):
-    """--anchor and --sweep reach BF/PFC and the Bayesian controllers, --stimulus-link only the Bayesian ones."""
+    """--anchor and --sweep reach BF/PFC and the Bayesian controllers, --stimulus-link and --propagation-ratio only the
+    Bayesian ones."""
     out = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pfc,decbc", "--scene", "peg-array", "--seeds", "1", "--seconds", "1",
                  "--particles", "30", "--anchor", "centroid", "--stimulus-link", "nearest", "--near", "predicted",
-                 "--sweep", "2", "--out", str(out), "--no-progress"]) == 0
+                 "--sweep", "2", "--propagation-ratio", "kernel", "--out", str(out), "--no-progress"]) == 0
     specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
     by = {s["controller"]: s["settings"] for s in specs}
     assert by["pfc"] == {"near": "predicted", "anchor": "centroid", "sweep": 2}
-    assert by["decbc"] == {"near": "predicted", "anchor": "centroid", "stimulus_link": "nearest", "sweep": 2}
+    assert by["decbc"] == {"near": "predicted", "anchor": "centroid", "stimulus_link": "nearest", "sweep": 2,
+                           "propagation_ratio": "kernel"}
 
 
 def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
