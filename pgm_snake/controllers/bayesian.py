@@ -24,6 +24,7 @@ from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
 from models.densities import NEAR_MODES, PROPAGATION_RATIOS, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
 from models.kinematics import ANCHORS, SnakeGeometry
+from models.learned import MNSF_KINDS
 from models.zoo import SNAKE_DYNAMICS, controller_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.shape import ShapeFitter
@@ -54,12 +55,14 @@ class BayesianSettings:
     """The filter's size and densities; ``params`` overrides the density parameters of
     :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...).
 
-    ``near``, ``reflect``, ``anchor`` and ``sweep`` left as None take the controller's defaults: the
-    interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the near set from the predicted
-    links, the particles kept in the gait's range, the kinematic model anchored at the body's
-    centroid, the obstacles scored at ``sweep`` instants over the horizon; chosen on the
-    training scene ``train-pegs``), except where the step has no form for
-    them, the fused steps and the coach's modulated dynamics, which take :data:`PLAIN_SETTINGS`."""
+    ``near``, ``reflect``, ``anchor``, ``sweep`` and ``propagation_ratio`` left as None take the
+    controller's defaults: the interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the
+    near set from the predicted links, the particles kept in the gait's range, the kinematic model
+    anchored at the body's centroid, the obstacles scored at ``sweep`` instants over the horizon,
+    DecBC's MNSF with the kernel form of its propagation ratio; chosen on the training scene
+    ``train-pegs``), except where the step has no form for them, the fused steps and the coach's
+    modulated dynamics, which take :data:`PLAIN_SETTINGS` (and learned MNSF terms, which give
+    their own ratio: ``"density"``)."""
 
     particles: int = 300
     rounds: int = 3
@@ -74,14 +77,14 @@ class BayesianSettings:
     near: str | None = None  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
-    propagation_ratio: str = "density"  # DecBC: the MNSF's propagation ratio (4.15), normalised Gaussians or the "kernel" form
+    propagation_ratio: str | None = None  # DecBC: the MNSF's propagation ratio (4.15), "density" (normalised Gaussians) or "kernel"
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
-        """These settings with ``near``, ``reflect``, ``anchor`` and ``sweep`` that are None taken from ``defaults``."""
+        """These settings with ``near``, ``reflect``, ``anchor``, ``sweep`` and ``propagation_ratio`` that are None taken from ``defaults``."""
         return dataclasses.replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
     def __post_init__(self) -> None:
@@ -106,7 +109,7 @@ class BayesianSettings:
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
-        if self.propagation_ratio not in PROPAGATION_RATIOS:
+        if self.propagation_ratio is not None and self.propagation_ratio not in PROPAGATION_RATIOS:
             raise ControllerError(f"propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, got {self.propagation_ratio!r}")
         if self.densities is not None and not isinstance(self.densities, str):
             raise ControllerError(f"densities names a learned density set ('thesis', 'thesis-image' or a folder), got {self.densities!r}")
@@ -114,11 +117,15 @@ class BayesianSettings:
 
 #: the controllers' interaction settings (issue 12): chosen on the training scene train-pegs, where
 #: against PLAIN_SETTINGS they raised or kept every controller's success and lowered its collisions
-#: (docs/results/interaction-defaults.md)
-INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1}
-#: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection and anchor (the
-#: fused steps; the coach's modulated dynamics, with which the coach RL experiments were measured)
-PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1}
+#: (docs/results/interaction-defaults.md); DecBC's propagation ratio by the rule of
+#: bench/mnsf_propagation.py (docs/results/mnsf-propagation.md)
+INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1,
+                                        "propagation_ratio": "kernel"}
+#: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
+#: kernel ratio (the fused steps; the coach's modulated dynamics, with which the coach RL
+#: experiments were measured)
+PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
+                                  "propagation_ratio": "density"}
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -205,9 +212,11 @@ class BayesianController(GaitController):
         self.backend = BAYESIAN[name]
         settings = settings or BayesianSettings()
         if settings.fused is not False:
-            if settings.reflect or settings.anchor == "centroid" or settings.sweep not in (None, 1):
-                raise ControllerError(f"{name}: the fused step has no reflected walk, no centroid anchor and no sweep; give "
-                                      f"reflect=False, anchor='head' and sweep=1 (or leave them to default) with fused")
+            if (settings.reflect or settings.anchor == "centroid" or settings.sweep not in (None, 1)
+                    or settings.propagation_ratio == "kernel"):
+                raise ControllerError(f"{name}: the fused step has no reflected walk, no centroid anchor, no sweep and no kernel "
+                                      f"propagation ratio; give reflect=False, anchor='head', sweep=1 and "
+                                      f"propagation_ratio='density' (or leave them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
         self.settings = settings.resolved(INTERACTION_DEFAULTS)
         if self.settings.fused is not False and self.backend == "distributed":
@@ -218,6 +227,8 @@ class BayesianController(GaitController):
         self.estimates: list[tuple[float, torch.Tensor, torch.Tensor]] = []  # (time, particles, log-weights), kept when record=True
         self.record = False
         self.learned = self._load_learned()
+        if settings.propagation_ratio is None and any(k in MNSF_KINDS for k in self.learned or {}):
+            self.settings = dataclasses.replace(self.settings, propagation_ratio="density")  # the learned pair's own ratio
 
     def _load_learned(self) -> dict[str, Any] | None:
         """The learned density set of ``settings.densities`` (None without one); a bad name is a ControllerError."""

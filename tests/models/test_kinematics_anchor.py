@@ -56,3 +56,21 @@ def test_the_fused_forms_refuse_a_centroid_anchored_model_and_the_controllers_ta
         make_controller("decbc", anchor="tail")
     with pytest.raises(ControllerError, match="anchor"):
         make_controller("pfc", anchor="tail")
+
+
+def test_decbc_defaults_to_the_kernel_propagation_ratio_except_where_a_step_has_no_form_for_it():
+    """The kernel form (issue 12, docs/results/mnsf-propagation.md) is DecBC's interaction default;
+    the fused step and learned MNSF terms take the density form, and an explicit kernel with the
+    fused step is refused by name."""
+    from pgm_snake.controllers import ControllerError, make_controller
+
+    decbc = make_controller("decbc")
+    assert decbc.settings.propagation_ratio == "kernel"
+    assert make_controller("decbc", fused=True).settings.propagation_ratio == "density"
+    assert make_controller("decbc", propagation_ratio="density").settings.propagation_ratio == "density"
+    assert make_controller("decbc", densities="thesis-mnsf").settings.propagation_ratio == "density"
+    assert make_controller("decbc", densities="thesis-stimulus").settings.propagation_ratio == "kernel"  # no learned ratio terms
+    with pytest.raises(ControllerError, match="no kernel propagation ratio"):
+        make_controller("decbc", fused=True, propagation_ratio="kernel")
+    with pytest.raises(ControllerError, match="propagation_ratio must be one of"):
+        make_controller("decbc", propagation_ratio="flat")
