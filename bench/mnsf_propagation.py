@@ -30,6 +30,16 @@ every run below (one seed each). The protocol:
    defaults (Table 4.2: DecBC should collide less than CenBC).
 
     python bench/mnsf_propagation.py [--jobs 1] [--work runs/mnsf-propagation] [--out docs/results]
+
+After the run (2026-12-20, MuJoCo 4.2.0, ``docs/results/mnsf-propagation.md``): the chosen
+setting was the kernel form with the contact-scale radius and the nearest link (6.4 collisions on
+train-pegs against the default's 10.1), and the best kernel setting collided less than the best
+density one (6.4 against 6.8), so by step 2 the kernel form became DecBC's default
+(``INTERACTION_DEFAULTS["propagation_ratio"]``). Only the ratio changed: step 2 names no other
+setting, and the radius and the stimulus link keep their defaults. On the reporting scenes neither
+moved the collisions beyond their intervals. The figures at the old default differ from the
+prototype's (10.1 against 8.2 collisions, hidden 8.2 against 11.4): the prototype ran under
+MuJoCo 4.1.0.
 """
 
 from __future__ import annotations
