@@ -18,6 +18,12 @@ particles. Nothing of this was run in closed loop before this protocol was writt
    bootstrap interval), and the collisions in all and in successful runs.
 
     python bench/rounds_closed_loop.py [--jobs 1] [--work runs/rounds] [--out docs/results]
+
+After the run (2026-12-20, MuJoCo 4.2.0, ``docs/results/rounds-closed-loop.md``): J = 1
+qualified for CenBC (6.0 collisions on train-pegs against 6.6) and no J for DecBC, so the
+default stays J = 3, as step 2 says. On peg-array CenBC at J = 1 collides less (4.5 against
+5.3), but so does its hidden twin (5.5 against 7.5): one weighting steers less greedily to the
+target, whatever the obstacles, and the seen / hidden ratio is 0.83 against 0.72.
 """
 
 from __future__ import annotations
