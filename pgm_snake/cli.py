@@ -247,6 +247,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "normalised advantages)")
     p.add_argument("--max-steps", type=_positive(int), default=150, help="decisions per episode (0.1 s each; default 150)")
     p.add_argument("--joints", type=_positive(int), default=None, help="the robot's joints (default: the preset's; e.g. 5-12 for Fig. 7.7)")
+    p.add_argument("--engine", choices=["sb3", "rllib"], default="sb3",
+                   help="sb3: Stable-Baselines3's A2C (default); rllib: Ray RLlib's APPO for DCRL and DLDC, on the cluster "
+                        "RAY_ADDRESS names or a local Ray (pip install 'pgm-snake[rllib]')")
+    p.add_argument("--iterations", type=_positive(int), default=20, help="--engine rllib: training iterations (default 20)")
+    p.add_argument("--env-runners", type=int, default=0,
+                   help="--engine rllib: sampling actors, one core each (default 0: sample in the driver)")
     p.add_argument("--keep-going", action="store_true", help="train the whole budget, not only until convergence")
     p.add_argument("--fresh", action="store_true", help="start over even if --out holds an interrupted run of this config")
     p.add_argument("--out", default=None, help="the run folder (default runs/train-METHOD-SCENE-seedSEED)")
@@ -764,7 +770,26 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          particles=args.particles,
                          hidden=args.hidden, joints=args.joints,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going, **UPDATES[args.update])
-    out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}"))
+    out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}",
+                                                   "rllib" if args.engine == "rllib" else ""))
+    if args.engine == "rllib":
+        from pgm_snake.rl.rllib import rllib_available, train_rllib
+
+        if args.method not in ("dcrl", "dldc"):
+            raise ValueError(f"--engine rllib trains the per-link methods (dcrl, dldc), not {args.method}")
+        why = rllib_available()
+        if why:
+            raise ValueError(why)
+        r = train_rllib(config, out, iterations=args.iterations, env_runners=args.env_runners, progress=not args.no_progress,
+                        resume=not args.fresh)
+        ret = "-" if r.return_mean is None else f"{r.return_mean:.2f}"
+        print(f"{args.method} on {args.scene} with RLlib APPO, seed {args.seed}: {r.iterations} iterations, {r.episodes} episodes, "
+              f"mean return {ret}, {r.seconds / 60:.1f} min")
+        print(f"run folder: {r.folder} (curve.csv, learning_curve.png, metrics.json, rllib-checkpoint/)")
+        if r.interrupted:
+            print("interrupted: the checkpoint is saved; run the same command to resume", file=sys.stderr)
+            return 130
+        return 0
     result = train(config, out, progress=not args.no_progress, resume=not args.fresh)
     conv = f"converged at episode {result.converged_at}" if result.converged_at is not None else "not converged"
     print(f"{args.method} on {args.scene}, seed {args.seed}: {result.episodes} episodes, {conv}, {result.seconds / 60:.1f} min")

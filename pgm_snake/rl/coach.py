@@ -27,9 +27,25 @@ from pgm_snake.controllers import BayesianSettings, CoachController
 from pgm_snake.controllers.base import ControllerError
 from robots.sim import SnakeNavEnv
 
-__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "realised_action"]
+__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "realised_action", "coached_episode"]
 
 SCHEDULES = ("always", "never", "alternate")
+
+
+def coached_episode(schedule: str, episode: int, has_coach: bool = True) -> bool:
+    """Whether episode ``episode`` (0, 1, ...) is coached under ``schedule``: every one
+    (``"always"``), none (``"never"``, or no coach), or every other one starting with a coached one
+    (``"alternate"``, Section 6.3.2). The one rule of :class:`CoachWrapper` and the per-link
+    environments (:mod:`pgm_snake.rl.links`).
+
+    >>> [coached_episode("alternate", e) for e in range(4)], coached_episode("always", 3, has_coach=False)
+    ([True, False, True, False], False)
+    """
+    if schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
+    if schedule == "never" or not has_coach:
+        return False
+    return schedule == "always" or episode % 2 == 0
 
 
 def realised_action(before: np.ndarray, after: np.ndarray, increment: float) -> np.ndarray:
@@ -75,9 +91,7 @@ class CoachWrapper(gym.Wrapper):
         self.coached = False
 
     def _coach_next(self) -> bool:
-        if self.schedule == "never" or self.coach is None:
-            return False
-        return self.schedule == "always" or self.episodes % 2 == 0
+        return coached_episode(self.schedule, self.episodes, self.coach is not None)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self.coached = self._coach_next()

@@ -1,12 +1,18 @@
-"""The per-link environment (:class:`robots.sim.links_env.SnakeLinksEnv`) as Stable-Baselines3
-sub-environments: one per link agent, so that one policy, shared by the links, trains on all of
-them at once (the shared policy of DCRL and DLDC, chapter 7). All links end their episodes
-together, when the head reaches the target or at the time limit, and start the next one together.
+"""The per-link environment (:class:`robots.sim.links_env.SnakeLinksEnv`) with DCRL's per-link
+coaches, and its link agents as Stable-Baselines3 sub-environments.
 
-With a ``coach`` (DCRL's per-link coaches, :class:`~pgm_snake.controllers.CoachController` with
-``per_link=True``) the episodes are coached by ``schedule`` as :class:`~pgm_snake.rl.coach.CoachWrapper`
-does it; each link's info says ``coached``, and with ``observe_coach`` every link's state gains
-a last component, 1 in a coached episode and 0 otherwise (as :class:`~pgm_snake.rl.coach.CoachWrapper`'s).
+:class:`CoachedLinksEnv` is the PettingZoo parallel environment with the coach put on it episode
+by episode: with a ``coach`` (DCRL's per-link coaches, :class:`~pgm_snake.controllers.CoachController`
+with ``per_link=True``) the episodes are coached by ``schedule`` as
+:class:`~pgm_snake.rl.coach.CoachWrapper` does it (:func:`~pgm_snake.rl.coach.coached_episode`),
+each link's info says ``coached``, and with ``observe_coach`` every link's state gains a last
+component, 1 in a coached episode and 0 otherwise. Ray RLlib trains on it
+(:mod:`pgm_snake.rl.rllib`).
+
+:class:`LinksVecEnv` makes its link agents the sub-environments of one vectorised environment,
+so that one policy, shared by the links, trains on all of them at once with Stable-Baselines3
+(the shared policy of DCRL and DLDC, chapter 7). All links end their episodes together, when the
+head reaches the target or at the time limit, and start the next one together.
 """
 
 from __future__ import annotations
@@ -15,12 +21,13 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from pgm_snake.rl.coach import SCHEDULES
+from pgm_snake.rl.coach import SCHEDULES, coached_episode
 from robots.sim.links_env import SnakeLinksEnv
 
-__all__ = ["LinksVecEnv", "with_coach_flag"]
+__all__ = ["CoachedLinksEnv", "LinksVecEnv", "with_coach_flag"]
 
 
 def with_coach_flag(states: np.ndarray, coached: bool) -> np.ndarray:
@@ -32,35 +39,87 @@ def with_coach_flag(states: np.ndarray, coached: bool) -> np.ndarray:
     return np.concatenate([states, np.full((len(states), 1), float(coached), dtype=states.dtype)], axis=1)
 
 
-class LinksVecEnv(VecEnv):
-    """``env``'s link agents as the sub-environments of one vectorised environment."""
+class CoachedLinksEnv(ParallelEnv):
+    """``env`` (a :class:`SnakeLinksEnv`) with ``coach`` driving its joints in the episodes that
+    ``schedule`` coaches; ``episodes`` counts the episodes begun (a resumed run sets it)."""
+
+    metadata = {"name": "pgm_snake_coached_links_v0", "render_modes": []}
 
     def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False):
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
-        self.env = env
-        agents = env.possible_agents
-        space = env.observation_space(agents[0])
-        self.observe_coach = bool(observe_coach)
+        self.env, self.coach, self.schedule, self.observe_coach = env, coach, schedule, bool(observe_coach)
+        self.possible_agents = list(env.possible_agents)
+        self.agents: list[str] = []
+        self.render_mode = None
+        space = env.observation_space(self.possible_agents[0])
         if self.observe_coach:
             space = spaces.Box(np.append(space.low, 0.0).astype(np.float32), np.append(space.high, 1.0).astype(np.float32),
                                dtype=np.float32)
-        super().__init__(len(agents), space, env.action_space(agents[0]))
-        self._actions: np.ndarray | None = None
-        self.coach, self.schedule = coach, schedule
+        self._obs_spaces = {a: space for a in self.possible_agents}
         self.episodes = 0
         self.coached = False
 
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self.env.action_space(agent)
+
+    def _states(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if not self.observe_coach:
+            return obs
+        return {a: np.append(o, np.float32(self.coached)).astype(np.float32) for a, o in obs.items()}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self.coached = coached_episode(self.schedule, self.episodes, self.coach is not None)
+        self.env.set_driver(self.coach if self.coached else None)
+        self.episodes += 1
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self.agents = list(self.env.agents)
+        return self._states(obs), {a: {**infos.get(a, {}), "coached": self.coached} for a in self.agents}
+
+    def step(self, actions: dict[str, Any]):
+        obs, rewards, term, trunc, infos = self.env.step(actions)
+        self.agents = list(self.env.agents)
+        return self._states(obs), rewards, term, trunc, {a: {**infos.get(a, {}), "coached": self.coached} for a in infos}
+
+    def close(self) -> None:
+        if self.coach is not None:
+            self.coach.close()
+        self.env.close()
+
+
+class LinksVecEnv(VecEnv):
+    """``env``'s link agents as the sub-environments of one vectorised environment (with the
+    coach of :class:`CoachedLinksEnv`)."""
+
+    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False):
+        self.links = CoachedLinksEnv(env, coach, schedule, observe_coach)
+        self.env = env
+        agents = env.possible_agents
+        super().__init__(len(agents), self.links.observation_space(agents[0]), env.action_space(agents[0]))
+        self._actions: np.ndarray | None = None
+
+    coach = property(lambda self: self.links.coach)
+    schedule = property(lambda self: self.links.schedule)
+    observe_coach = property(lambda self: self.links.observe_coach)
+    coached = property(lambda self: self.links.coached)
+
+    @property
+    def episodes(self) -> int:
+        return self.links.episodes
+
+    @episodes.setter
+    def episodes(self, value: int) -> None:  # a resumed run goes on with the schedule where it stopped
+        self.links.episodes = value
+
     def _stack(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        o = np.stack([obs[a] for a in self.env.possible_agents])
-        return with_coach_flag(o, self.coached) if self.observe_coach else o
+        return np.stack([obs[a] for a in self.env.possible_agents])
 
     def reset(self) -> np.ndarray:
         seed = self._seeds[0]
-        self.coached = self.coach is not None and self.schedule != "never" and (self.schedule == "always" or self.episodes % 2 == 0)
-        self.env.set_driver(self.coach if self.coached else None)
-        self.episodes += 1
-        obs, infos = self.env.reset(seed=seed)
+        obs, infos = self.links.reset(seed=seed)
         self._reset_seeds()
         self.reset_infos = [infos.get(a, {}) for a in self.env.possible_agents]
         return self._stack(obs)
@@ -71,11 +130,11 @@ class LinksVecEnv(VecEnv):
     def step_wait(self):
         assert self._actions is not None
         agents = self.env.possible_agents
-        obs, rewards, term, trunc, infos = self.env.step({a: self._actions[i] for i, a in enumerate(agents)})
+        obs, rewards, term, trunc, infos = self.links.step({a: self._actions[i] for i, a in enumerate(agents)})
         o = self._stack(obs)
         r = np.array([rewards[a] for a in agents], dtype=np.float32)
         done = bool(term[agents[0]] or trunc[agents[0]])
-        out = [{**infos[a], "coached": self.coached} for a in agents]
+        out = [dict(infos[a]) for a in agents]
         if done:
             for i, a in enumerate(agents):
                 out[i]["terminal_observation"] = o[i]
@@ -84,9 +143,7 @@ class LinksVecEnv(VecEnv):
         return o, r, np.full(len(agents), done), out
 
     def close(self) -> None:
-        if self.coach is not None:
-            self.coach.close()
-        self.env.close()
+        self.links.close()
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         return [getattr(self.env, attr_name)] * len(self._indices(indices))
