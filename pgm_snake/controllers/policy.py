@@ -25,26 +25,61 @@ from robots.sim.links_env import link_state
 __all__ = ["PolicyController"]
 
 
+#: where an RLlib run (pgm-snake train --engine rllib) keeps the shared link policy in its checkpoint
+RLLIB_MODULE = Path("rllib-checkpoint") / "learner_group" / "learner" / "rl_module" / "link"
+
+
+class RllibLinkPolicy:
+    """The shared link policy of an RLlib run folder with SB3's ``predict`` (deterministic: each
+    action component's most probable of its three choices)."""
+
+    def __init__(self, module_path: Path):
+        try:
+            from ray.rllib.core.rl_module.rl_module import RLModule
+        except ImportError as err:
+            raise ControllerError(f"{str(module_path)!r} is an RLlib policy; install the extra: pip install 'pgm-snake[rllib]' "
+                                  f"({err})") from None
+        try:
+            self.module = RLModule.from_checkpoint(str(module_path))
+        except Exception as err:  # a folder RLlib cannot read: say which
+            raise ControllerError(f"{str(module_path)!r} is not an RLlib policy saved by pgm-snake train: {err}") from None
+        self.observation_space, self.action_space = self.module.observation_space, self.module.action_space
+
+    def predict(self, states: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        import torch
+
+        with torch.no_grad():
+            logits = self.module.forward_inference({"obs": torch.as_tensor(np.atleast_2d(states), dtype=torch.float32)})
+        nvec = list(self.action_space.nvec)
+        chunks = torch.split(logits["action_dist_inputs"], nvec, dim=-1)
+        return np.stack([c.argmax(-1).numpy() for c in chunks], axis=-1).reshape(*np.shape(states)[:-1], len(nvec)), None
+
+
 class PolicyController(GaitController):
-    """The agent of a training run folder (or its ``policy.zip``) steering the whole body's serpenoid."""
+    """The agent of a training run folder (or its ``policy.zip``) steering the whole body's serpenoid;
+    a run of ``--engine rllib`` gives its shared link policy (the ``rllib`` extra)."""
 
     name = "policy"
 
     def __init__(self, path: str | Path):
         path = Path(path)
-        zip_path = path / "policy.zip" if path.is_dir() else path
-        if not zip_path.is_file():
+        rllib = path.is_dir() and (path / RLLIB_MODULE).is_dir()
+        zip_path = path / RLLIB_MODULE if rllib else path / "policy.zip" if path.is_dir() else path
+        if not rllib and not zip_path.is_file():
             raise ControllerError(f"no trained policy at {str(zip_path)!r} (a run folder of pgm-snake train, or its policy.zip)")
-        config_path = zip_path.parent / "config.json"
+        config_path = path / "config.json" if rllib else zip_path.parent / "config.json"
         config = json.loads(config_path.read_text()) if config_path.is_file() else {}
         self.increment = float(config.get("increment", 0.05))
         self.source = str(zip_path)
-        from stable_baselines3 import A2C
+        if rllib:
+            self.model = RllibLinkPolicy(zip_path)
+        else:
+            from stable_baselines3 import A2C
 
-        try:
-            self.model = A2C.load(zip_path, device="cpu")
-        except Exception as err:  # a file that is not an SB3 archive: say which
-            raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
+            try:
+                self.model = A2C.load(zip_path, device="cpu")
+            except Exception as err:  # a file that is not an SB3 archive: say which
+                raise ControllerError(f"{str(zip_path)!r} is not a policy saved by pgm-snake train: {err}") from None
         space = self.model.action_space
         shape = self.model.observation_space.shape
         self.per_link = shape in ((8,), (9,))

@@ -19,8 +19,9 @@ episodes, mean episode return over RLlib's window, environment steps, seconds),
 ``learning_curve.png``, ``metrics.json``, and ``rllib-checkpoint/`` (RLlib's
 ``Algorithm.save_to_path``, written beside the old one and swapped in every ``checkpoint_every``
 iterations, at the end and on Ctrl-C, with ``state.json``); the same command resumes from it.
-The SB3 path (:func:`~pgm_snake.rl.training.train`) keeps the convergence protocol and the
-policy that runs as a controller; an RLlib run reports RLlib's episode returns only.
+The trained link policy runs as a controller (:class:`pgm_snake.controllers.policy.PolicyController`
+reads the folder). The SB3 path (:func:`~pgm_snake.rl.training.train`) keeps the convergence
+protocol; an RLlib run reports RLlib's episode returns.
 """
 
 from __future__ import annotations

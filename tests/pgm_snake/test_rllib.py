@@ -100,3 +100,23 @@ def test_a_short_rllib_run_writes_its_folder_and_resumes_from_its_checkpoint(tmp
     again = train_rllib(config, out, iterations=2, checkpoint_every=1)
     rows = list(csv.DictReader((out / "curve.csv").read_text().splitlines()))
     assert again.iterations == 2 and [int(r["iteration"]) for r in rows] == [1, 2]
+
+
+@needs_rllib
+@pytest.mark.filterwarnings("ignore:.*Overriding environment rllib-multi-agent-env:UserWarning")
+def test_an_rllib_trained_link_policy_runs_as_a_controller(tmp_path):
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.loop import run_loop
+    from pgm_snake.rl.rllib import train_rllib
+    from robots.sim.simulation import SnakeSim
+
+    folder = tmp_path / "dldc"
+    train_rllib(TrainConfig(method="dldc", robot="jaw-i", scene="train-2", max_steps=8, hidden=16), folder, iterations=1)
+    c = make_controller("policy", policy=str(folder))
+    assert c.per_link
+    states = np.zeros((3, 8), dtype=np.float32)
+    actions, _ = c.model.predict(states, deterministic=True)
+    assert actions.shape == (3, 2) and set(np.unique(actions)) <= {0, 1, 2}
+    with SnakeSim("jaw-i", "train-2", seed=0) as sim:
+        stats = run_loop(sim, c, seconds=1.0, reset_seed=0, stop_at_target=False)
+    assert stats.steps > 0 and c.decisions >= 5 and np.isfinite(c.shape).all()
