@@ -462,7 +462,7 @@ def compile_filter(
     state component, the same for every link, as :class:`models.densities.ModulatedRandomWalk`
     (6.7)-(6.8) reads it); without an action a step is the unmodulated one. Only the state's
     transition (and a proposal) may depend on the action. ``distributed`` takes one action per
-    link (``[L, D]``, DCRL's per-link coaches) with ``workers="batched"``.
+    link (``[L, D]``, DCRL's per-link coaches), in every worker mode.
     """
     if backend not in BACKENDS:
         raise CompileError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
@@ -499,8 +499,6 @@ def compile_filter(
             raise CompileError(f"{what}= takes a models.densities.RandomWalk, ReflectedRandomWalk or ModulatedRandomWalk; "
                                f"attach any other density to the model")
     roles = model_roles(model)
-    if roles.action is not None and backend == "distributed" and workers != "batched":
-        raise CompileError(f"{model.name}: the distributed backend takes an action with workers='batched' only")
     if roles.action is None and any(isinstance(rw, ModulatedRandomWalk) for rw in (dynamics, proposal)):
         raise CompileError(f"{model.name}: a ModulatedRandomWalk needs an action to modulate it: give a variable the role "
                            f"'action' and add 'a[t] -> {roles.state}[t+1]'")
@@ -730,7 +728,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                   sigma_o=obs.sigma_o if isinstance(obs, GaussianObservation) else GaussianObservation().sigma_o, sigma_c=sigma_c,
                   geometry=snake.geometry if inp is not None else None,
                   sigma_a=snake.sigma_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius, near=snake.near,
-                  resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim)
+                  resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim, takes_action=act is not None)
     if workers == "processes":
         from inference.workers import ProcessDistributedFilter
 
@@ -743,7 +741,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
             raise CompileError(f"workers='ray': {why}")
         f = RayDistributedFilter(particles, neighbours, dyn, seed=seed, **learned, **common)
     else:
-        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, takes_action=act is not None, **learned, **common)
+        f = DistributedFilter(particles, neighbours, dyn, seed=seed, device=device, **learned, **common)
     x = roles.state
     given_a = f", {act}[t]" if act is not None else ""
     described = [f"dynamics p({x}[t+1] | {x}[t]{given_a}) / proposal: per link, the proposal is the dynamics"]

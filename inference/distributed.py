@@ -149,6 +149,29 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
     return -0.5 * quad + (log_norm + mass)[:, None]
 
 
+def check_link_action(action: object, takes_action: bool, links: int, dim: int, dtype: torch.dtype = torch.float32,
+                      device: str | torch.device = "cpu") -> torch.Tensor | None:
+    """Each link's action ``[links, dim]`` (zeros when None) for a filter whose model takes one
+    (``takes_action``), None for one whose model does not; ``ValueError`` naming the problem. The
+    one check of the batched filter and its worker modes."""
+    if not takes_action:
+        if action is not None:
+            raise ValueError("distributed: this filter's model has no action (add a variable with role 'action' "
+                             "and an edge a[t,l] -> x[t+1,l])")
+        return None
+    if action is None:
+        return torch.zeros(links, dim, device=device, dtype=dtype)
+    try:
+        a = torch.as_tensor(action, device=device, dtype=dtype)
+    except (TypeError, ValueError, RuntimeError):
+        raise ValueError(f"distributed: the action must be numbers of shape [{links}, {dim}], got {action!r}") from None
+    if tuple(a.shape) != (links, dim):
+        raise ValueError(f"distributed: the action must have shape [{links}, {dim}] (one per link), got {list(a.shape)}")
+    if not bool(torch.isfinite(a).all()):
+        raise ValueError(f"distributed: the action holds NaN or inf: {a.tolist()}")
+    return a
+
+
 class DistributedFilter:
     def __init__(
         self,
@@ -377,22 +400,7 @@ class DistributedFilter:
 
     def checked_action(self, action: object) -> torch.Tensor | None:
         """Each link's action ``[L, D]`` (zeros when None), or ``ValueError`` naming the problem."""
-        if not self.takes_action:
-            if action is not None:
-                raise ValueError("distributed: this filter's model has no action (add a variable with role 'action' "
-                                 "and an edge a[t,l] -> x[t+1,l])")
-            return None
-        if action is None:
-            return torch.zeros(self.L, self.D, device=self.device, dtype=self.dtype)
-        try:
-            a = torch.as_tensor(action, device=self.device, dtype=self.dtype)
-        except (TypeError, ValueError, RuntimeError):
-            raise ValueError(f"distributed: the action must be numbers of shape [{self.L}, {self.D}], got {action!r}") from None
-        if tuple(a.shape) != (self.L, self.D):
-            raise ValueError(f"distributed: the action must have shape [{self.L}, {self.D}] (one per link), got {list(a.shape)}")
-        if not bool(torch.isfinite(a).all()):
-            raise ValueError(f"distributed: the action holds NaN or inf: {a.tolist()}")
-        return a
+        return check_link_action(action, self.takes_action, self.L, self.D, self.dtype, self.device)
 
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
              failed: Iterable[int] = (), action: object = None) -> Estimate:

@@ -25,6 +25,7 @@ from typing import Any
 import torch
 
 from inference.base import Estimate, Prior, Surroundings, checked_prior, positive_int
+from inference.distributed import check_link_action
 from inference.workers import gather_estimate, link_filter, weigh_link
 from models.densities import RandomWalk
 
@@ -54,10 +55,11 @@ class _LinkActor:
         self.f.particles, self.f.log_weights = particles.clone(), log_weights.clone()
         return True
 
-    def propagate(self, observation: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor, bool]:
+    def propagate(self, observation: torch.Tensor | None, action: torch.Tensor | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, bool]:
         """Three returns: what the neighbours need (particles, log-weights), and a small flag the
-        driver fetches to learn that the phase succeeded."""
-        x_new, prev, obs_lp = self.f.propagate(observation)
+        driver fetches to learn that the phase succeeded. ``action``: this link's ``[1, D]``."""
+        x_new, prev, obs_lp = self.f.propagate(observation, action)
         return x_new[0], (prev + obs_lp)[0], True
 
     def weigh(self, objects: Surroundings | None, *flat: torch.Tensor) -> tuple:
@@ -81,6 +83,8 @@ class RayDistributedFilter:
         import ray
 
         self.L, self.n, self.timeout = len(neighbours), positive_int("particles", n_particles), timeout
+        self.takes_action = bool(kwargs.get("takes_action", False))
+        self.D, self.dtype = int(kwargs.get("state_dim", 2)), kwargs.get("dtype", torch.float32)
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
         self.neighbours = {i: tuple(js) for i, js in neighbours.items()}
@@ -146,11 +150,15 @@ class RayDistributedFilter:
         return gather_estimate(self._last, [], [])
 
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
-             failed: Iterable[int] = ()) -> Estimate:
+             failed: Iterable[int] = (), action: object = None) -> Estimate:
+        """As :meth:`DistributedFilter.step`; ``action`` ``[L, D]`` (a model with an action) goes to
+        each link's actor."""
         failed = {int(j) for j in failed}
+        act = check_link_action(action, self.takes_action, self.L, self.D, self.dtype)
         self._restore()
         calls = {i: self._actors[i].propagate.options(num_returns=3).remote(
-            None if observation is None else observation if self._image else observation[i : i + 1])
+            None if observation is None else observation if self._image else observation[i : i + 1],
+            None if act is None else act[i : i + 1])
             for i in range(self.L) if i not in self.dead}
         done = set(self._results({i: c[2] for i, c in calls.items()}))  # the flags only: the particles stay put
         missing, phase2 = [], {}

@@ -32,7 +32,7 @@ from typing import Any
 import torch
 
 from inference.base import Estimate, Prior, Surroundings, checked_prior, positive_int
-from inference.distributed import DistributedFilter, gaussian_message, message, subsampled_message
+from inference.distributed import DistributedFilter, check_link_action, gaussian_message, message, subsampled_message
 from models.densities import RandomWalk
 from models.image_density import ImageObservation
 
@@ -113,7 +113,8 @@ def _worker(conn, n: int, seeds: list[int], links: list[int], neighbours: dict[i
             est = f.init(payload)
             conn.send([_link_tuples(est, k) for k in range(len(links))])
         elif cmd == "propagate":
-            x_new, prev, obs_lp = f.propagate(payload)
+            observation, action = payload
+            x_new, prev, obs_lp = f.propagate(observation, action)
             sent = prev + obs_lp
             for i in links:  # the boundary links, for the neighbouring workers: worker to worker
                 if i in views:
@@ -180,6 +181,8 @@ class ProcessDistributedFilter:
     def __init__(self, n_particles: int, neighbours: dict[int, tuple[int, ...]], proposal: RandomWalk, seed: int = 0,
                  timeout: float = 30.0, processes: int | None = None, **kwargs: Any) -> None:
         self.L, self.n, self.timeout = len(neighbours), positive_int("particles", n_particles), timeout
+        self.takes_action = bool(kwargs.get("takes_action", False))
+        self.D, self.dtype = int(kwargs.get("state_dim", 2)), kwargs.get("dtype", torch.float32)
         self._image = isinstance(kwargs.get("observation_density"), ImageObservation)
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
@@ -265,10 +268,14 @@ class ProcessDistributedFilter:
         return gather_estimate(self._last, [], [])
 
     def step(self, observation: torch.Tensor | None, objects: Surroundings | None = None,
-             failed: Iterable[int] = ()) -> Estimate:
+             failed: Iterable[int] = (), action: object = None) -> Estimate:
+        """As :meth:`DistributedFilter.step`; ``action`` ``[L, D]`` (a model with an action) goes to
+        each worker for its links."""
         failed = {int(j) for j in failed}
+        act = check_link_action(action, self.takes_action, self.L, self.D, self.dtype)
         whole = observation is not None and self._image  # an image goes whole to every worker: each decodes it
-        phase1 = self._ask_all({w: ("propagate", None if observation is None else observation if whole else observation[g])
+        phase1 = self._ask_all({w: ("propagate", (None if observation is None else observation if whole else observation[g],
+                                                  None if act is None else act[g]))
                                 for w, g in enumerate(self.groups)})
         up = {i for w in phase1 for i in self.groups[w]}
         missing = sorted((i, j) for i in range(self.L) for j in self.neighbours[i] if j in failed or j not in up)

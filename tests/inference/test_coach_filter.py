@@ -137,5 +137,22 @@ def test_dcrls_per_link_coach_shifts_each_link_by_k_times_its_own_action():
     assert any(c.startswith("(7.3)") for c in f.checked_claims) and any(c.startswith("(7.11)") for c in f.checked_claims)
     with pytest.raises(ValueError, match="one per link"):
         f.step(None, None, action=torch.zeros(2))
-    with pytest.raises(CompileError, match="workers='batched' only"):
-        inference.compile(link_coach_model(4, k), backend="distributed", workers="processes")
+
+
+def test_dcrls_per_link_coach_in_worker_processes_gives_the_batched_numbers():
+    """The per-link actions go to the worker processes with each group's links: the same numbers
+    as the batched filter, step for step, at random actions; a bad action is refused by name."""
+    from models.zoo import link_coach_model
+    from tests.inference.modes import assert_same_steps
+
+    prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.05))
+    batched = inference.compile(link_coach_model(4, 1.3), backend="distributed", particles=24, seed=4)
+    procs = inference.compile(link_coach_model(4, 1.3), backend="distributed", particles=24, seed=4, workers="processes")
+    try:
+        batched.init(prior)
+        procs.init(prior)
+        assert_same_steps(batched, procs, None, links=4, steps=3, seed=2, actions=True)
+        with pytest.raises(ValueError, match="one per link"):
+            procs.step(None, None, action=torch.zeros(3, 2))
+    finally:
+        procs.close()

@@ -76,3 +76,20 @@ def test_ray_actors_with_learned_densities_give_the_batched_numbers(local_ray):
                 torch.testing.assert_close(a.state, b.state, atol=1e-5, rtol=1e-5)
         finally:
             actors.close()
+
+
+def test_dcrls_per_link_coach_on_ray_actors_gives_the_batched_numbers(local_ray):
+    """Each link's action goes to its actor: the batched filter's numbers at random actions."""
+    import inference
+    from models.zoo import link_coach_model
+
+    prior = Prior(torch.full((3, 2), 0.3), torch.full((3, 2), 0.05))
+    batched = inference.compile(link_coach_model(3, 0.8), backend="distributed", particles=24, seed=6, messages="exact")
+    actors = inference.compile(link_coach_model(3, 0.8), backend="distributed", particles=24, seed=6, messages="exact",
+                               workers="ray")
+    try:
+        batched.init(prior)
+        actors.init(prior)
+        assert_same_steps(batched, actors, None, links=3, steps=2, seed=3, actions=True)
+    finally:
+        actors.close()
