@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 __all__ = ["write_text_atomic", "write_bytes_atomic"]
 
@@ -44,3 +45,16 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     True
     """
     return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_figure_atomic(path: str | os.PathLike[str], fig: Any, tight: bool = False) -> Path:
+    """A matplotlib figure as a PNG (110 dpi; ``tight``: cropped to its content) written
+    atomically to ``path``; the figure is closed. Returns the path."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, **({"bbox_inches": "tight"} if tight else {}))
+    plt.close(fig)
+    return write_bytes_atomic(path, buf.getvalue())

@@ -16,7 +16,6 @@ discussed in ``docs/results/README.md``.
 
 from __future__ import annotations
 
-import io
 import json
 import math
 from collections.abc import Callable
@@ -28,7 +27,7 @@ import numpy as np
 
 from pgm_snake.controllers.bayesian import BAYESIAN
 from pgm_snake.experiments import RunSpec, format_table, run_many, summarise
-from pgm_snake.files import write_bytes_atomic, write_text_atomic
+from pgm_snake.files import write_figure_atomic, write_text_atomic
 from pgm_snake.runs import check_output_folder, safe_name
 
 __all__ = ["EXPERIMENTS", "Experiment", "reproduce"]
@@ -162,10 +161,7 @@ def reproduce(name: str, out: str | Path = "docs/results", seeds: int | None = N
         fig, ax = plt.subplots(figsize=(6.5, 4))
         exp.plot(runs, rows, ax)
         ax.set_title(exp.title, fontsize=9)
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(write_bytes_atomic(folder / f"{stem}.png", buf.getvalue()))
+        paths.append(write_figure_atomic(folder / f"{stem}.png", fig, tight=True))
     return paths
 
 

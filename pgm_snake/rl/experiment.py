@@ -304,12 +304,7 @@ def link_scaling_experiment(methods: tuple[str, ...] = ("dcrl", "ccrl"), joints:
     ax.set_title(f"Fig. 7.7: {episodes} episodes per setting on {SCENE}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    import io
+    from pgm_snake.files import write_figure_atomic
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    from pgm_snake.files import write_bytes_atomic
-
-    write_bytes_atomic(png, buf.getvalue())
+    write_figure_atomic(png, fig)
     return [md, js, png]

@@ -26,7 +26,6 @@ protocol; an RLlib run reports RLlib's episode returns.
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import shutil
@@ -35,8 +34,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from pgm_snake.files import write_bytes_atomic, write_text_atomic
-from pgm_snake.rl.training import PER_LINK, TrainConfig, coach_defaults
+from pgm_snake.files import write_figure_atomic, write_text_atomic
+from pgm_snake.rl.training import PER_LINK, TrainConfig, _csv, coach_defaults
 from pgm_snake.runs import open_run_folder
 
 __all__ = ["ENV_NAME", "POLICY", "RllibResult", "rllib_available", "make_links_env", "rllib_config", "train_rllib"]
@@ -123,10 +122,6 @@ def _swap_in_checkpoint(algo: Any, folder: Path, state: dict[str, Any]) -> None:
     write_text_atomic(folder / "state.json", json.dumps(state, indent=1))
 
 
-def _csv(rows: list[dict[str, Any]]) -> str:
-    return "\n".join([",".join(CURVE_FIELDS), *(",".join(str(r[k]) for k in CURVE_FIELDS) for r in rows)]) + "\n"
-
-
 def _plot(folder: Path, curve: list[dict[str, Any]], config: TrainConfig) -> None:
     import matplotlib
 
@@ -141,10 +136,7 @@ def _plot(folder: Path, curve: list[dict[str, Any]], config: TrainConfig) -> Non
     ax.set_ylabel("mean episode return (all links)")
     ax.set_title(f"{config.method.upper()} with RLlib APPO on {config.scene} (seed {config.seed})")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    write_bytes_atomic(folder / "learning_curve.png", buf.getvalue())
+    write_figure_atomic(folder / "learning_curve.png", fig)
 
 
 def _saved_state(folder: Path, run_config: dict[str, Any]) -> dict[str, Any] | None:
@@ -205,7 +197,7 @@ def train_rllib(config: TrainConfig, out: str | Path, iterations: int = 20, env_
                                        "return_mean": "" if ret is None else round(float(ret), 4),
                                        "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
                                        "seconds": round(state["seconds"], 2)})
-                write_text_atomic(folder / "curve.csv", _csv(state["curve"]))
+                write_text_atomic(folder / "curve.csv", _csv(state["curve"], CURVE_FIELDS))
                 bar.update(1)
                 bar.set_postfix(episodes=episodes, ret="-" if ret is None else f"{float(ret):.2f}")
                 if state["iterations"] % checkpoint_every == 0:

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from pgm_snake.controllers import BayesianSettings
-from pgm_snake.files import write_bytes_atomic, write_text_atomic
+from pgm_snake.files import write_bytes_atomic, write_figure_atomic, write_text_atomic
 from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
 from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interruptible, open_run_folder
 
@@ -270,10 +270,7 @@ def _plot(folder: Path, curve: list[dict[str, Any]], evaluations: list[dict[str,
     ax2.set_xlabel("training episode")
     ax2.set_ylabel(f"uncoached successes / {config.eval_seeds}")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    write_bytes_atomic(folder / "learning_curve.png", buf.getvalue())
+    write_figure_atomic(folder / "learning_curve.png", fig)
 
 
 def _save_checkpoint(folder: Path, model: Any, state: dict[str, Any]) -> None:
