@@ -195,12 +195,13 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
     if not allow_any_scene and not is_training_scene(scene):
         raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
                         f"train-pegs, train-coach), never on the scenes the tables report")
-    from pgm_snake.controllers.bayesian import PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import MNSF_SETTINGS, PLAIN_SETTINGS
     from pgm_snake.controllers.registry import DEFAULT_PARTICLES
 
     folder = Path(out)
     # the filter controllers collect with the plain interaction settings, those the shipped sets were collected with
-    settings = dict(PLAIN_SETTINGS) if controller in DEFAULT_PARTICLES else {}  # the particle filters
+    settings = ({k: v for k, v in PLAIN_SETTINGS.items() if controller == "decbc" or k not in MNSF_SETTINGS}
+                if controller in DEFAULT_PARTICLES else {})  # the particle filters; the MNSF's settings DecBC's only
     setup = {"scene": str(scene), "robot": robot, "controller": controller, "seconds": seconds, "particles": particles,
              "explore": float(explore), "images": list(images), "controller_settings": settings}
     done: dict[str, Any] = {}
@@ -208,6 +209,8 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
         old = read_manifest(folder)
         # older manifests recorded no images and no controller settings (they were the plain ones)
         before = {k: old.get(k, {"images": [], "controller_settings": settings}.get(k)) for k in setup}
+        # a setting a manifest predates had the value the plain settings give it now (sweep 1, the density ratio)
+        before["controller_settings"] = {**settings, **(before["controller_settings"] or {})}
         if before != setup:
             raise DataError(f"{folder} holds data of another collection ({before}); choose another --out")
         done = {t["file"]: t for t in old["trials"] if (folder / t["file"]).is_file()}

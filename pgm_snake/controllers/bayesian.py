@@ -33,7 +33,7 @@ from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS",
            "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
-           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS"]
+           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -126,6 +126,10 @@ INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "a
 #: experiments were measured)
 PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
                                   "propagation_ratio": "density"}
+
+
+#: the settings of DecBC's MNSF alone (the other controllers have none)
+MNSF_SETTINGS = ("stimulus_link", "propagation_ratio")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
