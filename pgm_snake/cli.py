@@ -783,9 +783,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         r = train_rllib(config, out, iterations=args.iterations, env_runners=args.env_runners, progress=not args.no_progress,
                         resume=not args.fresh)
         ret = "-" if r.return_mean is None else f"{r.return_mean:.2f}"
+        conv = f"converged at episode {r.converged_at}" if r.converged_at is not None else "not converged"
         print(f"{args.method} on {args.scene} with RLlib APPO, seed {args.seed}: {r.iterations} iterations, {r.episodes} episodes, "
-              f"mean return {ret}, {r.seconds / 60:.1f} min")
-        print(f"run folder: {r.folder} (curve.csv, learning_curve.png, metrics.json, rllib-checkpoint/)")
+              f"mean return {ret}, {conv}, {r.seconds / 60:.1f} min")
+        print(f"run folder: {r.folder} (curve.csv, evaluations.csv, learning_curve.png, metrics.json, rllib-checkpoint/)")
         if r.interrupted:
             print("interrupted: the checkpoint is saved; run the same command to resume", file=sys.stderr)
             return 130

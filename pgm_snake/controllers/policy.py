@@ -33,16 +33,18 @@ class RllibLinkPolicy:
     """The shared link policy of an RLlib run folder with SB3's ``predict`` (deterministic: each
     action component's most probable of its three choices)."""
 
-    def __init__(self, module_path: Path):
-        try:
-            from ray.rllib.core.rl_module.rl_module import RLModule
-        except ImportError as err:
-            raise ControllerError(f"{str(module_path)!r} is an RLlib policy; install the extra: pip install 'pgm-snake[rllib]' "
-                                  f"({err})") from None
-        try:
-            self.module = RLModule.from_checkpoint(str(module_path))
-        except Exception as err:  # a folder RLlib cannot read: say which
-            raise ControllerError(f"{str(module_path)!r} is not an RLlib policy saved by pgm-snake train: {err}") from None
+    def __init__(self, module_path: Path | None = None, module=None):
+        if module is None:
+            try:
+                from ray.rllib.core.rl_module.rl_module import RLModule
+            except ImportError as err:
+                raise ControllerError(f"{str(module_path)!r} is an RLlib policy; install the extra: pip install "
+                                      f"'pgm-snake[rllib]' ({err})") from None
+            try:
+                module = RLModule.from_checkpoint(str(module_path))
+            except Exception as err:  # a folder RLlib cannot read: say which
+                raise ControllerError(f"{str(module_path)!r} is not an RLlib policy saved by pgm-snake train: {err}") from None
+        self.module = module  # or a live one: the training algorithm's (pgm_snake.rl.rllib's convergence checks)
         self.observation_space, self.action_space = self.module.observation_space, self.module.action_space
 
     def predict(self, states: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:

@@ -16,12 +16,14 @@ one torch thread.
 
 The run folder: ``config.json`` (``"engine": "rllib"``), ``curve.csv`` (per training iteration:
 episodes, mean episode return over RLlib's window, environment steps, seconds),
-``learning_curve.png``, ``metrics.json``, and ``rllib-checkpoint/`` (RLlib's
+``evaluations.csv`` (the convergence checks, after every iteration), ``learning_curve.png``,
+``metrics.json``, and ``rllib-checkpoint/`` (RLlib's
 ``Algorithm.save_to_path``, written beside the old one and swapped in every ``checkpoint_every``
 iterations, at the end and on Ctrl-C, with ``state.json``); the same command resumes from it.
 The trained link policy runs as a controller (:class:`pgm_snake.controllers.policy.PolicyController`
-reads the folder). The SB3 path (:func:`~pgm_snake.rl.training.train`) keeps the convergence
-protocol; an RLlib run reports RLlib's episode returns.
+reads the folder). The convergence protocol's checks run after every iteration, not every 10
+episodes: an iteration holds tens of episodes, so a converged episode count is known to the
+iteration only.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from pgm_snake.files import write_figure_atomic, write_text_atomic
-from pgm_snake.rl.training import PER_LINK, TrainConfig, _csv, coach_defaults
+from pgm_snake.rl.training import EVAL_FIELDS, PER_LINK, TrainConfig, _converged_at, _csv, _eval_env, coach_defaults, evaluate_policy
 from pgm_snake.runs import open_run_folder
 
 __all__ = ["ENV_NAME", "POLICY", "RllibResult", "rllib_available", "make_links_env", "rllib_config", "train_rllib"]
@@ -55,6 +57,7 @@ class RllibResult:
     return_mean: float | None
     seconds: float
     interrupted: bool = False
+    converged_at: int | None = None  # the training episode at which the convergence protocol was met (with checks)
 
 
 def rllib_available() -> str | None:
@@ -122,19 +125,24 @@ def _swap_in_checkpoint(algo: Any, folder: Path, state: dict[str, Any]) -> None:
     write_text_atomic(folder / "state.json", json.dumps(state, indent=1))
 
 
-def _plot(folder: Path, curve: list[dict[str, Any]], config: TrainConfig) -> None:
+def _plot(folder: Path, curve: list[dict[str, Any]], evaluations: list[dict[str, Any]], config: TrainConfig) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     pts = [(r["episodes"], r["return_mean"]) for r in curve if r["return_mean"] != ""]
     if pts:
         ax.plot(*zip(*pts, strict=True), "-o", ms=3)
-    ax.set_xlabel("training episodes")
     ax.set_ylabel("mean episode return (all links)")
     ax.set_title(f"{config.method.upper()} with RLlib APPO on {config.scene} (seed {config.seed})")
+    if evaluations:
+        ax2.step([e["episode"] for e in evaluations], [e["successes"] for e in evaluations], where="post")
+    ax2.axhline(config.eval_needed, color="grey", ls="--", lw=0.8)
+    ax2.set_ylim(-0.5, config.eval_seeds + 0.5)
+    ax2.set_xlabel("training episodes")
+    ax2.set_ylabel(f"uncoached successes / {config.eval_seeds}")
     fig.tight_layout()
     write_figure_atomic(folder / "learning_curve.png", fig)
 
@@ -147,13 +155,22 @@ def _saved_state(folder: Path, run_config: dict[str, Any]) -> dict[str, Any] | N
     except (OSError, ValueError):
         return None
     same = {k: saved.get(k) for k in run_config} == run_config
-    return state if same and not saved.get("complete") and (folder / CHECKPOINT).is_dir() else None
+    if not (same and not saved.get("complete") and (folder / CHECKPOINT).is_dir()):
+        return None
+    state.setdefault("evaluations", [])
+    return state
 
 
 def train_rllib(config: TrainConfig, out: str | Path, iterations: int = 20, env_runners: int = 0, checkpoint_every: int = 5,
-                progress: bool = False, resume: bool = True) -> RllibResult:
+                progress: bool = False, resume: bool = True, checks: bool = True) -> RllibResult:
     """Train ``config`` (DCRL or DLDC) with RLlib's APPO for ``iterations`` training iterations into
-    ``out`` (see the module docstring); resumes an interrupted run of the same config there."""
+    ``out`` (see the module docstring); resumes an interrupted run of the same config there.
+
+    With ``checks``, the convergence protocol of :mod:`pgm_snake.rl.training` runs after every
+    iteration instead of every ``eval_every`` episodes (an iteration holds many episodes): the
+    uncoached deterministic shared policy on the ``eval_seeds`` evaluation seeds, written to
+    ``evaluations.csv`` at the training episode reached; the run has converged at the first check
+    that starts ``eval_streak`` passing ones (with ``stop_at_convergence``, training stops there)."""
     why = rllib_available()
     if why:
         raise RuntimeError(why)
@@ -165,20 +182,21 @@ def train_rllib(config: TrainConfig, out: str | Path, iterations: int = 20, env_
 
     algo_config = rllib_config(config, env_runners)
     run_config = {"kind": "train", "engine": "rllib", "algorithm": "APPO", **asdict(config), "iterations": iterations,
-                  "env_runners": env_runners, "coach_defaults": coach_defaults(config)}
+                  "env_runners": env_runners, "checks": checks, "coach_defaults": coach_defaults(config)}
     folder = Path(out)
     state = _saved_state(folder, run_config) if resume and folder.is_dir() else None
     if state is None:
         for name in (CHECKPOINT, f".{CHECKPOINT}.new", f".{CHECKPOINT}.old"):  # an earlier RLlib run's
             shutil.rmtree(folder / name, ignore_errors=True)
         folder = open_run_folder(out, run_config)
-        state = {"iterations": 0, "curve": [], "seconds": 0.0}
+        state = {"iterations": 0, "curve": [], "evaluations": [], "seconds": 0.0}
     started_ray = not ray.is_initialized()
     if started_ray:
         ray.init(address=os.environ.get("RAY_ADDRESS"), include_dashboard=False, log_to_driver=False,
                  **({} if os.environ.get("RAY_ADDRESS") else {"num_cpus": max(1, env_runners + 1)}))
     algo = algo_config.build_algo()
     interrupted = False
+    eval_env = _eval_env(config) if checks else None
     try:
         if state["iterations"]:
             algo.restore_from_path(str((folder / CHECKPOINT).resolve()))
@@ -198,10 +216,21 @@ def train_rllib(config: TrainConfig, out: str | Path, iterations: int = 20, env_
                                        "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
                                        "seconds": round(state["seconds"], 2)})
                 write_text_atomic(folder / "curve.csv", _csv(state["curve"], CURVE_FIELDS))
+                converged = None
+                if checks:
+                    from pgm_snake.controllers.policy import RllibLinkPolicy
+
+                    reached = evaluate_policy(RllibLinkPolicy(module=algo.get_module(POLICY)), config, eval_env)
+                    state["evaluations"].append({"episode": episodes, "successes": reached, "of": config.eval_seeds})
+                    write_text_atomic(folder / "evaluations.csv", _csv(state["evaluations"], EVAL_FIELDS))
+                    converged = _converged_at(state["evaluations"], config)
                 bar.update(1)
-                bar.set_postfix(episodes=episodes, ret="-" if ret is None else f"{float(ret):.2f}")
+                bar.set_postfix(episodes=episodes, ret="-" if ret is None else f"{float(ret):.2f}",
+                                **({"check": f"{state['evaluations'][-1]['successes']}/{config.eval_seeds}"} if checks else {}))
                 if state["iterations"] % checkpoint_every == 0:
                     _swap_in_checkpoint(algo, folder, state)
+                if converged is not None and config.stop_at_convergence:
+                    break
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -209,17 +238,20 @@ def train_rllib(config: TrainConfig, out: str | Path, iterations: int = 20, env_
         _swap_in_checkpoint(algo, folder, state)
     finally:
         algo.stop()
+        if eval_env is not None:
+            eval_env.close()
         if started_ray:
             ray.shutdown()
     curve = state["curve"]
     last = next((r["return_mean"] for r in reversed(curve) if r["return_mean"] != ""), None)
+    converged_at = _converged_at(state.get("evaluations", []), config) if checks else None
     result = RllibResult(folder, state["iterations"], curve[-1]["episodes"] if curve else 0, curve[-1]["env_steps"] if curve else 0,
-                         last, state["seconds"], interrupted)
-    _plot(folder, curve, config)
+                         last, state["seconds"], interrupted, converged_at)
+    _plot(folder, curve, state.get("evaluations", []), config)
     write_text_atomic(folder / "metrics.json", json.dumps({"engine": "rllib", "iterations": result.iterations,
                                                            "episodes": result.episodes, "env_steps": result.env_steps,
                                                            "return_mean": last, "minutes": round(result.seconds / 60, 2),
-                                                           "interrupted": interrupted}, indent=1))
+                                                           "converged_at": converged_at, "interrupted": interrupted}, indent=1))
     if not interrupted:
         saved = json.loads((folder / "config.json").read_text())
         write_text_atomic(folder / "config.json", json.dumps({**saved, "complete": True, "status": "done"}, indent=1))

@@ -87,7 +87,9 @@ def test_a_short_rllib_run_writes_its_folder_and_resumes_from_its_checkpoint(tmp
     out = tmp_path / "dcrl"
     r = train_rllib(config, out, iterations=2, checkpoint_every=1)
     assert r.iterations == 2 and r.episodes > 0 and r.env_steps > 0 and not r.interrupted
-    for name in ("config.json", "curve.csv", "learning_curve.png", "metrics.json", "state.json"):
+    checks = list(csv.DictReader((out / "evaluations.csv").read_text().splitlines()))
+    assert len(checks) == 2 and all(0 <= int(c["successes"]) <= int(c["of"]) == config.eval_seeds for c in checks)
+    for name in ("config.json", "curve.csv", "learning_curve.png", "metrics.json", "state.json", "evaluations.csv"):
         assert (out / name).is_file(), name
     assert (out / CHECKPOINT).is_dir()
     assert json.loads((out / "config.json").read_text())["complete"] is True
@@ -95,11 +97,12 @@ def test_a_short_rllib_run_writes_its_folder_and_resumes_from_its_checkpoint(tmp
     saved = json.loads((out / "config.json").read_text())
     (out / "config.json").write_text(json.dumps({**saved, "complete": False}))
     state = json.loads((out / "state.json").read_text())
-    state["iterations"], state["curve"] = 1, state["curve"][:1]
+    state["iterations"], state["curve"], state["evaluations"] = 1, state["curve"][:1], state["evaluations"][:1]
     (out / "state.json").write_text(json.dumps(state))
     again = train_rllib(config, out, iterations=2, checkpoint_every=1)
     rows = list(csv.DictReader((out / "curve.csv").read_text().splitlines()))
     assert again.iterations == 2 and [int(r["iteration"]) for r in rows] == [1, 2]
+    assert len(list(csv.DictReader((out / "evaluations.csv").read_text().splitlines()))) == 2
 
 
 @needs_rllib
@@ -111,7 +114,9 @@ def test_an_rllib_trained_link_policy_runs_as_a_controller(tmp_path):
     from robots.sim.simulation import SnakeSim
 
     folder = tmp_path / "dldc"
-    train_rllib(TrainConfig(method="dldc", robot="jaw-i", scene="train-2", max_steps=8, hidden=16), folder, iterations=1)
+    train_rllib(TrainConfig(method="dldc", robot="jaw-i", scene="train-2", max_steps=8, hidden=16), folder, iterations=1,
+                checks=False)
+    assert not (folder / "evaluations.csv").exists()
     c = make_controller("policy", policy=str(folder))
     assert c.per_link
     states = np.zeros((3, 8), dtype=np.float32)
