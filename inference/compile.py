@@ -426,6 +426,7 @@ def compile_filter(
     near: str | None = None,
     stimulus_link: str | None = None,
     propagation_ratio: str | None = None,
+    obstacle_prediction: str = "local",
     action_shape: tuple[int, ...] | None = None,
 ) -> CompiledFilter:
     """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
@@ -455,6 +456,9 @@ def compile_filter(
     ``stimulus_link`` (``"first"`` or ``"nearest"``) sets which link of an interaction group the
     decoupled MNSF's object-link stimulus acts on (the snake input density's field);
     ``propagation_ratio`` (``"density"`` or ``"kernel"``) the form of its propagation ratio (4.15).
+    ``obstacle_prediction`` (``distributed``: ``"local"`` or ``"body"``) where a link's obstacles
+    are scored: its own straight local prediction, or its place in the body predicted from its
+    state (:class:`~inference.distributed.DistributedFilter`).
 
     A model with an *action* (a variable with role ``"action"`` and an edge ``a[t] -> x[t+1]``,
     the coach models of chapters 6-7) compiles to a filter whose step takes it:
@@ -559,7 +563,7 @@ def compile_filter(
     parameters = {f.family: f.params for f in fs.all()}
     if backend == "distributed":
         f, described = _distributed(model, roles, fs, layout, particles, resampler, ess_threshold, seed, device, dtype,
-                                    workers, messages, message_samples)
+                                    workers, messages, message_samples, obstacle_prediction)
     else:
         f, described = _joint(model, roles, fs, layout, obs_shape, backend, particles, rounds, resampler, ess_threshold,
                               seed, device, dtype, densities, fused, action_shape)
@@ -684,8 +688,12 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
 
 def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout, particles: int, resampler: str,
                  ess_threshold: float, seed: int, device: str | torch.device, dtype: torch.dtype, workers: str,
-                 messages: str, message_samples: int):
+                 messages: str, message_samples: int, obstacle_prediction: str = "local"):
     """DisBC's per-link filters: the per-link forms of the toolkit densities the model carries."""
+    from inference.distributed import OBSTACLE_PREDICTIONS
+
+    if obstacle_prediction not in OBSTACLE_PREDICTIONS:
+        raise CompileError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, got {obstacle_prediction!r}")
     def need(f: Factor | None, cls: type, what: str) -> Any:
         if f is None:
             return None
@@ -728,7 +736,8 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                   sigma_o=obs.sigma_o if isinstance(obs, GaussianObservation) else GaussianObservation().sigma_o, sigma_c=sigma_c,
                   geometry=snake.geometry if inp is not None else None,
                   sigma_a=snake.sigma_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius, near=snake.near,
-                  resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim, takes_action=act is not None)
+                  resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim, takes_action=act is not None,
+                  obstacle_prediction=obstacle_prediction)
     if workers == "processes":
         from inference.workers import ProcessDistributedFilter
 

@@ -53,7 +53,7 @@ from models.densities import (
     stimulus_log_factor,
 )
 from models.image_density import ImageObservation
-from models.kinematics import SnakeGeometry, predict_head, predict_link_local, travel_heading
+from models.kinematics import SnakeGeometry, centroid_offset, predict_head, predict_link_local, predict_links, swept, travel_heading
 from models.learned import LearnedCoupling, LearnedObservation, LearnedStimulus
 
 __all__ = ["DistributedFilter", "message", "pair_log_likelihood", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_BUDGET",
@@ -149,6 +149,11 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
     return -0.5 * quad + (log_norm + mass)[:, None]
 
 
+#: where the distributed backend scores a link's obstacles (DistributedFilter.obstacle_prediction): the
+#: link's own straight local prediction, or its place in the body predicted from the link's state
+OBSTACLE_PREDICTIONS = ("local", "body")
+
+
 def check_link_action(action: object, takes_action: bool, links: int, dim: int, dtype: torch.dtype = torch.float32,
                       device: str | torch.device = "cpu") -> torch.Tensor | None:
     """Each link's action ``[links, dim]`` (zeros when None) for a filter whose model takes one
@@ -196,6 +201,7 @@ class DistributedFilter:
         link_seeds: list[int] | None = None,
         combine: str = "product",
         predictor: str = "body",
+        obstacle_prediction: str = "local",
         link_index: list[int] | None = None,
         messages: str = "auto",
         message_samples: int = 128,
@@ -212,6 +218,9 @@ class DistributedFilter:
         if predictor not in ("body", "local"):
             raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")
         self.predictor = predictor
+        if obstacle_prediction not in OBSTACLE_PREDICTIONS:
+            raise ValueError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, got {obstacle_prediction!r}")
+        self.obstacle_prediction = obstacle_prediction
         check_near("DistributedFilter", near)
         self.near = near
         # which of the robot's joints these links are (a worker process hosts one): joint i drives link i+1
@@ -327,12 +336,28 @@ class DistributedFilter:
         return torch.cat([torch.rand(1, generator=self.message_generators[r], device=self.device, dtype=self.dtype)
                           for r in receivers])
 
+    def _body_paths(self, x_new: torch.Tensor, objects: Surroundings, heading: float) -> list[torch.Tensor]:
+        """Each link's centre ``[L, N, 2]`` in the body predicted if every joint took that link's
+        state, at each of the sweep's instants (:func:`models.kinematics.swept`)."""
+        joints = self.link_index.to(x_new.device)
+        n_all = self.geometry.n_joints
+        every = x_new[..., :2].reshape(self.L * self.n, 1, 2).expand(-1, n_all, 2)  # [L N, joints, 2]
+        offset = centroid_offset(objects.link_xy) if self.geometry.anchor == "centroid" else None
+        rows = torch.arange(self.L * self.n, device=x_new.device)
+        cols = (joints + 1).repeat_interleave(self.n)  # link i+1 is joint i's
+        return [predict_links(every, objects.link_xy[0], heading, objects.time, g, offset=offset)[rows, cols].reshape(self.L, self.n, 2)
+                for g in swept(self.geometry)]
+
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
 
-        Obstacles repel each link's own predicted centre (:func:`predict_link_local`, (3.14)), and,
-        with ``geometry.sweep = S > 1``, its centre at the ``S - 1`` earlier instants of its
-        straight path there (the factors multiply).
+        Obstacles repel each link's own predicted centre (3.14). With ``obstacle_prediction="local"``
+        (the default) that is :func:`predict_link_local`, the link moved straight along the body's
+        heading from its own state, and, with ``geometry.sweep = S > 1``, its centre at the ``S - 1``
+        earlier instants of that straight path (the factors multiply). With ``"body"`` it is the
+        link's place in the body the kinematic model predicts if every joint took the link's own
+        state (:func:`predict_links`, the anchor and the sweep's instants as CenBC's): the link's
+        hypothesis scored on the same body prediction as its target term, O(N L) per link.
         With ``predictor="body"`` (the default) the target attracts the head that the body model
         predicts if every joint took the link's own state (:func:`predict_head`, (3.13)): only
         the link's own particles and the current poses (which every link receives with the
@@ -363,9 +388,12 @@ class DistributedFilter:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
             self.last_input_parts["target"] = terms[-1]
         if objects.obstacles.numel():
-            # the sweep's instants (models.kinematics.swept): the link's straight path, at h k / S for k = 1..S
-            S = self.geometry.sweep
-            path = [link_xy[:, None, :] + (k / S) * (xy - link_xy[:, None, :]) for k in range(1, S)] + [xy]
+            if self.obstacle_prediction == "body":
+                path = self._body_paths(x_new, objects, heading)
+                xy = path[-1]
+            else:  # the sweep's instants (models.kinematics.swept): the link's straight path, at h k / S for k = 1..S
+                S = self.geometry.sweep
+                path = [link_xy[:, None, :] + (k / S) * (xy - link_xy[:, None, :]) for k in range(1, S)] + [xy]
             if self.near == "predicted":  # around the links the particles predict (the neighbours of X_{t+1})
                 near = functools.reduce(torch.logical_or, [near_predicted_obstacles(p.transpose(0, 1), objects.obstacles,
                                                                                     objects.radii, self.radius) for p in path])

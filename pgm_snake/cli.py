@@ -207,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--propagation-ratio", choices=["density", "kernel"], default=None,
                    help="DecBC: the MNSF's propagation ratio (4.15) as two normalised Gaussians (default) or their exponents "
                         "only, which cannot reward nearness (docs/results/mnsf-propagation.md)")
+    p.add_argument("--obstacle-prediction", choices=["local", "body"], default=None,
+                   help="DisBC: score a link's obstacles on its own straight prediction (default) or on its place in the "
+                        "body predicted from its state (docs/results/disbc-obstacle-prediction.md)")
     p.add_argument("--anchor", choices=["head", "centroid"], default=None,
                    help="BF, PFC, CenBC, DecBC: the kinematic model moves the head or the body's centroid (the default; "
                         "head with --fused) along the direction of travel (docs/results/anchor-closed-loop.md)")
@@ -670,6 +673,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"reflect": args.reflect} if args.reflect is not None else {}),
                                     **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {}),
                                     **({"propagation_ratio": args.propagation_ratio} if args.propagation_ratio else {}),
+                                    **({"obstacle_prediction": args.obstacle_prediction} if args.obstacle_prediction else {}),
                                     **({"anchor": args.anchor} if args.anchor else {}),
                                     **({"gains": args.gains} if args.gains else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {})} or None,

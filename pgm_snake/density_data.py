@@ -195,13 +195,13 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
     if not allow_any_scene and not is_training_scene(scene):
         raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
                         f"train-pegs, train-coach), never on the scenes the tables report")
-    from pgm_snake.controllers.bayesian import MNSF_SETTINGS, PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import BAYESIAN, BAYESIAN_ONLY_SETTINGS, PLAIN_SETTINGS
     from pgm_snake.controllers.registry import DEFAULT_PARTICLES
 
     folder = Path(out)
     # the filter controllers collect with the plain interaction settings, those the shipped sets were collected with
-    settings = ({k: v for k, v in PLAIN_SETTINGS.items() if controller == "decbc" or k not in MNSF_SETTINGS}
-                if controller in DEFAULT_PARTICLES else {})  # the particle filters; the MNSF's settings DecBC's only
+    settings = ({k: v for k, v in PLAIN_SETTINGS.items() if controller in BAYESIAN or k not in BAYESIAN_ONLY_SETTINGS}
+                if controller in DEFAULT_PARTICLES else {})  # the particle filters; BF and PFC take fewer
     setup = {"scene": str(scene), "robot": robot, "controller": controller, "seconds": seconds, "particles": particles,
              "explore": float(explore), "images": list(images), "controller_settings": settings}
     done: dict[str, Any] = {}

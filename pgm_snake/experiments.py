@@ -23,7 +23,7 @@ import numpy as np
 
 from inference.compile import CompiledFilter
 from pgm_snake.controllers import CONTROLLERS, NO_PARTICLES, make_controller
-from pgm_snake.controllers.bayesian import MNSF_SETTINGS
+from pgm_snake.controllers.bayesian import BAYESIAN_ONLY_SETTINGS
 from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
 from pgm_snake.runs import check_output_folder, deferred_signals, open_run_folder, safe_name, scene_label
@@ -458,7 +458,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
             return {"policy": str(policy)} if policy is not None else {}
         bayesian = c in ("cenbc", "decbc", "disbc")
         learned = {"densities": str(densities)} if densities is not None and bayesian else {}
-        mine = {k: v for k, v in settings.items() if bayesian or k not in MNSF_SETTINGS}  # BF and PFC have no MNSF
+        mine = {k: v for k, v in settings.items() if bayesian or k not in BAYESIAN_ONLY_SETTINGS}  # BF and PFC take none of these
         return {**mine, **learned} if c in filters else {}
 
     for c in controllers:  # fail early on bad names and settings

@@ -22,6 +22,7 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
+from inference.distributed import OBSTACLE_PREDICTIONS
 from models.densities import NEAR_MODES, PROPAGATION_RATIOS, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
 from models.kinematics import ANCHORS, SnakeGeometry
 from models.learned import MNSF_KINDS
@@ -33,7 +34,7 @@ from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS",
            "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
-           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS"]
+           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -78,13 +79,15 @@ class BayesianSettings:
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
     propagation_ratio: str | None = None  # DecBC: the MNSF's propagation ratio (4.15), "density" (normalised Gaussians) or "kernel"
+    obstacle_prediction: str | None = None  # DisBC: a link's obstacles on its own "local" prediction or its place in the "body"
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
-        """These settings with ``near``, ``reflect``, ``anchor``, ``sweep`` and ``propagation_ratio`` that are None taken from ``defaults``."""
+        """These settings with ``near``, ``reflect``, ``anchor``, ``sweep``, ``propagation_ratio`` and ``obstacle_prediction``
+        that are None taken from ``defaults``."""
         return dataclasses.replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
 
     def __post_init__(self) -> None:
@@ -109,6 +112,9 @@ class BayesianSettings:
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
+        if self.obstacle_prediction is not None and self.obstacle_prediction not in OBSTACLE_PREDICTIONS:
+            raise ControllerError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, "
+                                  f"got {self.obstacle_prediction!r}")
         if self.propagation_ratio is not None and self.propagation_ratio not in PROPAGATION_RATIOS:
             raise ControllerError(f"propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, got {self.propagation_ratio!r}")
         if self.densities is not None and not isinstance(self.densities, str):
@@ -120,16 +126,18 @@ class BayesianSettings:
 #: (docs/results/interaction-defaults.md); DecBC's propagation ratio by the rule of
 #: bench/mnsf_propagation.py (docs/results/mnsf-propagation.md)
 INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1,
-                                        "propagation_ratio": "kernel"}
+                                        "propagation_ratio": "kernel", "obstacle_prediction": "local"}
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
 #: kernel ratio (the fused steps; the coach's modulated dynamics, with which the coach RL
 #: experiments were measured)
 PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
-                                  "propagation_ratio": "density"}
+                                  "propagation_ratio": "density", "obstacle_prediction": "local"}
 
 
 #: the settings of DecBC's MNSF alone (the other controllers have none)
 MNSF_SETTINGS = ("stimulus_link", "propagation_ratio")
+#: the settings the per-joint Bayesian controllers take and the head filters (BF, PFC) do not
+BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -330,7 +338,8 @@ class BayesianController(GaitController):
                               seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
                               fused=s.fused, near=s.near, stimulus_link=s.stimulus_link,
-                              propagation_ratio=s.propagation_ratio)
+                              propagation_ratio=s.propagation_ratio,
+                              **({"obstacle_prediction": s.obstacle_prediction} if self.backend == "distributed" else {}))
 
     def _filter_step(self, q: torch.Tensor | None, objects: Any):
         """One filter update (a subclass adds what else the step takes, e.g. the coach's action)."""

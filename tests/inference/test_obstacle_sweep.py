@@ -150,3 +150,39 @@ def test_the_fused_steps_refuse_a_sweep():
     with pytest.raises(ValueError, match="sweep 1"):
         inference.compile(controller_model("cenbc", L), backend="sis", particles=N, geometry=dataclasses.replace(GEO, sweep=2),
                           dynamics=RandomWalk(1e-5), fused="eager")
+
+
+def test_distributed_body_prediction_scores_each_link_where_the_body_model_puts_it():
+    """``obstacle_prediction="body"``: link i's obstacles are scored at its centre in the body the
+    kinematic model predicts if every joint took link i's state (brute force with predict_links, at
+    each instant of the sweep); an obstacle there lowers that link's particle against one clear of it."""
+    link = 2
+    geo = dataclasses.replace(GEO, sweep=2)
+    hit, clear = torch.tensor([0.6, 0.4]), torch.tensor([0.6, -0.4])
+    xl = torch.empty(L, N, 2)
+    xl[:] = torch.tensor([0.3, 0.0])
+    xl[link, : N // 2], xl[link, N // 2:] = hit, clear
+    where = {}
+    for name, x in (("hit", hit), ("clear", clear)):
+        where[name] = [predict_links(x.expand(1, L, 2), BODY[0], 0.0, 0.0, g)[0, link + 1] for g in swept(geo)]
+    target = where["hit"][-1]
+    assert min(float(torch.linalg.vector_norm(target - p)) for p in where["clear"]) > 0.3
+
+    f = inference.compile(controller_model("disbc", L), backend="distributed", particles=N, geometry=geo, near="predicted",
+                          dynamics=RandomWalk(1e-5), obstacle_prediction="body")
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, target[None], torch.tensor([RADIUS]))
+    paths = f.filter._body_paths(xl, s, 0.0)
+    for k, g in enumerate(swept(geo)):  # every link, every particle, every instant: the brute force
+        brute = torch.stack([predict_links(xl[i][:, None, :].expand(N, L, 2), BODY[0], 0.0, 0.0, g)[:, i + 1] for i in range(L)])
+        torch.testing.assert_close(paths[k], brute, atol=1e-5, rtol=1e-5)
+
+    def link_weights(obstacles):
+        f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+        f.particles = xl.clone()
+        s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacles, torch.full((len(obstacles),), RADIUS))
+        return f.step(None, s).log_weights[link]
+
+    drop = link_weights(target[None]) - link_weights(torch.zeros(0, 2))
+    assert float(drop[: N // 2].mean() - drop[N // 2:].mean()) < -0.5
+    with pytest.raises(inference.CompileError, match="obstacle_prediction must be one of"):
+        inference.compile(controller_model("disbc", L), backend="distributed", particles=N, obstacle_prediction="head")

@@ -65,3 +65,19 @@ def test_workers_hosting_groups_of_links_give_the_batched_numbers_and_lose_a_gro
         est = procs.step(torch.full((5, 2), 0.3), s)
         assert est.info["failed_links"] == [3, 4] and est.info["missing_messages"] == [(2, 3), (3, 4), (4, 3)]
         assert torch.isfinite(est.state).all()
+
+
+def test_worker_processes_score_the_body_prediction_of_their_links_as_the_batched_backend():
+    """``obstacle_prediction="body"`` in groups of links: each worker predicts the whole body from
+    its links' states (its links' global indices), giving the batched numbers."""
+    chain = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < 4) for i in range(4)}
+    kw = dict(sigma_c=0.1, geometry=SnakeGeometry(n_joints=4, anchor="centroid"), obstacle_prediction="body", near="predicted")
+    prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
+    xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(5)])
+    s = Surroundings(xy, torch.zeros(5), 0.3, torch.tensor([2.0, 0.0]), torch.tensor([[0.1, 0.15], [-0.5, -0.12]]),
+                     torch.tensor([0.05, 0.05]))
+    batched = DistributedFilter(40, chain, RandomWalk(0.05), seed=5, **kw)
+    batched.init(prior)
+    with ProcessDistributedFilter(40, chain, RandomWalk(0.05), seed=5, timeout=60, processes=2, **kw) as procs:
+        procs.init(prior)
+        assert_same_steps(batched, procs, s, links=4, seed=2)

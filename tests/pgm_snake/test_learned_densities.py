@@ -49,10 +49,10 @@ def test_collect_writes_trials_and_a_manifest(data):
 def test_collect_hands_each_filter_the_plain_settings_it_takes_and_resumes_an_older_manifest(tmp_path):
     """PFC has no MNSF: the MNSF's settings go to DecBC only. A manifest written before a setting
     existed (here: no propagation_ratio) resumes as the plain settings' value."""
-    from pgm_snake.controllers.bayesian import MNSF_SETTINGS, PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import BAYESIAN_ONLY_SETTINGS, PLAIN_SETTINGS
 
     m = collect("train-2", 1, tmp_path / "pfc", controller="pfc", seconds=1.0, progress=False, particles=50)
-    assert m["controller_settings"] == {k: v for k, v in PLAIN_SETTINGS.items() if k not in MNSF_SETTINGS}
+    assert m["controller_settings"] == {k: v for k, v in PLAIN_SETTINGS.items() if k not in BAYESIAN_ONLY_SETTINGS}
     m = collect("train-2", 1, tmp_path / "decbc", controller="decbc", seconds=1.0, progress=False, particles=30)
     assert m["controller_settings"]["propagation_ratio"] == "density"
     man = tmp_path / "decbc" / "manifest.json"
