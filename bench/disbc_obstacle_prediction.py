@@ -18,6 +18,14 @@ CenBC's). Nothing of it was run in closed loop before this protocol was written.
    successful runs, the real-time factor.
 
     python bench/disbc_obstacle_prediction.py [--jobs 1] [--work runs/disbc-obstacle-prediction] [--out docs/results]
+
+After the run (2026-12-20, MuJoCo 4.2.0, ``docs/results/disbc-obstacle-prediction.md``): "body"
+collided more on train-pegs (9.5 against 8.5; hidden 9.6), so "local" stays the default. On
+peg-array it moved the weights twice as much (6.2 nats of spread against 2.85) and collided
+more (6.8 against 5.7; hidden 4.5). A diagnosis afterwards, on peg-array seeds 0-5 (the
+reporting scene, so nothing was chosen on it): DisBC's joints keep nearly one shape, seeing the
+obstacles or not (the std over joints of the offset 0.010 and 0.006 rad, of the amplitude 0.003
+and 0.002; CenBC's 0.14 rad), so a broken wave is not why it collides more seeing them.
 """
 
 from __future__ import annotations
