@@ -12,6 +12,9 @@ fixed before it ran: 10 training seeds of MFRL and CCRL (k = 1) with each update
 same convergence criterion and budget as Table 6.1; the question is whether the lower-variance
 update makes the checks steadier (more seeds converged) and whether CCRL then converges in
 fewer episodes than MFRL. Both updates run in one session, on one machine.
+After the run (2026-12-20, MuJoCo 4.2.0): it does neither. CCRL 7/10 converged, median 180,
+against 9/10 and 170 with SB3's defaults; MFRL 7/10 and 100 against 10/10 and 45
+(``docs/results/coach-rl-convergence-stable.md``, ``coach-rl-convergence-sb3-rerun.md``).
 
 ``--observe-coach`` gives CCRL's agent the coach's presence in its state
 (:class:`pgm_snake.rl.coach.CoachWrapper`), written to ``coach-rl-convergence[-kK]-observed.md``.
