@@ -35,6 +35,7 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("success", "success", "{:.0%}"),
     ("gait_cycles", "cycles", "{:.1f}"),
     ("unexpected_collisions", "collisions", "{:.1f}"),
+    ("collisions_successful", "collisions, successful runs", "{:.1f}"),  # the runs that reached the target only
     ("time_to_target", "time to target (s)", "{:.1f}"),
     ("path_length", "path (m)", "{:.2f}"),
     ("rmse_to_reference", "RMSE (m)", "{:.3f}"),
@@ -392,10 +393,18 @@ def _wilson(values: Iterable[bool | None]) -> tuple[float, float, int]:
     return p, half, n
 
 
+def _metric(run: dict[str, Any], name: str) -> Any:
+    """A run's value of metric ``name``; ``collisions_successful`` is its collisions where it reached
+    the target and None (left out of the mean) where it did not."""
+    if name == "collisions_successful":
+        return run.get("unexpected_collisions") if run.get("success") else None
+    return run.get(name)
+
+
 def summarise(runs: Sequence[dict[str, Any]], by: str = "controller") -> list[dict[str, Any]]:
     """Per group (``by``: a key of the runs), the mean, 95 % half-width and count of every metric
     in :data:`METRICS` (Student's t; the success rate takes a Wilson interval); ``time_to_target``
-    is averaged over the successful runs only."""
+    and ``collisions_successful`` are averaged over the successful runs only."""
     groups: dict[Any, list[dict[str, Any]]] = {}
     for r in runs:
         groups.setdefault(r[by], []).append(r)
@@ -403,7 +412,7 @@ def summarise(runs: Sequence[dict[str, Any]], by: str = "controller") -> list[di
     for key, rs in groups.items():
         row: dict[str, Any] = {by: key, "runs": len(rs)}
         for m, _, _ in METRICS:
-            mean, half, n = (_wilson if m == "success" else _ci)(r.get(m) for r in rs)
+            mean, half, n = (_wilson if m == "success" else _ci)(_metric(r, m) for r in rs)
             row[m] = {"mean": mean, "ci95": half, "n": n}
         rows.append(row)
     return rows

@@ -9,9 +9,9 @@ from pgm_snake.experiments import format_table, summarise
 
 
 def test_means_and_intervals_match_students_t_and_wilson():
-    runs = [{"controller": "a", "success": s, "gait_cycles": c, "unexpected_collisions": 1, "time_to_target": t,
+    runs = [{"controller": "a", "success": s, "gait_cycles": c, "unexpected_collisions": k, "time_to_target": t,
              "path_length": 1.0, "rmse_to_reference": None, "compute_ms_mean": 0.1, "realtime_factor": 10.0}
-            for s, c, t in [(True, 3.0, 5.0), (True, 5.0, 7.0), (False, 10.0, None), (True, 6.0, 6.0)]]
+            for s, c, t, k in [(True, 3.0, 5.0, 1), (True, 5.0, 7.0, 1), (False, 10.0, None, 9), (True, 6.0, 6.0, 1)]]
     (row,) = summarise(runs)
     c = row["gait_cycles"]
     v = [3.0, 5.0, 10.0, 6.0]
@@ -23,6 +23,7 @@ def test_means_and_intervals_match_students_t_and_wilson():
     p, n, z = 0.75, 4, 1.959964
     wilson = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     assert row["success"]["mean"] == 0.75 and row["success"]["ci95"] == pytest.approx(wilson)
-    assert row["unexpected_collisions"]["ci95"] == 0.0
+    assert row["unexpected_collisions"]["mean"] == 3.0  # all runs: (1 + 1 + 9 + 1) / 4
+    assert row["collisions_successful"] == {"mean": 1.0, "ci95": 0.0, "n": 3}  # the failed run left out
     table = format_table([row])
     assert "| a | 4 | 75% ± " in table and "| - |" in table
