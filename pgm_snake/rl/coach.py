@@ -27,9 +27,23 @@ from pgm_snake.controllers import BayesianSettings, CoachController
 from pgm_snake.controllers.base import ControllerError
 from robots.sim import SnakeNavEnv
 
-__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "realised_action", "coached_episode"]
+__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "realised_action", "coached_episode", "with_coach_bound", "with_coach_state"]
 
 SCHEDULES = ("always", "never", "alternate")
+
+
+def with_coach_bound(box: gym.spaces.Box) -> gym.spaces.Box:
+    """An agent's state space with the coach's presence (0 or 1) as a last component."""
+    return gym.spaces.Box(np.append(box.low, 0.0).astype(np.float32), np.append(box.high, 1.0).astype(np.float32), dtype=np.float32)
+
+
+def with_coach_state(state: np.ndarray, coached: bool) -> np.ndarray:
+    """An agent's state with the coach's presence (1 or 0) as a last component.
+
+    >>> with_coach_state(np.zeros(2, dtype=np.float32), True).tolist()
+    [0.0, 0.0, 1.0]
+    """
+    return np.append(state, np.float32(coached)).astype(np.float32)
 
 
 def coached_episode(schedule: str, episode: int, has_coach: bool = True) -> bool:
@@ -75,8 +89,7 @@ class CoachWrapper(gym.Wrapper):
         self.observe_coach = bool(observe_coach)
         if self.observe_coach:  # the agent's state says whether the coach is there (the module docstring)
             box = env.observation_space
-            self.observation_space = gym.spaces.Box(np.append(box.low, 0.0).astype(np.float32),
-                                                    np.append(box.high, 1.0).astype(np.float32), dtype=np.float32)
+            self.observation_space = with_coach_bound(box)
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
         base = env.unwrapped
@@ -102,7 +115,7 @@ class CoachWrapper(gym.Wrapper):
         return self._state(obs), info
 
     def _state(self, obs: np.ndarray) -> np.ndarray:
-        return np.append(obs, np.float32(self.coached)).astype(np.float32) if self.observe_coach else obs
+        return with_coach_state(obs, self.coached) if self.observe_coach else obs
 
     def step(self, action: Any):
         base = self.env.unwrapped

@@ -24,7 +24,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from pgm_snake.rl.coach import SCHEDULES, coached_episode
+from pgm_snake.rl.coach import SCHEDULES, coached_episode, with_coach_bound, with_coach_state
 from robots.sim.links_env import SnakeLinksEnv
 
 __all__ = ["CoachedLinksEnv", "LinksVecEnv", "with_coach_flag"]
@@ -54,8 +54,7 @@ class CoachedLinksEnv(ParallelEnv):
         self.render_mode = None
         space = env.observation_space(self.possible_agents[0])
         if self.observe_coach:
-            space = spaces.Box(np.append(space.low, 0.0).astype(np.float32), np.append(space.high, 1.0).astype(np.float32),
-                               dtype=np.float32)
+            space = with_coach_bound(space)
         self._obs_spaces = {a: space for a in self.possible_agents}
         self.episodes = 0
         self.coached = False
@@ -69,7 +68,7 @@ class CoachedLinksEnv(ParallelEnv):
     def _states(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if not self.observe_coach:
             return obs
-        return {a: np.append(o, np.float32(self.coached)).astype(np.float32) for a, o in obs.items()}
+        return {a: with_coach_state(o, self.coached) for a, o in obs.items()}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.coached = coached_episode(self.schedule, self.episodes, self.coach is not None)
