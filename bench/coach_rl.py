@@ -3,7 +3,7 @@ MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.expe
 (``pgm-snake reproduce table-6.1`` runs the same).
 
     python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--update stable]
-        [--out docs/results]
+        [--imitation W [--imitate all]] [--reward progress] [--out docs/results]
 
 ``--update stable`` trains every method with the lower-variance A2C update of
 :data:`pgm_snake.rl.experiment.UPDATES` (16 steps per update, GAE lambda 0.95, normalised
@@ -26,6 +26,18 @@ imitation loss then has the scale of A2C's policy loss; not tuned), k = 1, the a
 update, 10 training seeds on train-coach under Table 6.1's criterion and budget, beside MFRL's 10
 seeds of the same session's code (read back from ``--runs`` where they are there). The question:
 does CCRL then converge in at most half MFRL's median episodes with at least 9 of 10 seeds?
+
+``--imitation W --imitate all`` labels the uncoached episodes too (DAgger, Ross et al., 2011):
+the coach watches the agent's own episodes, its belief moved to the executed shape before each
+step, and the imitation term learns what it would have done there (``TrainConfig.imitate``),
+written to ``coach-rl-convergence[-links]-imitationW-dagger.md``. Protocol, fixed before it ran
+(2026-12-20): CCRL with ``imitation = 1`` (the same a-priori weight as above), ``imitate =
+"all"``, k = 1, the alternation, SB3's update, 10 training seeds on train-coach under Table 6.1's
+criterion and budget, beside the same MFRL runs; then DCRL (``--methods dcrl``) the same way,
+beside Table 7.1's. Before it ran, a probe on the 10 evaluation seeds only checked that the
+labels make sense: a snake that takes at each step the watching coach's label of the step before
+reached the target from 10 of 10. The questions: does CCRL converge in at most half MFRL's
+median episodes with at least 9 of 10 seeds, and does DCRL converge in no more than CCRL's?
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
@@ -58,10 +70,13 @@ def main() -> int:
     ap.add_argument("--update", choices=sorted(UPDATES), default="sb3",
                     help="the agent's update: SB3's A2C defaults (the protocol's) or the lower-variance 'stable' one")
     ap.add_argument("--imitation", type=float, default=0.0, help="CCRL's imitation weight on the coach's realised actions")
+    ap.add_argument("--imitate", choices=["coached", "all"], default="coached",
+                    help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     a = ap.parse_args()
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
-                                   observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, reward=a.reward)
+                                   observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
+                                   reward=a.reward)
     print(paths[0].read_text())
     return 0
 

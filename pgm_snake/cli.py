@@ -246,7 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="CCRL, DCRL: the agent's state says whether the episode is coached (docs/results/coach-rl-convergence-observed.md)")
     p.add_argument("--imitation", type=_non_negative, default=0.0,
                    help="CCRL, DCRL, beyond the thesis: the weight of an imitation term on the coach's realised actions at the "
-                        "coached steps (default 0: the thesis's CCRL; docs/results/coach-rl-convergence-imitation.md)")
+                        "coached steps (default 0: the thesis's CCRL; docs/results/coach-rl-convergence-imitation1.md)")
+    p.add_argument("--imitate", choices=["coached", "all"], default="coached",
+                   help="with --imitation: learn from the coached steps only (default), or from all: the coach also watches "
+                        "the uncoached episodes and labels their steps with what it would have done (DAgger)")
     p.add_argument("--reward", choices=["route", "progress"], default="route",
                    help="DCRL, DLDC: the per-link reward, (7.14) with its route planning (default) or DLDC's own forward "
                         "progression (Sartoretti et al., 2019)")
@@ -777,7 +780,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise ValueError(f"--schedule is CCRL's and DCRL's: {args.method.upper()} never coaches")
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
                          modulation=args.modulation, schedule=args.schedule, credit=args.credit, observe_coach=args.observe_coach,
-                         particles=args.particles, imitation=args.imitation, reward=args.reward,
+                         particles=args.particles, imitation=args.imitation, imitate=args.imitate, reward=args.reward,
                          hidden=args.hidden, joints=args.joints,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going, **UPDATES[args.update])
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}",

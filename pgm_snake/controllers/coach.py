@@ -68,6 +68,23 @@ class CoachController(BayesianController):
             raise ControllerError(f"an action is {what} in rad, got {increments!r}")
         self._action = a
 
+    def recentre(self, shape: Any) -> None:
+        """Translate the coach's particles so that its estimate becomes ``shape`` (``(A, gamma)``
+        for the whole body, or ``[joints, 2]``), keeping their spread and weights: the coach's
+        belief moved to where someone else put the robot (a coach watching an agent's episode)."""
+        if self.filter is None or getattr(self.filter, "particles", None) is None:
+            raise ControllerError("recentre needs a started coach: call reset(robot, observation) first")
+        n = self.n_joints
+        target = np.asarray(shape, dtype=float)
+        target = np.tile(target, (n, 1)) if target.shape == (2,) else target
+        if target.shape != (n, 2) or not np.all(np.isfinite(target)):
+            raise ControllerError(f"a shape is (A, gamma) or [{n}, 2] finite values in rad, got {shape!r}")
+        x = self.filter.particles
+        delta = torch.as_tensor(target - np.asarray(self.shape, dtype=float).reshape(n, 2), dtype=x.dtype, device=x.device)
+        # the particles' layout: [N, joints, 2] (CenBC's joint state) or [joints, N, 2] (DisBC's per-link filters)
+        self.filter.particles = x + (delta[:, None, :] if self.per_link else delta[None])
+        self.shape = target.copy()
+
     def _compile(self, robot: Robot, geometry: SnakeGeometry):
         s = self.settings
         if self.per_link:

@@ -8,6 +8,14 @@ thesis's "commutative mechanism". ``info["coached"]`` says which. A coached step
 agent's increments to the coach, whose modulated dynamics (6.7) shifts its particles by ``k``
 times them; the shape executed is then the coach's estimate.
 
+With ``shadow=True`` the coach also watches the uncoached episodes (:class:`CoachWatcher`, an
+observer of the environment whose shapes are not executed): before each step its belief is moved
+to the shape the agent executes, and each uncoached step's info has ``suggested_action``, the
+coach's estimate after the step against the shape executed before it, on the agent's action grid
+(:func:`suggested_action`). Those are
+the labels of DAgger (Ross et al., 2011): what the coach would do in the states the agent's own
+policy visits, which the imitation term (``TrainConfig.imitate = "all"``) learns from.
+
 With ``observe_coach=True`` the agent's state gains a last component, 1 in a coached episode and
 0 otherwise. The coach is part of the world the agent acts in: a coached episode returns more
 (on train-coach, CCRL's coached episodes reached the target about three times as often as its
@@ -27,7 +35,8 @@ from pgm_snake.controllers import BayesianSettings, CoachController
 from pgm_snake.controllers.base import ControllerError
 from robots.sim import SnakeNavEnv
 
-__all__ = ["SCHEDULES", "CoachWrapper", "make_nav_env", "realised_action", "coached_episode", "with_coach_bound", "with_coach_state"]
+__all__ = ["SCHEDULES", "CoachWatcher", "CoachWrapper", "make_nav_env", "realised_action", "suggested_action", "coached_episode",
+           "with_coach_bound", "with_coach_state"]
 
 SCHEDULES = ("always", "never", "alternate")
 
@@ -73,6 +82,18 @@ def realised_action(before: np.ndarray, after: np.ndarray, increment: float) -> 
     return (steps + 1).astype(np.int64)
 
 
+def suggested_action(executed: np.ndarray, coach_shape: Any, increment: float) -> np.ndarray:
+    """The action (as :func:`realised_action`) that moves the executed whole-body ``(A, gamma)``
+    toward the coach's estimate ``coach_shape`` (per joint ``[n, 2]`` or whole-body ``[2]``,
+    averaged over the joints): what a coach watching the agent's episode would have done.
+
+    >>> suggested_action(np.array([0.6, 0.0]), np.array([[0.5, 0.1], [0.5, 0.1]]), 0.05).tolist()
+    [0, 2]
+    """
+    s = np.asarray(coach_shape, dtype=float).reshape(-1, 2).mean(axis=0)
+    return realised_action(np.asarray(executed, dtype=float), s, increment)
+
+
 def make_nav_env(robot: str = "acm-r5", scene: str = "train-1", max_steps: int = 150, **kwargs: Any) -> gym.Env:
     """``PgmSnake/SnakeNav-v0`` with shape actions (CCRL's action space) and a time limit of ``max_steps`` decisions."""
     if not (isinstance(max_steps, int) and max_steps >= 1):
@@ -80,11 +101,38 @@ def make_nav_env(robot: str = "acm-r5", scene: str = "train-1", max_steps: int =
     return gym.wrappers.TimeLimit(SnakeNavEnv(robot=robot, scene=scene, action_mode="shape", **kwargs), max_episode_steps=max_steps)
 
 
+class CoachWatcher:
+    """``coach`` watching an agent's episode, as an observer of the environment
+    (:func:`robots.sim.env.drive`): before each decision :meth:`anchor` moves its belief to the
+    shape the agent executes (:meth:`~pgm_snake.controllers.CoachController.recentre`), and it then
+    filters the decision's observations without the agent's action in its dynamics (it has no
+    ``set_action``), so that its estimate after the decision is what the coach alone (k = 0) would
+    have done from where the agent had put the robot."""
+
+    def __init__(self, coach: CoachController):
+        self.coach = coach
+
+    def reset(self, robot: Any, observation: Any) -> None:
+        self.coach.reset(robot, observation)
+
+    def act(self, observation: Any) -> np.ndarray:
+        return self.coach.act(observation)
+
+    def anchor(self, shape: Any) -> None:
+        self.coach.recentre(shape)
+
+    @property
+    def shape(self) -> np.ndarray:
+        return self.coach.shape
+
+
 class CoachWrapper(gym.Wrapper):
-    """Coach the episodes of ``env`` (a shape-action SnakeNav) by ``schedule`` with ``coach``."""
+    """Coach the episodes of ``env`` (a shape-action SnakeNav) by ``schedule`` with ``coach``
+    (and with ``shadow``, let it watch the others)."""
 
     def __init__(self, env: gym.Env, coach: CoachController | None = None, schedule: str = "alternate",
-                 modulation: float = 1.0, settings: BayesianSettings | None = None, observe_coach: bool = False):
+                 modulation: float = 1.0, settings: BayesianSettings | None = None, observe_coach: bool = False,
+                 shadow: bool = False):
         super().__init__(env)
         self.observe_coach = bool(observe_coach)
         if self.observe_coach:  # the agent's state says whether the coach is there (the module docstring)
@@ -100,6 +148,9 @@ class CoachWrapper(gym.Wrapper):
         except ControllerError as err:
             raise ValueError(str(err)) from None
         self.schedule = schedule
+        if shadow and self.coach is None:
+            raise ValueError("shadow=True lets the coach watch the uncoached episodes; there is no coach (schedule 'never')")
+        self.watcher = CoachWatcher(self.coach) if shadow else None
         self.episodes = 0
         self.coached = False
 
@@ -109,6 +160,7 @@ class CoachWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self.coached = self._coach_next()
         self.env.unwrapped.set_driver(self.coach if self.coached else None)
+        self.env.unwrapped.set_observer(self.watcher if not self.coached else None)
         self.episodes += 1
         obs, info = self.env.reset(seed=seed, options=options)
         info["coached"] = self.coached
@@ -120,10 +172,15 @@ class CoachWrapper(gym.Wrapper):
     def step(self, action: Any):
         base = self.env.unwrapped
         before = np.asarray(base.shape, dtype=float)
+        watching = self.watcher is not None and not self.coached
+        if watching:
+            self.watcher.anchor(before)
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["coached"] = self.coached
         if self.coached:  # what the coach executed, on the agent's action grid
             info["realised_action"] = realised_action(before, np.asarray(base.shape, dtype=float), base.increment)
+        elif watching:  # what the watching coach would have done
+            info["suggested_action"] = suggested_action(before, self.watcher.shape, base.increment)
         return self._state(obs), reward, terminated, truncated, info
 
     def close(self) -> None:

@@ -26,9 +26,9 @@ from typing import Any
 import numpy as np
 
 from pgm_snake.files import write_text_atomic
-from pgm_snake.rl.training import UPDATES, TrainConfig, _complete, train
+from pgm_snake.rl.training import PER_LINK, UPDATES, TrainConfig, _complete, train
 
-__all__ = ["SCENE", "BUDGET", "UPDATES", "convergence_experiment", "routing_experiment", "evaluate_policies", "routing_summary",
+__all__ = ["SCENE", "BUDGET", "PROTOCOL", "UPDATES", "applicable", "convergence_experiment", "routing_experiment", "evaluate_policies", "routing_summary",
            "link_scaling_experiment", "FIG_7_7_JOINTS", "TABLE_7_2"]
 
 SCENE = "train-coach"
@@ -37,23 +37,73 @@ THESIS = {"ccrl": "120-354 episodes (Tables 6.1, 7.1)", "mfrl": "1.2k-2.4k episo
           "dcrl": "136-238 episodes (Table 7.1)", "dldc": "11k-19k episodes (Tables 6.1, 7.1)"}
 
 
-def _tags(schedule: str | None, credit: str, observe: bool, update: str, imitation: float = 0.0, reward: str = "route") -> str:
-    """The run-folder and file-name suffix of a setting other than the protocol's own."""
-    return "".join(f"-{t}" for t in (schedule, None if credit == "agent" else credit, "observed" if observe else None,
-                                     None if update == "sb3" else update, f"imitation{imitation:g}" if imitation else None,
-                                     None if reward == "route" else reward) if t)
+#: the protocol's own training settings (TrainConfig fields, ``update`` naming :data:`UPDATES`); the
+#: experiments take others by these names, and a run with others is named and reported by them
+PROTOCOL: dict[str, Any] = {"schedule": None, "credit": "agent", "observe_coach": False, "update": "sb3", "imitation": 0.0,
+                            "imitate": "coached", "reward": "route"}
+
+
+def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
+    """The settings of :data:`PROTOCOL` that ``method`` trains with: ``settings`` where they apply
+    to it (a coach's to CCRL and DCRL, the credit to CCRL, the reward to the per-link methods),
+    the protocol's elsewhere. An unknown setting raises ``ValueError``.
+
+    >>> applicable("mfrl", {"imitation": 1.0})["imitation"], applicable("ccrl", {"imitation": 1.0})["imitation"]
+    (0.0, 1.0)
+    """
+    unknown = sorted(set(settings) - set(PROTOCOL))
+    if unknown:
+        raise ValueError(f"unknown training settings {unknown}; they are {', '.join(PROTOCOL)}")
+    o = {**PROTOCOL, **settings}
+    if o["update"] not in UPDATES:
+        raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {o['update']!r}")
+    coached = method in ("ccrl", "dcrl")
+    mine = {"schedule": coached, "credit": method == "ccrl", "observe_coach": coached, "update": True, "imitation": coached,
+            "imitate": coached, "reward": method in PER_LINK}
+    return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
+
+
+def _tags(settings: dict[str, Any]) -> str:
+    """The run-folder and file-name suffix of settings other than the protocol's own.
+
+    >>> _tags({"imitation": 2.0, "imitate": "all"}), _tags({})
+    ('-imitation2-dagger', '')
+    """
+    o = {**PROTOCOL, **settings}
+    return "".join(f"-{t}" for t in (o["schedule"], None if o["credit"] == "agent" else o["credit"],
+                                     "observed" if o["observe_coach"] else None, None if o["update"] == "sb3" else o["update"],
+                                     f"imitation{o['imitation']:g}" if o["imitation"] else None,
+                                     "dagger" if o["imitate"] == "all" else None,
+                                     None if o["reward"] == "route" else o["reward"]) if t)
+
+
+def _describe(settings: dict[str, Any]) -> str:
+    """The settings other than the protocol's, in words (for a report's heading)."""
+    o = {**PROTOCOL, **settings}
+    return (("" if o["schedule"] is None else f", schedule {o['schedule']!r}")
+            + ("" if o["credit"] == "agent" else ", coached steps credited with the realised increment")
+            + (", the coach's presence in the agent's state" if o["observe_coach"] else "")
+            + ("" if o["update"] == "sb3" else f", the {o['update']!r} agent update {UPDATES[o['update']]}")
+            + ("" if not o["imitation"] else f", the coached methods imitating their coach's realised actions with weight {o['imitation']:g}")
+            + (", and the actions their coach would have taken in the uncoached episodes (DAgger)" if o["imitate"] == "all" else "")
+            + ("" if o["reward"] == "route" else f", the per-link methods rewarded by {o['reward']!r}"))
+
+
+def _arguments(settings: dict[str, Any]) -> str:
+    """The settings other than the protocol's as keyword arguments (``", imitation=1.0"``)."""
+    return "".join(f", {k}={v!r}" for k, v in settings.items() if v != PROTOCOL[k])
 
 
 def _one(job: tuple) -> dict[str, Any]:
-    method, seed, k, runs, options = job
-    schedule, credit, observe = options.get("schedule"), options.get("credit", "agent"), bool(options.get("observe_coach"))
-    update, imitation, reward = options.get("update", "sb3"), float(options.get("imitation", 0.0)), options.get("reward", "route")
+    method, seed, k, runs, settings = job
+    o = applicable(method, settings)
     import torch
 
     torch.set_num_threads(1)
-    config = TrainConfig(method=method, scene=SCENE, episodes=BUDGET, seed=seed, modulation=k, schedule=schedule, credit=credit,
-                         observe_coach=observe, imitation=imitation, reward=reward, **UPDATES[update])
-    folder = Path(runs) / f"{method}-k{k:g}{_tags(schedule, credit, observe, update, imitation, reward)}-seed{seed}"
+    config = TrainConfig(method=method, scene=SCENE, episodes=BUDGET, seed=seed, modulation=k, schedule=o["schedule"],
+                         credit=o["credit"], observe_coach=o["observe_coach"], imitation=o["imitation"], imitate=o["imitate"],
+                         reward=o["reward"], **UPDATES[o["update"]])
+    folder = Path(runs) / f"{method}-k{k:g}{_tags(o)}-seed{seed}"
     if _complete(folder, config):  # a finished run of this protocol: read it back
         m = json.loads((folder / "metrics.json").read_text())
         evals = [int(line.split(",")[1]) for line in (folder / "evaluations.csv").read_text().splitlines()[1:]]
@@ -77,27 +127,18 @@ def _summary(rows: list[dict[str, Any]], method: str) -> dict[str, Any]:
 
 def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: int = 10, modulation: float = 1.0,
                            jobs: int = 2, runs: str | Path = "runs/coach-rl", out: str | Path = "docs/results",
-                           echo: bool = True, schedule: str | None = None, credit: str = "agent",
-                           observe_coach: bool = False, update: str = "sb3", imitation: float = 0.0,
-                           reward: str = "route") -> list[Path]:
-    """Run (or read back) every run of the protocol and write ``coach-rl-convergence[-kK][-SCHEDULE].md``
-    and ``.json`` into ``out``; returns their paths. ``schedule`` replaces the coached methods'
-    alternation (``"always"``: every episode coached); ``credit="realised"`` credits CCRL's coached
-    steps with the coach's executed increment (``-realised``); ``observe_coach`` gives the coached
-    methods' agents the coach's presence in their state (``-observed``); ``update`` picks the
-    agent's update (:data:`UPDATES`; ``-stable``); ``imitation`` the coached methods' imitation weight
-    (``TrainConfig.imitation``; ``-imitationW``); ``reward`` the per-link methods' reward
-    (``TrainConfig.reward``; ``-progress``). A failed run raises ``RuntimeError`` naming it."""
-    if update not in UPDATES:
-        raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {update!r}")
-
-    def options(m: str) -> dict[str, Any]:  # each method takes the settings that apply to it
-        coached = m in ("ccrl", "dcrl")
-        return {"schedule": schedule if coached else None, "credit": credit if m == "ccrl" else "agent",
-                "observe_coach": observe_coach and coached, "update": update, "imitation": imitation if coached else 0.0,
-                "reward": reward if m in ("dcrl", "dldc") else "route"}
-
-    jobs_ = [(m, s, modulation, str(runs), options(m)) for s in range(seeds) for m in methods]
+                           echo: bool = True, **settings: Any) -> list[Path]:
+    """Run (or read back) every run of the protocol and write ``coach-rl-convergence[-kK][TAGS].md``
+    and ``.json`` into ``out``; returns their paths. ``settings`` (:data:`PROTOCOL`'s names) replace
+    the protocol's, each for the methods it applies to (:func:`applicable`), and name the files
+    (:func:`_tags`): ``schedule="always"`` coaches every episode; ``credit="realised"`` credits
+    CCRL's coached steps with the coach's executed increment (``-realised``); ``observe_coach``
+    gives the coached agents the coach's presence in their state (``-observed``); ``update`` picks
+    the agent's update (:data:`UPDATES`; ``-stable``); ``imitation`` the coached methods' imitation
+    weight (``-imitationW``) and ``imitate="all"`` its DAgger labels (``-dagger``); ``reward`` the
+    per-link methods' reward (``-progress``). A failed run raises ``RuntimeError`` naming it."""
+    applicable("mfrl", settings)  # unknown names and updates are refused before any run
+    jobs_ = [(m, s, modulation, str(runs), applicable(m, settings)) for s in range(seeds) for m in methods]
     rows: list[dict[str, Any]] = []
     with get_context("spawn").Pool(max(1, jobs)) as pool:
         for r in pool.imap_unordered(_one, jobs_):
@@ -111,19 +152,14 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     order = [m for m in ("ccrl", "mfrl", "dcrl", "dldc") if m in methods]
     sums = [_summary(rows, m) for m in order]
     fmt = lambda v: "-" if v is None else f"{v:.0f}"  # noqa: E731
+    tags = _tags(settings)
     lines = [f"# Episodes to convergence on {SCENE}: {', '.join(m.upper() for m in order)} (coach k = {modulation:g}"
-             + ("" if schedule is None else f", schedule {schedule!r}")
-             + ("" if credit == "agent" else ", coached steps credited with the realised increment")
-             + (", the coach's presence in the agent's state" if observe_coach else "")
-             + ("" if update == "sb3" else f", the {update!r} agent update {UPDATES[update]}")
-             + ("" if not imitation else f", the coached methods imitating their coach's realised actions with weight {imitation:g}")
-             + ("" if reward == "route" else f", the per-link methods rewarded by {reward!r}") + ")", "",
+             + _describe(settings) + ")", "",
              (f"Generated by `pgm-snake reproduce {'table-7.1' if any(m in ('dcrl', 'dldc') for m in methods) else 'table-6.1'}` "
               "(or `python bench/coach_rl.py`); the protocol is in"
-              if not _tags(schedule, credit, observe_coach, update, imitation, reward) else
-              f"Generated by `pgm_snake.rl.experiment.convergence_experiment(methods={tuple(methods)!r}, modulation={modulation:g}, "
-              f"schedule={schedule!r}, credit={credit!r}, observe_coach={observe_coach!r}, update={update!r}, "
-              f"imitation={imitation:g}, reward={reward!r})` (or `python bench/coach_rl.py`); the protocol is in"),
+              if not tags else
+              f"Generated by `pgm_snake.rl.experiment.convergence_experiment(methods={tuple(methods)!r}, modulation={modulation:g}"
+              f"{_arguments(settings)})` (or `python bench/coach_rl.py`); the protocol is in"),
              "`pgm_snake/rl/experiment.py` and `pgm_snake/rl/training.py`, fixed before the results were looked at.",
              f"{seeds} training seeds per method, a budget of {BUDGET} episodes.", "",
              "| method | converged | episodes to convergence: median [quartiles] | minutes per run | thesis |", "|---|---|---|---|---|"]
@@ -137,7 +173,7 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     out = Path(out)
     per_link = any(m in ("dcrl", "dldc") for m in methods)
     name = ("coach-rl-convergence" + ("-links" if per_link else "") + ("" if modulation == 1.0 else f"-k{modulation:g}")
-            + _tags(schedule, credit, observe_coach, update, imitation, reward))
+            + tags)
     md, js = out / f"{name}.md", out / f"{name}.json"
     write_text_atomic(md, "\n".join(lines) + "\n")
     write_text_atomic(js, json.dumps({"summary": sums, "runs": rows}, indent=1))
@@ -185,23 +221,20 @@ def routing_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "collisions_mean_successful": float(np.mean([x["collisions"] for x in ok])) if ok else None}
 
 
-def routing_experiment(settings: tuple[tuple[str, float], ...] = (("ccrl", 1.0), ("ccrl", 4.0), ("mfrl", 1.0)),
+def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), ("ccrl", 4.0), ("mfrl", 1.0)),
                        training_seeds: int = 10, eval_seeds: int = 4, scene: str = "peg-array", jobs: int = 2,
                        runs: str | Path = "runs/coach-rl", out: str | Path = "docs/results", echo: bool = True,
-                       name: str = "table-6.2", observe_coach: bool = False, imitation: float = 0.0,
-                       reward: str = "route") -> list[Path]:
+                       name: str = "table-6.2", **settings: Any) -> list[Path]:
     """Table 6.2: the policies trained by Table 6.1's protocol (one per training seed; trained first
     where ``runs`` lacks them), each run uncoached on ``scene`` for evaluation seeds
     ``0..eval_seeds-1``: success, routing time (time to the target) and collisions per method,
     over all trained policies and over the converged ones. Writes ``NAME.md`` and ``.json``
-    (``name="table-7.2"``: :data:`TABLE_7_2`'s settings, the thesis's Table 7.2 beside them);
-    ``observe_coach``: the coached methods' policies trained with the coach's presence in their state;
-    ``imitation``: the coached methods' trained with that imitation weight (``TrainConfig.imitation``);
-    ``reward``: the per-link methods' trained with that reward (``TrainConfig.reward``)."""
+    (``name="table-7.2"``: :data:`TABLE_7_2`'s settings, the thesis's Table 7.2 beside them).
+    ``settings`` (:data:`PROTOCOL`'s names, as in :func:`convergence_experiment`): the policies
+    trained with them, each method with those that apply to it."""
     thesis = THESIS_ROUTING_7_2 if name.startswith("table-7.2") else THESIS_ROUTING
-    todo = [(m, s, k, str(runs), {"observe_coach": observe_coach and m in ("ccrl", "dcrl"), "imitation": imitation if m in ("ccrl", "dcrl") else 0.0,
-                                  "reward": reward if m in ("dcrl", "dldc") else "route"})
-            for m, k in settings for s in range(training_seeds)]
+    applicable("mfrl", settings)
+    todo = [(m, s, k, str(runs), applicable(m, settings)) for m, k in methods for s in range(training_seeds)]
     trained = [_one(job) for job in todo]  # reads back finished runs; trains the missing ones
     failed = [r for r in trained if "error" in r]
     if failed:
@@ -214,7 +247,7 @@ def routing_experiment(settings: tuple[tuple[str, float], ...] = (("ccrl", 1.0),
             for r, folder in zip(trained, folders, strict=True) for e in evaluated if e["policy"] == str(folder)]
 
     sums = []
-    for m, k in settings:
+    for m, k in methods:
         mine = [x for x in rows if x["method"] == m and x["modulation"] == k]
         sums.append({"method": m, "modulation": k, "all": routing_summary(mine),
                      "converged": routing_summary([x for x in mine if x["converged"]]),
@@ -222,12 +255,10 @@ def routing_experiment(settings: tuple[tuple[str, float], ...] = (("ccrl", 1.0),
                                                                            and x["modulation"] == k and x["converged_at"] is not None)})
     f = lambda v, d=1: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
     lines = [f"# Table {name.split('-')[1]}: routing time and collisions after training, on {scene}", "",
-             (f"Generated by `pgm-snake reproduce {name}`." if not (observe_coach or imitation or reward != "route") else
-              f"Generated by `pgm_snake.rl.experiment.routing_experiment(settings={tuple(settings)!r}, observe_coach={observe_coach!r}, "
-              f"imitation={imitation:g}, reward={reward!r}, name={name!r})`"
-              + (": the coached methods' agents saw the coach's presence in their state." if observe_coach else "")
-              + (f": the coached methods imitated their coach's realised actions with weight {imitation:g}." if imitation else "")
-              + (f": the per-link methods were trained on the {reward!r} reward." if reward != "route" else ""))
+             (f"Generated by `pgm-snake reproduce {name}`." if not _tags(settings) else
+              f"Generated by `pgm_snake.rl.experiment.routing_experiment({tuple(methods)!r}, name={name!r}"
+              + _arguments(settings) + ")`: the policies trained with"
+              + _describe(settings).lstrip(",") + ".")
              + f" The policies are those of Table {'7.1' if name.startswith('table-7.2') else '6.1'}'s protocol on the ACM-R5 "
                "(8 joints, 9 links)",
              f"(train-coach, {training_seeds} training seeds per setting, a budget of {BUDGET} episodes, each run's final",

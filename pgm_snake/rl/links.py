@@ -7,7 +7,9 @@ with ``per_link=True``) the episodes are coached by ``schedule`` as
 :class:`~pgm_snake.rl.coach.CoachWrapper` does it (:func:`~pgm_snake.rl.coach.coached_episode`),
 each link's info says ``coached`` (and, in a coached step, ``realised_action``: what its coach
 executed, on the agent's action grid), and with ``observe_coach`` every link's state gains a last
-component, 1 in a coached episode and 0 otherwise. Ray RLlib trains on it
+component, 1 in a coached episode and 0 otherwise. With ``shadow`` the coaches watch the
+uncoached episodes too, and each link's info there has ``suggested_action``: what its coach
+would have done (as :class:`~pgm_snake.rl.coach.CoachWrapper`'s ``shadow``). Ray RLlib trains on it
 (:mod:`pgm_snake.rl.rllib`).
 
 :class:`LinksVecEnv` makes its link agents the sub-environments of one vectorised environment,
@@ -25,7 +27,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from pgm_snake.rl.coach import SCHEDULES, coached_episode, realised_action, with_coach_bound, with_coach_state
+from pgm_snake.rl.coach import SCHEDULES, CoachWatcher, coached_episode, realised_action, suggested_action, with_coach_bound, with_coach_state
 from robots.sim.links_env import SnakeLinksEnv
 
 __all__ = ["CoachedLinksEnv", "LinksVecEnv", "with_coach_flag"]
@@ -46,10 +48,14 @@ class CoachedLinksEnv(ParallelEnv):
 
     metadata = {"name": "pgm_snake_coached_links_v0", "render_modes": []}
 
-    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False):
+    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False,
+                 shadow: bool = False):
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
+        if shadow and coach is None:
+            raise ValueError("shadow=True lets the coaches watch the uncoached episodes; there is no coach")
         self.env, self.coach, self.schedule, self.observe_coach = env, coach, schedule, bool(observe_coach)
+        self.watcher = CoachWatcher(coach) if shadow else None
         self.possible_agents = list(env.possible_agents)
         self.agents: list[str] = []
         self.render_mode = None
@@ -74,6 +80,7 @@ class CoachedLinksEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.coached = coached_episode(self.schedule, self.episodes, self.coach is not None)
         self.env.set_driver(self.coach if self.coached else None)
+        self.env.set_observer(self.watcher if not self.coached else None)
         self.episodes += 1
         obs, infos = self.env.reset(seed=seed, options=options)
         self.agents = list(self.env.agents)
@@ -81,6 +88,9 @@ class CoachedLinksEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         before = self.env.shape.copy()
+        watching = self.watcher is not None and not self.coached
+        if watching:
+            self.watcher.anchor(before)
         obs, rewards, term, trunc, infos = self.env.step(actions)
         self.agents = list(self.env.agents)
         out = {a: {**infos.get(a, {}), "coached": self.coached} for a in infos}
@@ -88,6 +98,11 @@ class CoachedLinksEnv(ParallelEnv):
             for a in out:
                 i = self.possible_agents.index(a)
                 out[a]["realised_action"] = realised_action(before[i], self.env.shape[i], self.env.increment)
+        elif watching:  # what each link's watching coach would have done
+            coach_shape = np.asarray(self.watcher.shape, dtype=float).reshape(-1, 2)
+            for a in out:
+                i = self.possible_agents.index(a)
+                out[a]["suggested_action"] = suggested_action(before[i], coach_shape[i], self.env.increment)
         return self._states(obs), rewards, term, trunc, out
 
     def close(self) -> None:
@@ -100,8 +115,9 @@ class LinksVecEnv(VecEnv):
     """``env``'s link agents as the sub-environments of one vectorised environment (with the
     coach of :class:`CoachedLinksEnv`)."""
 
-    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False):
-        self.links = CoachedLinksEnv(env, coach, schedule, observe_coach)
+    def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False,
+                 shadow: bool = False):
+        self.links = CoachedLinksEnv(env, coach, schedule, observe_coach, shadow)
         self.env = env
         agents = env.possible_agents
         super().__init__(len(agents), self.links.observation_space(agents[0]), env.action_space(agents[0]))

@@ -16,7 +16,11 @@ Beyond the thesis, ``imitation > 0`` adds an imitation term to a coached method:
 rollout, one gradient step raises the policy's log-probability of the coach's realised actions
 at the rollout's coached steps (:func:`imitation_step`). The thesis's CCRL credits a coached
 step's reward to the action the agent sampled, which the coach then mostly overrides; the
-imitation term learns from what the coach did instead.
+imitation term learns from what the coach did instead. With ``imitate="all"`` the coach also
+watches the uncoached episodes and labels their steps with what it would have done (DAgger, Ross
+et al., 2011: the learner's own states, labelled by the expert), and the term learns from those
+too: imitating coached steps only teaches the states the coach leads to, not the recovery from
+the agent's own mistakes.
 
 **Convergence** (fixed before any result was looked at): every ``eval_every`` training episodes
 (coached and uncoached alike count), the uncoached deterministic policy is run on ``eval_seeds``
@@ -50,7 +54,7 @@ from pgm_snake.files import write_bytes_atomic, write_figure_atomic, write_text_
 from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
 from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interruptible, open_run_folder
 
-__all__ = ["METHODS", "UPDATES", "TrainConfig", "TrainResult", "train", "evaluate_policy", "imitation_step"]
+__all__ = ["IMITATE", "METHODS", "UPDATES", "TrainConfig", "TrainResult", "train", "evaluate_policy", "imitation_step"]
 
 #: method -> the coach schedule it trains with
 METHODS = {"ccrl": "alternate", "mfrl": "never", "dcrl": "alternate", "dldc": "never"}
@@ -62,6 +66,8 @@ PER_LINK = ("dcrl", "dldc")
 EVAL_SEED_BASE = 100_000
 #: what a coached step credits as the action taken (TrainConfig.credit)
 CREDITS = ("agent", "realised")
+#: which steps the imitation term learns from (TrainConfig.imitate)
+IMITATE = ("coached", "all")
 
 #: named A2C update settings (TrainConfig fields): "sb3" is SB3's A2C defaults (the protocol's
 #: update); "stable" a lower-variance one: 16 steps per update, GAE lambda 0.95, advantages
@@ -112,6 +118,10 @@ class TrainConfig:
     #: action (:func:`pgm_snake.rl.coach.realised_action`) at the rollout's coached steps
     #: (:func:`imitation_step`); 0 is the thesis's CCRL
     imitation: float = 0.0
+    #: the steps the imitation term learns from (IMITATE): "coached", the coach's realised actions
+    #: at the coached steps; "all", also the uncoached steps, labelled by the coach watching the
+    #: agent's own episodes (``suggested_action``, DAgger: Ross et al., 2011)
+    imitate: str = "coached"
     #: the per-link methods' reward (robots.sim.links_env.REWARDS): "route", (7.14) as the thesis
     #: gives it every method; "progress", DLDC's own (Sartoretti et al., 2019): forward progression
     reward: str = "route"
@@ -159,6 +169,10 @@ class TrainConfig:
             raise ValueError(f"observe_coach adds the coach's presence to the agent's state; {self.method.upper()} has no coach")
         if self.imitation > 0 and self.coach_schedule == "never":
             raise ValueError(f"imitation trains the policy on the coach's realised actions; {self.method.upper()} has no coach")
+        if self.imitate not in IMITATE:
+            raise ValueError(f"imitate must be one of {', '.join(IMITATE)}, got {self.imitate!r}")
+        if self.imitate != "coached" and not self.imitation > 0:
+            raise ValueError(f"imitate={self.imitate!r} says which steps the imitation term learns from; set imitation > 0")
         from robots.sim.links_env import REWARDS
 
         if self.reward not in REWARDS:
@@ -170,6 +184,11 @@ class TrainConfig:
     @property
     def coach_schedule(self) -> str:
         return self.schedule or METHODS[self.method]
+
+    @property
+    def shadow(self) -> bool:
+        """Whether the coach watches the uncoached episodes (to label them for the imitation term)."""
+        return self.imitate == "all" and self.coach_schedule != "never"
 
     @property
     def robot_spec(self) -> Any:
@@ -407,13 +426,14 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         from pgm_snake.rl.links import LinksVecEnv
 
         coach = CoachController(config.modulation, settings, per_link=True) if config.coach_schedule != "never" else None
-        env = LinksVecEnv(config.links_env(), coach=coach, schedule=config.coach_schedule, observe_coach=config.observe_coach)
+        env = LinksVecEnv(config.links_env(), coach=coach, schedule=config.coach_schedule, observe_coach=config.observe_coach,
+                          shadow=config.shadow)
         env.episodes = state["episodes"]
         env.seed(config.seed)
     else:
         env = CoachWrapper(make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
                            schedule=config.coach_schedule, modulation=config.modulation, settings=settings,
-                           observe_coach=config.observe_coach)
+                           observe_coach=config.observe_coach, shadow=config.shadow)
         env.episodes = state["episodes"]  # the schedule goes on where it stopped
     eval_env = _eval_env(config)
     if (folder / "checkpoint.zip").is_file() and state["episodes"]:
@@ -436,8 +456,8 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             self.ret, self.steps = 0.0, 0
             self.stop = False
             self.relabelled = 0  # coached steps whose credited action differs from the sampled one
-            self.demo: dict[int, np.ndarray] = {}  # this rollout's coached steps: buffer position -> realised action
-            self.imitated = 0
+            self.demo: dict[int, np.ndarray] = {}  # this rollout's labelled steps: buffer position -> the coach's action
+            self.imitated, self.imitated_uncoached = 0, 0
 
         def _on_rollout_end(self) -> None:
             if self.demo:
@@ -447,10 +467,11 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
 
         def _on_step(self) -> bool:
             info = self.locals["infos"][0]
-            if config.imitation > 0 and info.get("coached") and "realised_action" in info:
+            label = "realised_action" if info.get("coached") else "suggested_action"
+            if config.imitation > 0 and label in info:
                 # the buffer adds this step (every sub-environment's) at its current position after the callback
-                self.demo[int(self.model.rollout_buffer.pos)] = np.stack([np.asarray(i["realised_action"])
-                                                                          for i in self.locals["infos"]])
+                self.demo[int(self.model.rollout_buffer.pos)] = np.stack([np.asarray(i[label]) for i in self.locals["infos"]])
+                self.imitated_uncoached += label == "suggested_action"
             if config.credit == "realised" and info.get("coached") and "realised_action" in info:
                 # SB3 adds this very array to the rollout buffer after the callback; A2C's loss
                 # evaluates the buffer's actions, so the coached step credits what was executed
@@ -502,7 +523,8 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
                    "converged": converged is not None, "minutes": round(seconds / 60, 3), "timesteps": int(model.num_timesteps),
                    "coached_episodes": sum(r["coached"] for r in curve),
                    "relabelled_steps": counter.relabelled,  # credit="realised": coached steps credited otherwise (this session)
-                   "imitated_steps": counter.imitated,  # imitation > 0: coached steps imitated (this session)
+                   "imitated_steps": counter.imitated,  # imitation > 0: steps imitated (this session)
+                   "imitated_uncoached_steps": counter.imitated_uncoached,  # imitate="all": of them, uncoached (this session)
                    "success_rate_last_20": float(np.mean([r["success"] for r in curve[-20:]])) if curve else 0.0}
         write_text_atomic(folder / "metrics.json", json.dumps(metrics, indent=1))
         if not interrupted:

@@ -23,6 +23,12 @@ robot layer itself holds none). Each control step is then the closed loop's: ``a
 advance, observe. ``driver.set_action(increments)``, if it has one, receives each step's
 increments (rad) first.
 
+*An observer* (:meth:`SnakeNavEnv.set_observer`, from the next reset on, in the episodes with no
+driver): a controller that sees every control step's observation and the increments as a driver
+would, while the agent's serpenoid commands the joints; its commands are dropped. A coach watching
+the agent's own episodes this way can say what it would have done (``pgm_snake.rl.CoachWrapper``'s
+``shadow``).
+
 *Reward* (6.11)-(6.14): ``r1 = -k1`` per step, ``r2 = -k2 / (d2 + 1)`` when ``d2 < th2``,
 ``r3 = k3`` when the head is within the target (``d1 < target radius``). ``info["reward_terms"]``
 holds the three terms, which sum exactly to the reward. The episode terminates at the target;
@@ -43,7 +49,7 @@ from robots.gaits import serpenoid
 from robots.protocol import Observation
 from robots.sim.simulation import SensorConfig, SnakeSim
 
-__all__ = ["SnakeNavEnv", "ENV_ID", "agent_state", "relative_state", "shape_observation", "drive"]
+__all__ = ["SnakeNavEnv", "ENV_ID", "agent_state", "check_controller", "relative_state", "shape_observation", "drive"]
 
 ENV_ID = "PgmSnake/SnakeNav-v0"
 
@@ -81,26 +87,38 @@ def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float
     return relative_state(obs, obs.head_pose, max_range)
 
 
+def check_controller(controller: Any, role: str) -> None:
+    """Raise ``TypeError`` unless ``controller`` is None or has ``reset(robot, observation)`` and
+    ``act(observation)`` (what a driver or an observer needs)."""
+    if controller is not None and not (callable(getattr(controller, "reset", None)) and callable(getattr(controller, "act", None))):
+        raise TypeError(f"a {role} needs reset(robot, observation) and act(observation), got {type(controller).__name__}")
+
+
 def drive(sim: SnakeSim, driver: Any, obs: Observation, last_command: np.ndarray, steps: int,
-          gait: Callable[[float], np.ndarray]) -> tuple[Observation, np.ndarray]:
+          gait: Callable[[float], np.ndarray], observer: Any = None) -> tuple[Observation, np.ndarray]:
     """``steps`` control periods of ``sim``: with a driver, the closed loop's step (act, command,
     advance, observe; a malformed or non-finite command holds the last one, never NaN to an
-    actuator); without one, ``gait(time)``'s commands and one observation at the end. Returns
-    the latest observation and the last command."""
+    actuator); without one, ``gait(time)``'s commands and one observation at the end. An
+    ``observer`` (without a driver) acts on every control step's observation as a driver would,
+    and its commands are dropped: ``gait`` commands the joints. Returns the latest observation
+    and the last command."""
     n = sim.n_joints
+    watcher = driver if driver is not None else observer
     for _ in range(steps):
         if driver is not None:
             q = np.asarray(driver.act(obs), dtype=float)
             if q.shape != (n,) or not np.all(np.isfinite(q)):
                 q = last_command
         else:
+            if observer is not None:
+                observer.act(obs)
             q = np.asarray(gait(sim.time), dtype=float)
         sim.command(q)
         last_command = q
         sim.advance()
-        if driver is not None:
+        if watcher is not None:
             obs = sim.observe()
-    return (obs if driver is not None else sim.observe()), last_command
+    return (obs if watcher is not None else sim.observe()), last_command
 
 
 def shape_observation(obs: Observation, shape: tuple[float, float], max_range: float, max_amplitude: float,
@@ -132,6 +150,8 @@ class SnakeNavEnv(gym.Env):
         self.action_mode, self.increment = action_mode, float(increment)
         self.driver = None
         self._next_driver = None
+        self.observer = None
+        self._next_observer = None
         self.render_mode = render_mode
         self.sim = SnakeSim(robot, scene, seed=0, sensors=SensorConfig(sensing_radius=max_range))
         self.decision_steps, self.omega = decision_steps, omega
@@ -157,9 +177,14 @@ class SnakeNavEnv(gym.Env):
     def set_driver(self, driver: Any) -> None:
         """Drive the joints with ``driver`` (a controller: ``reset(robot, observation)``,
         ``act(observation)``) from the next :meth:`reset` on; None: the environment's serpenoid."""
-        if driver is not None and not (callable(getattr(driver, "reset", None)) and callable(getattr(driver, "act", None))):
-            raise TypeError(f"a driver needs reset(robot, observation) and act(observation), got {type(driver).__name__}")
+        check_controller(driver, "driver")
         self._next_driver = driver
+
+    def set_observer(self, observer: Any) -> None:
+        """Let ``observer`` (a controller) watch the episodes that have no driver from the next
+        :meth:`reset` on (see the module docstring); None: no observer."""
+        check_controller(observer, "observer")
+        self._next_observer = observer
 
     def increments(self, action: Any) -> tuple[float, float]:
         """A shape action's increments ``(d_alpha, d_gamma)`` (rad); a malformed action raises ``ValueError``."""
@@ -195,8 +220,10 @@ class SnakeNavEnv(gym.Env):
         self._last_command = np.zeros(self.sim.n_joints)
         self.shape = self.start_shape
         self.driver = self._next_driver
-        if self.driver is not None:
-            self.driver.reset(self.sim, self._obs)
+        self.observer = self._next_observer if self.driver is None else None
+        for c in (self.driver, self.observer):
+            if c is not None:
+                c.reset(self.sim, self._obs)
         vec, d1, d2 = self._features()
         return vec, {"distance_to_target": d1, "distance_to_obstacle": d2}
 
@@ -208,8 +235,9 @@ class SnakeNavEnv(gym.Env):
             self.shape = (float(np.clip(amp + da, self.min_amplitude, self.max_amplitude)),
                           float(np.clip(off + dg, -self.max_offset, self.max_offset)))
             amplitude, offset = np.full(n, self.shape[0]), np.full(n, self.shape[1])
-            if self.driver is not None and callable(getattr(self.driver, "set_action", None)):
-                self.driver.set_action((da, dg))
+            watcher = self.driver if self.driver is not None else self.observer
+            if watcher is not None and callable(getattr(watcher, "set_action", None)):
+                watcher.set_action((da, dg))
         else:
             a = np.asarray(action, dtype=float)
             if a.shape != self.action_space.shape or not np.all(np.isfinite(a)):
@@ -218,7 +246,7 @@ class SnakeNavEnv(gym.Env):
             amplitude = (a[:n] + 1) / 2 * self.max_amplitude
             offset = a[n:] * self.max_offset
         self._obs, self._last_command = drive(self.sim, self.driver, self._obs, self._last_command, self.decision_steps,
-                                              lambda t: serpenoid(t, amplitude, offset, n, omega=self.omega))
+                                              lambda t: serpenoid(t, amplitude, offset, n, omega=self.omega), self.observer)
         if self.driver is not None and self.action_mode == "shape":
             self.shape = self._executed_shape()  # the coach's shape is the one executed
         vec, d1, d2 = self._features()

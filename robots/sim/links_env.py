@@ -21,7 +21,8 @@ Either way every agent terminates when the head reaches the target, and all are 
 ``max_steps`` decisions.
 
 A driver (:meth:`SnakeLinksEnv.set_driver`) can command the joints instead of the agents'
-serpenoid, as in :class:`robots.sim.env.SnakeNavEnv`.
+serpenoid, and an observer (:meth:`SnakeLinksEnv.set_observer`) watch the episodes without one,
+as in :class:`robots.sim.env.SnakeNavEnv`.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from pettingzoo import ParallelEnv
 
 from robots.gaits import serpenoid
 from robots.protocol import Observation
-from robots.sim.env import DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, _wrap, drive, relative_state
+from robots.sim.env import DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, _wrap, check_controller, drive, relative_state
 from robots.sim.simulation import SensorConfig, SnakeSim
 
 __all__ = ["REWARDS", "SnakeLinksEnv", "link_state"]
@@ -84,6 +85,8 @@ class SnakeLinksEnv(ParallelEnv):
         self.agents: list[str] = []
         self.driver = None
         self._next_driver = None
+        self.observer = None
+        self._next_observer = None
         self._rng = np.random.default_rng()
         big = 50.0
         self._obs_space = spaces.Box(np.array([-math.pi, 0, -math.pi, 0, -math.pi, -math.pi, 0, -1], dtype=np.float32),
@@ -102,9 +105,15 @@ class SnakeLinksEnv(ParallelEnv):
         """Drive the joints with ``driver`` (``reset(robot, observation)``, ``act(observation)``)
         from the next reset on; it receives each step's increments per joint (``[n, 2]``, rad)
         through ``set_action`` if it has one. None: the agents' serpenoid."""
-        if driver is not None and not (callable(getattr(driver, "reset", None)) and callable(getattr(driver, "act", None))):
-            raise TypeError(f"a driver needs reset(robot, observation) and act(observation), got {type(driver).__name__}")
+        check_controller(driver, "driver")
         self._next_driver = driver
+
+    def set_observer(self, observer: Any) -> None:
+        """Let ``observer`` watch the episodes that have no driver from the next reset on: it sees
+        every control step's observation and the increments as a driver would, and its commands
+        are dropped (:func:`robots.sim.env.drive`). None: no observer."""
+        check_controller(observer, "observer")
+        self._next_observer = observer
 
     def _observations(self) -> dict[str, np.ndarray]:
         out = {}
@@ -129,8 +138,10 @@ class SnakeLinksEnv(ParallelEnv):
         to_target = self._obs.targets[0].position[:2] - self._centroid
         self._axis = to_target / max(float(np.linalg.norm(to_target)), 1e-9)  # the direction of travel (progress)
         self.driver = self._next_driver
-        if self.driver is not None:
-            self.driver.reset(self.sim, self._obs)
+        self.observer = self._next_observer if self.driver is None else None
+        for c in (self.driver, self.observer):
+            if c is not None:
+                c.reset(self.sim, self._obs)
         return self._observations(), {a: {} for a in self.agents}
 
     def _links_centroid(self) -> np.ndarray:
@@ -160,12 +171,13 @@ class SnakeLinksEnv(ParallelEnv):
         inc = self._increments(actions)
         self.shape[:, 0] = np.clip(self.shape[:, 0] + inc[:, 0], self.min_amplitude, self.max_amplitude)
         self.shape[:, 1] = np.clip(self.shape[:, 1] + inc[:, 1], -self.max_offset, self.max_offset)
-        if self.driver is not None and callable(getattr(self.driver, "set_action", None)):
-            self.driver.set_action(inc)
+        watcher = self.driver if self.driver is not None else self.observer
+        if watcher is not None and callable(getattr(watcher, "set_action", None)):
+            watcher.set_action(inc)
         n = self.sim.n_joints
         shape = self.shape.copy()
         self._obs, self._last_command = drive(self.sim, self.driver, self._obs, self._last_command, self.decision_steps,
-                                              lambda t: serpenoid(t, shape[:, 0], shape[:, 1], n, omega=self.omega))
+                                              lambda t: serpenoid(t, shape[:, 0], shape[:, 1], n, omega=self.omega), self.observer)
         if self.driver is not None and getattr(self.driver, "shape", None) is not None:
             self.shape = np.asarray(self.driver.shape, dtype=float).reshape(n, 2).copy()
         self.steps += 1

@@ -482,5 +482,5 @@ def test_the_experiments_hand_each_method_only_the_settings_that_apply_to_it(mon
     assert options["ccrl"]["imitation"] == 2.0 and options["ccrl"]["reward"] == "route"
     assert options["mfrl"]["imitation"] == 0.0 and options["mfrl"]["reward"] == "route"
     assert options["dldc"]["imitation"] == 0.0 and options["dldc"]["reward"] == "progress"
-    assert rx._tags(None, "agent", False, "sb3", 2.0, "progress") == "-imitation2-progress"
-    assert rx._tags(None, "agent", False, "sb3") == ""  # the protocol's own runs keep their names
+    assert rx._tags({"imitation": 2.0, "reward": "progress"}) == "-imitation2-progress"
+    assert rx._tags({}) == rx._tags(rx.PROTOCOL) == ""  # the protocol's own runs keep their names
