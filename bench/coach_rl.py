@@ -36,7 +36,7 @@ written to ``coach-rl-convergence[-links]-imitationW-dagger.md``. Protocol, fixe
 criterion and budget, beside the same MFRL runs; then DCRL (``--methods dcrl``) the same way,
 beside Table 7.1's. Before it ran, a probe on the 10 evaluation seeds only checked that the
 labels make sense: a snake that takes at each step the watching coach's label of the step before
-reached the target from 10 of 10. The questions: does CCRL converge in at most half MFRL's
+reached the target from 9 of 10. The questions: does CCRL converge in at most half MFRL's
 median episodes with at least 9 of 10 seeds, and does DCRL converge in no more than CCRL's?
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,

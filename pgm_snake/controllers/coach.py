@@ -24,7 +24,7 @@ import torch
 from inference import compile_filter
 from models.kinematics import SnakeGeometry
 from models.zoo import coach_model, link_coach_model
-from pgm_snake.controllers.base import ControllerError, GaitSettings
+from pgm_snake.controllers.base import ControllerError, GaitSettings, clamp_shape
 from pgm_snake.controllers.bayesian import PLAIN_SETTINGS, BayesianController, BayesianSettings
 from robots.protocol import Robot
 
@@ -71,7 +71,8 @@ class CoachController(BayesianController):
     def recentre(self, shape: Any) -> None:
         """Translate the coach's particles so that its estimate becomes ``shape`` (``(A, gamma)``
         for the whole body, or ``[joints, 2]``), keeping their spread and weights: the coach's
-        belief moved to where someone else put the robot (a coach watching an agent's episode)."""
+        belief moved to where someone else put the robot (a coach watching an agent's episode).
+        The shape it commands is that estimate kept in the gait's range, as after an update."""
         if self.filter is None or getattr(self.filter, "particles", None) is None:
             raise ControllerError("recentre needs a started coach: call reset(robot, observation) first")
         n = self.n_joints
@@ -79,11 +80,12 @@ class CoachController(BayesianController):
         target = np.tile(target, (n, 1)) if target.shape == (2,) else target
         if target.shape != (n, 2) or not np.all(np.isfinite(target)):
             raise ControllerError(f"a shape is (A, gamma) or [{n}, 2] finite values in rad, got {shape!r}")
-        x = self.filter.particles
-        delta = torch.as_tensor(target - np.asarray(self.shape, dtype=float).reshape(n, 2), dtype=x.dtype, device=x.device)
+        x, w = self.filter.particles, torch.exp(self.filter.log_weights)
         # the particles' layout: [N, joints, 2] (CenBC's joint state) or [joints, N, 2] (DisBC's per-link filters)
+        mean = torch.einsum("ln,lnd->ld", w, x) if self.per_link else torch.einsum("n,nld->ld", w, x)
+        delta = torch.as_tensor(target, dtype=x.dtype, device=x.device) - mean  # from the filter's estimate, not the clamped shape
         self.filter.particles = x + (delta[:, None, :] if self.per_link else delta[None])
-        self.shape = target.copy()
+        self.shape = clamp_shape(target, self.gait, self.limits)
 
     def _compile(self, robot: Robot, geometry: SnakeGeometry):
         s = self.settings

@@ -89,9 +89,10 @@ def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float
 
 def check_controller(controller: Any, role: str) -> None:
     """Raise ``TypeError`` unless ``controller`` is None or has ``reset(robot, observation)`` and
-    ``act(observation)`` (what a driver or an observer needs)."""
+    ``act(observation)`` (what a driver or an observer needs); ``role`` names it in the message
+    (``"a driver"``, ``"an observer"``)."""
     if controller is not None and not (callable(getattr(controller, "reset", None)) and callable(getattr(controller, "act", None))):
-        raise TypeError(f"a {role} needs reset(robot, observation) and act(observation), got {type(controller).__name__}")
+        raise TypeError(f"{role} needs reset(robot, observation) and act(observation), got {type(controller).__name__}")
 
 
 def drive(sim: SnakeSim, driver: Any, obs: Observation, last_command: np.ndarray, steps: int,
@@ -177,13 +178,13 @@ class SnakeNavEnv(gym.Env):
     def set_driver(self, driver: Any) -> None:
         """Drive the joints with ``driver`` (a controller: ``reset(robot, observation)``,
         ``act(observation)``) from the next :meth:`reset` on; None: the environment's serpenoid."""
-        check_controller(driver, "driver")
+        check_controller(driver, "a driver")
         self._next_driver = driver
 
     def set_observer(self, observer: Any) -> None:
         """Let ``observer`` (a controller) watch the episodes that have no driver from the next
         :meth:`reset` on (see the module docstring); None: no observer."""
-        check_controller(observer, "observer")
+        check_controller(observer, "an observer")
         self._next_observer = observer
 
     def increments(self, action: Any) -> tuple[float, float]:

@@ -105,14 +105,14 @@ class SnakeLinksEnv(ParallelEnv):
         """Drive the joints with ``driver`` (``reset(robot, observation)``, ``act(observation)``)
         from the next reset on; it receives each step's increments per joint (``[n, 2]``, rad)
         through ``set_action`` if it has one. None: the agents' serpenoid."""
-        check_controller(driver, "driver")
+        check_controller(driver, "a driver")
         self._next_driver = driver
 
     def set_observer(self, observer: Any) -> None:
         """Let ``observer`` watch the episodes that have no driver from the next reset on: it sees
         every control step's observation and the increments as a driver would, and its commands
         are dropped (:func:`robots.sim.env.drive`). None: no observer."""
-        check_controller(observer, "observer")
+        check_controller(observer, "an observer")
         self._next_observer = observer
 
     def _observations(self) -> dict[str, np.ndarray]:

@@ -484,3 +484,35 @@ def test_the_experiments_hand_each_method_only_the_settings_that_apply_to_it(mon
     assert options["dldc"]["imitation"] == 0.0 and options["dldc"]["reward"] == "progress"
     assert rx._tags({"imitation": 2.0, "reward": "progress"}) == "-imitation2-progress"
     assert rx._tags({}) == rx._tags(rx.PROTOCOL) == ""  # the protocol's own runs keep their names
+
+
+@pytest.mark.parametrize("per_link", [False, True])
+def test_recentring_the_coach_moves_its_estimate_and_keeps_its_spread(per_link):
+    """recentre translates the particles: the coach's estimate becomes the given shape, at a
+    random shape and a random moment of an episode, and the particles' spread is unchanged."""
+    from pgm_snake.controllers.base import clamp_shape
+
+    rng = np.random.default_rng(11)
+    sim = SnakeSim("jaw-i", "train-2", seed=3, sensors=SensorConfig(sensing_radius=3.0))
+    coach = CoachController(1.0, SETTINGS, per_link=per_link)
+    obs = sim.observe()
+    coach.reset(sim, obs)
+    with pytest.raises(Exception, match="a shape is"):
+        coach.recentre([0.1, 0.2, 0.3])
+    for _ in range(int(rng.integers(5, 40))):
+        sim.command(coach.act(obs))
+        sim.advance()
+        obs = sim.observe()
+    x = coach.filter.particles.clone()
+    target = np.column_stack([rng.uniform(0.2, 0.8, 6), rng.uniform(-0.4, 0.4, 6)])
+    coach.recentre(target)
+    axis = 1 if per_link else 0  # the particles: [N, joints, 2] jointly, [joints, N, 2] per link
+    w = np.exp(coach.filter.log_weights.numpy())
+    x_new = coach.filter.particles.numpy()
+    mean = np.einsum("ln,lnd->ld", w, x_new) if per_link else np.einsum("n,nld->ld", w, x_new)
+    np.testing.assert_allclose(mean, target, atol=1e-5)  # the filter's own estimate, from its particles
+    np.testing.assert_allclose(coach.shape, clamp_shape(target, coach.gait, coach.limits))  # what it commands
+    np.testing.assert_allclose(x_new.std(axis), x.numpy().std(axis), atol=1e-5)
+    coach.recentre((0.5, -0.1))  # one whole-body shape for every joint
+    np.testing.assert_allclose(coach.shape, clamp_shape(np.tile([0.5, -0.1], (6, 1)), coach.gait, coach.limits))
+    coach.close()
