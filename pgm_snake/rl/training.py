@@ -458,12 +458,14 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             self.relabelled = 0  # coached steps whose credited action differs from the sampled one
             self.demo: dict[int, np.ndarray] = {}  # this rollout's labelled steps: buffer position -> the coach's action
             self.imitated, self.imitated_uncoached = 0, 0
+            self.demo_uncoached = 0  # of this rollout's labelled steps, those the watching coach labelled
 
         def _on_rollout_end(self) -> None:
             if self.demo:
                 imitation_step(self.model, self.demo, config.imitation)
                 self.imitated += len(self.demo)
-                self.demo = {}
+                self.imitated_uncoached += self.demo_uncoached
+                self.demo, self.demo_uncoached = {}, 0
 
         def _on_step(self) -> bool:
             info = self.locals["infos"][0]
@@ -471,7 +473,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             if config.imitation > 0 and label in info:
                 # the buffer adds this step (every sub-environment's) at its current position after the callback
                 self.demo[int(self.model.rollout_buffer.pos)] = np.stack([np.asarray(i[label]) for i in self.locals["infos"]])
-                self.imitated_uncoached += label == "suggested_action"
+                self.demo_uncoached += label == "suggested_action"
             if config.credit == "realised" and info.get("coached") and "realised_action" in info:
                 # SB3 adds this very array to the rollout buffer after the callback; A2C's loss
                 # evaluates the buffer's actions, so the coached step credits what was executed

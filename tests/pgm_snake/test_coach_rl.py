@@ -516,3 +516,109 @@ def test_recentring_the_coach_moves_its_estimate_and_keeps_its_spread(per_link):
     coach.recentre((0.5, -0.1))  # one whole-body shape for every joint
     np.testing.assert_allclose(coach.shape, clamp_shape(np.tile([0.5, -0.1], (6, 1)), coach.gait, coach.limits))
     coach.close()
+
+
+def test_a_watching_coach_labels_the_uncoached_steps_and_changes_nothing_else():
+    """With shadow=True an uncoached step's info holds the action toward the watching coach's
+    estimate after the step, from the shape executed before it; the episode itself (the joints'
+    commands) is the one without the watcher; coached steps report what the coach executed."""
+    from pgm_snake.rl.coach import suggested_action
+
+    def episode(shadow):
+        env = CoachWrapper(make_nav_env("jaw-i", "train-2", max_steps=12), schedule="alternate", settings=SETTINGS, shadow=shadow)
+        env.episodes = 1  # an uncoached episode first
+        env.reset(seed=8)
+        infos, labels = [], []
+        for i in range(12):
+            before = np.asarray(env.unwrapped.shape, dtype=float)
+            _, _, term, trunc, info = env.step(np.array([i % 3, (i + 1) % 3]))
+            infos.append(info)
+            if shadow:
+                labels.append(suggested_action(before, env.watcher.shape, env.unwrapped.increment))
+            if term or trunc:
+                break
+        commands = np.array(env.unwrapped.sim.trajectory.commands)
+        env.reset(seed=9)  # the coached episode after it
+        _, _, _, _, coached = env.step(np.array([2, 2]))
+        env.close()
+        return commands, infos, labels, coached
+
+    plain, plain_infos, _, _ = episode(False)
+    watched, infos, labels, coached = episode(True)
+    np.testing.assert_array_equal(watched, plain)
+    assert all("suggested_action" not in i for i in plain_infos)
+    for info, label in zip(infos, labels, strict=True):
+        assert not info["coached"]
+        np.testing.assert_array_equal(info["suggested_action"], label)
+    assert len({tuple(i["suggested_action"]) for i in infos}) > 1  # the labels are not one constant
+    assert coached["coached"] and "realised_action" in coached and "suggested_action" not in coached
+    with pytest.raises(ValueError, match="there is no coach"):
+        CoachWrapper(make_nav_env("jaw-i", "train-2"), schedule="never", shadow=True)
+
+
+def test_the_watching_coach_s_labels_steer_to_the_target():
+    """A snake that takes at each step the watching coach's label of the step before reaches
+    train-coach's target, where holding the start shape does not: the labels carry the coach's skill."""
+    env = CoachWrapper(make_nav_env("acm-r5", "train-coach", max_steps=150), schedule="alternate",
+                       settings=BayesianSettings(particles=100, seed=0), shadow=True)
+    try:
+        reached = {}
+        for follow in (False, True):
+            env.episodes = 1  # uncoached: the agent's shape is executed, the coach only watches
+            env.reset(seed=100_000)
+            action, done = np.array([1, 1]), False
+            while not done:
+                _, _, term, trunc, info = env.step(action)
+                action = info["suggested_action"] if follow else np.array([1, 1])
+                done = term or trunc
+            reached[follow] = info["reached"]
+    finally:
+        env.close()
+    assert reached == {False: False, True: True}
+
+
+def test_a_run_that_imitates_all_steps_learns_from_the_uncoached_ones_too(tmp_path):
+    r = train(small(episodes=2, eval_every=2, checkpoint_every=2, imitation=1.0, imitate="all"), tmp_path / "dagger")
+    m = json.loads((tmp_path / "dagger" / "metrics.json").read_text())
+    coached, uncoached = r.curve[0]["decisions"], r.curve[1]["decisions"]
+    # every step is imitated at the end of its rollout; the run stops inside its last one (5 steps)
+    assert uncoached - 5 <= m["imitated_uncoached_steps"] <= uncoached and m["imitated_uncoached_steps"] > 0
+    assert m["imitated_steps"] - m["imitated_uncoached_steps"] == coached
+    with pytest.raises(ValueError, match="set imitation > 0"):
+        TrainConfig(imitate="all")
+    with pytest.raises(ValueError, match="imitate must be one of"):
+        TrainConfig(imitation=1.0, imitate="some")
+    r = train(small(method="dcrl", episodes=2, eval_every=2, eval_seeds=1, eval_needed=1, max_steps=8, imitation=1.0,
+                    imitate="all"), tmp_path / "dcrl")
+    m = json.loads((tmp_path / "dcrl" / "metrics.json").read_text())
+    assert 0 < m["imitated_uncoached_steps"] <= r.curve[1]["decisions"]
+
+
+def test_each_link_s_watching_coach_labels_its_own_link():
+    from pgm_snake.rl.coach import suggested_action
+    from pgm_snake.rl.links import CoachedLinksEnv
+    from robots.sim.links_env import SnakeLinksEnv
+
+    env = CoachedLinksEnv(SnakeLinksEnv("jaw-i", "train-2", 6), coach=CoachController(1.0, SETTINGS, per_link=True),
+                          schedule="alternate", shadow=True)
+    try:
+        env.episodes = 1
+        env.reset(seed=2)
+        for _ in range(3):
+            before = env.env.shape.copy()
+            _, _, _, _, infos = env.step({a: np.array([2, 0]) for a in env.agents})
+            shape = np.asarray(env.watcher.shape).reshape(-1, 2)
+            for i, a in enumerate(env.possible_agents):
+                assert not infos[a]["coached"]
+                np.testing.assert_array_equal(infos[a]["suggested_action"], suggested_action(before[i], shape[i], env.env.increment))
+    finally:
+        env.close()
+
+
+def test_the_experiments_refuse_unknown_settings():
+    from pgm_snake.rl import experiment as rx
+
+    with pytest.raises(ValueError, match="unknown training settings"):
+        rx.convergence_experiment(("mfrl",), seeds=1, imitaton=1.0)
+    assert rx.applicable("dldc", {"imitation": 1.0, "imitate": "all", "reward": "progress"}) == {
+        **rx.PROTOCOL, "reward": "progress"}
