@@ -45,7 +45,10 @@ One follow-up, its protocol fixed after that result and before it ran: the same 
 ``imitation = 10``. SB3's A2C steps with RMSprop, which divides each step by a running average
 of the squared gradients; that average is shared by the A2C and the imitation steps, so a larger
 weight makes the imitation gradients set it and shrinks the A2C steps beside them, without
-changing the imitation step's own size much. 10 is the one value tried.
+changing the imitation step's own size much. 10 is the one value tried. After the run: 1/10
+converged (at 280), so a stronger imitation makes it worse, not steadier
+(``coach-rl-convergence-imitation10-dagger.md``; ``bench/coach_agreement.py`` measures how far the
+trained policies act as the coach would).
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
