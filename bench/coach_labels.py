@@ -1,0 +1,123 @@
+"""Diagnostic (issue 13): are the watching coach's labels a function of the agent's state?
+
+A CCRL agent sees (6.1) and the executed shape; the coach decides from its particles, which have
+filtered the joint angles of the whole episode. If the coach's label is not a function of the
+agent's state, no policy can imitate it exactly. Protocol (fixed before it ran, 2026-12-20):
+
+- collect (state, label) pairs from ``--episodes`` uncoached episodes on ``train-coach`` (training
+  seeds 0.., never the evaluation seeds) of a snake that takes at each step the watching coach's
+  label of the step before (:class:`pgm_snake.rl.coach.CoachWatcher`, 100 particles);
+- fit the actor's network (two hidden layers of 64, ReLU, a softmax per component) to the labels
+  on the pairs of 80 % of the episodes, and report the accuracy per component on the other 20 %
+  (whole episodes held out), beside always predicting the most common label;
+- the same with the gait's phase at the decision (``sin``, ``cos`` of ``omega t``) added to the
+  state: if the accuracy then rises, the phase is what the agent's state lacks.
+
+    python bench/coach_labels.py [--episodes 40] [--out docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from pgm_snake.files import write_text_atomic  # noqa: E402
+
+
+def collect(episodes: int) -> list[dict[str, np.ndarray]]:
+    """Per episode: the agent's states, the gait's phase and the watching coach's labels."""
+    from pgm_snake.controllers import BayesianSettings
+    from pgm_snake.rl.coach import CoachWrapper, make_nav_env
+
+    env = CoachWrapper(make_nav_env("acm-r5", "train-coach", 150), schedule="alternate",
+                       settings=BayesianSettings(particles=100, seed=0), shadow=True)
+    out = []
+    try:
+        for e in range(episodes):
+            env.episodes = 1  # uncoached: the coach only watches
+            obs, _ = env.reset(seed=e)
+            base = env.unwrapped
+            states, phases, labels, action, done = [], [], [], np.array([1, 1]), False
+            while not done:
+                phase = base.omega * base.sim.time
+                obs_next, _, term, trunc, info = env.step(action)
+                states.append(obs)
+                phases.append([math.sin(phase), math.cos(phase)])
+                labels.append(info["suggested_action"])
+                action, obs, done = info["suggested_action"], obs_next, term or trunc
+            out.append({"states": np.array(states, dtype=np.float32), "phases": np.array(phases, dtype=np.float32),
+                        "labels": np.array(labels, dtype=np.int64), "reached": bool(info["reached"])})
+    finally:
+        env.close()
+    return out
+
+
+def held_out_accuracy(train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray,
+                      epochs: int = 300, seed: int = 0) -> list[float]:
+    """The actor's network fitted to ``train_y`` (two three-way labels) by cross-entropy; its
+    accuracy per component on the held-out pairs."""
+    torch.manual_seed(seed)
+    mean, std = train_x.mean(0), train_x.std(0) + 1e-6
+    xt = torch.as_tensor((train_x - mean) / std)
+    xv = torch.as_tensor((test_x - mean) / std)
+    net = torch.nn.Sequential(torch.nn.Linear(xt.shape[1], 64), torch.nn.ReLU(), torch.nn.Linear(64, 64), torch.nn.ReLU(),
+                              torch.nn.Linear(64, 6))
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    yt = torch.as_tensor(train_y)
+    for _ in range(epochs):
+        logits = net(xt).reshape(-1, 2, 3)
+        loss = torch.nn.functional.cross_entropy(logits.reshape(-1, 3), yt.reshape(-1))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        pred = net(xv).reshape(-1, 2, 3).argmax(-1).numpy()
+    return [float((pred[:, c] == test_y[:, c]).mean()) for c in range(2)]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--episodes", type=int, default=40)
+    ap.add_argument("--out", default="docs/results")
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    data = collect(a.episodes)
+    cut = int(round(0.8 * len(data)))
+    train, test = data[:cut], data[cut:]
+    cat = lambda part, key: np.concatenate([d[key] for d in part])  # noqa: E731
+    y_tr, y_te = cat(train, "labels"), cat(test, "labels")
+    common = [float((y_te[:, c] == np.bincount(y_tr[:, c], minlength=3).argmax()).mean()) for c in range(2)]
+    plain = held_out_accuracy(cat(train, "states"), y_tr, cat(test, "states"), y_te)
+    x_tr = np.concatenate([cat(train, "states"), cat(train, "phases")], axis=1)
+    x_te = np.concatenate([cat(test, "states"), cat(test, "phases")], axis=1)
+    phased = held_out_accuracy(x_tr, y_tr, x_te, y_te)
+    shares = [np.bincount(y_tr[:, c], minlength=3) / len(y_tr) for c in range(2)]
+    rows = [("the most common label", common), ("the agent's state (6.1) and shape", plain),
+            ("the same and the gait's phase", phased)]
+    lines = ["# Are the watching coach's labels a function of the agent's state? (train-coach)", "",
+             "Generated by `python bench/coach_labels.py` (its docstring gives the protocol, fixed before it ran).",
+             f"{len(data)} episodes of a snake following the watching coach's labels ({sum(d['reached'] for d in data)} reached "
+             f"the target); {len(y_tr)} pairs from {len(train)} episodes to fit, {len(y_te)} from {len(test)} held out.",
+             f"Labels in the fitted pairs (decrease, keep, increase): amplitude {np.round(shares[0], 2).tolist()}, "
+             f"offset {np.round(shares[1], 2).tolist()}.", "",
+             "| predictor | held-out accuracy, amplitude | held-out accuracy, offset |", "|---|---|---|"]
+    lines += [f"| {name} | {100 * acc[0]:.0f} % | {100 * acc[1]:.0f} % |" for name, acc in rows]
+    out = Path(a.out)
+    write_text_atomic(out / "coach-labels.md", "\n".join(lines) + "\n")
+    write_text_atomic(out / "coach-labels.json", json.dumps({"episodes": len(data), "train_pairs": len(y_tr), "test_pairs": len(y_te),
+                                                            "accuracy": {name: acc for name, acc in rows},
+                                                            "label_shares": [s.tolist() for s in shares]}, indent=1))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
