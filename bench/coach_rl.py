@@ -50,6 +50,13 @@ converged (at 280), so a stronger imitation makes it worse, not steadier
 (``coach-rl-convergence-imitation10-dagger.md``; ``bench/coach_agreement.py`` measures how far the
 trained policies act as the coach would).
 
+Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
+fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
+DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
+and at 11 joints (12 links), Table 7.1's criterion and budget on train-coach; the ratio of the
+median episodes to convergence at 12 links to that at 6 (the issue's goal: at most 2.5). CCRL is
+not run at these sizes: it does not converge reliably at 8 joints.
+
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
 ``coach-rl-convergence-links-progress.md``. Protocol, fixed before it ran: DLDC, 10 training
@@ -84,10 +91,11 @@ def main() -> int:
     ap.add_argument("--imitate", choices=["coached", "all"], default="coached",
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
+    ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
     a = ap.parse_args()
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                                   reward=a.reward)
+                                   reward=a.reward, joints=a.joints)
     print(paths[0].read_text())
     return 0
 

@@ -40,7 +40,7 @@ THESIS = {"ccrl": "120-354 episodes (Tables 6.1, 7.1)", "mfrl": "1.2k-2.4k episo
 #: the protocol's own training settings (TrainConfig fields, ``update`` naming :data:`UPDATES`); the
 #: experiments take others by these names, and a run with others is named and reported by them
 PROTOCOL: dict[str, Any] = {"schedule": None, "credit": "agent", "observe_coach": False, "update": "sb3", "imitation": 0.0,
-                            "imitate": "coached", "reward": "route"}
+                            "imitate": "coached", "reward": "route", "joints": None}
 
 
 def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
@@ -59,7 +59,7 @@ def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {o['update']!r}")
     coached = method in ("ccrl", "dcrl")
     mine = {"schedule": coached, "credit": method == "ccrl", "observe_coach": coached, "update": True, "imitation": coached,
-            "imitate": coached, "reward": method in PER_LINK}
+            "imitate": coached, "reward": method in PER_LINK, "joints": True}
     return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
 
 
@@ -74,7 +74,8 @@ def _tags(settings: dict[str, Any]) -> str:
                                      "observed" if o["observe_coach"] else None, None if o["update"] == "sb3" else o["update"],
                                      f"imitation{o['imitation']:g}" if o["imitation"] else None,
                                      "dagger" if o["imitate"] == "all" else None,
-                                     None if o["reward"] == "route" else o["reward"]) if t)
+                                     None if o["reward"] == "route" else o["reward"],
+                                     None if o["joints"] is None else f"joints{o['joints']}") if t)
 
 
 def _describe(settings: dict[str, Any]) -> str:
@@ -86,7 +87,8 @@ def _describe(settings: dict[str, Any]) -> str:
             + ("" if o["update"] == "sb3" else f", the {o['update']!r} agent update {UPDATES[o['update']]}")
             + ("" if not o["imitation"] else f", the coached methods imitating their coach's realised actions with weight {o['imitation']:g}")
             + (", and the actions their coach would have taken in the uncoached episodes (DAgger)" if o["imitate"] == "all" else "")
-            + ("" if o["reward"] == "route" else f", the per-link methods rewarded by {o['reward']!r}"))
+            + ("" if o["reward"] == "route" else f", the per-link methods rewarded by {o['reward']!r}")
+            + ("" if o["joints"] is None else f", the ACM-R5 with {o['joints']} joints ({o['joints'] + 1} links)"))
 
 
 def _arguments(settings: dict[str, Any]) -> str:
@@ -102,7 +104,7 @@ def _one(job: tuple) -> dict[str, Any]:
     torch.set_num_threads(1)
     config = TrainConfig(method=method, scene=SCENE, episodes=BUDGET, seed=seed, modulation=k, schedule=o["schedule"],
                          credit=o["credit"], observe_coach=o["observe_coach"], imitation=o["imitation"], imitate=o["imitate"],
-                         reward=o["reward"], **UPDATES[o["update"]])
+                         reward=o["reward"], joints=o["joints"], **UPDATES[o["update"]])
     folder = Path(runs) / f"{method}-k{k:g}{_tags(o)}-seed{seed}"
     if _complete(folder, config):  # a finished run of this protocol: read it back
         m = json.loads((folder / "metrics.json").read_text())
@@ -136,7 +138,8 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     gives the coached agents the coach's presence in their state (``-observed``); ``update`` picks
     the agent's update (:data:`UPDATES`; ``-stable``); ``imitation`` the coached methods' imitation
     weight (``-imitationW``) and ``imitate="all"`` its DAgger labels (``-dagger``); ``reward`` the
-    per-link methods' reward (``-progress``). A failed run raises ``RuntimeError`` naming it."""
+    per-link methods' reward (``-progress``); ``joints`` the snake's joints (``-jointsN``, Fig.
+    7.7's sizes). A failed run raises ``RuntimeError`` naming it."""
     applicable("mfrl", settings)  # unknown names and updates are refused before any run
     jobs_ = [(m, s, modulation, str(runs), applicable(m, settings)) for s in range(seeds) for m in methods]
     rows: list[dict[str, Any]] = []
