@@ -14,6 +14,11 @@ agent's state, no policy can imitate it exactly. Protocol (fixed before it ran, 
   state: if the accuracy then rises, the phase is what the agent's state lacks.
 
     python bench/coach_labels.py [--episodes 40] [--out docs/results]
+
+After the run (``docs/results/coach-labels.md``): 70 % of the offset labels are "keep"; the
+network predicts the held-out offset labels in 76 % of the steps, the constant "keep" in 75 %,
+and with the phase in 78 %. The whole-body coach's steering is not a function of what the CCRL
+agent sees.
 """
 
 from __future__ import annotations

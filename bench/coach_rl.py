@@ -38,7 +38,9 @@ beside Table 7.1's. Before it ran, a probe on the 10 evaluation seeds only check
 labels make sense: a snake that takes at each step the watching coach's label of the step before
 reached the target from 9 of 10. The questions: does CCRL converge in at most half MFRL's
 median episodes with at least 9 of 10 seeds, and does DCRL converge in no more than CCRL's?
-After the run (MuJoCo 4.2.0): CCRL 5/10 converged, median 50, against MFRL's 10/10 and 45. At
+After the run (MuJoCo 4.2.0): DCRL 10/10 converged, median 25 [10, 50]
+(``coach-rl-convergence-links-imitation1-dagger.md``), where it had converged in none of 10
+without the labels. CCRL 5/10 converged, median 50, against MFRL's 10/10 and 45. At
 the first check (episode 10) four seeds' uncoached policies already reached the target from
 10 of 10, and lost it afterwards: the A2C steps undo what the imitation taught.
 One follow-up, its protocol fixed after that result and before it ran: the same with
