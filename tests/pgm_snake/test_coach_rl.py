@@ -174,6 +174,13 @@ def test_the_train_command(tmp_path, capsys):
     assert "MFRL never coaches" in capsys.readouterr().err
     assert main(["train", "--method", "mfrl", "--observe-coach", "--out", str(tmp_path / "y")]) == 2
     assert "observe_coach adds the coach's presence to the agent's state; MFRL has no coach" in capsys.readouterr().err
+    assert main(["train", "--method", "ccrl", "--imitate", "all", "--out", str(tmp_path / "z")]) == 2
+    assert "set imitation > 0" in capsys.readouterr().err
+    dagger = tmp_path / "dagger"
+    assert main(["train", "--method", "ccrl", "--robot", "jaw-i", "--scene", "train-2", "--episodes", "2", "--max-steps", "6",
+                 "--particles", "30", "--imitation", "1", "--imitate", "all", "--out", str(dagger), "--no-progress"]) == 0
+    assert json.loads((dagger / "config.json").read_text())["imitate"] == "all"
+    assert json.loads((dagger / "metrics.json").read_text())["imitated_uncoached_steps"] > 0
 
 
 def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
