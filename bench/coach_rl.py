@@ -75,7 +75,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pgm_snake.rl.experiment import UPDATES, convergence_experiment  # noqa: E402
+from pgm_snake.rl.experiment import UPDATES, convergence_experiment, link_episodes_experiment  # noqa: E402
 
 
 def main() -> int:
@@ -94,7 +94,15 @@ def main() -> int:
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
+    ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     a = ap.parse_args()
+    if a.sizes:
+        sizes = tuple(int(n) for n in a.sizes.split(","))
+        paths = link_episodes_experiment(sizes, tuple(m for m in a.methods.split(",") if m), a.seeds, a.jobs, a.runs, a.out,
+                                         observe_coach=a.observe_coach, update=a.update, imitation=a.imitation,
+                                         imitate=a.imitate, reward=a.reward)
+        print(paths[0].read_text())
+        return 0
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
                                    reward=a.reward, joints=a.joints)

@@ -629,3 +629,23 @@ def test_the_experiments_refuse_unknown_settings():
         rx.convergence_experiment(("mfrl",), seeds=1, imitaton=1.0)
     assert rx.applicable("dldc", {"imitation": 1.0, "imitate": "all", "reward": "progress"}) == {
         **rx.PROTOCOL, "reward": "progress"}
+
+
+def test_fig_7_7_s_episodes_side_is_the_ratio_of_the_two_sizes_medians(monkeypatch, tmp_path):
+    from pgm_snake.rl import experiment as rx
+
+    asked = []
+
+    def fake(methods, seeds, modulation, jobs, runs, out, echo, **settings):
+        asked.append(settings)
+        n = settings["joints"]
+        js = tmp_path / f"conv-{n}.json"
+        js.write_text(json.dumps({"summary": [{"method": "dcrl", "runs": 10, "converged": 9, "median": 20.0 * (n - 3),
+                                               "q25": 10.0, "q75": 90.0}]}))
+        return [tmp_path / f"conv-{n}.md", js]
+
+    monkeypatch.setattr(rx, "convergence_experiment", fake)
+    md, js = rx.link_episodes_experiment((5, 11), seeds=10, runs=tmp_path, out=tmp_path, imitation=1.0, imitate="all")
+    assert [a["joints"] for a in asked] == [5, 11] and all(a["imitate"] == "all" for a in asked)
+    assert json.loads(js.read_text())["ratio"]["dcrl"] == pytest.approx(160 / 40)
+    assert md.name == "fig-7.7-episodes-imitation1-dagger.md" and "| DCRL | 12 | 9/10 | 160 [10, 90] |" in md.read_text()
