@@ -3,7 +3,7 @@ MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.expe
 (``pgm-snake reproduce table-6.1`` runs the same).
 
     python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--update stable]
-        [--imitation W [--imitate all]] [--reward progress] [--out docs/results]
+        [--imitation W [--imitate all]] [--reward progress] [--joints N | --sizes 5,11] [--out docs/results]
 
 ``--update stable`` trains every method with the lower-variance A2C update of
 :data:`pgm_snake.rl.experiment.UPDATES` (16 steps per update, GAE lambda 0.95, normalised
@@ -57,7 +57,9 @@ fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
 and at 11 joints (12 links), Table 7.1's criterion and budget on train-coach; the ratio of the
 median episodes to convergence at 12 links to that at 6 (the issue's goal: at most 2.5). CCRL is
-not run at these sizes: it does not converge reliably at 8 joints.
+not run at these sizes: it does not converge reliably at 8 joints. After the run
+(``fig-7.7-episodes-imitation1-dagger.md``): 10/10 at both sizes, median 100 [60, 138] episodes at
+6 links and 40 [32, 65] at 12, a ratio of 0.40. The two sizes ran side by side, one core each.
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
