@@ -61,6 +61,13 @@ not run at these sizes: it does not converge reliably at 8 joints. After the run
 (``fig-7.7-episodes-imitation1-dagger.md``): 10/10 at both sizes, median 100 [60, 138] episodes at
 6 links and 40 [32, 65] at 12, a ratio of 0.40. The two sizes ran side by side, one core each.
 
+Table 7.2 at the thesis's 10 links (``--joints 9``, then
+``routing_experiment(..., joints=9, name="table-7.2-10-links")``). Protocol, fixed before it
+ran (2026-12-20): DCRL with the DAgger labels (``imitation = 1``, ``imitate = "all"``) and MFRL,
+10 training seeds each on train-coach at 9 joints, Table 7.1's criterion and budget; each final
+policy run uncoached on peg-array at 9 joints for evaluation seeds 0-3. CCRL and DLDC are left out
+for the session's time (CCRL does not converge reliably; a DLDC run takes 6 min).
+
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
 ``coach-rl-convergence-links-progress.md``. Protocol, fixed before it ran: DLDC, 10 training

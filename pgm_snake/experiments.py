@@ -58,11 +58,25 @@ class RunSpec:
     params: dict[str, float] = field(default_factory=dict)
     settings: dict[str, Any] = field(default_factory=dict)
     hide_obstacles: bool = False  # the ablation: the physics keeps the obstacles, the controller never sees them
+    joints: int | None = None  # the robot's joints (None: the preset's), e.g. Table 7.2's 10-link snake
+
+    def robot_spec(self) -> Any:
+        """The robot to simulate: the preset, with ``joints`` joints where given (``ValueError`` if it cannot have them)."""
+        if self.joints is None:
+            return self.robot
+        from robots.errors import PresetError
+        from robots.sim.presets import make_robot
+
+        try:
+            return make_robot(self.robot, n_joints=self.joints)
+        except PresetError as err:
+            raise ValueError(str(err)) from None
 
     def label(self) -> str:
         """A name for the run's folder, safe as one path component (``decbc-peg-array-acm-r5-seed0``)."""
         n = f"n{self.particles}" if self.particles else ""
-        return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"seed{self.seed}",
+        return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"joints{self.joints}" if self.joints else "",
+                         f"seed{self.seed}",
                          "obstacles-hidden" if self.hide_obstacles else "")
 
 
@@ -159,7 +173,7 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
                                      **spec.settings)
     period = getattr(getattr(controller, "settings", None), "update_period", 0.0)
-    sim = SnakeSim(spec.robot, spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ()), period))
+    sim = SnakeSim(spec.robot_spec(), spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ()), period))
     try:
         seconds = float(spec.seconds or sim.scene.duration)
         if spec.hide_obstacles:
@@ -248,10 +262,19 @@ def run_defaults() -> dict[str, Any]:
                                   "mujoco": mujoco.__version__}))
 
 
+def _spec_record(spec: RunSpec) -> dict[str, Any]:
+    """``spec`` as stored with a finished run; a field at the default that runs stored before it
+    existed lack (``joints=None``) is left out, so that their stores stay valid."""
+    d = asdict(spec)
+    if d.get("joints") is None:
+        d.pop("joints", None)
+    return d
+
+
 def _stored_path(store: Path, spec: RunSpec) -> Path:
     """Where a finished run of ``spec`` is kept: its label and a digest of the whole spec and of
     the defaults it relies on."""
-    key = {"spec": asdict(spec), "defaults": run_defaults()}
+    key = {"spec": _spec_record(spec), "defaults": run_defaults()}
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     return store / f"{spec.label()}-{digest}.json"
 
@@ -262,7 +285,7 @@ def _load_stored(store: Path, spec: RunSpec) -> dict[str, Any] | None:
         data = json.loads(path.read_text())
     except (OSError, ValueError):
         return None  # not run yet (or unreadable: run again)
-    same = (isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(asdict(spec)))
+    same = (isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(_spec_record(spec)))
             and data.get("defaults") == run_defaults())
     return data["metrics"] if same else None
 
@@ -297,7 +320,7 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
     def keep(i: int, metrics: dict[str, Any]) -> None:
         results[i] = metrics
         if folder is not None:
-            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": asdict(specs[i]), "defaults": run_defaults(),
+            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": _spec_record(specs[i]), "defaults": run_defaults(),
                                                                        "metrics": metrics}, indent=1))
         bar.update(1)
 

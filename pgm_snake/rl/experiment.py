@@ -194,13 +194,15 @@ TABLE_7_2 = (("dcrl", 1.0), ("dldc", 1.0), ("ccrl", 1.0), ("mfrl", 1.0))
 
 
 def evaluate_policies(folders: list[Path], scene: str, eval_seeds: int, jobs: int = 1, seconds: float | None = None,
-                      progress: bool = False) -> list[dict[str, Any]]:
+                      progress: bool = False, joints: int | None = None) -> list[dict[str, Any]]:
     """Each trained policy (a ``pgm-snake train`` run folder) run uncoached on ``scene`` for
-    evaluation seeds ``0..eval_seeds-1``: one row per run with its success, time to the target
-    (None when it did not reach it) and collisions."""
+    evaluation seeds ``0..eval_seeds-1`` (on the ACM-R5 with ``joints`` joints where given, as it
+    was trained): one row per run with its success, time to the target (None when it did not
+    reach it) and collisions."""
     from pgm_snake.experiments import RunSpec, run_many
 
-    specs = [RunSpec("policy", scene, seed=e, seconds=seconds, settings={"policy": str(f)}) for f in folders for e in range(eval_seeds)]
+    specs = [RunSpec("policy", scene, seed=e, seconds=seconds, settings={"policy": str(f)}, joints=joints)
+             for f in folders for e in range(eval_seeds)]
     results = run_many(specs, jobs=jobs, progress=progress)
     return [{"policy": spec.settings["policy"], "eval_seed": spec.seed, "success": bool(m["success"]),
              "time_to_target": m["time_to_target"], "collisions": m["unexpected_collisions"]}
@@ -244,7 +246,8 @@ def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), 
         raise RuntimeError(f"{len(failed)} training runs failed: " + "; ".join(f"{r['method']} seed {r['seed']}: {r['error']}"
                                                                                 for r in failed))
     folders = [Path(r["folder"]) for r in trained]
-    evaluated = evaluate_policies(folders, scene, eval_seeds, jobs=jobs, progress=echo)
+    joints = settings.get("joints")
+    evaluated = evaluate_policies(folders, scene, eval_seeds, jobs=jobs, progress=echo, joints=joints)
     rows = [{"method": r["method"], "modulation": r["modulation"], "training_seed": r["seed"],
              "converged": r["converged_at"] is not None, **e}
             for r, folder in zip(trained, folders, strict=True) for e in evaluated if e["policy"] == str(folder)]
@@ -263,7 +266,7 @@ def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), 
               + _arguments(settings) + ")`: the policies trained with"
               + _describe(settings).lstrip(",") + ".")
              + f" The policies are those of Table {'7.1' if name.startswith('table-7.2') else '6.1'}'s protocol on the ACM-R5 "
-               "(8 joints, 9 links)",
+               f"({joints or 8} joints, {(joints or 8) + 1} links)",
              f"(train-coach, {training_seeds} training seeds per setting, a budget of {BUDGET} episodes, each run's final",
              f"policy), each run without the coach on {scene} for evaluation seeds 0..{eval_seeds - 1}. Routing time is the",
              "time to the target of the runs that reach it (median [quartiles]); collisions are contact onsets with obstacles",
