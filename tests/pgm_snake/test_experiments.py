@@ -1,7 +1,9 @@
 """Summaries: the confidence intervals against their textbook formulas."""
 
+import json
 import math
 
+import numpy as np
 import pytest
 from scipy import stats
 
@@ -27,3 +29,21 @@ def test_means_and_intervals_match_students_t_and_wilson():
     assert row["collisions_successful"] == {"mean": 1.0, "ci95": 0.0, "n": 3}  # the failed run left out
     table = format_table([row])
     assert "| a | 4 | 75% ± " in table and "| - |" in table
+
+
+def test_a_run_takes_the_robot_s_joints_and_earlier_stores_stay_valid(tmp_path):
+    """RunSpec(joints=N) simulates the preset with N joints (a policy trained at that size runs on
+    it); a spec at the default keeps the stored form it had before the field existed."""
+    from dataclasses import asdict
+
+    from pgm_snake.experiments import RunSpec, _spec_record, run_in_simulation
+
+    m = run_in_simulation(RunSpec("serpenoid", "train-2", robot="acm-r5", seed=1, seconds=0.3, joints=5), out=tmp_path / "run")
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["joints"] == 5 and m["duration"] == pytest.approx(0.3, abs=0.02)
+    assert len(np.load(tmp_path / "run" / "trajectory.npz")["joint_angles"][0]) == 5
+    assert "joints5" in RunSpec("serpenoid", joints=5).label() and "joints" not in RunSpec("serpenoid").label()
+    plain = RunSpec("serpenoid")
+    assert _spec_record(plain) == {k: v for k, v in asdict(plain).items() if k != "joints"}
+    with pytest.raises(ValueError, match="joints"):
+        RunSpec("serpenoid", joints=0).robot_spec()
