@@ -66,7 +66,9 @@ Table 7.2 at the thesis's 10 links (``--joints 9``, then
 ran (2026-12-20): DCRL with the DAgger labels (``imitation = 1``, ``imitate = "all"``) and MFRL,
 10 training seeds each on train-coach at 9 joints, Table 7.1's criterion and budget; each final
 policy run uncoached on peg-array at 9 joints for evaluation seeds 0-3. CCRL and DLDC are left out
-for the session's time (CCRL does not converge reliably; a DLDC run takes 6 min).
+for the session's time (CCRL does not converge reliably; a DLDC run takes 6 min). After the run:
+DCRL 10/10, median 35; MFRL 10/10, 30; on peg-array DCRL 98 %, 9.2 s, 11.3 collisions, MFRL 95 %,
+12.1 s, 6.2 (``table-7.2-10-links.md``).
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
