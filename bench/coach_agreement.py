@@ -27,6 +27,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+from coach_labels import watched_env, watched_reset  # noqa: E402
 
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
@@ -38,19 +39,15 @@ def agreement(folder: str, seeds: int = 10) -> dict:
     import torch
     from stable_baselines3 import A2C
 
-    from pgm_snake.controllers import BayesianSettings
-    from pgm_snake.rl.coach import CoachWrapper, make_nav_env
     from pgm_snake.rl.training import EVAL_SEED_BASE
 
     torch.set_num_threads(1)
     model = A2C.load(Path(folder) / "policy.zip", device="cpu")
-    env = CoachWrapper(make_nav_env("acm-r5", "train-coach", 150), schedule="alternate",
-                       settings=BayesianSettings(particles=100, seed=0), shadow=True)
+    env = watched_env()
     same, steps, reached, entropy = np.zeros(2), 0, 0, []
     try:
         for i in range(seeds):
-            env.episodes = 1  # an uncoached episode: the policy's shapes are executed, the coach watches
-            obs, _ = env.reset(seed=EVAL_SEED_BASE + i)
+            obs, _ = watched_reset(env, EVAL_SEED_BASE + i)
             done = False
             while not done:
                 action, _ = model.predict(obs, deterministic=True)

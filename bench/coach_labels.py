@@ -37,18 +37,30 @@ import torch  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 
 
-def collect(episodes: int) -> list[dict[str, np.ndarray]]:
-    """Per episode: the agent's states, the gait's phase and the watching coach's labels."""
+def watched_env():
+    """``train-coach``'s shape-action world with a 100-particle coach that watches (the two
+    diagnostics' setting); reset it with :func:`watched_reset`."""
     from pgm_snake.controllers import BayesianSettings
     from pgm_snake.rl.coach import CoachWrapper, make_nav_env
 
-    env = CoachWrapper(make_nav_env("acm-r5", "train-coach", 150), schedule="alternate",
-                       settings=BayesianSettings(particles=100, seed=0), shadow=True)
+    return CoachWrapper(make_nav_env("acm-r5", "train-coach", 150), schedule="alternate",
+                        settings=BayesianSettings(particles=100, seed=0), shadow=True)
+
+
+def watched_reset(env, seed: int):
+    """Start an uncoached episode of :func:`watched_env`: the agent's shapes are executed and the
+    coach only watches (the alternation's uncoached turn)."""
+    env.episodes = 1
+    return env.reset(seed=seed)
+
+
+def collect(episodes: int) -> list[dict[str, np.ndarray]]:
+    """Per episode: the agent's states, the gait's phase and the watching coach's labels."""
+    env = watched_env()
     out = []
     try:
         for e in range(episodes):
-            env.episodes = 1  # uncoached: the coach only watches
-            obs, _ = env.reset(seed=e)
+            obs, _ = watched_reset(env, e)
             base = env.unwrapped
             states, phases, labels, action, done = [], [], [], np.array([1, 1]), False
             while not done:

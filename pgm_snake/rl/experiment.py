@@ -63,6 +63,11 @@ def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
     return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
 
 
+def _check(settings: dict[str, Any]) -> None:
+    """Refuse unknown setting names and updates before any run (:func:`applicable`'s checks)."""
+    applicable("mfrl", settings)
+
+
 def _tags(settings: dict[str, Any]) -> str:
     """The run-folder and file-name suffix of settings other than the protocol's own.
 
@@ -140,7 +145,7 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     weight (``-imitationW``) and ``imitate="all"`` its DAgger labels (``-dagger``); ``reward`` the
     per-link methods' reward (``-progress``); ``joints`` the snake's joints (``-jointsN``, Fig.
     7.7's sizes). A failed run raises ``RuntimeError`` naming it."""
-    applicable("mfrl", settings)  # unknown names and updates are refused before any run
+    _check(settings)
     jobs_ = [(m, s, modulation, str(runs), applicable(m, settings)) for s in range(seeds) for m in methods]
     rows: list[dict[str, Any]] = []
     with get_context("spawn").Pool(max(1, jobs)) as pool:
@@ -238,7 +243,7 @@ def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), 
     ``settings`` (:data:`PROTOCOL`'s names, as in :func:`convergence_experiment`): the policies
     trained with them, each method with those that apply to it."""
     thesis = THESIS_ROUTING_7_2 if name.startswith("table-7.2") else THESIS_ROUTING
-    applicable("mfrl", settings)
+    _check(settings)
     todo = [(m, s, k, str(runs), applicable(m, settings)) for m, k in methods for s in range(training_seeds)]
     trained = [_one(job) for job in todo]  # reads back finished runs; trains the missing ones
     failed = [r for r in trained if "error" in r]
