@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections import deque
@@ -224,6 +225,25 @@ class SnakeSim(ClosedOnExit):
             return replace(self._last, dropped=True)
         self._last = obs
         return obs
+
+    def fork(self) -> SnakeSim:
+        """A copy of the simulation at its current state, for look-ahead: it shares the (read-only)
+        model, owns a copy of the physics state and an empty trajectory, senses without noise or
+        delay and renders nothing; advancing it leaves this simulation as it was. A fork driven by
+        the same commands steps exactly as this simulation would (tested)."""
+        other = object.__new__(SnakeSim)
+        other.__dict__.update(self.__dict__)
+        other.data = copy.copy(self.data)
+        other.sensors = SensorConfig(sensing_radius=self.sensors.sensing_radius,
+                                     target_always_visible=self.sensors.target_always_visible)
+        other.rng = np.random.default_rng(0)
+        other.trajectory = Trajectory()
+        other._pending, other._last = deque(), None
+        other._command = self._command.copy()
+        other._object_xy = self._object_xy.copy()
+        other._poses_time = -1.0
+        other._renderer, other._images = None, None
+        return other
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo's warning counters that are non-zero (e.g. ``mjWARN_BADQACC``)."""

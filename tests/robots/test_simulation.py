@@ -158,3 +158,26 @@ def test_the_links_touching_an_obstacle_agree_with_the_recorded_contacts():
                 gaps = [np.linalg.norm(xy[k] - np.asarray(o.position[:2])) - o.radius for o in sim.scene.obstacles]
                 assert min(gaps) < sim.robot.link_length  # within a link length of an obstacle's edge
     assert touched > 0  # the gait runs into the pegs
+
+
+def test_a_fork_steps_as_the_simulation_would_and_leaves_it_as_it_was():
+    sim = SnakeSim("acm-r5", "peg-array", seed=3, sensors=SensorConfig(joint_noise=0.05, delay_steps=2))
+    n = sim.n_joints
+    rng = np.random.default_rng(7)
+    shapes = rng.uniform([0.2, -0.4], [0.6, 0.4], (3, 2))
+
+    def drive(s, steps, shape):
+        for _ in range(steps):
+            s.command(serpenoid(s.time + s.control_period, np.full(n, shape[0]), np.full(n, shape[1]), n))
+            s.advance()
+
+    drive(sim, 120, shapes[0])
+    before = (sim.time, sim.trajectory.steps(), sim.data.qpos.copy())
+    fork = sim.fork()
+    drive(fork, 150, shapes[1])
+    assert (sim.time, sim.trajectory.steps()) == before[:2] and np.array_equal(sim.data.qpos, before[2])
+    assert fork.trajectory.steps() == 150 and fork.observe().joint_angles.shape == (n,)
+    drive(sim, 150, shapes[1])
+    assert np.array_equal(sim.trajectory.link_xy[-1], fork.trajectory.link_xy[-1])
+    assert sim.trajectory.contacts[-150:] == fork.trajectory.contacts
+    np.testing.assert_array_equal(fork.observe().joint_angles, sim.data.sensordata[sim._qpos])  # the fork senses without noise
