@@ -209,12 +209,28 @@ def _metrics(sim, stats: LoopStats, controller, compute_metrics, reference: bool
     m = compute_metrics(sim.trajectory, sim.scene, omega=controller.gait.omega, reference=reference).as_dict()
     m.update(stats.summary())
     m["filter_updates"] = getattr(controller, "updates", 0)
+    m["mean_amplitude"] = mean_amplitude(controller)
     filt = getattr(controller, "filter", None)
     m["degenerate_steps"] = int(getattr(filt, "degenerate_steps", 0)) if filt is not None else 0
     m.update(spread_metrics(getattr(controller, "factor_spreads", None)))
     if getattr(controller, "learned", None):  # learned densities: how often an input fell outside their training range
         m.update({f"learned_{k}_out_of_range": v for k, v in controller.learned_out_of_range().items()})
     return m
+
+
+def mean_amplitude(controller) -> float:
+    """The gait's amplitude the controller commanded (rad), averaged over its shape updates and its
+    joints; the gait's own where it never changed the shape. Whether the wave narrows near the
+    obstacles shows in this against the same controller's runs with the obstacles hidden (issue 12).
+
+    >>> from pgm_snake.controllers import make_controller
+    >>> mean_amplitude(make_controller("serpenoid"))
+    0.6
+    """
+    history = getattr(controller, "history", None)
+    if not history:
+        return float(controller.gait.amplitude)
+    return float(np.mean([shape[:, 0].mean() for _, shape in history]))
 
 
 #: a factor whose spread over the particles stays under this (nats) barely moves the weights

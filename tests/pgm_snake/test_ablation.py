@@ -50,3 +50,12 @@ def test_compare_with_ablation_reports_the_ratio(tmp_path):
     assert set(row["collisions_seen_over_hidden"]) == {"ratio", "low", "high", "n"}
     assert row["obstacles_hidden"]["success"]["n"] == 2
     assert "seen / hidden" in (tmp_path / "cmp" / "table.md").read_text()
+
+
+def test_a_run_records_the_amplitude_its_controller_commanded():
+    ctl = make_controller("cenbc", particles=40)
+    m = run_in_simulation(RunSpec("cenbc", "peg-array", seed=1, seconds=1.5, particles=40), controller=ctl)
+    amplitudes = [shape[:, 0].mean() for _, shape in ctl.history]
+    assert len(amplitudes) >= 10 and m["mean_amplitude"] == pytest.approx(sum(amplitudes) / len(amplitudes))
+    assert ctl.gait.min_amplitude <= m["mean_amplitude"] <= ctl.gait.max_amplitude
+    assert run_in_simulation(RunSpec("serpenoid", "open", seconds=0.5))["mean_amplitude"] == 0.6  # the open-loop gait keeps its own
