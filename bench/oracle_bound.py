@@ -34,7 +34,10 @@ The protocol, fixed before any result was seen:
   controller with this action space and look-ahead reaches the ratio against that controller's
   hidden runs.
 
-    python bench/oracle_bound.py [--jobs 2] [--seeds 40] [--work runs/oracle-bound] [--out docs/results]
+    python bench/oracle_bound.py [--jobs 2] [--seeds 40] [--work runs/oracle-bound] [--out docs/results] [--stored-only]
+
+``--stored-only`` writes the report from the planner runs already stored (a row with fewer seeds
+says how many): the blind planner with free amplitudes on ``random`` takes minutes a run.
 """
 
 from __future__ import annotations
@@ -128,16 +131,27 @@ def planner_run(scene: str, robot: str, seed: int, candidates: str, avoid: bool)
         sim.close()
 
 
-def planner_runs(scene: str, robot: str, seeds: int, candidates: str, avoid: bool, jobs: int, store: Path) -> list[dict]:
-    """The planner's runs, each kept in ``store`` as it finishes (an interrupted bench resumes)."""
+def planner_runs(scene: str, robot: str, seeds: int | list[int], candidates: str, avoid: bool, jobs: int, store: Path,
+                 run: bool = True) -> list[dict]:
+    """The planner's runs, each kept in ``store`` as it finishes (an interrupted bench resumes);
+    with ``run=False`` only those already there, of the seeds given (a list, or ``range(seeds)``)."""
     folder = store / f"planner-{candidates}-{scene}-{'seen' if avoid else 'blind'}"
     folder.mkdir(parents=True, exist_ok=True)
-    todo = [s for s in range(seeds) if not (folder / f"seed{s}.json").exists()]
+    seeds = list(range(seeds)) if isinstance(seeds, int) else seeds
+    if not run:
+        return [json.loads((folder / f"seed{s}.json").read_text()) for s in seeds if (folder / f"seed{s}.json").exists()]
+    todo = [s for s in seeds if not (folder / f"seed{s}.json").exists()]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {s: pool.submit(planner_run, scene, robot, s, candidates, avoid) for s in todo}
         for s, fut in futures.items():
             write_text_atomic(folder / f"seed{s}.json", json.dumps(fut.result()))
-    return [json.loads((folder / f"seed{s}.json").read_text()) for s in range(seeds)]
+    return [json.loads((folder / f"seed{s}.json").read_text()) for s in seeds]
+
+
+def stored_seeds(scene: str, candidates: str, seeds: int, store: Path) -> list[int]:
+    """The seeds whose planner runs are stored both seeing and blind."""
+    have = [{int(f.stem[4:]) for f in (store / f"planner-{candidates}-{scene}-{kind}").glob("seed*.json")} for kind in ("seen", "blind")]
+    return sorted(set(range(seeds)) & have[0] & have[1])
 
 
 def summary(got: list[dict]) -> dict:
@@ -170,6 +184,8 @@ def table(rows: list[dict], best: dict) -> list[str]:
 
 def main() -> int:
     ap = protocol_parser("runs/oracle-bound", jobs=2, training_seeds=False)
+    ap.add_argument("--stored-only", action="store_true",
+                    help="report the planner's rows from the seeds stored both seeing and blind (a row short of --seeds says so)")
     a = ap.parse_args()
     work = Path(a.work)
     report = {"protocol": {"horizon": HORIZON, "period": PERIOD, "contact_weight": CONTACT_WEIGHT,
@@ -185,9 +201,11 @@ def main() -> int:
     for scene, robot in SCENES:
         rows = []
         for cand in CANDIDATES:
-            seen = planner_runs(scene, robot, a.seeds, cand, True, a.jobs, work)
-            blind = planner_runs(scene, robot, a.seeds, cand, False, a.jobs, work)
-            rows.append(row(f"planner, {cand}", seen, blind))
+            seeds = stored_seeds(scene, cand, a.seeds, work) if a.stored_only else list(range(a.seeds))
+            seen = planner_runs(scene, robot, seeds, cand, True, a.jobs, work, run=not a.stored_only)
+            blind = planner_runs(scene, robot, seeds, cand, False, a.jobs, work, run=not a.stored_only)
+            label = f"planner, {cand}" + (f" ({len(seeds)} of {a.seeds} seeds)" if len(seeds) < a.seeds else "")
+            rows.append(row(label, seen, blind))
             rows[-1]["mean_amplitude"] = statistics.mean(r["mean_amplitude"] for r in seen)
         for ctl in CONTROLLERS:
             specs = [RunSpec(ctl, scene, robot, seed=s) for s in range(a.seeds)]
