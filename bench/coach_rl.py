@@ -70,6 +70,14 @@ for the session's time (CCRL does not converge reliably; a DLDC run takes 6 min)
 DCRL 10/10, median 35; MFRL 10/10, 30; on peg-array DCRL 98 %, 9.2 s, 11.3 collisions, MFRL 95 %,
 12.1 s, 6.2 (``table-7.2-10-links.md``).
 
+Table 7.2 at 10 links for CCRL (``--methods ccrl --imitation 1 --imitate all --joints 9``, then
+``routing_experiment((("ccrl", 1.0),), joints=9, imitation=1, imitate="all",
+name="table-7.2-10-links-ccrl")``). Protocol, fixed before it ran (2026-12-20, a later session):
+CCRL with the DAgger labels, k = 1, 10 training seeds on train-coach at 9 joints, Table 7.1's
+criterion and budget; each final policy run uncoached on peg-array at 9 joints for evaluation
+seeds 0-3, beside DCRL's and MFRL's rows of ``table-7.2-10-links.md``. DLDC stays out (a run
+takes about 6.5 min at 9 joints).
+
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
 ``coach-rl-convergence-links-progress.md``. Protocol, fixed before it ran: DLDC, 10 training
