@@ -78,7 +78,9 @@ criterion and budget; each final policy run uncoached on peg-array at 9 joints f
 seeds 0-3, beside DCRL's and MFRL's rows of ``table-7.2-10-links.md``. Then, its protocol written
 before it started, DLDC on its own reward (``--methods dldc --reward progress --joints 9``, 10
 training seeds, the same criterion and budget, then ``routing_experiment((("dldc", 1.0),),
-joints=9, reward="progress", name="table-7.2-10-links-dldc")``, evaluation seeds 0-3).
+joints=9, reward="progress", name="table-7.2-10-links-dldc")``, evaluation seeds 0-3). It was
+stopped after one finished seed (not converged in 300 episodes, 5.5 min) for the session's time,
+beside CCRL's runs; no DLDC row is reported at 10 links.
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
