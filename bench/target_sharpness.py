@@ -101,7 +101,7 @@ def choose(sweep: list[dict]) -> tuple[tuple, dict]:
     """The protocol's step 2: the shared setting and, per setting, its mean ratio, collisions and whether it qualified."""
     default = {r["controller"]: r for r in sweep if (r["sigma_a"], r["gains"]) == DEFAULT}
     scores = {}
-    for setting in {(r["sigma_a"], r["gains"]) for r in sweep}:
+    for setting in sorted({(r["sigma_a"], r["gains"]) for r in sweep}):
         rows = [r for r in sweep if (r["sigma_a"], r["gains"]) == setting]
         ok = all(r["success"] >= default[r["controller"]]["success"] - 0.1 for r in rows)
         scores[setting] = {"qualifies": ok, "mean_ratio": statistics.mean(r["ratio"]["ratio"] for r in rows),
@@ -170,7 +170,8 @@ def main() -> int:
     for s, v in sorted(scores.items()):
         lines.append(f"| {s[0]:g} | {s[1]} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
     lines += ["", f"Chosen by the rule: sigma_a = {chosen[0]:g} m, {chosen[1]} gains"
-              + (" (the defaults: no setting met the rule)." if chosen == DEFAULT else "."), ""]
+              + (" (the defaults: no setting met the rule)." if chosen == DEFAULT else
+                 ". Not adopted: the departure from the rule is stated in the bench's docstring."), ""]
     report = {"sweep": sweep, "scores": {f"{s[0]:g}-{s[1]}": v for s, v in scores.items()}, "chosen": list(chosen), "scenes": {}}
     reported = ([chosen] if chosen != DEFAULT else []) + [s for s in EXPLORATORY if s != chosen]
     if reported:
