@@ -75,7 +75,9 @@ Table 7.2 at 10 links for CCRL (``--methods ccrl --imitation 1 --imitate all --j
 name="table-7.2-10-links-ccrl")``). Protocol, fixed before it ran (2026-12-20, a later session):
 CCRL with the DAgger labels, k = 1, 10 training seeds on train-coach at 9 joints, Table 7.1's
 criterion and budget; each final policy run uncoached on peg-array at 9 joints for evaluation
-seeds 0-3, beside DCRL's and MFRL's rows of ``table-7.2-10-links.md``. Then, its protocol written
+seeds 0-3, beside DCRL's and MFRL's rows of ``table-7.2-10-links.md``. After the run: 0/10
+converged; on peg-array 68 % success, 11.9 s, 21.2 collisions (``table-7.2-10-links-ccrl.md``).
+Then, its protocol written
 before it started, DLDC on its own reward (``--methods dldc --reward progress --joints 9``, 10
 training seeds, the same criterion and budget, then ``routing_experiment((("dldc", 1.0),),
 joints=9, reward="progress", name="table-7.2-10-links-dldc")``, evaluation seeds 0-3). It was
