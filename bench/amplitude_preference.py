@@ -45,7 +45,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from models.densities import gaussian_observation, obstacle_repulsion, target_attraction  # noqa: E402
+from models.densities import gaussian_observation, near_predicted_obstacles, obstacle_repulsion, target_attraction  # noqa: E402
 from models.kinematics import centroid_offset, predict_links, travel_heading  # noqa: E402
 from pgm_snake.controllers import make_controller  # noqa: E402
 from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, geometry_for  # noqa: E402
@@ -94,8 +94,7 @@ def preference(snap: dict, sigma_a: float, gains: str) -> tuple[float, float, fl
     links = predict_links(x, head, heading, snap["time"], geo, offset=offset)
     pegs = torch.as_tensor(snap["pegs"], dtype=torch.float64)
     radii = torch.as_tensor(snap["radii"], dtype=torch.float64)
-    gap = torch.cdist(links.transpose(0, 1), pegs[None].expand(links.shape[1], -1, -1)).amin(1) - radii  # [links, K]
-    mask = gap <= DEFAULT_PARAMS["radius"]
+    mask = near_predicted_obstacles(links, pegs, radii, DEFAULT_PARAMS["radius"])  # as near="predicted" takes them
     target = target_attraction(links, torch.as_tensor(snap["target"], dtype=torch.float64), sigma_a)
     obstacle = obstacle_repulsion(links, pegs, radii, mask, DEFAULT_PARAMS["sigma_r"], DEFAULT_PARAMS["alpha_r"])
     observed = gaussian_observation(x, torch.as_tensor(snap["shape"], dtype=torch.float64), DEFAULT_PARAMS["sigma_o"])

@@ -56,7 +56,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from interaction_params import protocol_parser  # noqa: E402
 
 from pgm_snake.controllers.base import GaitController, clamp_shape  # noqa: E402
-from pgm_snake.experiments import RunSpec, collision_ratio, run_many  # noqa: E402
+from pgm_snake.experiments import RunSpec, collision_ratio, mean_amplitude, run_many  # noqa: E402
 from pgm_snake.files import write_text_atomic  # noqa: E402
 from pgm_snake.loop import run_loop  # noqa: E402
 from robots.gaits import serpenoid  # noqa: E402
@@ -125,7 +125,7 @@ def planner_run(scene: str, robot: str, seed: int, candidates: str, avoid: bool)
         stats = run_loop(sim, ctl, float(sim.scene.duration), reset_seed=seed)
         m = compute_metrics(sim.trajectory, sim.scene, omega=ctl.gait.omega, reference=False).as_dict()
         m.update(stats.summary())
-        m["mean_amplitude"] = float(np.mean([s[:, 0].mean() for _, s in ctl.history])) if ctl.history else 0.6
+        m["mean_amplitude"] = mean_amplitude(ctl)
         return m
     finally:
         sim.close()
