@@ -188,6 +188,7 @@ class DistributedFilter:
         coupling: bool = True,
         geometry: SnakeGeometry | None = None,
         sigma_a: float = _D["sigma_a"],
+        reach_a: float = _D["reach_a"],
         sigma_r: float = _D["sigma_r"],
         alpha_r: float = _D["alpha_r"],
         radius: float = _D["radius"],
@@ -256,6 +257,7 @@ class DistributedFilter:
         self.message_kernel = coupling_density if coupling_density is not None else sigma_c
         self.geometry = geometry
         self.sigma_a, self.sigma_r, self.alpha_r, self.radius = sigma_a, sigma_r, alpha_r, radius
+        self.reach_a = reach_a
         self.resample = get_resampler(resampler)
         self.ess_threshold = ess_threshold
         self.device, self.dtype = torch.device(device), dtype
@@ -385,7 +387,7 @@ class DistributedFilter:
         terms = []
         self.last_input_parts = {}
         if objects.target is not None:
-            terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a))
+            terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a, self.reach_a))
             self.last_input_parts["target"] = terms[-1]
         if objects.obstacles.numel():
             if self.obstacle_prediction == "body":

@@ -39,8 +39,9 @@ class InputInfluence:
     target factor stays on the horizon's end."""
 
     def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
-                 mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None):
+                 mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None, reach_a: float = 0.0):
         self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
+        self.reach_a = reach_a
         self.mnsf, self.stimulus = mnsf, stimulus
         self.near, self.near_margin = near, near_margin
         self._mask_x: torch.Tensor | None = None
@@ -102,7 +103,7 @@ class InputInfluence:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
             dx, dy = hx - s.target[0], hy - s.target[1]
-            out = attraction_log_factor(dx * dx + dy * dy, self.sigma_a)
+            out = attraction_log_factor(dx * dx + dy * dy, self.sigma_a, self.reach_a)
         self.last_parts = {"target": out}
         if s.obstacles.numel():
             mask = self.mask(s, xo)

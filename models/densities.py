@@ -113,6 +113,8 @@ class SnakeInput(ParameterSet):
     :func:`stimulus_propagation` (the decoupled backend's only)."""
 
     sigma_a: float = param(0.2, "m", "target attraction length (3.13)", low=0.0)
+    reach_a: float = param(0.0, "m", "distance from the target beyond which the attraction's pull stops growing "
+                           "(linear beyond it, :func:`attraction_log_factor`); 0: (3.13) everywhere", low=0.0, inclusive=True)
     sigma_r: float = param(0.15, "m", "obstacle repulsion length (3.14)", low=0.0)
     alpha_r: float = param(1.001, "1", "obstacle repulsion scale (3.14); 1 allows weight 0 at contact",
                            low=1.0, inclusive=True)
@@ -197,6 +199,8 @@ class HeadInput(ParameterSet):
     ``objects`` are the step's surroundings, the state ``[N, 1, 2]``."""
 
     sigma_a: float = param(SnakeInput().sigma_a, "m", "target attraction length (3.13)", low=0.0)
+    reach_a: float = param(SnakeInput().reach_a, "m", "distance beyond which the attraction's pull stops growing; 0: none",
+                           low=0.0, inclusive=True)
     sigma_r: float = param(SnakeInput().sigma_r, "m", "obstacle repulsion length (3.14)", low=0.0)
     alpha_r: float = param(SnakeInput().alpha_r, "1", "obstacle repulsion scale (3.14)", low=1.0, inclusive=True)
     radius: float = param(SnakeInput().radius, "m", "distance within which an obstacle counts as near the head", low=0.0)
@@ -217,7 +221,7 @@ class HeadInput(ParameterSet):
         full = x_new.expand(-1, self.geometry.n_joints, -1)  # the followers take the head's shape
         xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry,
                            offset=centroid_offset(objects.link_xy))
-        out = target_attraction(xy, objects.target, self.sigma_a)
+        out = target_attraction(xy, objects.target, self.sigma_a, self.reach_a)
         if self.avoid_obstacles and objects.obstacles.numel():
             heads = [xy[:, :1]]  # the head at the horizon's end, and at the sweep's earlier instants (kinematics.swept)
             heads += [predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, g,
@@ -448,21 +452,37 @@ def gaussian_observation(x: torch.Tensor, q: torch.Tensor, sigma_o: float, event
     return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 
-def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_a: float) -> torch.Tensor:
+def target_attraction(link_xy: torch.Tensor, target: torch.Tensor | None, sigma_a: float, reach_a: float = 0.0) -> torch.Tensor:
     """(3.13)/(5.19): ``log p(O_a | X) = -d_a^2 / sigma_a^2`` with ``d_a`` the predicted head's
-    distance to the target (m). ``link_xy``: ``[N, links, 2]`` predicted; ``target``: ``[2]`` or None
-    (no target: a flat density, zeros)."""
+    distance to the target (m); with ``reach_a > 0`` linear beyond it (:func:`attraction_log_factor`).
+    ``link_xy``: ``[N, links, 2]`` predicted; ``target``: ``[2]`` or None (no target: a flat density, zeros)."""
     if target is None:
         return torch.zeros(link_xy.shape[0], dtype=link_xy.dtype, device=link_xy.device)
     diff = link_xy[:, 0, :] - target
     dx, dy = diff[:, 0], diff[:, 1]  # not .sum(-1): a reduction over an axis of 2 is slow on CPU
-    return attraction_log_factor(dx * dx + dy * dy, sigma_a)
+    return attraction_log_factor(dx * dx + dy * dy, sigma_a, reach_a)
 
 
-def attraction_log_factor(squared_distance: torch.Tensor, sigma_a: float) -> torch.Tensor:
+def attraction_log_factor(squared_distance: torch.Tensor, sigma_a: float, reach_a: float = 0.0) -> torch.Tensor:
     """(3.13)/(5.19) on squared distances (m^2) to the target, elementwise: ``-d_a^2 / sigma_a^2``.
-    The one definition; :func:`target_attraction` and the per-link form of DisBC call it."""
-    return squared_distance * (-1.0 / sigma_a**2)
+    The one definition; :func:`target_attraction`, the fused step and the per-link form of DisBC call it.
+
+    With ``reach_a = r > 0`` (beyond the thesis, issue 12) the log-factor is (3.13) within ``r`` of
+    the target and continues linearly beyond, ``-(2 r d_a - r^2) / sigma_a^2`` (a Huber form: the
+    value and the slope match at ``r``). Its pull, the slope per metre of progress, then stops
+    growing with the distance: ``2 r / sigma_a^2`` far away, where (3.13)'s is ``2 d_a / sigma_a^2``.
+
+    >>> d2 = torch.tensor([0.01, 1.0, 9.0])
+    >>> [round(v, 2) for v in attraction_log_factor(d2, 0.2).tolist()]
+    [-0.25, -25.0, -225.0]
+    >>> [round(v, 2) for v in attraction_log_factor(d2, 0.2, reach_a=0.5).tolist()]
+    [-0.25, -18.75, -68.75]
+    """
+    if reach_a <= 0.0:
+        return squared_distance * (-1.0 / sigma_a**2)
+    r2 = reach_a * reach_a
+    far = (2.0 * reach_a * torch.sqrt(torch.clamp(squared_distance, min=r2)) - r2) * (-1.0 / sigma_a**2)
+    return torch.where(squared_distance <= r2, squared_distance * (-1.0 / sigma_a**2), far)
 
 
 def repulsion_log_factor(distance: torch.Tensor, sigma_r: float, alpha_r: float) -> torch.Tensor:

@@ -262,6 +262,11 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
     return run_in_simulation(spec)
 
 
+#: density parameters added after runs were stored, at the default that leaves every step unchanged
+#: (``reach_a = 0``: the attraction (3.13) everywhere)
+_ADDED_LATER: dict[str, float] = {"reach_a": 0.0}
+
+
 def run_defaults() -> dict[str, Any]:
     """What a spec leaves to the toolkit's defaults: the density parameters, the controllers'
     interaction settings, the kinematic model's measured gains, and the physics engine's version
@@ -273,7 +278,10 @@ def run_defaults() -> dict[str, Any]:
     from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, PLAIN_SETTINGS
     from pgm_snake.gait_calibration import MEASURED_GAINS
 
-    return json.loads(json.dumps({"params": DEFAULT_PARAMS, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
+    # a parameter added later whose default leaves the step exactly as it was is left out, so that
+    # runs stored before it existed stay valid (as _spec_record does for the spec's fields)
+    params = {k: v for k, v in DEFAULT_PARAMS.items() if _ADDED_LATER.get(k, object()) != v}
+    return json.loads(json.dumps({"params": params, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
                                   "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
                                   "mujoco": mujoco.__version__}))
 

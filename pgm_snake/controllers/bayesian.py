@@ -141,7 +141,7 @@ BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
-LENGTH_PARAMS = ("sigma_a", "sigma_r", "radius")
+LENGTH_PARAMS = ("sigma_a", "reach_a", "sigma_r", "radius")
 
 
 def scaled_params(geometry: SnakeGeometry) -> dict[str, float]:

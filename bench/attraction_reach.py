@@ -1,0 +1,158 @@
+"""Experiment (issue 12): a target attraction whose pull stops growing with the distance.
+
+The attraction (3.13), ``-d^2 / sigma_a^2``, pulls by ``2 d / sigma_a^2`` per metre of predicted
+progress: 150 nats 3 m from the target at ``sigma_a = 0.2`` m, against at most 6.9 nats for the
+repulsion (3.14) at contact. ``bench/target_sharpness.py`` weakened it everywhere (``sigma_a =
+1`` m): PFC's seen / hidden ratio fell to 0.49 on peg-array, but the per-joint filters wandered
+or stopped arriving (CenBC 85 % success), since near the target the pull was weak too.
+``reach_a = r`` (:func:`models.densities.attraction_log_factor`) keeps (3.13) within ``r`` of
+the target and continues it linearly beyond, so the far pull is ``2 r / sigma_a^2`` (25 nats per
+metre at ``r = 0.5`` m) and the pull that brings the head onto the target is unchanged. The
+question: do the obstacle terms then change what the robot does (the seen / hidden collision
+ratio falls) while every controller still arrives?
+
+The protocol, fixed before any result was seen (2026-12-20):
+
+1. ``train-pegs``, seeds 0-9, the ACM-R5: PFC, CenBC, DecBC and DisBC at ``reach_a`` in (0.5,
+   1.0) m, chosen a priori: 0.5 m is the interaction radius and about the distance the body
+   travels in the 1 s horizon (0.63 m at the measured speed), 1.0 m twice it. Each seeing the
+   obstacles and with them hidden; every other setting the default. The defaults' rows
+   (``reach_a = 0``) are ``bench/target_sharpness.py``'s (the same code and seeds), read from
+   its run store.
+2. ``reach_a`` is shared by the controllers (one home, one default), so one setting is chosen
+   for all, by ``bench/target_sharpness.py``'s rule: a setting qualifies if every controller's
+   success seeing is at least its success at the defaults less 10 points; among those, the
+   lowest mean over the controllers of the seen / hidden ratio. It becomes the default only if
+   that mean is below the defaults' and the mean collisions seeing are no higher.
+3. The qualifying setting with the lowest mean ratio (labelled adopted or exploratory by step
+   2) on ``peg-array`` (ACM-R5) and ``random`` (JAW-I), seeds 0-39, seeing and hidden; the
+   defaults' rows are ``bench/oracle_bound.py``'s, read from its run store. Reported beside the
+   issue's acceptance: a ratio of at most 0.5 with the success kept, per controller and scene.
+
+    python bench/attraction_reach.py [--jobs 2] [--work runs/attraction-reach] [--out docs/results]
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from interaction_params import protocol_parser, spreads, summary  # noqa: E402
+
+from pgm_snake.experiments import RunSpec, collision_ratio, run_many  # noqa: E402
+from pgm_snake.files import write_text_atomic  # noqa: E402
+
+CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
+REACHES = (0.5, 1.0)
+DEFAULT = 0.0
+SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
+
+
+def runs(controller: str, scene: str, robot: str, seeds: int, reach: float, hidden: bool, jobs: int, store: Path) -> list[dict]:
+    params = {} if reach == DEFAULT else {"reach_a": reach}
+    specs = [RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden) for s in range(seeds)]
+    return run_many(specs, jobs=jobs, progress=False, store=store)
+
+
+def row(controller: str, reach: float, seen: list[dict], hidden: list[dict]) -> dict:
+    q = collision_ratio([r["unexpected_collisions"] for r in seen], [r["unexpected_collisions"] for r in hidden])
+    return {"controller": controller, "reach_a": reach, **summary(seen), "success_hidden": summary(hidden)["success"],
+            "collisions_hidden": summary(hidden)["collisions"], "ratio": q,
+            "amplitude": statistics.mean(r["mean_amplitude"] for r in seen if r.get("mean_amplitude") is not None)
+            if any(r.get("mean_amplitude") is not None for r in seen) else None,
+            "time_to_target": statistics.mean(r["time_to_target"] for r in seen if r["success"]) if any(r["success"] for r in seen)
+            else None}
+
+
+def line(r: dict) -> str:
+    q = r["ratio"]
+    cs = "-" if r["collisions_successful"] is None else f"{r['collisions_successful']:.1f}"
+    amp = "-" if r["amplitude"] is None else f"{r['amplitude']:.2f}"
+    return (f"| {r['controller']} | {r['reach_a']:g} | {r['success']:.0%} ({r['success_hidden']:.0%}) | "
+            f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
+            f"{r['path']:.1f} | {amp} | {spreads(r)} |")
+
+
+HEADER = ["| controller | reach_a (m; 0: (3.13)) | success (hidden) | collisions all / successful (hidden) | "
+          "seen / hidden (95 % CI) | path (m) | commanded amplitude (rad) | obstacle / target spread (nats) |",
+          "|---|---|---|---|---|---|---|---|"]
+
+
+def choose(sweep: list[dict]) -> tuple[float, float | None, dict]:
+    """Step 2: (the adopted setting, the qualifying non-default setting with the lowest mean ratio, the scores)."""
+    default = {r["controller"]: r for r in sweep if r["reach_a"] == DEFAULT}
+    scores = {}
+    for reach in sorted({r["reach_a"] for r in sweep}):
+        rows = [r for r in sweep if r["reach_a"] == reach]
+        scores[reach] = {"qualifies": all(r["success"] >= default[r["controller"]]["success"] - 0.1 for r in rows),
+                         "mean_ratio": statistics.mean(r["ratio"]["ratio"] for r in rows),
+                         "mean_collisions": statistics.mean(r["collisions"] for r in rows)}
+    candidates = [s for s, v in scores.items() if v["qualifies"] and s != DEFAULT]
+    best = min(candidates, key=lambda s: scores[s]["mean_ratio"]) if candidates else None
+    adopt = best is not None and (scores[best]["mean_ratio"] < scores[DEFAULT]["mean_ratio"]
+                                  and scores[best]["mean_collisions"] <= scores[DEFAULT]["mean_collisions"])
+    return (best if adopt else DEFAULT), best, scores
+
+
+def main() -> int:
+    ap = protocol_parser("runs/attraction-reach", jobs=2, training_seeds=True)
+    ap.add_argument("--defaults-train", default="runs/target-sharpness", help="bench/target_sharpness.py's run store")
+    ap.add_argument("--defaults-store", default="runs/oracle-bound", help="bench/oracle_bound.py's run store")
+    a = ap.parse_args()
+    work, n = Path(a.work), a.training_seeds
+    sweep = []
+    for c in CONTROLLERS:
+        for reach in (DEFAULT, *REACHES):
+            if reach == DEFAULT:
+                store, tag = Path(a.defaults_train), f"{c}-train-pegs-a0.2-nominal"
+            else:
+                store, tag = work, f"{c}-train-pegs-r{reach:g}"
+            seen = runs(c, "train-pegs", "acm-r5", n, reach, False, a.jobs, store / f"{tag}-seen")
+            hidden = runs(c, "train-pegs", "acm-r5", n, reach, True, a.jobs, store / f"{tag}-hidden")
+            sweep.append(row(c, reach, seen, hidden))
+            print(line(sweep[-1]), flush=True)
+    adopted, best, scores = choose(sweep)
+    lines = ["# A target attraction whose pull stops growing with the distance (issue 12)", "",
+             "Generated by `python bench/attraction_reach.py`; the protocol is in its docstring, fixed before any result was "
+             "seen. `reach_a = r`: the attraction (3.13) within `r` of the target, linear beyond "
+             "(`models.densities.attraction_log_factor`); every other setting the controllers' default.", "",
+             f"## Training scene `train-pegs` (ACM-R5, {n} seeds)", "", *HEADER, *map(line, sweep), "",
+             "| reach_a (m) | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
+    for s, v in sorted(scores.items()):
+        lines.append(f"| {s:g} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
+    lines += ["", "By the rule: " + (f"reach_a = {adopted:g} m is adopted." if adopted != DEFAULT else
+                                     "the default stays (reach_a = 0)" + (f"; reach_a = {best:g} m, the qualifying setting with "
+                                                                          "the lowest mean ratio, is reported below as exploratory."
+                                                                          if best is not None else "; no setting qualified.")), ""]
+    report = {"sweep": sweep, "scores": {f"{s:g}": v for s, v in scores.items()}, "adopted": adopted, "reported": best,
+              "scenes": {}}
+    if best is not None:
+        for scene, robot in SCENES:
+            rows = []
+            for c in CONTROLLERS:
+                for reach, store, tag in ((DEFAULT, Path(a.defaults_store), f"{c}-{scene}"), (best, work, f"{c}-{scene}-r{best:g}")):
+                    seen = runs(c, scene, robot, a.seeds, reach, False, a.jobs, store / f"{tag}-seen")
+                    hidden = runs(c, scene, robot, a.seeds, reach, True, a.jobs, store / f"{tag}-hidden")
+                    rows.append(row(c, reach, seen, hidden))
+                    print(scene, line(rows[-1]), flush=True)
+                d, r = rows[-2], rows[-1]
+                r["meets_acceptance"] = r["ratio"]["ratio"] <= 0.5 and r["success"] >= d["success"]
+            report["scenes"][scene] = rows
+            label = "adopted" if best == adopted else "exploratory"
+            lines += [f"## `{scene}` ({robot}, {a.seeds} seeds; reach_a = {best:g} m {label})", "", *HEADER, *map(line, rows), "",
+                      "The issue's acceptance (ratio at most 0.5, success no lower than at the defaults): "
+                      + ", ".join(f"{r['controller']} {'yes' if r['meets_acceptance'] else 'no'}" for r in rows if r["reach_a"] == best)
+                      + ".", ""]
+    out = Path(a.out)
+    write_text_atomic(out / "attraction-reach.json", json.dumps(report, indent=1))
+    write_text_atomic(out / "attraction-reach.md", "\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
