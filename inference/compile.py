@@ -506,6 +506,9 @@ def compile_filter(
     if roles.action is None and any(isinstance(rw, ModulatedRandomWalk) for rw in (dynamics, proposal)):
         raise CompileError(f"{model.name}: a ModulatedRandomWalk needs an action to modulate it: give a variable the role "
                            f"'action' and add 'a[t] -> {roles.state}[t+1]'")
+    if backend == "distributed" and any(getattr(rw, "shared", ()) for rw in (dynamics, proposal)):
+        raise CompileError("the distributed backend filters each link apart, so an increment shared by the links "
+                           "(ReflectedRandomWalk(shared=...)) has no form there; use sis or decoupled")
     if backend == "distributed":
         if roles.plate is None:
             raise CompileError(f"the distributed backend needs the state {roles.state} on a plate of links")

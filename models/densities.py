@@ -342,14 +342,25 @@ class ReflectedRandomWalk(ParameterSet):
     (issue 12: the amplitude otherwise drifts past the gait's cap). Its density is the sum of the
     Gaussian's reflected images; as both dynamics and proposal it cancels from the weights.
 
+    ``shared`` lists components whose increment is one draw per particle, common to every link
+    (the link axis is the second last, ``[N, L, D]``; beyond the thesis, issue 12): with
+    ``shared=(0,)`` a particle's amplitudes move as one, so that a whole-body narrowing of the
+    wave is proposed as often as a single joint's. Its density then counts the first link's
+    increment of a shared component once (exact while the links' values of it fold alike).
+
     >>> rw = ReflectedRandomWalk((0.1, 0.1), (0.2, -0.5), (0.6, 0.5))
     >>> [round(v, 4) for v in rw.fold(torch.tensor([0.7, -0.6])).tolist()]
     [0.5, -0.4]
+    >>> x = ReflectedRandomWalk((0.05, 0.05), (0.0, -1.0), (1.0, 1.0), shared=(0,)).sample(torch.full((2, 4, 2), 0.5),
+    ...                                                                                   torch.Generator().manual_seed(0))
+    >>> bool((x[:, :, 0] == x[:, :1, 0]).all()), bool((x[:, :, 1] == x[:, :1, 1]).all())
+    (True, False)
     """
 
     sigma: tuple[float, ...] = param((0.02, 0.04), "rad", "random-walk std per step, per component", low=0.0)
     low: tuple[float, ...] = param((0.2, -0.5), "rad", "lower bound per component")
     high: tuple[float, ...] = param((0.6, 0.5), "rad", "upper bound per component")
+    shared: tuple[int, ...] = field(default=(), metadata={"numeric": False})
     label = "(3.11), reflected"
 
     def __post_init__(self) -> None:
@@ -357,6 +368,12 @@ class ReflectedRandomWalk(ParameterSet):
         if not (len(self.sigma) == len(self.low) == len(self.high)) or any(h <= lo for lo, h in zip(self.low, self.high, strict=True)):
             raise ValueError(f"ReflectedRandomWalk needs one sigma, low and high per component with low < high; got "
                              f"{self.sigma}, {self.low}, {self.high}")
+        shared = tuple(self.shared)
+        if any(isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < len(self.sigma) for c in shared) \
+                or len(set(shared)) != len(shared):
+            raise ValueError(f"ReflectedRandomWalk's shared must list distinct component indices in 0..{len(self.sigma) - 1}, "
+                             f"got {self.shared!r}")
+        object.__setattr__(self, "shared", shared)
 
     def _box(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         lo = torch.as_tensor(self.low, dtype=like.dtype, device=like.device)
@@ -370,11 +387,17 @@ class ReflectedRandomWalk(ParameterSet):
 
     def sample(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+        if self.shared:
+            if x.dim() < 2:
+                raise ValueError("a shared increment needs a link axis: particles [N, L, D]")
+            idx = list(self.shared)
+            noise[..., idx] = noise[..., :1, idx]  # one draw per particle, every link alike
         return self.fold(x + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device))
 
     def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, event_dims: int = 2, images: int = 3) -> torch.Tensor:
         """The reflected walk's log-density (the Gaussian's images at ``2 k w +- (x_old - low)``,
-        ``|k| <= images``), summed over the last ``event_dims`` axes."""
+        ``|k| <= images``), summed over the last ``event_dims`` axes (a shared component's on the
+        first link only; it needs ``event_dims = 2``, the whole ``[L, D]`` event)."""
         lo, width = self._box(x_old)
         s = torch.as_tensor(self.sigma, dtype=x_old.dtype, device=x_old.device)
         terms = []
@@ -383,6 +406,10 @@ class ReflectedRandomWalk(ParameterSet):
                 centre = lo + 2 * k * width + sign * (x_old - lo)
                 terms.append(normal_log_prob(x_new, centre, s))
         lp = torch.logsumexp(torch.stack(terms), dim=0)
+        if self.shared:
+            if event_dims != 2:
+                raise ValueError("a shared increment's density is over the whole [L, D] event: event_dims=2")
+            lp[..., 1:, list(self.shared)] = 0.0  # the other links' increments are the first link's
         return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 

@@ -151,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", choices=["nominal", "measured"], default=None,
                    help="filters: the kinematic model's speed and turn gains, nominal (default) or measured on the "
                         "simulation (docs/results/gait-calibration.md)")
+    p.add_argument("--shared-amplitude", action="store_true", default=None,
+                   help="CenBC, DecBC: one amplitude increment per particle for every joint (default: one per joint)")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="filters: score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
@@ -216,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", choices=["nominal", "measured"], default=None,
                    help="the filters' kinematic model: nominal speed and turn gains (default) or those measured on the "
                         "simulation (docs/results/gait-calibration.md, speed-model-closed-loop.md)")
+    p.add_argument("--shared-amplitude", action="store_true", default=None,
+                   help="CenBC, DecBC: one amplitude increment per particle for every joint (default: one per joint; "
+                        "BF, PFC and DisBC run without it)")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="the filters score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
@@ -554,7 +559,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
     settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor),
-                                       ("gains", args.gains), ("sweep", args.sweep)) if v is not None})
+                                       ("gains", args.gains), ("sweep", args.sweep),
+                                       ("shared_amplitude", args.shared_amplitude)) if v is not None})
     if args.densities is not None:
         settings["densities"] = args.densities
     if args.policy is not None or args.controller == "policy":
@@ -685,6 +691,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"obstacle_prediction": args.obstacle_prediction} if args.obstacle_prediction else {}),
                                     **({"anchor": args.anchor} if args.anchor else {}),
                                     **({"gains": args.gains} if args.gains else {}),
+                                    **({"shared_amplitude": True} if args.shared_amplitude else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {})} or None,
                           policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:

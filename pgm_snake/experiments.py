@@ -515,6 +515,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
         bayesian = c in ("cenbc", "decbc", "disbc")
         learned = {"densities": str(densities)} if densities is not None and bayesian else {}
         mine = {k: v for k, v in settings.items() if bayesian or k not in BAYESIAN_ONLY_SETTINGS}  # BF and PFC take none of these
+        if c == "disbc":
+            mine.pop("shared_amplitude", None)  # DisBC filters each link apart: it has no shared increment
         return {**mine, **learned} if c in filters else {}
 
     for c in controllers:  # fail early on bad names and settings

@@ -83,6 +83,7 @@ class BayesianSettings:
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
+    shared_amplitude: bool = False  # CenBC, DecBC: one amplitude increment per particle for every joint (gait_dynamics)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
@@ -108,6 +109,8 @@ class BayesianSettings:
             raise ControllerError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
         if self.gains not in GAINS:
             raise ControllerError(f"gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
+        if not isinstance(self.shared_amplitude, bool):
+            raise ControllerError(f"shared_amplitude must be True or False, got {self.shared_amplitude!r}")
         if self.sweep is not None and (isinstance(self.sweep, bool) or not isinstance(self.sweep, int) or self.sweep < 1):
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
@@ -137,7 +140,7 @@ PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor":
 #: the settings of DecBC's MNSF alone (the other controllers have none)
 MNSF_SETTINGS = ("stimulus_link", "propagation_ratio")
 #: the settings the per-joint Bayesian controllers take and the head filters (BF, PFC) do not
-BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction")
+BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitude")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -191,12 +194,18 @@ def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str =
                          anchor=anchor, sweep=sweep, **chosen)
 
 
-def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool) -> RandomWalk | ReflectedRandomWalk:
+def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool,
+                  shared_amplitude: bool = False) -> RandomWalk | ReflectedRandomWalk:
     """The shape state's random walk; with ``reflect`` kept inside the range the gait commands
-    (amplitude ``[min_amplitude, max_amplitude]``, offset ``[-max_offset, max_offset]``)."""
+    (amplitude ``[min_amplitude, max_amplitude]``, offset ``[-max_offset, max_offset]``); with
+    ``shared_amplitude`` the amplitude's increment is one draw per particle for every joint
+    (:class:`models.densities.ReflectedRandomWalk`'s ``shared``), the offsets' stay per joint."""
     if not reflect:
+        if shared_amplitude:
+            raise ControllerError("shared_amplitude is a form of the reflected walk: give reflect=True (the default)")
         return RandomWalk(tuple(sigma))
-    return ReflectedRandomWalk(tuple(sigma), (gait.min_amplitude, -gait.max_offset), (gait.max_amplitude, gait.max_offset))
+    return ReflectedRandomWalk(tuple(sigma), (gait.min_amplitude, -gait.max_offset), (gait.max_amplitude, gait.max_offset),
+                               shared=(0,) if shared_amplitude else ())
 
 
 def surroundings_from(obs: Observation) -> Surroundings:
@@ -231,6 +240,11 @@ class BayesianController(GaitController):
                                       f"propagation_ratio='density' (or leave them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
         self.settings = settings.resolved(INTERACTION_DEFAULTS)
+        if self.settings.shared_amplitude and (self.backend == "distributed" or self.settings.fused is not False):
+            raise ControllerError(f"{name}: shared_amplitude needs the joint state's generic step (cenbc, decbc, not fused); "
+                                  f"DisBC filters each link apart")
+        if self.settings.shared_amplitude and not self.settings.reflect:
+            raise ControllerError(f"{name}: shared_amplitude is a form of the reflected walk: give reflect=True (the default)")
         if self.settings.fused is not False and self.backend == "distributed":
             raise ControllerError(f"{name}: the fused step exists for cenbc and decbc, not for the distributed backend")
         self._geometry = geometry
@@ -335,7 +349,8 @@ class BayesianController(GaitController):
         s = self.settings
         model, measurement = self._model_and_measurement(controller_model(self.name, robot.n_joints))
         return compile_filter(model, backend=self.backend, particles=s.particles, rounds=s.rounds,
-                              seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect),
+                              seed=s.seed, geometry=geometry, dynamics=gait_dynamics(s.dynamics_sigma, self.gait, s.reflect,
+                                                                                    s.shared_amplitude),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
                               fused=s.fused, near=s.near, stimulus_link=s.stimulus_link,
                               propagation_ratio=s.propagation_ratio,

@@ -50,6 +50,8 @@ class CoachController(BayesianController):
             raise ControllerError("the coach's step takes an action, which the fused step has no input for: use fused=False")
         if self.settings.reflect:
             raise ControllerError("the coach's modulated dynamics is not reflected: use reflect=False")
+        if self.settings.shared_amplitude:
+            raise ControllerError("the coach's modulated dynamics moves each joint apart: use shared_amplitude=False")
         self.name = "dcrl-coach" if per_link else "ccrl-coach"
         self.modulation = modulation
         self._action: torch.Tensor | None = None

@@ -46,3 +46,58 @@ def test_bad_boxes_are_refused():
         ReflectedRandomWalk((0.1, 0.1), (0.6, 0.0), (0.2, 1.0))
     with pytest.raises(ValueError, match="ReflectedRandomWalk parameter sigma must be a finite number"):
         ReflectedRandomWalk((0.1, float("nan")), (0.2, -0.5), (0.6, 0.5))
+
+
+# ------------------------------------------------------------------ a shared increment (shared=...)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_shared_increment_is_one_draw_per_particle_and_its_density_counts_it_once(seed):
+    g = torch.Generator().manual_seed(seed)
+    sigma = tuple(float(v) for v in 0.01 + 0.05 * torch.rand(2, generator=g))
+    walk = ReflectedRandomWalk(sigma, (-5.0, -5.0), (5.0, 5.0), shared=(0,))  # a box too wide to reflect here
+    L = int(torch.randint(2, 7, (), generator=g))
+    x = 0.3 * torch.randn(100, L, 2, generator=g)
+    y = walk.sample(x, g)
+    step = y - x
+    torch.testing.assert_close(step[..., 0], step[..., :1, 0].expand(-1, L))  # every link alike
+    assert float((step[..., 1] - step[..., :1, 1]).abs().max()) > 1e-3  # the offsets' apart
+    # the density: the first link's amplitude increment once, every offset's increment
+    expected = (torch.distributions.Normal(0.0, sigma[0]).log_prob(step[:, 0, 0])
+                + torch.distributions.Normal(0.0, sigma[1]).log_prob(step[..., 1]).sum(-1))
+    torch.testing.assert_close(walk.log_prob(y, x), expected, rtol=1e-4, atol=1e-4)
+    with pytest.raises(ValueError, match="event_dims=2"):
+        walk.log_prob(y, x, event_dims=1)
+
+
+def test_a_filter_with_the_shared_amplitude_moves_a_particle_s_amplitudes_as_one():
+    L = 5
+    spreads = {}
+    for shared in ((), (0,)):
+        f = inference.compile(controller_model("cenbc", L), particles=200, rounds=3, geometry=SnakeGeometry(n_joints=L),
+                              dynamics=ReflectedRandomWalk((0.03, 0.04), (0.2, -0.5), (0.6, 0.5), shared=shared))
+        f.init(Prior(torch.tensor([[0.4, 0.0]] * L), torch.tensor([[1e-6, 0.05]] * L)))
+        xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(L + 1)])
+        s = Surroundings(xy, torch.zeros(L + 1), 0.0, torch.tensor([5.0, 0.0]))
+        for _ in range(10):
+            est = f.step(torch.full((L, 2), 0.4), s)
+        amp = est.particles[..., 0]
+        spreads[shared] = (float(amp.std(dim=1).max()), float(amp[:, 0].std()))  # within a particle, across particles
+    assert spreads[(0,)][0] < 1e-5 and spreads[(0,)][1] > 1e-3, spreads  # the particles still differ
+    assert spreads[()][0] > 0.01, spreads
+
+
+def test_a_shared_increment_is_refused_where_it_has_no_form():
+    with pytest.raises(ValueError, match="distinct component indices"):
+        ReflectedRandomWalk((0.1, 0.1), (0.2, -0.5), (0.6, 0.5), shared=(2,))
+    with pytest.raises(ValueError, match="distinct component indices"):
+        ReflectedRandomWalk((0.1, 0.1), (0.2, -0.5), (0.6, 0.5), shared=(0, 0))
+    with pytest.raises(CompileError, match="distributed backend filters each link apart"):
+        inference.compile(controller_model("disbc", 3), backend="distributed", particles=20, geometry=SnakeGeometry(n_joints=3),
+                          dynamics=ReflectedRandomWalk((0.1, 0.1), (0.2, -0.5), (0.6, 0.5), shared=(0,)))
+    from pgm_snake.controllers import ControllerError, make_controller
+
+    with pytest.raises(ControllerError, match="DisBC filters each link apart"):
+        make_controller("disbc", shared_amplitude=True)
+    with pytest.raises(ControllerError, match="reflect=True"):
+        make_controller("cenbc", shared_amplitude=True, reflect=False)
+    with pytest.raises(ControllerError, match="shared_amplitude must be True or False"):
+        make_controller("decbc", shared_amplitude="yes")
