@@ -53,7 +53,9 @@ SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
 
 
 def runs(controller: str, scene: str, robot: str, seeds: int, reach: float, hidden: bool, jobs: int, store: Path) -> list[dict]:
-    params = {} if reach == DEFAULT else {"reach_a": reach}
+    # explicit (reach_a = 0.5 m became the controllers' default by this bench's rule); the stored
+    # runs of 2026-12-20 were made before, with the defaults rows' params empty
+    params = {"reach_a": reach}
     specs = [RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden) for s in range(seeds)]
     return run_many(specs, jobs=jobs, progress=False, store=store)
 

@@ -81,8 +81,10 @@ Then, its protocol written
 before it started, DLDC on its own reward (``--methods dldc --reward progress --joints 9``, 10
 training seeds, the same criterion and budget, then ``routing_experiment((("dldc", 1.0),),
 joints=9, reward="progress", name="table-7.2-10-links-dldc")``, evaluation seeds 0-3). It was
-stopped after one finished seed (not converged in 300 episodes, 5.5 min) for the session's time,
-beside CCRL's runs; no DLDC row is reported at 10 links.
+stopped after one finished seed for the session's time, beside CCRL's runs, and finished in the
+next session (the same command; the finished runs are read back). After the run: 0/10 converged
+(5.5 min per run); on peg-array 22 % success, 15.4 s, 18.8 collisions
+(``coach-rl-convergence-links-progress-joints9.md``, ``table-7.2-10-links-dldc.md``).
 
 ``--reward progress`` trains the per-link methods (``--methods dldc``) on DLDC's own reward,
 Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
