@@ -29,6 +29,17 @@ The protocol, fixed before any result was seen (2026-12-20):
    defaults' rows are ``bench/oracle_bound.py``'s, read from its run store. Reported beside the
    issue's acceptance: a ratio of at most 0.5 with the success kept, per controller and scene.
 
+After the run (2026-12-20, MuJoCo 4.2.0): the rule adopted ``reach_a = 0.5`` m (mean ratio 0.89
+against 0.94, 6.0 collisions seeing against 7.0), and the tables of ``docs/results`` were re-run
+with it. Fig. 8.2's corridor then showed DisBC reaching the target in 38-48 % of its runs at
+every sample size, against 98-100 % with (3.13) everywhere, and CenBC colliding more
+(6.2-9.0 against 3.9-4.8; ``docs/results/fig-8.2-reach0.5.md``): with the far pull
+weakened, DisBC's links wander off along the corridor (its failing runs' paths 18-19 m, against
+4.5 m). The rule
+checks the success on ``train-pegs`` only, which has no such scene. **The default was put back
+to** ``reach_a = 0``, a departure from step 2 stated here (:data:`DEPARTURE`); ``--param
+reach_a=0.5`` gives the setting.
+
     python bench/attraction_reach.py [--jobs 2] [--work runs/attraction-reach] [--out docs/results]
 """
 
@@ -50,12 +61,14 @@ CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 REACHES = (0.5, 1.0)
 DEFAULT = 0.0
 SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
+#: what followed the rule's adoption (see the docstring)
+DEPARTURE = ("Not kept: after the rule adopted it, Fig. 8.2's corridor showed DisBC reaching the target in 38-48 % of its "
+             "runs with it against 98-100 % without (`fig-8.2-reach0.5.md`), so the default stays reach_a = 0, a departure "
+             "from the rule stated in the bench's docstring; `--param reach_a=0.5` gives the setting.")
 
 
 def runs(controller: str, scene: str, robot: str, seeds: int, reach: float, hidden: bool, jobs: int, store: Path) -> list[dict]:
-    # explicit (reach_a = 0.5 m became the controllers' default by this bench's rule); the stored
-    # runs of 2026-12-20 were made before, with the defaults rows' params empty
-    params = {"reach_a": reach}
+    params = {} if reach == DEFAULT else {"reach_a": reach}
     specs = [RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden) for s in range(seeds)]
     return run_many(specs, jobs=jobs, progress=False, store=store)
 
@@ -126,7 +139,7 @@ def main() -> int:
              "| reach_a (m) | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
     for s, v in sorted(scores.items()):
         lines.append(f"| {s:g} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
-    lines += ["", "By the rule: " + (f"reach_a = {adopted:g} m is adopted." if adopted != DEFAULT else
+    lines += ["", "By the rule: " + (f"reach_a = {adopted:g} m is adopted. {DEPARTURE}" if adopted != DEFAULT else
                                      "the default stays (reach_a = 0)" + (f"; reach_a = {best:g} m, the qualifying setting with "
                                                                           "the lowest mean ratio, is reported below as exploratory."
                                                                           if best is not None else "; no setting qualified.")), ""]
@@ -144,7 +157,7 @@ def main() -> int:
                 d, r = rows[-2], rows[-1]
                 r["meets_acceptance"] = r["ratio"]["ratio"] <= 0.5 and r["success"] >= d["success"]
             report["scenes"][scene] = rows
-            label = "adopted" if best == adopted else "exploratory"
+            label = "adopted by the rule, not kept" if best == adopted else "exploratory"
             lines += [f"## `{scene}` ({robot}, {a.seeds} seeds; reach_a = {best:g} m {label})", "", *HEADER, *map(line, rows), "",
                       "The issue's acceptance (ratio at most 0.5, success no lower than at the defaults): "
                       + ", ".join(f"{r['controller']} {'yes' if r['meets_acceptance'] else 'no'}" for r in rows if r["reach_a"] == best)

@@ -47,7 +47,7 @@ CONTROLLERS = ("cenbc", "decbc")
 
 def runs(controller: str, scene: str, robot: str, seeds: int, reach: float, shared: bool, hidden: bool, jobs: int,
          store: Path) -> list[dict]:
-    params = {"reach_a": reach}  # explicit: reach_a's default changed after these runs (bench/attraction_reach.py)
+    params = {"reach_a": reach} if reach else {}
     settings = {"shared_amplitude": True} if shared else {}
     specs = [RunSpec(controller, scene, robot, seed=s, params=dict(params), settings=dict(settings), hide_obstacles=hidden)
              for s in range(seeds)]

@@ -275,13 +275,13 @@ def run_defaults() -> dict[str, Any]:
     import mujoco
 
     from models.kinematics import SnakeGeometry
-    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, INTERACTION_PARAMS, PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, PLAIN_SETTINGS
     from pgm_snake.gait_calibration import MEASURED_GAINS
 
     # a parameter added later whose default leaves the step exactly as it was is left out, so that
     # runs stored before it existed stay valid (as _spec_record does for the spec's fields)
     params = {k: v for k, v in DEFAULT_PARAMS.items() if _ADDED_LATER.get(k, object()) != v}
-    return json.loads(json.dumps({"params": params, "interaction_params": INTERACTION_PARAMS, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
+    return json.loads(json.dumps({"params": params, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
                                   "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
                                   "mujoco": mujoco.__version__}))
 

@@ -33,7 +33,7 @@ from pgm_snake.gait_calibration import MEASURED_GAINS
 from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS",
-           "DEFAULT_PARAMS", "DENSITY_DEFAULTS", "INTERACTION_PARAMS", "PLAIN_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
+           "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
            "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
@@ -47,17 +47,8 @@ BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
 #: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller; the
 #: lengths are for the ACM-R5 (0.201 m links) and scale with another robot's link length
 #: (:func:`scaled_params`). The values are the densities' defaults (:mod:`models.densities`,
-#: their one home), read from there (:data:`DENSITY_DEFAULTS`), with the interaction defaults'
-#: parameters (:data:`INTERACTION_PARAMS`) over them.
-DENSITY_DEFAULTS: dict[str, float] = {k: v for k, v in default_density_params().items() if k != "reach"}
-#: density parameters of the controllers' interaction defaults (issue 12) beyond the densities'
-#: own: the target attraction linear beyond 0.5 m of the target (``reach_a``), chosen on the
-#: training scene train-pegs by the rule of bench/attraction_reach.py (docs/results/attraction-reach.md).
-#: The steps that have no form for it (the fused steps; the coach, measured without it) take
-#: :data:`PLAIN_PARAMS`, the densities' own.
-INTERACTION_PARAMS: dict[str, float] = {"reach_a": 0.5}
-DEFAULT_PARAMS: dict[str, float] = {**DENSITY_DEFAULTS, **INTERACTION_PARAMS}
-PLAIN_PARAMS: dict[str, float] = dict(DENSITY_DEFAULTS)
+#: their one home), read from there.
+DEFAULT_PARAMS: dict[str, float] = {k: v for k, v in default_density_params().items() if k != "reach"}
 
 
 @dataclass(frozen=True)
@@ -156,12 +147,11 @@ BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitu
 LENGTH_PARAMS = ("sigma_a", "reach_a", "sigma_r", "radius")
 
 
-def scaled_params(geometry: SnakeGeometry, plain: bool = False) -> dict[str, float]:
-    """DEFAULT_PARAMS (``plain``: PLAIN_PARAMS) with the lengths scaled by the robot's link length
-    over the ACM-R5's, so that a smaller snake (JAW-I: 0.075 m links) sees obstacles and targets
-    in body lengths."""
+def scaled_params(geometry: SnakeGeometry) -> dict[str, float]:
+    """DEFAULT_PARAMS with the lengths scaled by the robot's link length over the ACM-R5's, so
+    that a smaller snake (JAW-I: 0.075 m links) sees obstacles and targets in body lengths."""
     k = geometry.link_length / SnakeGeometry(n_joints=geometry.n_joints).link_length
-    return {name: v * k if name in LENGTH_PARAMS else v for name, v in (PLAIN_PARAMS if plain else DEFAULT_PARAMS).items()}
+    return {name: v * k if name in LENGTH_PARAMS else v for name, v in DEFAULT_PARAMS.items()}
 
 
 #: the kinematic model's speed and turn gains a controller can take (its ``gains`` setting):
@@ -250,7 +240,6 @@ class BayesianController(GaitController):
                                       f"propagation_ratio='density' (or leave them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
         self.settings = settings.resolved(INTERACTION_DEFAULTS)
-        self.plain_params = settings.fused is not False  # the fused steps take PLAIN_PARAMS (no reach_a form)
         if self.settings.shared_amplitude and (self.backend == "distributed" or self.settings.fused is not False):
             raise ControllerError(f"{name}: shared_amplitude needs the joint state's generic step (cenbc, decbc, not fused); "
                                   f"DisBC filters each link apart")
@@ -323,9 +312,8 @@ class BayesianController(GaitController):
         """The density parameters this controller compiles with: the defaults, their lengths
         scaled to ``geometry``'s robot (:func:`scaled_params`), then the user's."""
         if geometry is None:
-            base = PLAIN_PARAMS if self.plain_params else DEFAULT_PARAMS
-            return getattr(self, "_params", None) or {**base, **self.settings.params}
-        return {**scaled_params(geometry, self.plain_params), **self.settings.params}
+            return getattr(self, "_params", None) or {**DEFAULT_PARAMS, **self.settings.params}
+        return {**scaled_params(geometry), **self.settings.params}
 
     def geometry_for(self, robot: Robot) -> SnakeGeometry:
         if self._geometry is not None:

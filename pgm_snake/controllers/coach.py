@@ -52,7 +52,6 @@ class CoachController(BayesianController):
             raise ControllerError("the coach's modulated dynamics is not reflected: use reflect=False")
         if self.settings.shared_amplitude:
             raise ControllerError("the coach's modulated dynamics moves each joint apart: use shared_amplitude=False")
-        self.plain_params = True  # the coach RL experiments were measured with the densities' own parameters
         self.name = "dcrl-coach" if per_link else "ccrl-coach"
         self.modulation = modulation
         self._action: torch.Tensor | None = None

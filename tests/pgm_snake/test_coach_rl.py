@@ -15,8 +15,7 @@ from pgm_snake.runs import OutputError, RunInterrupted
 from robots.sim import ENV_ID, SnakeNavEnv
 from robots.sim.simulation import SensorConfig, SnakeSim
 
-# the coach's settings and density parameters (PLAIN_SETTINGS, PLAIN_PARAMS' reach_a), for CenBC too
-SETTINGS = BayesianSettings(particles=60, seed=4, near="current", reflect=False, anchor="head", params={"reach_a": 0.0})
+SETTINGS = BayesianSettings(particles=60, seed=4, near="current", reflect=False, anchor="head")  # the coach's, for CenBC too
 
 
 def test_the_shape_action_environment_passes_the_checker_and_applies_increments():

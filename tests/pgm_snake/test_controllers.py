@@ -146,29 +146,6 @@ def test_density_lengths_scale_with_the_robot():
     assert small["radius"] == pytest.approx(DEFAULT_PARAMS["radius"] * k)
     assert small["sigma_a"] == pytest.approx(DEFAULT_PARAMS["sigma_a"] * k)
     assert small["sigma_o"] == DEFAULT_PARAMS["sigma_o"] and small["alpha_r"] == DEFAULT_PARAMS["alpha_r"]  # not lengths
-    assert small["reach_a"] == pytest.approx(DEFAULT_PARAMS["reach_a"] * k)
-
-
-def test_the_interaction_defaults_attraction_reach_goes_where_it_has_a_form():
-    """reach_a (INTERACTION_PARAMS) reaches every generic filter's input density; the fused steps
-    and the coach compile with the densities' own (0: (3.13) everywhere)."""
-    from pgm_snake.controllers.bayesian import INTERACTION_PARAMS, PLAIN_PARAMS, BayesianSettings
-    from pgm_snake.controllers.coach import CoachController
-
-    assert INTERACTION_PARAMS["reach_a"] > 0 and PLAIN_PARAMS["reach_a"] == 0
-    sim = SnakeSim("acm-r5", "open", seed=0)
-    obs = sim.reset()
-
-    def reach_of(controller):
-        controller.reset(sim, obs)
-        f = controller.filter
-        return {v.reach_a for v in f.parameters.values() if hasattr(v, "reach_a")}
-
-    assert reach_of(make_controller("cenbc", particles=20)) == {INTERACTION_PARAMS["reach_a"]}
-    assert reach_of(make_controller("pfc", particles=20)) == {INTERACTION_PARAMS["reach_a"]}
-    assert reach_of(make_controller("cenbc", particles=20, fused="eager")) == {0.0}
-    assert reach_of(CoachController(modulation=0.0, settings=BayesianSettings(particles=20, reflect=False))) == {0.0}
-    assert reach_of(make_controller("cenbc", particles=20, params={"reach_a": 0.0})) == {0.0}
 
 
 @pytest.mark.parametrize("name", ["cenbc", "decbc", "disbc", "bf"])
