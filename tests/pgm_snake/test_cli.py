@@ -81,7 +81,25 @@ def test_run_fused_cenbc_records_the_setting(tmp_path, capsys):
     assert "disbc has no fused step" in capsys.readouterr().err
 
 
+def test_run_and_compare_take_the_shared_amplitude_where_it_has_a_form(tmp_path, capsys):
+    """--shared-amplitude reaches CenBC and DecBC (recorded in config.json and in compare's specs),
+    not BF, PFC or DisBC; a run asking DisBC for it is refused in one line."""
+    out = tmp_path / "run"
+    assert main(["run", "--controller", "cenbc", "--scene", "open", "--particles", "40", "--seconds", "1",
+                 "--shared-amplitude", "--param", "reach_a=0.5", "--out", str(out), "--no-progress"]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["settings"]["shared_amplitude"] is True and config["params"]["reach_a"] == 0.5
+    assert main(["run", "--controller", "disbc", "--shared-amplitude", "--no-progress", "--out", str(tmp_path / "x")]) == 2
+    assert "DisBC filters each link apart" in capsys.readouterr().err
+    cmp = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "pfc,cenbc,disbc", "--scene", "open", "--seeds", "1", "--seconds", "1",
+                 "--particles", "30", "--shared-amplitude", "--out", str(cmp), "--no-progress"]) == 0
+    specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((cmp / "runs").glob("*.json")))]
+    assert {s["controller"]: s["settings"].get("shared_amplitude") for s in specs} == {"pfc": None, "cenbc": True, "disbc": None}
+
+
 @pytest.mark.parametrize("argv, message", [
+    (["run", "--param", "reach_a=-1"], "reach_a"),
     (["run", "--controller", "decbx"], "did you mean 'decbc'"),
     (["run", "--particles", "0"], "positive"),
     (["run", "--seconds", "nan"], "positive"),
