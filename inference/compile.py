@@ -424,6 +424,7 @@ def compile_filter(
     messages: str = "auto",
     message_samples: int = 128,
     near: str | None = None,
+    attraction_point: str | None = None,
     stimulus_link: str | None = None,
     propagation_ratio: str | None = None,
     obstacle_prediction: str = "local",
@@ -542,6 +543,7 @@ def compile_filter(
     fs = _apply_params(model, fs, params)
     # the snake input densities' settings given here: where they look for obstacles, the MNSF's stimulus link
     for field_name, value, owners in (("near", near, _GEOMETRIC), ("stimulus_link", stimulus_link, SnakeInput),
+                                      ("attraction_point", attraction_point, SnakeInput),
                                           ("propagation_ratio", propagation_ratio, SnakeInput)):
         if value is None:
             continue
@@ -655,7 +657,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
                     if backend == "decoupled" else None)
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
                                                                     near=p.near, near_margin=p.near_margin, stimulus=p.stimulus,
-                                                                    reach_a=p.reach_a)))
+                                                                    reach_a=p.reach_a, attraction_point=p.attraction_point)))
             described.append(f"input influence {text}" + (" (3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)")
                              + (f", the learned object-link stimulus {p.stimulus.name}" if p.stimulus is not None else ""))
         else:
@@ -715,6 +717,9 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     inp = None
     for f in fs.inputs:
         inp = need(f, SnakeInput, "environmental input")
+        if inp.attraction_point != "head":
+            raise CompileError("the distributed backend attracts each link's hypothesis of the head (5.19); "
+                               "attraction_point 'centroid' has no per-link form: use sis or decoupled")
     line_densities = [need(f, (GaussianCoupling, LearnedCoupling), "inter-link likelihood") for f in fs.lines]
     learned_lines = {id(d): d for d in line_densities if isinstance(d, LearnedCoupling)}
     couplings = {d.sigma_c for d in line_densities if isinstance(d, GaussianCoupling)}

@@ -92,6 +92,8 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
             return None, "the fused step predicts the body from the head (geometry anchor 'head'), not from its centroid"
         if isinstance(t.fn, InputInfluence) and getattr(t.fn.geometry, "sweep", 1) != 1:
             return None, "the fused step scores the obstacles on the horizon's end only (geometry sweep 1)"
+        if isinstance(t.fn, InputInfluence) and t.fn.attraction_point != "head":
+            return None, "the fused step scores the target attraction on the predicted head only (attraction_point 'head')"
         if isinstance(t.fn, InputInfluence) and t.fn.reach_a > 0:
             return None, "the fused step's target attraction is (3.13) everywhere (reach_a 0), not the one linear beyond reach_a"
         if isinstance(t.fn, InputInfluence) and t.fn.stimulus is not None:

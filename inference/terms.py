@@ -22,7 +22,7 @@ from models.densities import (
     stimulus_log_factor,
 )
 from models.image_density import ImageObservation
-from models.kinematics import SnakeGeometry, centroid_offset, link_centres, predicted_pose, swept, travel_heading
+from models.kinematics import SnakeGeometry, centroid_offset, layout_centroid, link_centres, predicted_pose, swept, travel_heading
 from models.learned import LearnedObservation
 
 __all__ = ["InputInfluence", "Measurement"]
@@ -39,9 +39,10 @@ class InputInfluence:
     target factor stays on the horizon's end."""
 
     def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
-                 mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None, reach_a: float = 0.0):
+                 mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None, reach_a: float = 0.0,
+                 attraction_point: str = "head"):
         self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
-        self.reach_a = reach_a
+        self.reach_a, self.attraction_point = reach_a, attraction_point
         self.mnsf, self.stimulus = mnsf, stimulus
         self.near, self.near_margin = near, near_margin
         self._mask_x: torch.Tensor | None = None
@@ -102,7 +103,11 @@ class InputInfluence:
         if s.target is None:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
-            dx, dy = hx - s.target[0], hy - s.target[1]
+            px, py = hx, hy
+            if self.attraction_point == "centroid":  # or on the predicted body's centroid (SnakeInput.attraction_point)
+                cx, cy = layout_centroid(heading, geo)
+                px, py = hx + cx, hy + cy
+            dx, dy = px - s.target[0], py - s.target[1]
             out = attraction_log_factor(dx * dx + dy * dy, self.sigma_a, self.reach_a)
         self.last_parts = {"target": out}
         if s.obstacles.numel():

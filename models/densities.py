@@ -66,6 +66,7 @@ __all__ = [
     "default_density_params",
     "SnakeInput",
     "HeadInput",
+    "ATTRACTION_POINTS",
     "GaussianObservation",
     "BhattacharyyaMeasurement",
     "GaussianCoupling",
@@ -85,6 +86,11 @@ STIMULUS_LINKS = ("first", "nearest")
 #: increments), or "kernel", their exponents only, the propagation's variance capped at the
 #: constraint's (:func:`propagation_kernel_ratio`: at most 1, and never larger nearer the object)
 PROPAGATION_RATIOS = ("density", "kernel")
+#: the point of the predicted body the target attraction (3.13) scores, SnakeInput.attraction_point:
+#: the head (the thesis's ``d_a``) or the body's centroid (beyond the thesis, issue 12: with a
+#: centroid-anchored kinematic model its predicted place moves with the speed and the turn only,
+#: not with where the wave puts the head)
+ATTRACTION_POINTS = ("head", "centroid")
 
 
 def check_near(owner: str, near: object) -> None:
@@ -130,6 +136,7 @@ class SnakeInput(ParameterSet):
     constraint: Any = field(default=None, metadata={"numeric": False})
     propagation: Any = field(default=None, metadata={"numeric": False})
     propagation_ratio: str = field(default="density", metadata={"numeric": False})
+    attraction_point: str = field(default="head", metadata={"numeric": False})
     label = "(3.12)-(3.14)"
 
     def __post_init__(self) -> None:
@@ -143,6 +150,9 @@ class SnakeInput(ParameterSet):
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ValueError(f"SnakeInput parameter stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, "
                              f"got {self.stimulus_link!r}")
+        if self.attraction_point not in ATTRACTION_POINTS:
+            raise ValueError(f"SnakeInput parameter attraction_point must be one of {', '.join(ATTRACTION_POINTS)}, "
+                             f"got {self.attraction_point!r}")
         if self.propagation_ratio not in PROPAGATION_RATIOS:
             raise ValueError(f"SnakeInput parameter propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, "
                              f"got {self.propagation_ratio!r}")

@@ -153,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulation (docs/results/gait-calibration.md)")
     p.add_argument("--shared-amplitude", action="store_true", default=None,
                    help="CenBC, DecBC: one amplitude increment per particle for every joint (default: one per joint)")
+    p.add_argument("--attraction-point", choices=["head", "centroid"], default=None,
+                   help="CenBC, DecBC: the target attraction (3.13) on the predicted head (default) or the body's centroid")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="filters: score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
@@ -221,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shared-amplitude", action="store_true", default=None,
                    help="CenBC, DecBC: one amplitude increment per particle for every joint (default: one per joint; "
                         "BF, PFC and DisBC run without it)")
+    p.add_argument("--attraction-point", choices=["head", "centroid"], default=None,
+                   help="CenBC, DecBC: the target attraction (3.13) on the predicted head (default) or the body's centroid "
+                        "(BF, PFC and DisBC run without it)")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="the filters score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
@@ -560,7 +565,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     settings = {"fused": True} if args.fused else {}
     settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor),
                                        ("gains", args.gains), ("sweep", args.sweep),
-                                       ("shared_amplitude", args.shared_amplitude)) if v is not None})
+                                       ("shared_amplitude", args.shared_amplitude),
+                                       ("attraction_point", args.attraction_point)) if v is not None})
     if args.densities is not None:
         settings["densities"] = args.densities
     if args.policy is not None or args.controller == "policy":
@@ -692,6 +698,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"anchor": args.anchor} if args.anchor else {}),
                                     **({"gains": args.gains} if args.gains else {}),
                                     **({"shared_amplitude": True} if args.shared_amplitude else {}),
+                                    **({"attraction_point": args.attraction_point} if args.attraction_point else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {})} or None,
                           policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:

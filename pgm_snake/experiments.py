@@ -23,7 +23,7 @@ import numpy as np
 
 from inference.compile import CompiledFilter
 from pgm_snake.controllers import CONTROLLERS, NO_PARTICLES, make_controller
-from pgm_snake.controllers.bayesian import BAYESIAN_ONLY_SETTINGS
+from pgm_snake.controllers.bayesian import BAYESIAN_ONLY_SETTINGS, JOINT_STATE_SETTINGS
 from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
 from pgm_snake.runs import check_output_folder, deferred_signals, open_run_folder, safe_name, scene_label
@@ -515,8 +515,9 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
         bayesian = c in ("cenbc", "decbc", "disbc")
         learned = {"densities": str(densities)} if densities is not None and bayesian else {}
         mine = {k: v for k, v in settings.items() if bayesian or k not in BAYESIAN_ONLY_SETTINGS}  # BF and PFC take none of these
-        if c == "disbc":
-            mine.pop("shared_amplitude", None)  # DisBC filters each link apart: it has no shared increment
+        if c == "disbc":  # DisBC filters each link apart: no shared increment, no joint-state attraction point
+            for k in JOINT_STATE_SETTINGS:
+                mine.pop(k, None)
         return {**mine, **learned} if c in filters else {}
 
     for c in controllers:  # fail early on bad names and settings

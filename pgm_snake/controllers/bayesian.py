@@ -23,7 +23,16 @@ import torch
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
 from inference.distributed import OBSTACLE_PREDICTIONS
-from models.densities import NEAR_MODES, PROPAGATION_RATIOS, STIMULUS_LINKS, RandomWalk, ReflectedRandomWalk, check_density_params, default_density_params
+from models.densities import (
+    ATTRACTION_POINTS,
+    NEAR_MODES,
+    PROPAGATION_RATIOS,
+    STIMULUS_LINKS,
+    RandomWalk,
+    ReflectedRandomWalk,
+    check_density_params,
+    default_density_params,
+)
 from models.kinematics import ANCHORS, SnakeGeometry
 from models.learned import MNSF_KINDS
 from models.zoo import SNAKE_DYNAMICS, controller_model
@@ -84,6 +93,7 @@ class BayesianSettings:
     sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
     shared_amplitude: bool = False  # CenBC, DecBC: one amplitude increment per particle for every joint (gait_dynamics)
+    attraction_point: str = "head"  # CenBC, DecBC: the target attraction on the predicted head or centroid (ATTRACTION_POINTS)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
@@ -109,6 +119,8 @@ class BayesianSettings:
             raise ControllerError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
         if self.gains not in GAINS:
             raise ControllerError(f"gains must be one of {', '.join(GAINS)}, got {self.gains!r}")
+        if self.attraction_point not in ATTRACTION_POINTS:
+            raise ControllerError(f"attraction_point must be one of {', '.join(ATTRACTION_POINTS)}, got {self.attraction_point!r}")
         if not isinstance(self.shared_amplitude, bool):
             raise ControllerError(f"shared_amplitude must be True or False, got {self.shared_amplitude!r}")
         if self.sweep is not None and (isinstance(self.sweep, bool) or not isinstance(self.sweep, int) or self.sweep < 1):
@@ -140,7 +152,9 @@ PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor":
 #: the settings of DecBC's MNSF alone (the other controllers have none)
 MNSF_SETTINGS = ("stimulus_link", "propagation_ratio")
 #: the settings the per-joint Bayesian controllers take and the head filters (BF, PFC) do not
-BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitude")
+BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitude", "attraction_point")
+#: the settings of the joint-state steps (CenBC, DecBC) that DisBC, filtering each link apart, has no form for
+JOINT_STATE_SETTINGS = ("shared_amplitude", "attraction_point")
 
 
 #: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
@@ -243,6 +257,9 @@ class BayesianController(GaitController):
         if self.settings.shared_amplitude and (self.backend == "distributed" or self.settings.fused is not False):
             raise ControllerError(f"{name}: shared_amplitude needs the joint state's generic step (cenbc, decbc, not fused); "
                                   f"DisBC filters each link apart")
+        if self.settings.attraction_point != "head" and (self.backend == "distributed" or self.settings.fused is not False):
+            raise ControllerError(f"{name}: attraction_point '{self.settings.attraction_point}' needs the joint state's generic "
+                                  f"step (cenbc, decbc, not fused); DisBC filters each link apart")
         if self.settings.shared_amplitude and not self.settings.reflect:
             raise ControllerError(f"{name}: shared_amplitude is a form of the reflected walk: give reflect=True (the default)")
         if self.settings.fused is not False and self.backend == "distributed":
@@ -353,6 +370,7 @@ class BayesianController(GaitController):
                                                                                     s.shared_amplitude),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
                               fused=s.fused, near=s.near, stimulus_link=s.stimulus_link,
+                              **({"attraction_point": s.attraction_point} if s.attraction_point != "head" else {}),
                               propagation_ratio=s.propagation_ratio,
                               **({"obstacle_prediction": s.obstacle_prediction} if self.backend == "distributed" else {}))
 

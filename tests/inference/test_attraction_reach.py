@@ -94,3 +94,38 @@ def test_the_fused_steps_refuse_a_reach():
     with pytest.raises(ValueError, match="reach_a"):
         inference.compile(controller_model("cenbc", L), backend="sis", particles=N, geometry=GEO, dynamics=RandomWalk(1e-5),
                           fused="eager", params={"reach_a": 0.5})
+
+
+# ------------------------------------------------------------------ the attraction on the body's centroid
+@pytest.mark.parametrize("name", ["cenbc", "decbc"])
+def test_the_attraction_on_the_centroid_scores_the_predicted_links_mean(name):
+    """attraction_point='centroid': the (3.13) log-factor of the mean of the predicted link centres
+    (brute force with predict_links), at drawn particles and parameters; DisBC and the fused steps refuse it."""
+    from models.densities import target_attraction
+    from models.kinematics import centroid_offset, predict_links
+
+    g = torch.Generator().manual_seed(3)
+    sigma_a = float(0.3 + torch.rand((), generator=g))
+    geo = SnakeGeometry(n_joints=L, horizon=1.0, anchor="centroid")
+    backend = {"cenbc": "sis", "decbc": "decoupled"}[name]
+    f = inference.compile(controller_model(name, L), backend=backend, particles=N, rounds=1, geometry=geo,
+                          dynamics=RandomWalk(1e-7), params={"sigma_a": sigma_a}, attraction_point="centroid")
+    f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+    x = torch.stack([torch.tensor([0.2, -0.3]) + torch.tensor([0.4, 0.6]) * torch.rand(L, 2, generator=g) for _ in range(N)])
+    f.particles = x.clone()
+    f.log_weights = torch.full((N,), -math.log(N))
+    target = torch.tensor([3.0, 1.0])
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.4, target, torch.zeros(0, 2), torch.zeros(0))
+    est = f.step(None, s)  # the estimate's particles and weights: before any resampling after the weighting
+    lw = est.log_weights
+    centre = predict_links(est.particles, BODY[0], 0.0, 0.4, geo, offset=centroid_offset(BODY)).mean(1, keepdim=True)
+    expected = target_attraction(centre, target, sigma_a)
+    torch.testing.assert_close(lw - lw.mean(), expected - expected.mean(), rtol=1e-4, atol=1e-4)
+    with pytest.raises(inference.CompileError, match="attraction_point"):
+        inference.compile(controller_model("disbc", L), backend="distributed", particles=N, geometry=geo,
+                          attraction_point="centroid")
+    with pytest.raises(ValueError, match="attraction_point"):
+        inference.compile(controller_model("cenbc", L), backend="sis", particles=N, geometry=SnakeGeometry(n_joints=L),
+                          dynamics=RandomWalk(1e-5), fused="eager", attraction_point="centroid")
+    with pytest.raises(ValueError, match="attraction_point"):
+        inference.compile(controller_model("cenbc", L), backend="sis", particles=N, geometry=geo, attraction_point="tail")

@@ -86,11 +86,14 @@ def test_run_and_compare_take_the_shared_amplitude_where_it_has_a_form(tmp_path,
     not BF, PFC or DisBC; a run asking DisBC for it is refused in one line."""
     out = tmp_path / "run"
     assert main(["run", "--controller", "cenbc", "--scene", "open", "--particles", "40", "--seconds", "1",
-                 "--shared-amplitude", "--param", "reach_a=0.5", "--out", str(out), "--no-progress"]) == 0
+                 "--shared-amplitude", "--attraction-point", "centroid", "--param", "reach_a=0.5", "--out", str(out),
+                 "--no-progress"]) == 0
     config = json.loads((out / "config.json").read_text())
     assert config["settings"]["shared_amplitude"] is True and config["params"]["reach_a"] == 0.5
-    assert main(["run", "--controller", "disbc", "--shared-amplitude", "--no-progress", "--out", str(tmp_path / "x")]) == 2
-    assert "DisBC filters each link apart" in capsys.readouterr().err
+    assert config["settings"]["attraction_point"] == "centroid"
+    for flag in (["--shared-amplitude"], ["--attraction-point", "centroid"]):
+        assert main(["run", "--controller", "disbc", *flag, "--no-progress", "--out", str(tmp_path / "x")]) == 2
+        assert "DisBC filters each link apart" in capsys.readouterr().err
     cmp = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pfc,cenbc,disbc", "--scene", "open", "--seeds", "1", "--seconds", "1",
                  "--particles", "30", "--shared-amplitude", "--out", str(cmp), "--no-progress"]) == 0
