@@ -254,12 +254,11 @@ class BayesianController(GaitController):
                                       f"propagation_ratio='density' (or leave them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
         self.settings = settings.resolved(INTERACTION_DEFAULTS)
-        if self.settings.shared_amplitude and (self.backend == "distributed" or self.settings.fused is not False):
-            raise ControllerError(f"{name}: shared_amplitude needs the joint state's generic step (cenbc, decbc, not fused); "
-                                  f"DisBC filters each link apart")
-        if self.settings.attraction_point != "head" and (self.backend == "distributed" or self.settings.fused is not False):
-            raise ControllerError(f"{name}: attraction_point '{self.settings.attraction_point}' needs the joint state's generic "
-                                  f"step (cenbc, decbc, not fused); DisBC filters each link apart")
+        joint_only = [f"{k}={getattr(self.settings, k)!r}" for k in JOINT_STATE_SETTINGS
+                      if getattr(self.settings, k) != getattr(BayesianSettings, k)]
+        if joint_only and (self.backend == "distributed" or self.settings.fused is not False):
+            raise ControllerError(f"{name}: {', '.join(joint_only)} needs the joint state's generic step (cenbc, decbc, not "
+                                  f"fused); DisBC filters each link apart")
         if self.settings.shared_amplitude and not self.settings.reflect:
             raise ControllerError(f"{name}: shared_amplitude is a form of the reflected walk: give reflect=True (the default)")
         if self.settings.fused is not False and self.backend == "distributed":
