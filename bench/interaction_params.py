@@ -70,6 +70,34 @@ def runs(controller: str, scene: str, seeds: int, params: dict, extra: dict, job
     return run_many(specs, jobs=jobs, progress=False, store=store / name)
 
 
+def choose_shared(sweep: list[dict], setting_of, default) -> tuple[object, object, dict]:
+    """The rule for a setting every controller shares (``bench/target_sharpness.py``'s step 2):
+    a setting qualifies if every controller's success seeing is at least its success at
+    ``default`` less 10 points; the candidate is the qualifying non-default setting with the
+    lowest mean seen / hidden ratio, adopted only if that mean is below the default's and the
+    mean collisions seeing are no higher. Returns (the adopted setting, the candidate or None,
+    the scores per setting). ``setting_of(row)`` gives a row's setting."""
+    base = {r["controller"]: r for r in sweep if setting_of(r) == default}
+    scores = {}
+    for setting in sorted({setting_of(r) for r in sweep}):
+        rows = [r for r in sweep if setting_of(r) == setting]
+        scores[setting] = {"qualifies": all(r["success"] >= base[r["controller"]]["success"] - 0.1 for r in rows),
+                           "mean_ratio": statistics.mean(r["ratio"]["ratio"] for r in rows),
+                           "mean_collisions": statistics.mean(r["collisions"] for r in rows)}
+    candidates = [s for s, v in scores.items() if v["qualifies"] and s != default]
+    best = min(candidates, key=lambda s: scores[s]["mean_ratio"]) if candidates else None
+    adopt = best is not None and (scores[best]["mean_ratio"] < scores[default]["mean_ratio"]
+                                  and scores[best]["mean_collisions"] <= scores[default]["mean_collisions"])
+    return (best if adopt else default), best, scores
+
+
+def write_report(out: Path, stem: str, report: object, lines: list[str]) -> None:
+    """``stem.json`` and ``stem.md`` under ``out``, atomically, and the markdown printed."""
+    write_text_atomic(out / f"{stem}.json", json.dumps(report, indent=1))
+    write_text_atomic(out / f"{stem}.md", "\n".join(lines))
+    print("\n".join(lines))
+
+
 def summary(got: list[dict]) -> dict:
     ok = [r for r in got if r["success"]]
     return {"success": sum(r["success"] for r in got) / len(got),

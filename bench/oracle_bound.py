@@ -53,7 +53,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import protocol_parser  # noqa: E402
+from interaction_params import protocol_parser, write_report  # noqa: E402
 
 from pgm_snake.controllers.base import GaitController, clamp_shape  # noqa: E402
 from pgm_snake.experiments import RunSpec, collision_ratio, mean_amplitude, run_many  # noqa: E402
@@ -218,9 +218,7 @@ def main() -> int:
         amp = ", ".join(f"{r['name']} {r['mean_amplitude']:.2f} rad" for r in rows if "mean_amplitude" in r)
         lines += [f"The seeing planner's mean commanded amplitude: {amp}.", ""]
     out = Path(a.out)
-    write_text_atomic(out / "oracle-bound.json", json.dumps(report, indent=1))
-    write_text_atomic(out / "oracle-bound.md", "\n".join(lines))
-    print("\n".join(lines))
+    write_report(out, "oracle-bound", report, lines)
     return 0
 
 

@@ -53,10 +53,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from attraction_reach import HEADER, SCENES, line, row  # noqa: E402
-from interaction_params import protocol_parser  # noqa: E402
+from interaction_params import protocol_parser, write_report  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
-from pgm_snake.files import write_text_atomic  # noqa: E402
 
 CONTROLLERS = ("cenbc", "decbc")
 
@@ -142,9 +141,7 @@ def step4(a) -> int:
         report["scenes"][scene] = rows
         lines += [f"## `{scene}` ({robot}, {a.seeds} seeds, step 4's settings)", "", *HEADER, *map(line, rows), ""]
     out = Path(a.out)
-    write_text_atomic(out / "shared-amplitude-step4.json", json.dumps(report, indent=1))
-    write_text_atomic(out / "shared-amplitude-step4.md", "\n".join(lines))
-    print("\n".join(lines))
+    write_report(out, "shared-amplitude-step4", report, lines)
     return 0
 
 
@@ -208,9 +205,7 @@ def main() -> int:
                                                      f"{'yes' if r['meets_acceptance'] else 'no'}"
                                                      for r in rows if r["shared_amplitude"]) + ".", ""]
     out = Path(a.out)
-    write_text_atomic(out / "shared-amplitude.json", json.dumps(report, indent=1))
-    write_text_atomic(out / "shared-amplitude.md", "\n".join(lines))
-    print("\n".join(lines))
+    write_report(out, "shared-amplitude", report, lines)
     return 0
 
 
