@@ -60,6 +60,12 @@ median episodes to convergence at 12 links to that at 6 (the issue's goal: at mo
 not run at these sizes: it does not converge reliably at 8 joints. After the run
 (``fig-7.7-episodes-imitation1-dagger.md``): 10/10 at both sizes, median 100 [60, 138] episodes at
 6 links and 40 [32, 65] at 12, a ratio of 0.40. The two sizes ran side by side, one core each.
+CCRL at the same sizes (``--sizes 5,11 --methods dcrl,ccrl --imitation 1 --imitate all``, the
+DCRL runs read back). Protocol, fixed before it ran (2026-12-21): CCRL with the DAgger labels,
+k = 1, 10 training seeds at 5 joints (6 links) and 11 joints (12 links), the same criterion and
+budget, one core; reported beside DCRL's rows: the converged fraction and median at each size,
+and the minutes per run. The question is Fig. 7.7's: does CCRL fall behind DCRL as the links grow
+(the thesis: beyond about 7 links)? At 10 links it converged in 0 of 10 seeds.
 
 Table 7.2 at the thesis's 10 links (``--joints 9``, then
 ``routing_experiment(..., joints=9, name="table-7.2-10-links")``). Protocol, fixed before it
