@@ -45,15 +45,14 @@ reach_a=0.5`` gives the setting.
 
 from __future__ import annotations
 
-import statistics
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, spreads, summary, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, setting_header, setting_line, setting_row, write_report  # noqa: E402
 
-from pgm_snake.experiments import RunSpec, collision_ratio, run_many  # noqa: E402
+from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
 CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 REACHES = (0.5, 1.0)
@@ -72,27 +71,14 @@ def runs(controller: str, scene: str, robot: str, seeds: int, reach: float, hidd
 
 
 def row(controller: str, reach: float, seen: list[dict], hidden: list[dict]) -> dict:
-    q = collision_ratio([r["unexpected_collisions"] for r in seen], [r["unexpected_collisions"] for r in hidden])
-    return {"controller": controller, "reach_a": reach, **summary(seen), "success_hidden": summary(hidden)["success"],
-            "collisions_hidden": summary(hidden)["collisions"], "ratio": q,
-            "amplitude": statistics.mean(r["mean_amplitude"] for r in seen if r.get("mean_amplitude") is not None)
-            if any(r.get("mean_amplitude") is not None for r in seen) else None,
-            "time_to_target": statistics.mean(r["time_to_target"] for r in seen if r["success"]) if any(r["success"] for r in seen)
-            else None}
+    return setting_row(controller, "reach_a", reach, seen, hidden)
 
 
 def line(r: dict) -> str:
-    q = r["ratio"]
-    cs = "-" if r["collisions_successful"] is None else f"{r['collisions_successful']:.1f}"
-    amp = "-" if r["amplitude"] is None else f"{r['amplitude']:.2f}"
-    return (f"| {r['controller']} | {r['reach_a']:g} | {r['success']:.0%} ({r['success_hidden']:.0%}) | "
-            f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
-            f"{r['path']:.1f} | {amp} | {spreads(r)} |")
+    return setting_line(r, "reach_a")
 
 
-HEADER = ["| controller | reach_a (m; 0: (3.13)) | success (hidden) | collisions all / successful (hidden) | "
-          "seen / hidden (95 % CI) | path (m) | commanded amplitude (rad) | obstacle / target spread (nats) |",
-          "|---|---|---|---|---|---|---|---|"]
+HEADER = setting_header("reach_a (m; 0: (3.13))")
 
 
 def main() -> int:

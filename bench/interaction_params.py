@@ -119,6 +119,35 @@ def spreads(r: dict) -> str:
     return " / ".join("-" if v is None else f"{v:.2f}" for v in (r["obstacle_spread"], r["target_spread"]))
 
 
+def setting_row(controller: str, key: str, value: float, seen: list[dict], hidden: list[dict]) -> dict:
+    """One controller at one value of a shared setting ``key``: :func:`summary` of the runs seeing
+    the obstacles, the hidden runs' success and collisions, the seen / hidden ratio with its
+    interval, the mean commanded amplitude and the mean time to target of the successful runs."""
+    q = collision_ratio([r["unexpected_collisions"] for r in seen], [r["unexpected_collisions"] for r in hidden])
+    amps = [r["mean_amplitude"] for r in seen if r.get("mean_amplitude") is not None]
+    times = [r["time_to_target"] for r in seen if r["success"]]
+    return {"controller": controller, key: value, **summary(seen), "success_hidden": summary(hidden)["success"],
+            "collisions_hidden": summary(hidden)["collisions"], "ratio": q,
+            "amplitude": statistics.mean(amps) if amps else None, "time_to_target": statistics.mean(times) if times else None}
+
+
+def setting_header(label: str) -> list[str]:
+    """The table header of :func:`setting_line`'s rows; ``label`` names the setting's column."""
+    return [f"| controller | {label} | success (hidden) | collisions all / successful (hidden) | "
+            "seen / hidden (95 % CI) | path (m) | commanded amplitude (rad) | obstacle / target spread (nats) |",
+            "|---|---|---|---|---|---|---|---|"]
+
+
+def setting_line(r: dict, key: str) -> str:
+    """A :func:`setting_row` as a markdown table row."""
+    q = r["ratio"]
+    cs = "-" if r["collisions_successful"] is None else f"{r['collisions_successful']:.1f}"
+    amp = "-" if r["amplitude"] is None else f"{r['amplitude']:.2f}"
+    return (f"| {r['controller']} | {r[key]:g} | {r['success']:.0%} ({r['success_hidden']:.0%}) | "
+            f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
+            f"{r['path']:.1f} | {amp} | {spreads(r)} |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--jobs", type=int, default=2)

@@ -653,11 +653,12 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
             p = f.density
             mnsf = (MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach, stimulus=p.stimulus,
                          stimulus_link=p.stimulus_link, constraint=p.constraint, propagation=p.propagation,
-                         propagation_ratio=p.propagation_ratio)
+                         propagation_ratio=p.propagation_ratio, weight_r=p.weight_r)
                     if backend == "decoupled" else None)
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
                                                                     near=p.near, near_margin=p.near_margin, stimulus=p.stimulus,
-                                                                    reach_a=p.reach_a, attraction_point=p.attraction_point)))
+                                                                    reach_a=p.reach_a, attraction_point=p.attraction_point,
+                                                                    weight_r=p.weight_r)))
             described.append(f"input influence {text}" + (" (3.12)-(3.14)" if mnsf is None else ": target (3.13) and the MNSF (4.19)")
                              + (f", the learned object-link stimulus {p.stimulus.name}" if p.stimulus is not None else ""))
         else:
@@ -744,7 +745,8 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
     common = dict(messages=scheme, message_samples=message_samples, coupling=bool(fs.lines),
                   sigma_o=obs.sigma_o if isinstance(obs, GaussianObservation) else GaussianObservation().sigma_o, sigma_c=sigma_c,
                   geometry=snake.geometry if inp is not None else None,
-                  sigma_a=snake.sigma_a, reach_a=snake.reach_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, radius=snake.radius, near=snake.near,
+                  sigma_a=snake.sigma_a, reach_a=snake.reach_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, weight_r=snake.weight_r, radius=snake.radius,
+                  near=snake.near,
                   resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim, takes_action=act is not None,
                   obstacle_prediction=obstacle_prediction)
     if workers == "processes":

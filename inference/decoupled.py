@@ -81,10 +81,11 @@ class MNSF:
     """
 
     def __init__(self, geometry: SnakeGeometry, radius: float, sigma_c: float, sigma_r: float, alpha_r: float, reach: float,
-                 stimulus=None, stimulus_link: str = "first", constraint=None, propagation=None, propagation_ratio: str = "density"):
+                 stimulus=None, stimulus_link: str = "first", constraint=None, propagation=None, propagation_ratio: str = "density",
+                 weight_r: float = 1.0):
         self.geometry, self.radius, self.stimulus, self.stimulus_link = geometry, radius, stimulus, stimulus_link
         self.constraint, self.propagation, self.propagation_ratio = constraint, propagation, propagation_ratio
-        self.sigma_c, self.sigma_r, self.alpha_r, self.reach = sigma_c, sigma_r, alpha_r, reach
+        self.sigma_c, self.sigma_r, self.alpha_r, self.reach, self.weight_r = sigma_c, sigma_r, alpha_r, reach, weight_r
         self.last_groups: list[InteractionGroup] = []
         self._plan_for: torch.Tensor | None = None
 
@@ -137,12 +138,12 @@ class MNSF:
             gap = torch.where(touch[None], gap, torch.full_like(gap, float("inf")))
             nearest = gap.argmin(1, keepdim=True)  # [N, 1, K']
             gap, bearing = gap.gather(1, nearest)[:, 0], bearing.gather(1, nearest)[:, 0]
-            return stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
+            return stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus, self.weight_r)
         if self.stimulus is None:
-            return object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r)
+            return object_link_stimulus(xy[:, first, :], centres, radii, self.sigma_r, self.alpha_r, self.weight_r)
         hd = link_heading[:, 1:] if near.shape[0] == L + 1 else link_heading
         gap, bearing = relative_posture(xy[:, first, :], hd[:, first], centres, radii)
-        return stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus)
+        return stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus, self.weight_r)
 
     def evaluate(self, x_new: torch.Tensor, x_old: torch.Tensor, link_xy_pred: torch.Tensor, objects: Surroundings,
                  near: torch.Tensor, link_heading: torch.Tensor | None = None,

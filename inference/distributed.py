@@ -191,6 +191,7 @@ class DistributedFilter:
         reach_a: float = _D["reach_a"],
         sigma_r: float = _D["sigma_r"],
         alpha_r: float = _D["alpha_r"],
+        weight_r: float = _D["weight_r"],
         radius: float = _D["radius"],
         resampler: str = "systematic",
         ess_threshold: float = 0.5,
@@ -257,7 +258,7 @@ class DistributedFilter:
         self.message_kernel = coupling_density if coupling_density is not None else sigma_c
         self.geometry = geometry
         self.sigma_a, self.sigma_r, self.alpha_r, self.radius = sigma_a, sigma_r, alpha_r, radius
-        self.reach_a = reach_a
+        self.reach_a, self.weight_r = reach_a, weight_r
         self.resample = get_resampler(resampler)
         self.ess_threshold = ess_threshold
         self.device, self.dtype = torch.device(device), dtype
@@ -407,15 +408,16 @@ class DistributedFilter:
                 for p in path:
                     if self.stimulus_density is None:
                         gap = torch.linalg.vector_norm(p[li] - objects.obstacles[ki][:, None, :], dim=-1) - objects.radii[ki][:, None]
-                        rep = rep + repulsion_log_factor(gap, self.sigma_r, self.alpha_r)
+                        rep = rep + repulsion_log_factor(gap, self.sigma_r, self.alpha_r, self.weight_r)
                     else:  # the learned stimulus at the link's predicted posture, its heading the body's travel direction
                         gap, bearing = relative_posture(p[li], link_yaw[li][:, None], objects.obstacles[ki][:, None, :],
                                                         objects.radii[ki][:, None])
-                        rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus_density)
+                        rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus_density,
+                                                        self.weight_r)
                 terms.append(torch.zeros(self.L, self.n, dtype=self.dtype, device=self.device).index_add_(0, li, rep))
                 self.last_input_parts["obstacles"] = terms[-1]
             elif bool(near.any()):  # combine="sum": a sum over the link's near objects
-                rep = sum(repulsion_log_factor(torch.cdist(p, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r)
+                rep = sum(repulsion_log_factor(torch.cdist(p, objects.obstacles) - objects.radii, self.sigma_r, self.alpha_r, self.weight_r)
                           for p in path)  # [L, N, K]
                 rep = torch.where(near[:, None, :], rep, torch.full_like(rep, float("-inf")))
                 terms.append(torch.logsumexp(rep, dim=-1))

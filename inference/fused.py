@@ -96,6 +96,8 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
             return None, "the fused step scores the target attraction on the predicted head only (attraction_point 'head')"
         if isinstance(t.fn, InputInfluence) and t.fn.reach_a > 0:
             return None, "the fused step's target attraction is (3.13) everywhere (reach_a 0), not the one linear beyond reach_a"
+        if isinstance(t.fn, InputInfluence) and t.fn.weight_r != 1.0:
+            return None, "the fused step's obstacle factor is (3.14) untempered (weight_r 1)"
         if isinstance(t.fn, InputInfluence) and t.fn.stimulus is not None:
             return None, "the fused step evaluates the analytic (3.14) kernel only, not a learned object-link stimulus"
         if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.stimulus_link != "first":

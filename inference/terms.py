@@ -40,9 +40,9 @@ class InputInfluence:
 
     def __init__(self, geometry: SnakeGeometry, sigma_a: float, sigma_r: float, alpha_r: float, radius: float,
                  mnsf=None, near: str = "current", near_margin: float = 0.0, stimulus=None, reach_a: float = 0.0,
-                 attraction_point: str = "head"):
+                 attraction_point: str = "head", weight_r: float = 1.0):
         self.geometry, self.sigma_a, self.sigma_r, self.alpha_r, self.radius = geometry, sigma_a, sigma_r, alpha_r, radius
-        self.reach_a, self.attraction_point = reach_a, attraction_point
+        self.reach_a, self.attraction_point, self.weight_r = reach_a, attraction_point, weight_r
         self.mnsf, self.stimulus = mnsf, stimulus
         self.near, self.near_margin = near, near_margin
         self._mask_x: torch.Tensor | None = None
@@ -121,12 +121,13 @@ class InputInfluence:
                 rep = 0.0
                 for px, py, ph in (*earlier, (hx, hy, heading)):
                     gap, bearing = relative_posture(link_centres(px, py, ph, geo)[:, li], ph[:, li], s.obstacles[ki], s.radii[ki])
-                    rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus).sum(-1)
+                    rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus, self.weight_r).sum(-1)
             elif self._pairs[0].numel():
                 rep = 0.0
                 for px, py, ph in (*earlier, (hx, hy, heading)):
                     cx, cy = link_centres(px, py, ph, geo, stacked=False)  # x and y apart: contiguous gathers
-                    rep = rep + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r)
+                    rep = rep + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r,
+                                                     self.weight_r)
             if rep is not None:
                 out = out + rep
                 self.last_parts["obstacles"] = rep

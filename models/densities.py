@@ -124,6 +124,9 @@ class SnakeInput(ParameterSet):
     sigma_r: float = param(0.15, "m", "obstacle repulsion length (3.14)", low=0.0)
     alpha_r: float = param(1.001, "1", "obstacle repulsion scale (3.14); 1 allows weight 0 at contact",
                            low=1.0, inclusive=True)
+    weight_r: float = param(1.0, "1", "exponent on the obstacle factor (3.14) (a tempering, beyond the thesis: "
+                            ":func:`repulsion_log_factor`); 1: the thesis, 0: no obstacle factor", low=0.0,
+                            inclusive=True)
     radius: float = param(0.5, "m", "distance within which an obstacle counts as near a link (Section 3.2.1)", low=0.0)
     sigma_c: float = param(SIGMA_C, "rad", "std of the MNSF's link constraint (4.15)", low=0.0)
     reach: float = param(0.3, "m", "gap over which the MNSF's stimulus propagation tightens the coupling (4.15)", low=0.0)
@@ -213,6 +216,8 @@ class HeadInput(ParameterSet):
                            low=0.0, inclusive=True)
     sigma_r: float = param(SnakeInput().sigma_r, "m", "obstacle repulsion length (3.14)", low=0.0)
     alpha_r: float = param(SnakeInput().alpha_r, "1", "obstacle repulsion scale (3.14)", low=1.0, inclusive=True)
+    weight_r: float = param(SnakeInput().weight_r, "1", "exponent on the obstacle factor (3.14); 1: the thesis", low=0.0,
+                            inclusive=True)
     radius: float = param(SnakeInput().radius, "m", "distance within which an obstacle counts as near the head", low=0.0)
     near_margin: float = param(SnakeInput().near_margin, "m", "with near='predicted': the margin beyond radius", low=0.0,
                                inclusive=True)
@@ -242,7 +247,8 @@ class HeadInput(ParameterSet):
             else:
                 mask = near_obstacles(objects.link_xy[:1], objects.obstacles, objects.radii, self.radius)
             for h in heads:
-                out = out + obstacle_repulsion(h, objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r)
+                out = out + obstacle_repulsion(h, objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r,
+                                               weight_r=self.weight_r)
         return out
 
 
@@ -522,23 +528,31 @@ def attraction_log_factor(squared_distance: torch.Tensor, sigma_a: float, reach_
     return torch.where(squared_distance <= r2, squared_distance * (-1.0 / sigma_a**2), far)
 
 
-def repulsion_log_factor(distance: torch.Tensor, sigma_r: float, alpha_r: float) -> torch.Tensor:
+def repulsion_log_factor(distance: torch.Tensor, sigma_r: float, alpha_r: float, weight_r: float = 1.0) -> torch.Tensor:
     """(3.14)/(5.20) on distances (m) from obstacle edges, elementwise:
-    ``log(1 - exp(-d^2 / sigma_r^2) / alpha_r)``, ``d`` taken as 0 inside an obstacle. The one
-    definition: :func:`obstacle_repulsion`, :func:`object_link_stimulus`, the MNSF and DisBC call it.
+    ``weight_r * log(1 - exp(-d^2 / sigma_r^2) / alpha_r)``, ``d`` taken as 0 inside an obstacle.
+    The one definition: :func:`obstacle_repulsion`, :func:`object_link_stimulus`, the MNSF and
+    DisBC call it. ``weight_r`` (beyond the thesis, issue 12; 1: (3.14)) tempers the factor, an
+    exponent on it: the bounded shape ``alpha_r`` sets (at most ``-log(1 - 1 / alpha_r)`` nats at
+    contact, 0.46 nats a ``sigma_r`` away at ``alpha_r`` near 1) scaled, where ``alpha_r`` alone
+    only sharpens it at contact.
 
     >>> import torch
     >>> repulsion_log_factor(torch.tensor([0.0, 10.0]), 0.15, 2.0)
     tensor([-0.6931,  0.0000])
+    >>> repulsion_log_factor(torch.tensor([0.0, 10.0]), 0.15, 2.0, weight_r=3.0)
+    tensor([-2.0794,  0.0000])
     """
     d = torch.clamp(distance, min=0.0)
     if d.requires_grad:
         arg = torch.clamp(d * d * (1.0 / sigma_r**2), max=_MAX_EXP)
         # log(1 - u) with u <= 1 / alpha_r: torch's log is vectorised where log1p is not, and the
         # absolute error for tiny u (~1e-7) does not matter in a log-weight
-        return torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r))
+        out = torch.log(1.0 - torch.exp(-arg) * (1.0 / alpha_r))
+        return out if weight_r == 1.0 else out * weight_r
     # the same arithmetic in place (no temporaries; the hot path of every filter step)
-    return d.mul_(d).mul_(1.0 / sigma_r**2).clamp_(max=_MAX_EXP).neg_().exp_().mul_(1.0 / alpha_r).neg_().add_(1.0).log_()
+    out = d.mul_(d).mul_(1.0 / sigma_r**2).clamp_(max=_MAX_EXP).neg_().exp_().mul_(1.0 / alpha_r).neg_().add_(1.0).log_()
+    return out if weight_r == 1.0 else out.mul_(weight_r)
 
 
 def relative_posture(link_xy: torch.Tensor, link_heading: torch.Tensor, centres: torch.Tensor,
@@ -561,14 +575,15 @@ def relative_posture(link_xy: torch.Tensor, link_heading: torch.Tensor, centres:
 
 
 def stimulus_log_factor(gap: torch.Tensor, bearing: torch.Tensor | None, sigma_r: float, alpha_r: float,
-                        stimulus: Any = None) -> torch.Tensor:
+                        stimulus: Any = None, weight_r: float = 1.0) -> torch.Tensor:
     """The log-factor of a link at ``gap`` (m) and ``bearing`` (rad) from an obstacle: the (3.14)
     kernel (:func:`repulsion_log_factor`, which ignores the bearing) or, with a learned
     object-link ``stimulus`` (:class:`models.learned.LearnedStimulus`), ``log P(no contact |
-    bearing, gap)``, which falls back to (3.14) outside its box."""
+    bearing, gap)``, which falls back to (3.14) outside its box; either tempered by ``weight_r``."""
     if stimulus is None:
-        return repulsion_log_factor(gap, sigma_r, alpha_r)
-    return stimulus.log_free(gap, bearing, lambda g: repulsion_log_factor(g, sigma_r, alpha_r))
+        return repulsion_log_factor(gap, sigma_r, alpha_r, weight_r)
+    out = stimulus.log_free(gap, bearing, lambda g: repulsion_log_factor(g, sigma_r, alpha_r))
+    return out if weight_r == 1.0 else out * weight_r
 
 
 def near_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, radius: float) -> torch.Tensor:
@@ -604,17 +619,18 @@ def near_predicted_obstacles(link_xy: torch.Tensor, obstacles: torch.Tensor, rad
 
 def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor, mask: torch.Tensor,
                        sigma_r: float, alpha_r: float,
-                       pairs: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                       pairs: tuple[torch.Tensor, torch.Tensor] | None = None, weight_r: float = 1.0) -> torch.Tensor:
     """(3.14)/(5.20): ``sum over links l and near obstacles k of log(1 - exp(-d_lk^2 / sigma_r^2) / alpha_r)``
     with ``d_lk`` the predicted link's distance to obstacle ``k``'s edge (m); ``alpha_r > 1`` keeps
     the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
     :func:`near_obstacles` (or its ``nonzero`` pairs, precomputed, as ``pairs``)."""
     li, ki = pairs if pairs is not None else mask.nonzero(as_tuple=True)
-    return obstacle_repulsion_xy(link_xy[..., 0], link_xy[..., 1], obstacles, radii, (li, ki), sigma_r, alpha_r)
+    return obstacle_repulsion_xy(link_xy[..., 0], link_xy[..., 1], obstacles, radii, (li, ki), sigma_r, alpha_r, weight_r)
 
 
 def obstacle_repulsion_xy(link_x: torch.Tensor, link_y: torch.Tensor, obstacles: torch.Tensor, radii: torch.Tensor,
-                          pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float, alpha_r: float) -> torch.Tensor:
+                          pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float, alpha_r: float,
+                          weight_r: float = 1.0) -> torch.Tensor:
     """:func:`obstacle_repulsion` on the links' predicted x and y ``[N, links]`` apart (contiguous, as
     :func:`models.kinematics.link_centres` makes them with ``stacked=False``), over the near
     (link, obstacle) ``pairs``."""
@@ -629,7 +645,7 @@ def obstacle_repulsion_xy(link_x: torch.Tensor, link_y: torch.Tensor, obstacles:
         gap = torch.sqrt(dx * dx + dy * dy) - radii.index_select(0, ki)
     else:  # the same arithmetic in place (the hot path of every filter step)
         gap = dx.mul_(dx).add_(dy.mul_(dy)).sqrt_().sub_(radii.index_select(0, ki))
-    return repulsion_log_factor(gap, sigma_r, alpha_r).sum(-1)
+    return repulsion_log_factor(gap, sigma_r, alpha_r, weight_r).sum(-1)
 
 
 # ------------------------------------------------------------------ MNSF terms (4.15), (4.19)
@@ -674,11 +690,11 @@ def propagation_kernel_ratio(v_next: torch.Tensor, v: torch.Tensor, gap_next: to
 
 
 def object_link_stimulus(link_xy: torch.Tensor, obstacle: torch.Tensor, radius: float | torch.Tensor, sigma_r: float,
-                         alpha_r: float) -> torch.Tensor:
+                         alpha_r: float, weight_r: float = 1.0) -> torch.Tensor:
     """(4.15) "object-link-stimulus" ``p(o^k | v^0)``: a kernel on the relative pose of Fig. 4.5 —
     the (3.14) repulsion of the first link touching the object, from its predicted centre
     ``link_xy`` ``[N, 2]`` (or ``[N, K, 2]`` against ``K`` objects ``[K, 2]`` of radii ``[K]``: the MNSF)."""
-    return repulsion_log_factor(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, sigma_r, alpha_r)
+    return repulsion_log_factor(torch.linalg.vector_norm(link_xy - obstacle, dim=-1) - radius, sigma_r, alpha_r, weight_r)
 
 
 def inter_link_likelihood(x_j: torch.Tensor, x_i: torch.Tensor, sigma_c: float) -> torch.Tensor:

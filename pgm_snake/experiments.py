@@ -263,8 +263,8 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
 
 
 #: density parameters added after runs were stored, at the default that leaves every step unchanged
-#: (``reach_a = 0``: the attraction (3.13) everywhere)
-_ADDED_LATER: dict[str, float] = {"reach_a": 0.0}
+#: (``reach_a = 0``: the attraction (3.13) everywhere; ``weight_r = 1``: the repulsion (3.14) untempered)
+_ADDED_LATER: dict[str, float] = {"reach_a": 0.0, "weight_r": 1.0}
 
 
 def run_defaults() -> dict[str, Any]:
