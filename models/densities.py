@@ -124,8 +124,8 @@ class SnakeInput(ParameterSet):
     sigma_r: float = param(0.15, "m", "obstacle repulsion length (3.14)", low=0.0)
     alpha_r: float = param(1.001, "1", "obstacle repulsion scale (3.14); 1 allows weight 0 at contact",
                            low=1.0, inclusive=True)
-    weight_r: float = param(1.0, "1", "exponent on the obstacle factor (3.14) (a tempering, beyond the thesis: "
-                            ":func:`repulsion_log_factor`); 1: the thesis, 0: no obstacle factor", low=0.0,
+    weight_r: float = param(1.0, "1", "exponent on the obstacle factor (3.14), a tempering beyond the thesis; "
+                            "1: the thesis, 0: no obstacle factor", low=0.0,
                             inclusive=True)
     radius: float = param(0.5, "m", "distance within which an obstacle counts as near a link (Section 3.2.1)", low=0.0)
     sigma_c: float = param(SIGMA_C, "rad", "std of the MNSF's link constraint (4.15)", low=0.0)

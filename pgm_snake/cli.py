@@ -305,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities ('thesis', 'thesis-image', 'thesis-stimulus' or a folder); "
                         "writes NAME-densities-SET.*")
+    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
+                   help="every controller with this density parameter, e.g. weight_r=10 (repeatable); writes NAME-PARAMVALUE.*")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("collect", help="collect training data for the learned densities (closed-loop rollouts on a training scene)",
@@ -745,7 +747,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     training = _training_experiments().get(args.name)
     if training is not None:
         takes, run = training
-        if args.seconds is not None or args.engine != "local" or args.densities is not None:
+        if args.seconds is not None or args.engine != "local" or args.densities is not None or args.param:
             raise ValueError(f"{args.name} {takes}")
         paths = run(args)
         print(Path(paths[0]).read_text())
@@ -753,7 +755,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         return 0
     try:
         paths = reproduce(args.name, out=args.out, seeds=args.seeds, seconds=args.seconds, jobs=args.jobs,
-                          progress=not args.no_progress, store=args.runs, engine=args.engine, densities=args.densities)
+                          progress=not args.no_progress, store=args.runs, engine=args.engine, densities=args.densities,
+                          params=dict(args.param))
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake reproduce: {stop}", file=sys.stderr)
         return 130

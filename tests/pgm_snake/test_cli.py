@@ -160,6 +160,21 @@ def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
     assert (tmp_path / "table-5.1.png").stat().st_size > 1000
 
 
+def test_reproduce_with_a_density_parameter_writes_its_own_files(tmp_path, capsys):
+    assert main(["reproduce", "table-5.1", "--seeds", "1", "--seconds", "0.5", "--param", "weight_r=3", "--out", str(tmp_path),
+                 "--runs", str(tmp_path / "runs"), "--no-progress"]) == 0
+    md = (tmp_path / "table-5.1-weight_r3.md").read_text()
+    assert "`weight_r = 3`" in md.splitlines()[0] and "reproduce table-5.1 --param weight_r=3" in md
+    assert json.loads((tmp_path / "table-5.1-weight_r3.json").read_text())["params"] == {"weight_r": 3.0}
+    stored = [json.loads(f.read_text()) for f in (tmp_path / "runs").rglob("*.json")]
+    assert stored and all(r["spec"]["params"] == {"weight_r": 3.0} for r in stored if "spec" in r), stored[:1]
+    assert not (tmp_path / "table-5.1.md").exists()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        main(["reproduce", "table-5.1", "--param", "weight_r=-1", "--out", str(tmp_path)])
+    assert stop.value.code == 2 and "weight_r must be a finite number, at least 0" in capsys.readouterr().err
+
+
 def test_run_on_the_jaw_i_emulator_writes_a_hardware_run(tmp_path, capsys):
     out = tmp_path / "hw"
     assert main(["run", "--robot", "jaw-i", "--emulate", "--controller", "decbc", "--particles", "100", "--seconds", "10",

@@ -243,6 +243,8 @@ def test_reproduce_table_6_1_takes_the_training_options_only(capsys):
     for name, says in (("table-7.1", "trains agents"), ("table-7.2", "runs trained policies"), ("fig-7.7", "episodes per setting")):
         assert main(["reproduce", name, "--densities", "thesis"]) == 2
         assert f"{name} " in (err := capsys.readouterr().err) and says in err
+        assert main(["reproduce", name, "--param", "weight_r=3"]) == 2
+        assert f"{name} " in (err := capsys.readouterr().err) and says in err
 
 
 def test_dcrls_coaches_with_k_zero_are_disbc_and_a_short_dcrl_run_alternates(tmp_path):
