@@ -38,6 +38,21 @@ and at the defaults, for each controller; its figures were printed and are not u
    success within 10 points of the default's at every sample size. Where a controller meets
    the acceptance in step 3, the same rows on held-out seeds 40-79 confirm it or not.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/obstacle-weight.md``): on ``train-pegs``
+``w = 10`` had the lowest mean ratio (0.87 against 0.94 at the defaults, 6.5 collisions seeing
+against 7.0), so it was the rule's candidate. On the reporting scenes it lowered the ratio of
+PFC and DisBC on both (peg-array 0.85 and 0.78 against 0.95 and 1.25, DisBC's success 100 %
+against 92 %; random 0.71 and 0.41 against 1.02 and 0.78) and CenBC's on random (0.64 against
+0.88), raised CenBC's on peg-array (1.13 against 0.72), and left DecBC's where it was: DecBC's
+obstacle spread stays at 0.2-0.3 nats, as its MNSF's stimulus on a group's first link is flat
+(that link lies far from the object) and ten times nothing is nothing. DisBC met the acceptance
+on random (0.41, 0.28-0.57); on the held-out seeds 40-79 it gets 0.71 (0.52-0.90), so step 4
+does not confirm it. In Fig. 8.2's corridor (step 4, ``docs/results/fig-8.2-weight_r10.md``)
+CenBC's success fell to 68-82 % at the sample sizes, against 98-100 %, with 22-30 collisions
+against 4-5, and DisBC's collisions rose to 4-6 from 2: the walls' repulsion, ten times
+stronger, throws the body from one wall to the other (10-12 gait cycles to the target against
+3). **So the default stays** ``weight_r = 1``; ``--param weight_r=10`` gives the setting.
+
     python bench/obstacle_weight.py [--jobs 2] [--work runs/obstacle-weight] [--out docs/results]
 """
 
@@ -58,6 +73,10 @@ DEFAULT = 1.0
 SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
 KEY = "weight_r"
 HEADER = setting_header("weight_r (1: (3.14))")
+#: step 4's outcome for the rule's candidate (see the docstring)
+STEP4 = ("Step 4: in Fig. 8.2's corridor with weight_r = 10 (`fig-8.2-weight_r10.md`) CenBC's success fell to 68-82 % "
+         "against 98-100 % at the defaults, and DisBC's rows that met the acceptance on random were not confirmed on the "
+         "held-out seeds (below). So the default stays weight_r = 1; `--param weight_r=10` gives the setting.")
 
 
 def runs(controller: str, scene: str, robot: str, seeds: range, weight: float, hidden: bool, jobs: int,
@@ -113,7 +132,7 @@ def main() -> int:
              "| weight_r | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
     for s, v in sorted(scores.items()):
         lines.append(f"| {s:g} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
-    lines += ["", "By the rule: " + (f"weight_r = {candidate:g} is the candidate for the default (step 4 decides)."
+    lines += ["", "By the rule: " + (f"weight_r = {candidate:g} is the candidate for the default (step 4 decides). {STEP4}"
                                      if candidate != DEFAULT else
                                      "the default stays (weight_r = 1)" + (f"; weight_r = {best:g}, the qualifying setting with "
                                                                            "the lowest mean ratio, is reported below as exploratory."
