@@ -66,6 +66,9 @@ k = 1, 10 training seeds at 5 joints (6 links) and 11 joints (12 links), the sam
 budget, one core; reported beside DCRL's rows: the converged fraction and median at each size,
 and the minutes per run. The question is Fig. 7.7's: does CCRL fall behind DCRL as the links grow
 (the thesis: beyond about 7 links)? At 10 links it converged in 0 of 10 seeds.
+After the run (MuJoCo 4.2.0, one core; ``fig-7.7-episodes-imitation1-dagger.md``): CCRL 9/10
+converged at 6 links, median 100 [30, 160], 2.3 min per run; 0/10 at 12 links, 6.3 min per run;
+DCRL's rows (read back) 10/10 at both.
 
 Table 7.2 at the thesis's 10 links (``--joints 9``, then
 ``routing_experiment(..., joints=9, name="table-7.2-10-links")``). Protocol, fixed before it
