@@ -21,6 +21,13 @@ default here (``weight_r = 10`` failed Fig. 8.2's corridor in ``bench/obstacle_w
 3. Reported: success, collisions, the ratio with its interval and the obstacle spread (the
    median over updates of the log-weight range), beside the issue's 0.5.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/decbc-stimulus-weight.md``): the
+obstacle spread is 0.19-0.32 nats in every setting and scene, and no ratio leaves the others'
+intervals (0.79-1.15). So the stimulus link was not what kept the factor flat. The MNSF's sum
+over a group's objects (4.13) is: a particle whose links reach one of two objects in a group
+keeps the other's factor near 1, so the group's factor falls from 2 to 1 at most (log 2 = 0.69
+nats), at any weight.
+
     python bench/decbc_stimulus_weight.py [--jobs 2] [--work runs/decbc-stimulus-weight] [--out docs/results]
 """
 

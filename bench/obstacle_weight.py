@@ -44,8 +44,10 @@ against 7.0), so it was the rule's candidate. On the reporting scenes it lowered
 PFC and DisBC on both (peg-array 0.85 and 0.78 against 0.95 and 1.25, DisBC's success 100 %
 against 92 %; random 0.71 and 0.41 against 1.02 and 0.78) and CenBC's on random (0.64 against
 0.88), raised CenBC's on peg-array (1.13 against 0.72), and left DecBC's where it was: DecBC's
-obstacle spread stays at 0.2-0.3 nats, as its MNSF's stimulus on a group's first link is flat
-(that link lies far from the object) and ten times nothing is nothing. DisBC met the acceptance
+obstacle spread stays at 0.2-0.3 nats, and so it does with the stimulus on the nearest link
+(``bench/decbc_stimulus_weight.py``): the MNSF sums over a group's objects (4.13), so a
+particle reaching one of two objects keeps the other's factor near 1 and loses at most log 2
+nats, whatever the weight. DisBC met the acceptance
 on random (0.41, 0.28-0.57); on the held-out seeds 40-79 it gets 0.71 (0.52-0.90), so step 4
 does not confirm it. In Fig. 8.2's corridor (step 4, ``docs/results/fig-8.2-weight_r10.md``)
 CenBC's success fell to 68-82 % at the sample sizes, against 98-100 %, with 22-30 collisions
