@@ -20,13 +20,15 @@ default here (``weight_r = 10`` failed Fig. 8.2's corridor in ``bench/obstacle_w
    ``"first"`` at 10 are ``bench/obstacle_weight.py``'s, read from its run stores.
 3. Reported: success, collisions, the ratio with its interval and the obstacle spread (the
    median over updates of the log-weight range), beside the issue's 0.5.
+4. Added after steps 1-3 were seen, to test the explanation they suggested: how many objects the
+   MNSF's groups hold, DecBC at its defaults on ``peg-array``, seeds 0-3.
 
 After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/decbc-stimulus-weight.md``): the
 obstacle spread is 0.19-0.32 nats in every setting and scene, and no ratio leaves the others'
 intervals (0.79-1.15). So the stimulus link was not what kept the factor flat. The MNSF's sum
-over a group's objects (4.13) is: a particle whose links reach one of two objects in a group
-keeps the other's factor near 1, so the group's factor falls from 2 to 1 at most (log 2 = 0.69
-nats), at any weight.
+over a group's objects (4.13) is: 96 % of the groups hold two objects or more (median 5; step
+4), and a particle whose links reach one of K objects while clear of the others lowers the
+group's factor from about K to K - 1, log(K / (K - 1)) nats (0.22 at K = 5), at any weight.
 
     python bench/decbc_stimulus_weight.py [--jobs 2] [--work runs/decbc-stimulus-weight] [--out docs/results]
 """
@@ -34,6 +36,7 @@ nats), at any weight.
 from __future__ import annotations
 
 import sys
+from collections import Counter
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -83,6 +86,27 @@ HEADER = ["| stimulus link | weight_r | success (hidden) | collisions seen (hidd
           "obstacle / target spread (nats) |", "|---|---|---|---|---|---|"]
 
 
+def group_sizes(seeds: int = 4) -> Counter:
+    """How many objects DecBC's MNSF groups hold: the groups of each new grouping (the MNSF keeps
+    its grouping while the near set stays the same), DecBC at its defaults seeing the obstacles
+    on ``peg-array``, seeds ``0..seeds-1`` (step 4)."""
+    from pgm_snake.controllers.registry import make_controller
+    from pgm_snake.experiments import run_in_simulation
+
+    sizes: Counter = Counter()
+    for seed in range(seeds):
+        controller, last = make_controller("decbc", seed=seed), [None]
+
+        def count(robot, k, obs, controller=controller, last=last) -> None:
+            mnsf = next((t.fn.mnsf for t in getattr(controller.filter, "terms", ()) if getattr(t.fn, "mnsf", None)), None)
+            if mnsf is not None and mnsf.last_groups is not last[0]:  # a new grouping
+                last[0] = mnsf.last_groups
+                sizes.update(len(g.objects) for g in mnsf.last_groups)
+
+        run_in_simulation(RunSpec("decbc", "peg-array", seed=seed), controller=controller, on_step=count)
+    return sizes
+
+
 def main() -> int:
     ap = protocol_parser("runs/decbc-stimulus-weight", jobs=2, training_seeds=True)
     ap.add_argument("--defaults-train", default="runs/target-sharpness", help="bench/target_sharpness.py's run store")
@@ -106,6 +130,17 @@ def main() -> int:
             print(scene, line(rows[-1]), flush=True)
         report[scene] = rows
         lines += [f"## `{scene}` ({robot}, seeds 0-{n - 1})", "", *HEADER, *map(line, rows), ""]
+    sizes = group_sizes()
+    total = sum(sizes.values())
+    several = sum(v for k, v in sizes.items() if k > 1) / total
+    median = sorted(sizes.elements())[total // 2]
+    report["group_sizes"] = {str(k): v for k, v in sorted(sizes.items())}
+    lines += ["## The MNSF's groups (step 4: DecBC at its defaults on `peg-array`, seeds 0-3, the groups of each new grouping)", "",
+              "| objects in the group | " + " | ".join(str(k) for k in sorted(sizes)) + " |",
+              "|---|" + "---|" * len(sizes), "| groups | " + " | ".join(str(sizes[k]) for k in sorted(sizes)) + " |", "",
+              f"{several:.0%} of {total} groups hold two objects or more; the median group holds {median}. The MNSF sums "
+              "over a group's objects (4.13): a particle whose links reach one of K objects while clear of the others "
+              "lowers the group's factor from about K to K - 1, log(K / (K - 1)) nats (0.22 at K = 5), at any weight.", ""]
     write_report(Path(a.out), "decbc-stimulus-weight", report, lines)
     return 0
 
