@@ -426,6 +426,7 @@ def compile_filter(
     near: str | None = None,
     attraction_point: str | None = None,
     stimulus_link: str | None = None,
+    object_combine: str | None = None,
     propagation_ratio: str | None = None,
     obstacle_prediction: str = "local",
     action_shape: tuple[int, ...] | None = None,
@@ -544,6 +545,7 @@ def compile_filter(
     # the snake input densities' settings given here: where they look for obstacles, the MNSF's stimulus link
     for field_name, value, owners in (("near", near, _GEOMETRIC), ("stimulus_link", stimulus_link, SnakeInput),
                                       ("attraction_point", attraction_point, SnakeInput),
+                                      ("object_combine", object_combine, SnakeInput),
                                           ("propagation_ratio", propagation_ratio, SnakeInput)):
         if value is None:
             continue
@@ -653,7 +655,7 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
             p = f.density
             mnsf = (MNSF(p.geometry, p.radius, p.sigma_c, p.sigma_r, p.alpha_r, p.reach, stimulus=p.stimulus,
                          stimulus_link=p.stimulus_link, constraint=p.constraint, propagation=p.propagation,
-                         propagation_ratio=p.propagation_ratio, weight_r=p.weight_r)
+                         propagation_ratio=p.propagation_ratio, weight_r=p.weight_r, object_combine=p.object_combine)
                     if backend == "decoupled" else None)
             terms.append(WeightTerm(f"input {text}", InputInfluence(p.geometry, p.sigma_a, p.sigma_r, p.alpha_r, p.radius, mnsf,
                                                                     near=p.near, near_margin=p.near_margin, stimulus=p.stimulus,

@@ -82,10 +82,11 @@ class MNSF:
 
     def __init__(self, geometry: SnakeGeometry, radius: float, sigma_c: float, sigma_r: float, alpha_r: float, reach: float,
                  stimulus=None, stimulus_link: str = "first", constraint=None, propagation=None, propagation_ratio: str = "density",
-                 weight_r: float = 1.0):
+                 weight_r: float = 1.0, object_combine: str = "sum"):
         self.geometry, self.radius, self.stimulus, self.stimulus_link = geometry, radius, stimulus, stimulus_link
         self.constraint, self.propagation, self.propagation_ratio = constraint, propagation, propagation_ratio
         self.sigma_c, self.sigma_r, self.alpha_r, self.reach, self.weight_r = sigma_c, sigma_r, alpha_r, reach, weight_r
+        self.object_combine = object_combine
         self.last_groups: list[InteractionGroup] = []
         self._plan_for: torch.Tensor | None = None
 
@@ -181,5 +182,7 @@ class MNSF:
                 den = link_constraint(vb, va, self.sigma_c) if self.constraint is None else self.constraint.log_prob(vb, va)
                 ratio = num - den
             term = term.index_add(1, pair_obj, ratio)
+        if self.object_combine == "product":  # every object's factor multiplies (beyond the thesis)
+            return term.sum(-1)
         masked = torch.where(member[None, :, :], term[:, None, :], torch.full_like(term[:, None, :], float("-inf")))
-        return torch.logsumexp(masked, dim=-1).sum(-1)  # product over groups of sums over their objects
+        return torch.logsumexp(masked, dim=-1).sum(-1)  # product over groups of sums over their objects (4.13)

@@ -100,6 +100,8 @@ def fusable(terms: list, proposal, resampler, dim: int) -> tuple[dict | None, st
             return None, "the fused step's obstacle factor is (3.14) untempered (weight_r 1)"
         if isinstance(t.fn, InputInfluence) and t.fn.stimulus is not None:
             return None, "the fused step evaluates the analytic (3.14) kernel only, not a learned object-link stimulus"
+        if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.object_combine != "sum":
+            return None, "the native MNSF sums over a group's objects (4.13) (object_combine 'sum')"
         if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.stimulus_link != "first":
             return None, "the native MNSF evaluates the object-link stimulus on each group's first link only"
         if isinstance(t.fn, InputInfluence) and t.fn.mnsf is not None and t.fn.mnsf.propagation_ratio != "density":

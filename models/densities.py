@@ -81,6 +81,10 @@ NEAR_MODES = ("current", "predicted")
 #: which link of an interaction group L(k) the MNSF's object-link stimulus (4.15) acts on: the
 #: head-most one (the thesis's v^0), or, per particle, the one nearest the object (Fig. 4.5)
 STIMULUS_LINKS = ("first", "nearest")
+#: how the MNSF combines a group's objects: "sum", (4.13) (an OR: a particle clear of one object
+#: keeps that object's factor near 1), or "product" (beyond the thesis: every object's factor
+#: multiplies, as (3.12)-(3.14) do for CenBC)
+OBJECT_COMBINES = ("sum", "product")
 #: the MNSF's propagation ratio p(v^{l+1} | v^l, o) / p(v^{l+1} | v^l) (4.15), SnakeInput.propagation_ratio:
 #: "density", the two normalised Gaussians (whose narrower one rewards nearness at small
 #: increments), or "kernel", their exponents only, the propagation's variance capped at the
@@ -140,6 +144,7 @@ class SnakeInput(ParameterSet):
     propagation: Any = field(default=None, metadata={"numeric": False})
     propagation_ratio: str = field(default="density", metadata={"numeric": False})
     attraction_point: str = field(default="head", metadata={"numeric": False})
+    object_combine: str = field(default="sum", metadata={"numeric": False})
     label = "(3.12)-(3.14)"
 
     def __post_init__(self) -> None:
@@ -153,6 +158,9 @@ class SnakeInput(ParameterSet):
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ValueError(f"SnakeInput parameter stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, "
                              f"got {self.stimulus_link!r}")
+        if self.object_combine not in OBJECT_COMBINES:
+            raise ValueError(f"SnakeInput parameter object_combine must be one of {', '.join(OBJECT_COMBINES)}, "
+                             f"got {self.object_combine!r}")
         if self.attraction_point not in ATTRACTION_POINTS:
             raise ValueError(f"SnakeInput parameter attraction_point must be one of {', '.join(ATTRACTION_POINTS)}, "
                              f"got {self.attraction_point!r}")

@@ -208,6 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stimulus-link", choices=["first", "nearest"], default=None,
                    help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
                         "link nearest the object (Fig. 4.5)")
+    p.add_argument("--object-combine", choices=["sum", "product"], default=None,
+                   help="DecBC: the MNSF sums over a group's objects, (4.13) (default), or multiplies their factors")
     p.add_argument("--propagation-ratio", choices=["density", "kernel"], default=None,
                    help="DecBC: the MNSF's propagation ratio (4.15) as two normalised Gaussians (default) or their exponents "
                         "only, which cannot reward nearness (docs/results/mnsf-propagation.md)")
@@ -695,6 +697,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                           settings={**({"near": args.near} if args.near else {}),
                                     **({"reflect": args.reflect} if args.reflect is not None else {}),
                                     **({"stimulus_link": args.stimulus_link} if args.stimulus_link else {}),
+                                    **({"object_combine": args.object_combine} if args.object_combine else {}),
                                     **({"propagation_ratio": args.propagation_ratio} if args.propagation_ratio else {}),
                                     **({"obstacle_prediction": args.obstacle_prediction} if args.obstacle_prediction else {}),
                                     **({"anchor": args.anchor} if args.anchor else {}),

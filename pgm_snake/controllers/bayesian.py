@@ -26,6 +26,7 @@ from inference.distributed import OBSTACLE_PREDICTIONS
 from models.densities import (
     ATTRACTION_POINTS,
     NEAR_MODES,
+    OBJECT_COMBINES,
     PROPAGATION_RATIOS,
     STIMULUS_LINKS,
     RandomWalk,
@@ -87,6 +88,7 @@ class BayesianSettings:
     near: str | None = None  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
+    object_combine: str = "sum"  # DecBC: the MNSF sums over a group's objects (4.13) or multiplies their factors (OBJECT_COMBINES)
     propagation_ratio: str | None = None  # DecBC: the MNSF's propagation ratio (4.15), "density" (normalised Gaussians) or "kernel"
     obstacle_prediction: str | None = None  # DisBC: a link's obstacles on its own "local" prediction or its place in the "body"
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
@@ -125,6 +127,8 @@ class BayesianSettings:
             raise ControllerError(f"shared_amplitude must be True or False, got {self.shared_amplitude!r}")
         if self.sweep is not None and (isinstance(self.sweep, bool) or not isinstance(self.sweep, int) or self.sweep < 1):
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
+        if self.object_combine not in OBJECT_COMBINES:
+            raise ControllerError(f"object_combine must be one of {', '.join(OBJECT_COMBINES)}, got {self.object_combine!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.obstacle_prediction is not None and self.obstacle_prediction not in OBSTACLE_PREDICTIONS:
@@ -150,7 +154,7 @@ PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor":
 
 
 #: the settings of DecBC's MNSF alone (the other controllers have none)
-MNSF_SETTINGS = ("stimulus_link", "propagation_ratio")
+MNSF_SETTINGS = ("stimulus_link", "propagation_ratio", "object_combine")
 #: the settings the per-joint Bayesian controllers take and the head filters (BF, PFC) do not
 BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitude", "attraction_point")
 #: the settings of the joint-state steps (CenBC, DecBC) that DisBC, filtering each link apart, has no form for
@@ -369,6 +373,7 @@ class BayesianController(GaitController):
                                                                                     s.shared_amplitude),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
                               fused=s.fused, near=s.near, stimulus_link=s.stimulus_link,
+                              **({"object_combine": s.object_combine} if s.object_combine != "sum" else {}),
                               **({"attraction_point": s.attraction_point} if s.attraction_point != "head" else {}),
                               propagation_ratio=s.propagation_ratio,
                               **({"obstacle_prediction": s.obstacle_prediction} if self.backend == "distributed" else {}))

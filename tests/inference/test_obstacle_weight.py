@@ -101,3 +101,39 @@ def test_the_fused_steps_refuse_a_weight():
     with pytest.raises(ValueError, match="weight_r"):
         inference.compile(controller_model("cenbc", L), backend="sis", particles=N, geometry=GEO, dynamics=RandomWalk(1e-5),
                           fused="eager", params={"weight_r": 3.0})
+
+
+# ------------------------------------------------------------------ DecBC: how the MNSF combines a group's objects
+def decbc_gap(obstacles: torch.Tensor, radii: torch.Tensor, weight_r: float = 1.0, object_combine: str = "sum") -> float:
+    f = inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, rounds=1, geometry=GEO,
+                          dynamics=RandomWalk(1e-6), params={"weight_r": weight_r}, near="predicted",
+                          propagation_ratio="kernel", object_combine=object_combine)
+    f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+    x = torch.empty(N, L, 2)
+    x[: N // 2], x[N // 2:] = LEFT, RIGHT
+    f.particles, f.log_weights = x, torch.full((N,), -math.log(N))
+    lw = f.step(None, Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacles, radii)).log_weights
+    return float(lw[: N // 2].mean() - lw[N // 2:].mean())
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_mnsf_sum_over_a_group_s_objects_caps_the_weight_and_the_product_does_not(seed):
+    """(4.13) sums over a group's objects: a particle that reaches one object while clear of
+    another keeps the other's factor near 1, so the weight hardly moves it; with
+    ``object_combine="product"`` each object's factor multiplies, so two objects give the sum of
+    their log-factors alone."""
+    g = torch.Generator().manual_seed(seed)
+    radius = float(0.03 + 0.04 * torch.rand((), generator=g))
+    a = where_left_goes("decbc") + torch.tensor([0.0, radius])
+    b = torch.tensor([0.6, 0.0]) + 0.05 * torch.rand(2, generator=g)  # ahead of both, clear of the LEFT particles' links
+    both, radii = torch.stack([a, b]), torch.tensor([radius, radius])
+    alone = [decbc_gap(o[None], radii[:1], 10.0) for o in (a, b)]
+    assert alone[0] < -10.0  # alone, object a costs the LEFT particles the weighted (3.14)
+    assert math.isclose(decbc_gap(both, radii, 10.0, "product"), alone[0] + alone[1], rel_tol=1e-3, abs_tol=1e-3)
+    capped = [decbc_gap(both, radii, w) for w in (1.0, 10.0)]
+    assert all(abs(v) < math.log(2.0) for v in capped), capped  # the sum caps it at log 2 for two objects
+    with pytest.raises(ValueError, match="object_combine"):
+        inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, geometry=GEO,
+                          dynamics=RandomWalk(1e-5), fused="native", object_combine="product")
+    with pytest.raises(inference.CompileError, match="object_combine"):
+        inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, geometry=GEO, object_combine="any")
