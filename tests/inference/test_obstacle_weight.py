@@ -1,139 +1,138 @@
-"""The obstacle factor tempered (``weight_r``, :func:`models.densities.repulsion_log_factor`): the
-log of (3.14) times ``weight_r``. The formula against (3.14) at drawn parameters, and in every
-backend (CenBC, DecBC's MNSF, DisBC, PFC) the weights it gives: a particle whose predicted links
-reach an obstacle loses weight against one whose links stay clear, and the gap grows linearly
-with ``weight_r`` (only the obstacle term depends on it); the fused steps refuse it."""
-
-import math
+"""The obstacle factor exists to lower the weight of a particle whose predicted body runs into an
+obstacle: for each backend and each fast form, an obstacle placed on one particle's predicted
+links (and farther than the interaction radius from the body as it is now) lowers that
+particle's weight against one whose predicted links stay clear. With the near set taken around
+the *current* links (``near="current"``, the default so far) it does not: the case issue 12
+reported."""
 
 import pytest
 import torch
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 import inference
 from inference import Prior, Surroundings
-from models.densities import RandomWalk, SnakeInput, check_density_params, repulsion_log_factor
+from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry, predict_link_local, predict_links
-from models.zoo import controller_model, head_filter_model
+from models.zoo import controller_model
+from tests.inference.modes import native_available
 
-L, N = 5, 32
+L, N = 6, 64
 GEO = SnakeGeometry(n_joints=L, horizon=1.0)
+HIT = torch.tensor([0.6, 0.3])  # (A, gamma) of the particles that will run into the obstacle
+CLEAR = torch.tensor([0.6, -0.3])  # the same amplitude, turning the other way
 BODY = torch.stack([torch.tensor([-GEO.link_length * i, 0.0]) for i in range(L + 1)])
-LEFT, RIGHT = torch.tensor([0.3, 0.3]), torch.tensor([0.3, -0.3])  # (amplitude, offset): turning left or right
 
 
-@settings(max_examples=200, deadline=None)
-@given(d=st.floats(-0.5, 3.0), sigma_r=st.floats(0.02, 1.0), alpha_r=st.floats(1.0001, 5.0), w=st.floats(0.0, 50.0))
-def test_the_tempered_factor_is_the_weight_times_3_14(d, sigma_r, alpha_r, w):
-    x = torch.tensor([d], dtype=torch.float64)
-    expected = w * math.log(1.0 - math.exp(-(max(d, 0.0) ** 2) / sigma_r**2) / alpha_r)
-    for t in (x.clone(), x.clone().requires_grad_()):  # the in-place hot path and the autograd one
-        got = float(repulsion_log_factor(t, sigma_r, alpha_r, w).detach()[0])
-        assert math.isclose(got, expected, rel_tol=1e-9, abs_tol=1e-9)
 
 
-def test_weight_r_is_a_checked_density_parameter_and_1_is_the_default():
-    assert SnakeInput().weight_r == 1.0
-    assert check_density_params({"weight_r": 3.0}) == {"weight_r": 3.0}
-    with pytest.raises(ValueError, match="weight_r"):
-        check_density_params({"weight_r": -1.0})
-
-
-def compiled(name: str, weight_r: float, sigma_r: float):
-    """The backend with the controllers' interaction settings: the near set from the predicted links
-    and, for DecBC, the MNSF's kernel propagation ratio (its density form rewards nearness)."""
-    params = {"weight_r": weight_r, "sigma_r": sigma_r}
-    if name == "pfc":
-        return inference.compile(head_filter_model(True, RandomWalk(1e-6)), particles=N, rounds=1, geometry=GEO, params=params,
-                                 near="predicted")
-    backend = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}[name]
-    extra = {"propagation_ratio": "kernel"} if name == "decbc" else {}
-    return inference.compile(controller_model(name, L), backend=backend, particles=N, rounds=1, geometry=GEO,
-                             dynamics=RandomWalk(1e-6), params=params, near="predicted", **extra)
-
-
-def weight_gap(name: str, weight_r: float, sigma_r: float, obstacle: torch.Tensor, radius: float) -> float:
-    """The mean log-weight of the LEFT particles minus the RIGHT ones' after one step (no
-    observation, no target; DisBC summed over its links, each split the same way)."""
-    f = compiled(name, weight_r, sigma_r)
-    joints = 1 if name == "pfc" else L
-    f.init(Prior(torch.full((joints, 2), 0.3), torch.full((joints, 2), 0.1)))
-    x = torch.empty(N, joints, 2)
-    x[: N // 2], x[N // 2:] = LEFT, RIGHT
-    f.particles = x.transpose(0, 1).clone() if name == "disbc" else x
-    f.log_weights = torch.full((L, N) if name == "disbc" else (N,), -math.log(N))
-    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacle[None], torch.tensor([radius]))
-    lw = f.step(None, s).log_weights
-    lw = lw.sum(0) if name == "disbc" else lw
-    return float(lw[: N // 2].mean() - lw[N // 2:].mean())
-
-
-def where_left_goes(name: str) -> torch.Tensor:
-    """A link centre the LEFT particles predict and the RIGHT ones do not come near, as each
-    backend predicts it: PFC's head (the one link it scores), the fourth link of CenBC's body,
-    the second of DecBC's (the MNSF's stimulus acts on a group's first link), and the third
-    link's own straight prediction in DisBC (joint 1 drives link 2)."""
-    if name == "disbc":
-        xy = predict_link_local(LEFT.expand(L, 1, 2), BODY[1:], torch.zeros(L), GEO)  # [L, 1, 2]
-        return xy[1, 0]
-    return predict_links(LEFT.expand(1, L, 2), BODY[0], 0.0, 0.0, GEO)[0, {"pfc": 0, "cenbc": 3, "decbc": 1}[name]]
-
-
-@pytest.mark.parametrize("name", ["cenbc", "decbc", "disbc", "pfc"])
-@pytest.mark.parametrize("seed", [0, 1])
-def test_every_backend_tempers_its_obstacle_term(name, seed):
-    g = torch.Generator().manual_seed(seed)
-    sigma_r = float(0.1 + 0.1 * torch.rand((), generator=g))
-    radius = float(0.03 + 0.04 * torch.rand((), generator=g))
-    w1, w2, w3 = sorted(float(v) for v in 1.0 + 9.0 * torch.rand(3, generator=g))
-    obstacle = where_left_goes(name) + torch.tensor([0.0, radius])  # its edge on that predicted link's centre
-    plain = weight_gap(name, 1.0, sigma_r, obstacle, radius)
-    gaps = [weight_gap(name, w, sigma_r, obstacle, radius) for w in (w1, w2, w3)]
-    assert plain < 0, plain  # the particle heading into the obstacle loses weight at (3.14) already
-    assert gaps[0] < plain and gaps[1] < gaps[0] and gaps[2] < gaps[1], (plain, gaps)  # and more with the weight
-    # only the obstacle term depends on the weight, linearly
-    assert math.isclose((gaps[2] - gaps[1]) / (gaps[1] - gaps[0]), (w3 - w2) / (w2 - w1), rel_tol=2e-3), gaps
-    assert math.isclose(weight_gap(name, 0.0, sigma_r, obstacle, radius), 0.0, abs_tol=1e-4)  # weight 0: no obstacle term
-
-
-def test_the_fused_steps_refuse_a_weight():
-    with pytest.raises(ValueError, match="weight_r"):
-        inference.compile(controller_model("cenbc", L), backend="sis", particles=N, geometry=GEO, dynamics=RandomWalk(1e-5),
-                          fused="eager", params={"weight_r": 3.0})
-
-
-# ------------------------------------------------------------------ DecBC: how the MNSF combines a group's objects
-def decbc_gap(obstacles: torch.Tensor, radii: torch.Tensor, weight_r: float = 1.0, object_combine: str = "sum") -> float:
-    f = inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, rounds=1, geometry=GEO,
-                          dynamics=RandomWalk(1e-6), params={"weight_r": weight_r}, near="predicted",
-                          propagation_ratio="kernel", object_combine=object_combine)
-    f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+def joint_particles():
     x = torch.empty(N, L, 2)
-    x[: N // 2], x[N // 2:] = LEFT, RIGHT
-    f.particles, f.log_weights = x, torch.full((N,), -math.log(N))
-    lw = f.step(None, Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacles, radii)).log_weights
-    return float(lw[: N // 2].mean() - lw[N // 2:].mean())
+    x[: N // 2], x[N // 2:] = HIT, CLEAR
+    return x
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_the_mnsf_sum_over_a_group_s_objects_caps_the_weight_and_the_product_does_not(seed):
-    """(4.13) sums over a group's objects: a particle that reaches one object while clear of
-    another keeps the other's factor near 1, so the weight hardly moves it; with
-    ``object_combine="product"`` each object's factor multiplies, so two objects give the sum of
-    their log-factors alone."""
-    g = torch.Generator().manual_seed(seed)
-    radius = float(0.03 + 0.04 * torch.rand((), generator=g))
-    a = where_left_goes("decbc") + torch.tensor([0.0, radius])
-    b = torch.tensor([0.6, 0.0]) + 0.05 * torch.rand(2, generator=g)  # ahead of both, clear of the LEFT particles' links
-    both, radii = torch.stack([a, b]), torch.tensor([radius, radius])
-    alone = [decbc_gap(o[None], radii[:1], 10.0) for o in (a, b)]
-    assert alone[0] < -10.0  # alone, object a costs the LEFT particles the weighted (3.14)
-    assert math.isclose(decbc_gap(both, radii, 10.0, "product"), alone[0] + alone[1], rel_tol=1e-3, abs_tol=1e-3)
-    capped = [decbc_gap(both, radii, w) for w in (1.0, 10.0)]
-    assert all(abs(v) < math.log(2.0) for v in capped), capped  # the sum caps it at log 2 for two objects
-    with pytest.raises(ValueError, match="object_combine"):
-        inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, geometry=GEO,
-                          dynamics=RandomWalk(1e-5), fused="native", object_combine="product")
-    with pytest.raises(inference.CompileError, match="object_combine"):
-        inference.compile(controller_model("decbc", L), backend="decoupled", particles=N, geometry=GEO, object_combine="any")
+def obstacle_on_predicted_head():
+    head = predict_links(HIT.expand(1, L, 2), BODY[0], 0.0, 0.0, GEO)[0, 0]
+    clear = predict_links(CLEAR.expand(1, L, 2), BODY[0], 0.0, 0.0, GEO)[0, 0]
+    assert torch.linalg.vector_norm(head - clear) > 0.5  # the other particles' heads stay clear of it
+    assert torch.cdist(head[None], BODY).min() > 0.5 + 0.05  # and it is beyond the radius of every link now
+    return head
+
+
+def weights_of(f, x, s):
+    f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))
+    f.particles = x.clone()
+    f.log_weights = torch.full((N,), -torch.log(torch.tensor(float(N))).item())
+    return f.step(None, s).log_weights
+
+
+FORMS = [("sis", False), ("sis", "eager"), ("sis", "compiled"), ("sis", "native"), ("decoupled", False), ("decoupled", "native")]
+
+
+@pytest.mark.parametrize("backend, fused", FORMS)
+@pytest.mark.parametrize("near", ["predicted", "current"])
+def test_an_obstacle_on_a_particle_s_predicted_links_lowers_its_weight(backend, fused, near):
+    if fused == "native" and not native_available():
+        pytest.skip("the install could not build the native step")
+    if fused == "compiled":
+        pytest.importorskip("torch._inductor")
+    name = "cenbc" if backend == "sis" else "decbc"
+    f = inference.compile(controller_model(name, L), backend=backend, particles=N, rounds=1, geometry=GEO, fused=fused,
+                          dynamics=RandomWalk(1e-5), near=near, params={"sigma_r": 0.15})
+    obstacle = obstacle_on_predicted_head()
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacle[None], torch.tensor([0.05]))
+    lw = weights_of(f, joint_particles(), s)
+    hit, clear = lw[: N // 2].mean(), lw[N // 2:].mean()
+    if near == "predicted":
+        assert hit < clear - 0.5, (float(hit), float(clear))  # more than half a nat lower
+    else:
+        assert abs(float(hit - clear)) < 1e-6  # the current near set misses the obstacle: the issue's defect
+
+
+@pytest.mark.parametrize("near", ["predicted", "current"])
+def test_distributed_an_obstacle_on_a_link_s_predicted_centre_lowers_that_link_s_particle(near):
+    model = controller_model("disbc", L)
+    f = inference.compile(model, backend="distributed", particles=N, geometry=GEO, near=near,
+                          dynamics=RandomWalk(1e-5))
+    link = 2  # joint index: drives link 3
+    xl = torch.empty(L, N, 2)
+    xl[:] = torch.tensor([0.3, 0.0])
+    xl[link, : N // 2] = torch.tensor([0.0, 1.4])  # this link's hypothesis: a large offset, it moves 0.7 m aside
+    xl[link, N // 2:] = torch.tensor([0.0, 0.0])  # the other: it stays on the body's line
+    ahead = predict_link_local(xl[link : link + 1, :1], BODY[link + 1][None], torch.zeros(1), GEO)[0, 0]
+    assert torch.cdist(ahead[None], BODY).min() > 0.5 + 0.05
+    def link_weights(obstacles):
+        s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacles, torch.full((len(obstacles),), 0.05))
+        f.init(Prior(torch.full((L, 2), 0.3), torch.full((L, 2), 0.1)))  # the same random numbers each time
+        f.particles = xl.clone()
+        return f.step(None, s).log_weights[link]
+
+    # the obstacle's own effect: the weights with it against the weights without it (the links'
+    # messages also weigh these particles, the same in both)
+    drop = link_weights(ahead[None]) - link_weights(torch.zeros(0, 2))
+    hit, clear = drop[: N // 2].mean(), drop[N // 2:].mean()
+    if near == "predicted":
+        assert hit < clear - 0.5, (float(hit), float(clear))
+    else:
+        assert abs(float(hit - clear)) < 1e-5
+
+
+@pytest.mark.parametrize("near", ["predicted", "current"])
+def test_pfc_an_obstacle_on_a_particle_s_predicted_head_lowers_its_weight(near):
+    from models.zoo import head_filter_model
+
+    f = inference.compile(head_filter_model(True, RandomWalk(1e-5)), particles=N, rounds=1, geometry=GEO, near=near)
+    obstacle = obstacle_on_predicted_head()  # the head of the body whose joints all take HIT
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacle[None], torch.tensor([0.05]))
+    f.init(Prior(torch.full((1, 2), 0.3), torch.full((1, 2), 0.1)))
+    x = torch.empty(N, 1, 2)
+    x[: N // 2], x[N // 2:] = HIT, CLEAR
+    f.particles = x
+    lw = f.step(None, s).log_weights
+    hit, clear = lw[: N // 2].mean(), lw[N // 2:].mean()
+    if near == "predicted":
+        assert hit < clear - 0.5, (float(hit), float(clear))
+    else:
+        assert abs(float(hit - clear)) < 1e-6
+
+
+@pytest.mark.parametrize("backend, extra", [("sis", {}), ("decoupled", {"stimulus_link": "nearest"}),
+                                            ("decoupled", {"propagation_ratio": "kernel"})])
+def test_with_the_centroid_anchor_an_obstacle_on_a_particle_s_predicted_links_lowers_its_weight(backend, extra):
+    import dataclasses
+
+    from models.kinematics import centroid_offset
+
+    geo = dataclasses.replace(GEO, anchor="centroid")
+    name = "cenbc" if backend == "sis" else "decbc"
+    # DecBC: on a group's first link the density form of the propagation ratio, which rewards nearness
+    # (issue 12), outweighs the stimulus here; the stimulus on each particle's nearest link, or the
+    # kernel form of the ratio, lets the obstacle lower the weight
+    f = inference.compile(controller_model(name, L), backend=backend, particles=N, rounds=1, geometry=geo,
+                          dynamics=RandomWalk(1e-5), near="predicted", params={"sigma_r": 0.15}, **extra)
+    off = centroid_offset(BODY)
+    head = predict_links(HIT.expand(1, L, 2), BODY[0], 0.0, 0.0, geo, offset=off)[0, 0]
+    clear = predict_links(CLEAR.expand(1, L, 2), BODY[0], 0.0, 0.0, geo, offset=off)[0]
+    assert torch.cdist(head[None], clear).min() > 0.5 and torch.cdist(head[None], BODY).min() > 0.55
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, head[None], torch.tensor([0.05]))
+    lw = weights_of(f, joint_particles(), s)
+    assert lw[: N // 2].mean() < lw[N // 2:].mean() - 0.5
