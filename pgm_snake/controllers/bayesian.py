@@ -66,11 +66,12 @@ class BayesianSettings:
     """The filter's size and densities; ``params`` overrides the density parameters of
     :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...).
 
-    ``near``, ``reflect``, ``anchor``, ``sweep`` and ``propagation_ratio`` left as None take the
+    ``near``, ``reflect``, ``anchor``, ``sweep``, ``propagation_ratio`` and ``object_combine`` left as None take the
     controller's defaults: the interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the
     near set from the predicted links, the particles kept in the gait's range, the kinematic model
     anchored at the body's centroid, the obstacles scored at ``sweep`` instants over the horizon,
-    DecBC's MNSF with the kernel form of its propagation ratio; chosen on the training scene
+    DecBC's MNSF with the kernel form of its propagation ratio and its group's objects' factors
+    multiplied (``object_combine="product"``, ``bench/object_combine.py``); chosen on the training scene
     ``train-pegs``), except where the step has no form for them, the fused steps and the coach's
     modulated dynamics, which take :data:`PLAIN_SETTINGS` (and learned MNSF terms, which give
     their own ratio: ``"density"``)."""
@@ -88,7 +89,7 @@ class BayesianSettings:
     near: str | None = None  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
     stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
-    object_combine: str = "sum"  # DecBC: the MNSF sums over a group's objects (4.13) or multiplies their factors (OBJECT_COMBINES)
+    object_combine: str | None = None  # DecBC: the MNSF sums over a group's objects (4.13) or multiplies their factors (OBJECT_COMBINES)
     propagation_ratio: str | None = None  # DecBC: the MNSF's propagation ratio (4.15), "density" (normalised Gaussians) or "kernel"
     obstacle_prediction: str | None = None  # DisBC: a link's obstacles on its own "local" prediction or its place in the "body"
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
@@ -127,7 +128,7 @@ class BayesianSettings:
             raise ControllerError(f"shared_amplitude must be True or False, got {self.shared_amplitude!r}")
         if self.sweep is not None and (isinstance(self.sweep, bool) or not isinstance(self.sweep, int) or self.sweep < 1):
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
-        if self.object_combine not in OBJECT_COMBINES:
+        if self.object_combine is not None and self.object_combine not in OBJECT_COMBINES:
             raise ControllerError(f"object_combine must be one of {', '.join(OBJECT_COMBINES)}, got {self.object_combine!r}")
         if self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
@@ -145,12 +146,13 @@ class BayesianSettings:
 #: (docs/results/interaction-defaults.md); DecBC's propagation ratio by the rule of
 #: bench/mnsf_propagation.py (docs/results/mnsf-propagation.md)
 INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1,
-                                        "propagation_ratio": "kernel", "obstacle_prediction": "local"}
+                                        "propagation_ratio": "kernel", "obstacle_prediction": "local",
+                                        "object_combine": "product"}
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
 #: kernel ratio (the fused steps; the coach's modulated dynamics, with which the coach RL
 #: experiments were measured)
 PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
-                                  "propagation_ratio": "density", "obstacle_prediction": "local"}
+                                  "propagation_ratio": "density", "obstacle_prediction": "local", "object_combine": "sum"}
 
 
 #: the settings of DecBC's MNSF alone (the other controllers have none)
@@ -252,10 +254,11 @@ class BayesianController(GaitController):
         settings = settings or BayesianSettings()
         if settings.fused is not False:
             if (settings.reflect or settings.anchor == "centroid" or settings.sweep not in (None, 1)
-                    or settings.propagation_ratio == "kernel"):
-                raise ControllerError(f"{name}: the fused step has no reflected walk, no centroid anchor, no sweep and no kernel "
-                                      f"propagation ratio; give reflect=False, anchor='head', sweep=1 and "
-                                      f"propagation_ratio='density' (or leave them to default) with fused")
+                    or settings.propagation_ratio == "kernel" or settings.object_combine == "product"):
+                raise ControllerError(f"{name}: the fused step has no reflected walk, no centroid anchor, no sweep, no kernel "
+                                      f"propagation ratio and no product over a group's objects; give reflect=False, "
+                                      f"anchor='head', sweep=1, propagation_ratio='density' and object_combine='sum' (or leave "
+                                      f"them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
         self.settings = settings.resolved(INTERACTION_DEFAULTS)
         joint_only = [f"{k}={getattr(self.settings, k)!r}" for k in JOINT_STATE_SETTINGS
@@ -373,7 +376,7 @@ class BayesianController(GaitController):
                                                                                     s.shared_amplitude),
                               measurement=measurement, params=self.density_params(geometry), device=self.device,
                               fused=s.fused, near=s.near, stimulus_link=s.stimulus_link,
-                              **({"object_combine": s.object_combine} if s.object_combine != "sum" else {}),
+                              **({"object_combine": s.object_combine} if s.object_combine not in (None, "sum") else {}),
                               **({"attraction_point": s.attraction_point} if s.attraction_point != "head" else {}),
                               propagation_ratio=s.propagation_ratio,
                               **({"obstacle_prediction": s.obstacle_prediction} if self.backend == "distributed" else {}))

@@ -143,12 +143,13 @@ def test_compare_passes_the_interaction_settings_to_the_controllers_that_take_th
     out = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pfc,decbc", "--scene", "peg-array", "--seeds", "1", "--seconds", "1",
                  "--particles", "30", "--anchor", "centroid", "--stimulus-link", "nearest", "--near", "predicted",
-                 "--sweep", "2", "--propagation-ratio", "kernel", "--out", str(out), "--no-progress"]) == 0
+                 "--sweep", "2", "--propagation-ratio", "kernel", "--object-combine", "sum", "--out", str(out),
+                 "--no-progress"]) == 0
     specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
     by = {s["controller"]: s["settings"] for s in specs}
     assert by["pfc"] == {"near": "predicted", "anchor": "centroid", "sweep": 2}
     assert by["decbc"] == {"near": "predicted", "anchor": "centroid", "stimulus_link": "nearest", "sweep": 2,
-                           "propagation_ratio": "kernel"}
+                           "propagation_ratio": "kernel", "object_combine": "sum"}
 
 
 def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):

@@ -152,3 +152,22 @@ def test_density_lengths_scale_with_the_robot():
 def test_controllers_drive_jaw_i_to_the_target_in_the_desk_scene(name):
     m = run_in_simulation(RunSpec(name, "desk", robot="jaw-i", seed=0, seconds=15))
     assert m["success"] and m["unexpected_collisions"] <= 2, m
+
+
+def test_decbc_multiplies_a_group_s_objects_by_default_and_the_fused_step_sums_them():
+    """The interaction default object_combine='product' (bench/object_combine.py) reaches DecBC's
+    compiled MNSF; the fused step takes the plain settings, (4.13)'s sum; asking for the product
+    with fused is refused with the settings to give."""
+    from pgm_snake.controllers.bayesian import BayesianController, BayesianSettings
+    from robots.sim import SnakeSim
+
+    sim = SnakeSim("acm-r5", "peg-array", seed=0)
+    for fused, want in ((False, "product"), (True, "sum")):
+        ctl = BayesianController("decbc", BayesianSettings(particles=20, fused=fused))
+        assert ctl.settings.object_combine == want
+        if not fused:
+            ctl.reset(sim, sim.observe())
+            mnsf = next(t.fn.mnsf for t in ctl.filter.terms if getattr(t.fn, "mnsf", None) is not None)
+            assert mnsf.object_combine == "product"
+    with pytest.raises(ControllerError, match="object_combine='sum'"):
+        BayesianController("decbc", BayesianSettings(fused=True, object_combine="product"))
