@@ -630,7 +630,7 @@ def obstacle_repulsion(link_xy: torch.Tensor, obstacles: torch.Tensor, radii: to
                        pairs: tuple[torch.Tensor, torch.Tensor] | None = None, weight_r: float = 1.0) -> torch.Tensor:
     """(3.14)/(5.20): ``sum over links l and near obstacles k of log(1 - exp(-d_lk^2 / sigma_r^2) / alpha_r)``
     with ``d_lk`` the predicted link's distance to obstacle ``k``'s edge (m); ``alpha_r > 1`` keeps
-    the factor positive. ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
+    the factor positive; tempered by ``weight_r`` (:func:`repulsion_log_factor`). ``link_xy``: ``[N, links, 2]``; ``mask``: ``[links, K]`` from
     :func:`near_obstacles` (or its ``nonzero`` pairs, precomputed, as ``pairs``)."""
     li, ki = pairs if pairs is not None else mask.nonzero(as_tuple=True)
     return obstacle_repulsion_xy(link_xy[..., 0], link_xy[..., 1], obstacles, radii, (li, ki), sigma_r, alpha_r, weight_r)
