@@ -119,7 +119,7 @@ def spreads(r: dict) -> str:
     return " / ".join("-" if v is None else f"{v:.2f}" for v in (r["obstacle_spread"], r["target_spread"]))
 
 
-def setting_row(controller: str, key: str, value: float, seen: list[dict], hidden: list[dict]) -> dict:
+def setting_row(controller: str, key: str, value: float | str, seen: list[dict], hidden: list[dict]) -> dict:
     """One controller at one value of a shared setting ``key``: :func:`summary` of the runs seeing
     the obstacles, the hidden runs' success and collisions, the seen / hidden ratio with its
     interval, the mean commanded amplitude and the mean time to target of the successful runs."""
@@ -143,7 +143,8 @@ def setting_line(r: dict, key: str) -> str:
     q = r["ratio"]
     cs = "-" if r["collisions_successful"] is None else f"{r['collisions_successful']:.1f}"
     amp = "-" if r["amplitude"] is None else f"{r['amplitude']:.2f}"
-    return (f"| {r['controller']} | {r[key]:g} | {r['success']:.0%} ({r['success_hidden']:.0%}) | "
+    value = r[key] if isinstance(r[key], str) else f"{r[key]:g}"
+    return (f"| {r['controller']} | {value} | {r['success']:.0%} ({r['success_hidden']:.0%}) | "
             f"{r['collisions']:.1f} / {cs} ({r['collisions_hidden']:.1f}) | {q['ratio']:.2f} ({q['low']:.2f}-{q['high']:.2f}) | "
             f"{r['path']:.1f} | {amp} | {spreads(r)} |")
 

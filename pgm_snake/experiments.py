@@ -265,6 +265,9 @@ def _run_quiet(spec: RunSpec) -> dict[str, Any]:
 #: density parameters added after runs were stored, at the default that leaves every step unchanged
 #: (``reach_a = 0``: the attraction (3.13) everywhere; ``weight_r = 1``: the repulsion (3.14) untempered)
 _ADDED_LATER: dict[str, float] = {"reach_a": 0.0, "weight_r": 1.0}
+#: interaction settings added after runs were stored, likewise (``clearance="centre"``: the gaps from
+#: the links' centres, as before the setting existed)
+_SETTINGS_ADDED_LATER: dict[str, Any] = {"clearance": "centre"}
 
 
 def run_defaults() -> dict[str, Any]:
@@ -281,7 +284,9 @@ def run_defaults() -> dict[str, Any]:
     # a parameter added later whose default leaves the step exactly as it was is left out, so that
     # runs stored before it existed stay valid (as _spec_record does for the spec's fields)
     params = {k: v for k, v in DEFAULT_PARAMS.items() if _ADDED_LATER.get(k, object()) != v}
-    return json.loads(json.dumps({"params": params, "interaction": INTERACTION_DEFAULTS, "plain": PLAIN_SETTINGS,
+    interaction, plain = ({k: v for k, v in d.items() if _SETTINGS_ADDED_LATER.get(k, object()) != v}
+                          for d in (INTERACTION_DEFAULTS, PLAIN_SETTINGS))
+    return json.loads(json.dumps({"params": params, "interaction": interaction, "plain": plain,
                                   "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
                                   "mujoco": mujoco.__version__}))
 

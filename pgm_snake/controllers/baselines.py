@@ -26,11 +26,13 @@ from models.kinematics import ANCHORS, travel_heading
 from models.zoo import SNAKE_DYNAMICS, head_filter_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.bayesian import (
+    CLEARANCES,
     DEFAULT_PARAMS,
     GAINS,
     INTERACTION_DEFAULTS,
     gait_dynamics,
     geometry_for,
+    link_clearance,
     scaled_params,
     surroundings_from,
 )
@@ -107,8 +109,8 @@ class ShapeCompliantController(GaitController):
 
 class HeadFilterController(GaitController):
     """BF (``avoid_obstacles=False``) or PFC (``True``): a particle filter over the head joint's
-    shape ``[N, 1, 2]``, the other joints following it. ``near``, ``reflect``, ``anchor`` and
-    ``sweep`` default to the Bayesian controllers' interaction settings (``INTERACTION_DEFAULTS``);
+    shape ``[N, 1, 2]``, the other joints following it. ``near``, ``reflect``, ``anchor``,
+    ``sweep`` and ``clearance`` default to the Bayesian controllers' interaction settings (``INTERACTION_DEFAULTS``);
     ``gains`` picks the kinematic model's speed and turn gains (``bayesian.GAINS``)."""
 
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
@@ -116,7 +118,7 @@ class HeadFilterController(GaitController):
                  gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0,
                  near: str = INTERACTION_DEFAULTS["near"], reflect: bool = INTERACTION_DEFAULTS["reflect"],
                  anchor: str = INTERACTION_DEFAULTS["anchor"], gains: str = "nominal",
-                 sweep: int = INTERACTION_DEFAULTS["sweep"]):
+                 sweep: int = INTERACTION_DEFAULTS["sweep"], clearance: str = INTERACTION_DEFAULTS["clearance"]):
         super().__init__(gait)
         try:
             positive_int("particles", particles)
@@ -137,6 +139,9 @@ class HeadFilterController(GaitController):
         if isinstance(sweep, bool) or not isinstance(sweep, int) or sweep < 1:
             raise ControllerError(f"{name}: sweep must be a whole number of instants, at least 1, got {sweep!r}")
         self.sweep = sweep
+        if clearance not in CLEARANCES:
+            raise ControllerError(f"{name}: clearance must be one of {', '.join(CLEARANCES)}, got {clearance!r}")
+        self.clearance_mode, self.clearance = clearance, 0.0
         try:
             self.user_params = check_density_params(params)
         except ValueError as err:
@@ -146,6 +151,7 @@ class HeadFilterController(GaitController):
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
         self.geometry = geometry_for(robot, self.gait, self.horizon, self.anchor, self.gains, self.sweep)
+        self.clearance = link_clearance(robot, self.clearance_mode)  # how much the obstacles the filter sees are grown (m)
         self.params = {**scaled_params(self.geometry), **self.user_params}
         model = head_filter_model(self.avoid, gait_dynamics(self.dynamics_sigma, self.gait, self.reflect))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,
@@ -176,7 +182,7 @@ class HeadFilterController(GaitController):
         self._next_update += self.update_period
         q = self.fitter.shape()
         q_head = None if q is None else torch.as_tensor(q[:1], dtype=torch.float32)
-        est = self.filter.step(q_head, surroundings_from(observation))
+        est = self.filter.step(q_head, surroundings_from(observation, self.clearance))
         self.last_estimate = est
         self.updates += 1
         if "factor_spread" in est.info:

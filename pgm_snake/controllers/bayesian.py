@@ -44,7 +44,8 @@ from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS",
            "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
-           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS"]
+           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS",
+           "CLEARANCES", "link_clearance"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
 BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
@@ -66,12 +67,13 @@ class BayesianSettings:
     """The filter's size and densities; ``params`` overrides the density parameters of
     :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...).
 
-    ``near``, ``reflect``, ``anchor``, ``sweep``, ``propagation_ratio`` and ``object_combine`` left as None take the
+    ``near``, ``reflect``, ``anchor``, ``sweep``, ``propagation_ratio``, ``object_combine`` and ``clearance`` left as None take the
     controller's defaults: the interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the
     near set from the predicted links, the particles kept in the gait's range, the kinematic model
     anchored at the body's centroid, the obstacles scored at ``sweep`` instants over the horizon,
     DecBC's MNSF with the kernel form of its propagation ratio and its group's objects' factors
-    multiplied (``object_combine="product"``, ``bench/object_combine.py``); chosen on the training scene
+    multiplied (``object_combine="product"``, ``bench/object_combine.py``), the gaps from the links'
+    centres (``clearance``, :func:`link_clearance`); chosen on the training scene
     ``train-pegs``), except where the step has no form for them, the fused steps and the coach's
     modulated dynamics, which take :data:`PLAIN_SETTINGS` (and learned MNSF terms, which give
     their own ratio: ``"density"``)."""
@@ -98,6 +100,7 @@ class BayesianSettings:
     shared_amplitude: bool = False  # CenBC, DecBC: one amplitude increment per particle for every joint (gait_dynamics)
     attraction_point: str = "head"  # CenBC, DecBC: the target attraction on the predicted head or centroid (ATTRACTION_POINTS)
     densities: str | None = None  # learned densities (models.learned): "thesis", "thesis-image", "thesis-stimulus" or a folder
+    clearance: str | None = None  # the obstacles' gaps from the links' centres or their surface (CLEARANCES, link_clearance)
 
     def resolved(self, defaults: dict[str, Any]) -> BayesianSettings:
         """These settings with ``near``, ``reflect``, ``anchor``, ``sweep``, ``propagation_ratio`` and ``obstacle_prediction``
@@ -137,6 +140,8 @@ class BayesianSettings:
                                   f"got {self.obstacle_prediction!r}")
         if self.propagation_ratio is not None and self.propagation_ratio not in PROPAGATION_RATIOS:
             raise ControllerError(f"propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, got {self.propagation_ratio!r}")
+        if self.clearance is not None and self.clearance not in CLEARANCES:
+            raise ControllerError(f"clearance must be one of {', '.join(CLEARANCES)}, got {self.clearance!r}")
         if self.densities is not None and not isinstance(self.densities, str):
             raise ControllerError(f"densities names a learned density set ('thesis', 'thesis-image' or a folder), got {self.densities!r}")
 
@@ -147,12 +152,13 @@ class BayesianSettings:
 #: bench/mnsf_propagation.py (docs/results/mnsf-propagation.md)
 INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1,
                                         "propagation_ratio": "kernel", "obstacle_prediction": "local",
-                                        "object_combine": "product"}
+                                        "object_combine": "product", "clearance": "centre"}
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
 #: kernel ratio (the fused steps; the coach's modulated dynamics, with which the coach RL
 #: experiments were measured)
 PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
-                                  "propagation_ratio": "density", "obstacle_prediction": "local", "object_combine": "sum"}
+                                  "propagation_ratio": "density", "obstacle_prediction": "local", "object_combine": "sum",
+                                  "clearance": "centre"}
 
 
 #: the settings of DecBC's MNSF alone (the other controllers have none)
@@ -185,6 +191,41 @@ def robot_preset_name(robot: Robot) -> str | None:
     """The preset a robot is (``"acm-r5"``, ``"jaw-i"``), where it says: a simulation's
     ``robot.robot.name`` or the hardware's ``preset_name``."""
     return getattr(robot, "preset_name", None) or getattr(getattr(robot, "robot", None), "name", None)
+
+
+#: where the obstacle factors measure a gap from (a controller's ``clearance`` setting): ``"centre"``,
+#: each predicted link's centre (the thesis's point links), or ``"surface"``, its surface, the link
+#: taken as a disc of the robot's capsule radius about its centre (:func:`link_clearance`)
+CLEARANCES = ("centre", "surface")
+
+
+def link_clearance(robot: Robot, clearance: str) -> float:
+    """How much the obstacles a controller's filter sees are grown (m): 0 for ``"centre"``, the
+    robot's capsule radius (half its links' narrower side) for ``"surface"``, so that every gap the
+    obstacle factors score, (3.14), (4.15), (5.20), runs from the link's surface, and a link touching
+    an obstacle sideways is at gap 0, where (3.14) is at its floor. The radius comes from a
+    simulation's preset (``robot.robot``) or, for the hardware, the preset it names; a robot that
+    gives neither is refused.
+
+    >>> from robots.sim.presets import make_robot
+    >>> class Sim:
+    ...     robot = make_robot("acm-r5")
+    >>> link_clearance(Sim(), "surface"), link_clearance(Sim(), "centre")
+    (0.062, 0.0)
+    """
+    if clearance not in CLEARANCES:
+        raise ControllerError(f"clearance must be one of {', '.join(CLEARANCES)}, got {clearance!r}")
+    if clearance == "centre":
+        return 0.0
+    from robots.sim.presets import PRESETS
+
+    preset = getattr(robot, "robot", None)
+    if getattr(preset, "capsule_radius", None) is None:
+        preset = PRESETS.get(robot_preset_name(robot) or "")
+    if preset is None:
+        raise ControllerError(f"clearance='surface' needs the robot's link width; {type(robot).__name__} names no preset "
+                              f"(presets: {', '.join(PRESETS)})")
+    return float(preset.capsule_radius)
 
 
 def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str = "head", gains: str = "nominal",
@@ -228,8 +269,9 @@ def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool,
                                shared=(0,) if shared_amplitude else ())
 
 
-def surroundings_from(obs: Observation) -> Surroundings:
-    """The filter's view of an observation: link poses, the gait clock, the first target, the obstacles."""
+def surroundings_from(obs: Observation, clearance: float = 0.0) -> Surroundings:
+    """The filter's view of an observation: link poses, the gait clock, the first target, the
+    obstacles, each grown by ``clearance`` (m; :func:`link_clearance`)."""
     poses = torch.as_tensor(obs.link_poses, dtype=torch.float32)
     targets = obs.targets
     obstacles = obs.obstacles
@@ -237,7 +279,7 @@ def surroundings_from(obs: Observation) -> Surroundings:
         link_xy=poses[:, :2], link_yaw=poses[:, 2], time=float(obs.time),
         target=torch.as_tensor(targets[0].position, dtype=torch.float32) if targets else None,
         obstacles=torch.as_tensor(np.array([o.position for o in obstacles]).reshape(-1, 2), dtype=torch.float32),
-        radii=torch.as_tensor([o.radius for o in obstacles], dtype=torch.float32),
+        radii=torch.as_tensor([o.radius + clearance for o in obstacles], dtype=torch.float32),
     )
 
 
@@ -276,6 +318,9 @@ class BayesianController(GaitController):
         self.estimates: list[tuple[float, torch.Tensor, torch.Tensor]] = []  # (time, particles, log-weights), kept when record=True
         self.record = False
         self.learned = self._load_learned()
+        if self.learned and self.settings.clearance != "centre":
+            raise ControllerError(f"{name}: clearance={self.settings.clearance!r} grows the obstacles the filter sees; the learned "
+                                  f"densities were fitted on gaps from the links' centres: give clearance='centre' with densities")
         if settings.propagation_ratio is None and any(k in MNSF_KINDS for k in self.learned or {}):
             self.settings = dataclasses.replace(self.settings, propagation_ratio="density")  # the learned pair's own ratio
 
@@ -350,6 +395,7 @@ class BayesianController(GaitController):
         s = self.settings
         geometry = self.geometry_for(robot)
         self.filter_geometry = geometry  # the kinematic model the filter predicts the links with
+        self.clearance = link_clearance(robot, s.clearance)  # how much the obstacles the filter sees are grown (m)
         if self.filter is None or getattr(self.filter, "geometry", None) != geometry:
             self.close()
             self.filter = self._compile(robot, geometry)
@@ -390,7 +436,7 @@ class BayesianController(GaitController):
         if observation.time + 1e-9 < self._next_update:
             return
         self._next_update += self.settings.update_period
-        est = self._filter_step(self._observation(observation), surroundings_from(observation))
+        est = self._filter_step(self._observation(observation), surroundings_from(observation, self.clearance))
         self.last_estimate = est
         self.updates += 1
         if "factor_spread" in est.info:
