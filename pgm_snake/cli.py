@@ -158,6 +158,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="filters: score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
+    p.add_argument("--clearance", choices=["centre", "surface"], default=None,
+                   help="filters: the obstacle factors' gaps from the links' centres (default) or their surface, every "
+                        "obstacle grown by the robot's capsule radius (docs/results/link-clearance.md)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="cenbc, decbc, disbc: learned densities, 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
@@ -231,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="the filters score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
+    p.add_argument("--clearance", choices=["centre", "surface"], default=None,
+                   help="the filters' obstacle gaps from the links' centres (default) or their surface, every obstacle "
+                        "grown by the robot's capsule radius (docs/results/link-clearance.md)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) "
@@ -568,7 +574,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     particles = args.particles
     settings = {"fused": True} if args.fused else {}
     settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor),
-                                       ("gains", args.gains), ("sweep", args.sweep),
+                                       ("gains", args.gains), ("sweep", args.sweep), ("clearance", args.clearance),
                                        ("shared_amplitude", args.shared_amplitude),
                                        ("attraction_point", args.attraction_point)) if v is not None})
     if args.densities is not None:
@@ -704,7 +710,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"gains": args.gains} if args.gains else {}),
                                     **({"shared_amplitude": True} if args.shared_amplitude else {}),
                                     **({"attraction_point": args.attraction_point} if args.attraction_point else {}),
-                                    **({"sweep": args.sweep} if args.sweep is not None else {})} or None,
+                                    **({"sweep": args.sweep} if args.sweep is not None else {}),
+                                    **({"clearance": args.clearance} if args.clearance else {})} or None,
                           policy=args.policy, densities=args.densities)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)

@@ -138,18 +138,22 @@ def test_compare_prints_and_saves_a_table(tmp_path, capsys):
 
 
 def test_compare_passes_the_interaction_settings_to_the_controllers_that_take_them(tmp_path, capsys):
-    """--anchor and --sweep reach BF/PFC and the Bayesian controllers, --stimulus-link and --propagation-ratio only the
-    Bayesian ones."""
+    """--anchor, --sweep and --clearance reach BF/PFC and the Bayesian controllers, --stimulus-link and
+    --propagation-ratio only the Bayesian ones."""
     out = tmp_path / "cmp"
     assert main(["compare", "--controllers", "pfc,decbc", "--scene", "peg-array", "--seeds", "1", "--seconds", "1",
                  "--particles", "30", "--anchor", "centroid", "--stimulus-link", "nearest", "--near", "predicted",
-                 "--sweep", "2", "--propagation-ratio", "kernel", "--object-combine", "sum", "--out", str(out),
-                 "--no-progress"]) == 0
+                 "--sweep", "2", "--propagation-ratio", "kernel", "--object-combine", "sum", "--clearance", "surface",
+                 "--out", str(out), "--no-progress"]) == 0
     specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
     by = {s["controller"]: s["settings"] for s in specs}
-    assert by["pfc"] == {"near": "predicted", "anchor": "centroid", "sweep": 2}
+    assert by["pfc"] == {"near": "predicted", "anchor": "centroid", "sweep": 2, "clearance": "surface"}
     assert by["decbc"] == {"near": "predicted", "anchor": "centroid", "stimulus_link": "nearest", "sweep": 2,
-                           "propagation_ratio": "kernel", "object_combine": "sum"}
+                           "propagation_ratio": "kernel", "object_combine": "sum", "clearance": "surface"}
+    run = tmp_path / "run"
+    assert main(["run", "--controller", "pfc", "--scene", "open", "--particles", "30", "--seconds", "1",
+                 "--clearance", "surface", "--out", str(run), "--no-progress"]) == 0
+    assert json.loads((run / "config.json").read_text())["settings"]["clearance"] == "surface"
 
 
 def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
