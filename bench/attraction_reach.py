@@ -50,7 +50,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
@@ -104,9 +104,7 @@ def main() -> int:
              "seen. `reach_a = r`: the attraction (3.13) within `r` of the target, linear beyond "
              "(`models.densities.attraction_log_factor`); every other setting the controllers' default.", "",
              f"## Training scene `train-pegs` (ACM-R5, {n} seeds)", "", *HEADER, *map(line, sweep), "",
-             "| reach_a (m) | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
-    for s, v in sorted(scores.items()):
-        lines.append(f"| {s:g} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
+             *score_lines('reach_a (m)', scores)]
     lines += ["", "By the rule: " + (f"reach_a = {adopted:g} m is adopted. {DEPARTURE}" if adopted != DEFAULT else
                                      "the default stays (reach_a = 0)" + (f"; reach_a = {best:g} m, the qualifying setting with "
                                                                           "the lowest mean ratio, is reported below as exploratory."

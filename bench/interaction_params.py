@@ -91,6 +91,16 @@ def choose_shared(sweep: list[dict], setting_of, default) -> tuple[object, objec
     return (best if adopt else default), best, scores
 
 
+def score_lines(label: str, scores: dict) -> list[str]:
+    """:func:`choose_shared`'s scores as a markdown table, one row per setting; ``label`` names the
+    setting's column."""
+    lines = [f"| {label} | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
+    for s, v in sorted(scores.items()):
+        value = s if isinstance(s, str) else f"{s:g}"
+        lines.append(f"| {value} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
+    return lines
+
+
 def write_report(out: Path, stem: str, report: object, lines: list[str]) -> None:
     """``stem.json`` and ``stem.md`` under ``out``, atomically, and the markdown printed."""
     write_text_atomic(out / f"{stem}.json", json.dumps(report, indent=1))

@@ -42,7 +42,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
@@ -112,9 +112,7 @@ def main() -> int:
              "its centre. Every other setting the controllers' default (MuJoCo 4.2.0).", "",
              f"## Training scene `train-pegs` (ACM-R5, {a.training_seeds} seeds)", "", *HEADER,
              *(setting_line(r, KEY) for r in sweep), "",
-             "| gaps from the links' | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
-    for s, v in sorted(scores.items()):
-        lines.append(f"| {s} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
+             *score_lines("gaps from the links'", scores)]
     report = {"sweep": sweep, "scores": scores, "candidate": adopted if adopted != DEFAULT else None, "corridor": {},
               "adopted": False, "scenes": {}, "confirm": {}}
     if adopted == SURFACE:

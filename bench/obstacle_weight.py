@@ -65,7 +65,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
@@ -131,9 +131,7 @@ def main() -> int:
              "controllers' default.", "",
              f"## Training scene `train-pegs` (ACM-R5, {a.training_seeds} seeds)", "", *HEADER,
              *(setting_line(r, KEY) for r in sweep), "",
-             "| weight_r | qualifies | mean seen / hidden | mean collisions seeing |", "|---|---|---|---|"]
-    for s, v in sorted(scores.items()):
-        lines.append(f"| {s:g} | {'yes' if v['qualifies'] else 'no'} | {v['mean_ratio']:.2f} | {v['mean_collisions']:.1f} |")
+             *score_lines('weight_r', scores)]
     lines += ["", "By the rule: " + (f"weight_r = {candidate:g} is the candidate for the default (step 4 decides). {STEP4}"
                                      if candidate != DEFAULT else
                                      "the default stays (weight_r = 1)" + (f"; weight_r = {best:g}, the qualifying setting with "
