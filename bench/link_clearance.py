@@ -32,6 +32,16 @@ its figures were printed and are not used.
    (ratio at most 0.5, success no lower than at the default). Where a controller meets it, the
    same rows on held-out seeds 40-79 confirm it or not.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/link-clearance.md``): on ``train-pegs``
+the surface lowered CenBC's ratio (0.71 against 0.80) and DisBC's (0.77 against 0.89) and raised
+PFC's (1.33 against 1.24) and DecBC's (1.07 against 0.66); the mean ratio was 0.97 against
+0.90, the mean collisions seeing 7.2 against 6.7, so **the default stays** the centre (step 3
+did not run). It doubles the obstacle term's spread over the particles (CenBC 6.1 against 3.3
+nats, DisBC 5.3 against 4.0) without changing the collisions beyond their intervals. On the
+reporting scenes (exploratory) no controller reaches the acceptance: peg-array PFC 0.85, CenBC
+0.73, DecBC 0.78, DisBC 1.33 (against 0.95, 0.72, 0.87, 1.25); random 0.87, 0.68, 1.01, 0.68
+(against 1.02, 0.88, 0.76, 0.78).
+
     python bench/link_clearance.py [--jobs 2] [--work runs/link-clearance] [--out docs/results]
 """
 
@@ -127,9 +137,11 @@ def main() -> int:
                   + ("Every controller keeps its success: the surface becomes the default." if report["adopted"] else
                      "A controller loses more than 10 points there: the default stays the centre.")]
     else:
-        lines += ["", "By the rule (step 2) the default stays the centre"
-                  + (": the surface qualifies but does not lower the mean ratio and the mean collisions both."
-                     if scores[SURFACE]["qualifies"] else ": the surface does not qualify.") + " Reported below as exploratory."]
+        c, f = scores[DEFAULT], scores[SURFACE]
+        lines += ["", "By the rule (step 2) the default stays the centre: the surface "
+                  + (f"qualifies, but its mean ratio is {f['mean_ratio']:.2f} against {c['mean_ratio']:.2f} and its mean "
+                     f"collisions seeing {f['mean_collisions']:.1f} against {c['mean_collisions']:.1f}."
+                     if f["qualifies"] else "does not qualify.") + " The reporting scenes below are exploratory."]
     lines.append("")
     for scene, robot in SCENES:
         rows = scene_rows(scene, robot, range(a.seeds), a, work)
