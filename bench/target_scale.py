@@ -25,6 +25,15 @@ The protocol, fixed before any run (2026-12-21). One smoke run came first (CenBC
    and hidden, beside the issue's acceptance (ratio at most 0.5, success no lower than at the
    default); where a controller meets it, the same rows on held-out seeds 40-79 confirm it or not.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/target-scale.md``): on ``train-pegs``
+with the JAW-I the mean ratio fell to 0.31 from 0.80 and the mean collisions seeing to 0.6 from
+2.1, every run arriving (PFC 0.12, CenBC 0.07, DecBC 0.41, DisBC 0.62 against 0.56, 1.00, 1.07,
+0.59), so **0.2 m is the default now** (``LENGTH_PARAMS`` holds the robot's lengths only). The
+target term's spread over the particles fell from 16-21 nats to 3.6-5.1. On ``random``: PFC
+0.63, CenBC 0.51 (0.30-0.80), DecBC 0.83, DisBC 0.49 (0.33-0.67) against 1.02, 0.88, 0.76,
+0.78, every run arriving; on the held-out seeds 40-79 DisBC gets 0.52 (0.31-0.84), so it is not
+confirmed, and CenBC 0.48 (0.27-0.73).
+
 The defaults' rows on ``random`` are read from ``bench/link_clearance.py``'s run store (the same
 specifications; a missing run is run).
 

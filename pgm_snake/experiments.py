@@ -271,14 +271,14 @@ _SETTINGS_ADDED_LATER: dict[str, Any] = {"clearance": "centre"}
 
 
 def run_defaults() -> dict[str, Any]:
-    """What a spec leaves to the toolkit's defaults: the density parameters, the controllers'
-    interaction settings, the kinematic model's measured gains, and the physics engine's version
+    """What a spec leaves to the toolkit's defaults: the density parameters and which of them scale
+    with the robot's links, the controllers' interaction settings, the kinematic model's measured gains, and the physics engine's version
     (the closed loop is chaotic: another MuJoCo gives other figures per seed). A stored run counts
     only while these are unchanged."""
     import mujoco
 
     from models.kinematics import SnakeGeometry
-    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, LENGTH_PARAMS, PLAIN_SETTINGS
     from pgm_snake.gait_calibration import MEASURED_GAINS
 
     # a parameter added later whose default leaves the step exactly as it was is left out, so that
@@ -286,7 +286,7 @@ def run_defaults() -> dict[str, Any]:
     params = {k: v for k, v in DEFAULT_PARAMS.items() if _ADDED_LATER.get(k, object()) != v}
     interaction, plain = ({k: v for k, v in d.items() if _SETTINGS_ADDED_LATER.get(k, object()) != v}
                           for d in (INTERACTION_DEFAULTS, PLAIN_SETTINGS))
-    return json.loads(json.dumps({"params": params, "interaction": interaction, "plain": plain,
+    return json.loads(json.dumps({"params": params, "lengths": LENGTH_PARAMS, "interaction": interaction, "plain": plain,
                                   "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
                                   "mujoco": mujoco.__version__}))
 

@@ -169,13 +169,18 @@ BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitu
 JOINT_STATE_SETTINGS = ("shared_amplitude", "attraction_point")
 
 
-#: the parameters in DEFAULT_PARAMS that are lengths (m); they were chosen for the ACM-R5's 0.201 m links
-LENGTH_PARAMS = ("sigma_a", "reach_a", "sigma_r", "radius")
+#: the parameters in DEFAULT_PARAMS that are the robot's lengths (m), chosen for the ACM-R5's 0.201 m
+#: links: the obstacle factor's width and the near radius. The target attraction's lengths
+#: (``sigma_a``, ``reach_a``) are the scene's (its target is 0.25 m across for either robot) and
+#: are not scaled: scaled to the JAW-I's links, (3.13) was seven times as steep and outweighed its
+#: obstacle terms (``bench/target_scale.py``, ``docs/results/target-scale.md``)
+LENGTH_PARAMS = ("sigma_r", "radius")
 
 
 def scaled_params(geometry: SnakeGeometry) -> dict[str, float]:
-    """DEFAULT_PARAMS with the lengths scaled by the robot's link length over the ACM-R5's, so
-    that a smaller snake (JAW-I: 0.075 m links) sees obstacles and targets in body lengths."""
+    """DEFAULT_PARAMS with the robot's lengths (:data:`LENGTH_PARAMS`) scaled by its link length
+    over the ACM-R5's, so that a smaller snake (JAW-I: 0.075 m links) sees obstacles in body lengths;
+    the target attraction's width stays the scene's."""
     k = geometry.link_length / SnakeGeometry(n_joints=geometry.n_joints).link_length
     return {name: v * k if name in LENGTH_PARAMS else v for name, v in DEFAULT_PARAMS.items()}
 

@@ -144,7 +144,8 @@ def test_density_lengths_scale_with_the_robot():
     small = scaled_params(SnakeGeometry(n_joints=6, link_length=0.075))
     k = 0.075 / 0.201
     assert small["radius"] == pytest.approx(DEFAULT_PARAMS["radius"] * k)
-    assert small["sigma_a"] == pytest.approx(DEFAULT_PARAMS["sigma_a"] * k)
+    assert small["sigma_r"] == pytest.approx(DEFAULT_PARAMS["sigma_r"] * k)
+    assert small["sigma_a"] == DEFAULT_PARAMS["sigma_a"] and small["reach_a"] == DEFAULT_PARAMS["reach_a"]  # the scene's
     assert small["sigma_o"] == DEFAULT_PARAMS["sigma_o"] and small["alpha_r"] == DEFAULT_PARAMS["alpha_r"]  # not lengths
 
 
