@@ -49,6 +49,9 @@ class SensorConfig:
     ``sensing_radius`` the distance from a link's centre to an object's edge within which the
     object is detected; ``images`` any of ``"camera"`` and ``"lidar"`` (128x128x3, Section 2.1),
     made every ``image_period`` s (0: every step; between two, a reading carries the latest ones).
+    ``walls``: the scene's walls are sensed too, each as the point of its centre line nearest to
+    every link within ``sensing_radius`` of it, an obstacle of half the wall's thickness named
+    ``wall:NAME@LINK`` (off by default: the walls are then physics only, as they always were).
     """
 
     joint_noise: float = 0.0  # rad
@@ -64,6 +67,7 @@ class SensorConfig:
     lidar_rays: int = 360
     lidar_range: float = 3.0  # m
     image_period: float = 0.0  # s
+    walls: bool = False  # sense the walls as obstacles (the nearest point of each to each link)
 
     def __post_init__(self) -> None:
         for name in ("joint_noise", "position_noise", "yaw_noise", "torque_noise", "sensing_radius", "lidar_range",
@@ -73,6 +77,8 @@ class SensorConfig:
                 raise ValueError(f"SensorConfig.{name} must be a non-negative number, got {v!r}")
         if not (isinstance(self.delay_steps, int) and self.delay_steps >= 0):
             raise ValueError(f"SensorConfig.delay_steps must be a non-negative integer, got {self.delay_steps!r}")
+        if not isinstance(self.walls, bool):
+            raise ValueError(f"SensorConfig.walls must be True or False, got {self.walls!r}")
         if not 0 <= self.dropout < 1:
             raise ValueError(f"SensorConfig.dropout must be in [0, 1), got {self.dropout!r}")
         unknown = set(self.images) - {"camera", "lidar"}
@@ -235,7 +241,7 @@ class SnakeSim(ClosedOnExit):
         other.__dict__.update(self.__dict__)
         other.data = copy.copy(self.data)
         other.sensors = SensorConfig(sensing_radius=self.sensors.sensing_radius,
-                                     target_always_visible=self.sensors.target_always_visible)
+                                     target_always_visible=self.sensors.target_always_visible, walls=self.sensors.walls)
         other.rng = np.random.default_rng(0)
         other.trajectory = Trajectory()
         other._pending, other._last = deque(), None
@@ -388,6 +394,8 @@ class SnakeSim(ClosedOnExit):
                 "target" if k == 0 else "obstacle", xy[k], float(self._object_radius[k]), self._object_names[k],
                 tuple(near[:, k].nonzero()[0].tolist()), self._object_movable[k],
             ))
+        if s.walls:
+            objects.extend(self._sensed_walls(centres, s.sensing_radius))
         images = {}
         due = self._images is None or s.image_period == 0 or d.time + 1e-9 >= self._next_image
         if s.images and due:
@@ -403,6 +411,20 @@ class SnakeSim(ClosedOnExit):
         elif s.images:
             images = self._images
         return Observation(float(d.time), q, tau, poses, tuple(objects), images)
+
+    def _sensed_walls(self, centres: np.ndarray, radius: float) -> list[DetectedObject]:
+        """Each wall as obstacles: for every link whose centre is within ``radius`` of the wall's
+        surface, the point of its centre line nearest to that link, of half its thickness."""
+        out = []
+        for w in self.scene.walls:
+            a, b = np.asarray(w.start, dtype=float), np.asarray(w.end, dtype=float)
+            ab = b - a
+            t = np.clip(((centres - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+            points = a + t[:, None] * ab  # [links, 2]
+            gap = np.linalg.norm(centres - points, axis=1) - 0.5 * w.thickness
+            for i in np.flatnonzero(gap <= radius):
+                out.append(DetectedObject("obstacle", points[i].copy(), 0.5 * w.thickness, f"wall:{w.name}@{i}", (int(i),)))
+        return out
 
     def __repr__(self) -> str:
         return f"SnakeSim({self.robot.name!r}, scene={self.scene.name!r}, seed={self._seed}, t={self.time:.2f} s)"

@@ -181,3 +181,27 @@ def test_a_fork_steps_as_the_simulation_would_and_leaves_it_as_it_was():
     assert np.array_equal(sim.trajectory.link_xy[-1], fork.trajectory.link_xy[-1])
     assert sim.trajectory.contacts[-150:] == fork.trajectory.contacts
     np.testing.assert_array_equal(fork.observe().joint_angles, sim.data.sensordata[sim._qpos])  # the fork senses without noise
+
+
+def test_walls_are_sensed_as_their_nearest_points_only_when_asked():
+    """SensorConfig(walls=True): each wall within sensing radius of a link's centre is reported as
+    the point of its centre line nearest to that link, an obstacle of half its thickness; by
+    default the walls are physics only (none of the observation's obstacles is a wall)."""
+    plain = SnakeSim("acm-r5", "corridor", seed=0)
+    assert not any(o.name.startswith("wall:") for o in plain.reset(0).obstacles)
+    sim = SnakeSim("acm-r5", "corridor", seed=0, sensors=SensorConfig(walls=True, sensing_radius=0.6))
+    obs = sim.reset(0)
+    walls = [o for o in obs.obstacles if o.name.startswith("wall:")]
+    north = {w.start[1] for w in sim.scene.walls if w.name == "north"}.pop()
+    thickness = {w.thickness for w in sim.scene.walls if w.name == "north"}.pop()
+    centres = obs.link_poses[:, :2]
+    expected = [i for i, c in enumerate(centres) if abs(north - c[1]) - thickness / 2 <= 0.6]
+    got = sorted(int(o.name.rsplit("@", 1)[1]) for o in walls if o.name.startswith("wall:north@"))
+    assert got == expected and got  # the corridor's north wall is 0.6 m off the start line
+    for o in walls:
+        if o.name.startswith("wall:north@"):
+            i = int(o.name.rsplit("@", 1)[1])
+            np.testing.assert_allclose(o.position, [centres[i, 0], north], atol=1e-9)  # straight across from the link
+            assert o.radius == thickness / 2 and o.near_links == (i,) and not o.movable
+    with pytest.raises(ValueError, match="walls must be True or False"):
+        SensorConfig(walls="yes")
