@@ -3,7 +3,7 @@
 Three settings that lowered the seen / hidden ratio on the training scene were rejected in Fig.
 8.2's corridor (``weight_r = 10``, ``bench/obstacle_weight.py``; ``reach_a = 0.5`` m,
 ``bench/attraction_reach.py``; ``sigma_a = 0.5`` m, ``bench/target_width.py``). Counted
-afterwards, the failing runs' bodies touch the corridor's walls, which no filter sees: the
+afterwards, the failing runs' bodies touch the corridor's walls, which no filter senses: the
 simulation reports the scene's obstacles only. ``SensorConfig(walls=True)`` reports each wall as
 its nearest point to every link within the sensing radius. The question: with the walls sensed,
 do those settings keep the corridor's success?
@@ -14,6 +14,13 @@ DecBC and DisBC at their default sample sizes; the defaults, ``sigma_a = 0.5`` m
 and the contacts with walls and with obstacles per run (onsets, merged within 0.25 s as the
 collision metric does). Exploratory: the sensing's default is not changed by it (that would
 change every scene with walls and every table).
+
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/corridor-walls.md``): sensing the
+walls changes little. DisBC at ``sigma_a = 0.5`` m arrives in 75 % of the runs either way, with
+5.5 wall contacts per run sensed against 6.3; CenBC touches them 3.8 times against 3.5, and
+with ``weight_r = 10`` arrives in 95 % against 85 %, with 5.2 wall contacts against 7.3. At the
+defaults no controller touches a wall. So the walls' invisibility is not why those settings
+fail in the corridor: the obstacle terms keep the body off a wall no better than off a peg.
 
     python bench/corridor_walls.py [--jobs 2] [--seeds 20] [--out docs/results]
 """

@@ -52,8 +52,9 @@ on random (0.41, 0.28-0.57); on the held-out seeds 40-79 it gets 0.71 (0.52-0.90
 does not confirm it. In Fig. 8.2's corridor (step 4, ``docs/results/fig-8.2-weight_r10.md``)
 CenBC's success fell to 68-82 % at the sample sizes, against 98-100 %, with 22-30 collisions
 against 4-5, and DisBC's collisions rose to 4-6 from 2: the posts' and crates' repulsion, ten
-times stronger, throws the body off its line into the corridor's walls, which no filter sees
-(counted afterwards, CenBC seeds 0-9: 74 wall contacts against 0; 10-12 gait cycles to the target against
+times stronger, throws the body off its line into the corridor's walls (counted afterwards,
+CenBC seeds 0-9: 74 wall contacts against 0, and about as many with the walls sensed,
+``bench/corridor_walls.py``; 10-12 gait cycles to the target against
 3). **So the default stays** ``weight_r = 1``; ``--param weight_r=10`` gives the setting.
 
     python bench/obstacle_weight.py [--jobs 2] [--work runs/obstacle-weight] [--out docs/results]

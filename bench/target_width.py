@@ -29,9 +29,8 @@ training seeds 0.5 m qualified and was the candidate (mean ratio over the eight 
 against 0.65, mean collisions 2.4 against 4.5). In Fig. 8.2's corridor DisBC's success fell to
 72 % from 100 % and CenBC's collisions rose to 12.6 from 3.9, so **the default stays 0.2 m**.
 Counted afterwards on seeds 0-9: DisBC's body touched the corridor's walls 37 times at 0.5 m
-and never at 0.2 m, CenBC's 35 times against never; no filter sees the walls (the observation
-holds the scene's obstacles only), so a looser pull towards the target lets the body wander
-into them. On the reporting scenes (exploratory): peg-array DisBC 0.33 (0.18-0.53) with 100 %
+and never at 0.2 m, CenBC's 35 times against never. The filters do not sense the walls, but
+sensed as obstacles (``bench/corridor_walls.py``) the contacts stay. On the reporting scenes (exploratory): peg-array DisBC 0.33 (0.18-0.53) with 100 %
 success, DecBC 0.59, CenBC 0.84, PFC 0.99; random CenBC 0.10 (0.00-0.23), DisBC 0.31 with 90 %
 success, PFC 0.57, DecBC 0.76.
 
