@@ -34,8 +34,10 @@ target term's spread over the particles fell from 16-21 nats to 3.6-5.1. On ``ra
 0.78, every run arriving; on the held-out seeds 40-79 DisBC gets 0.52 (0.31-0.84), so it is not
 confirmed, and CenBC 0.48 (0.27-0.73).
 
-The defaults' rows on ``random`` are read from ``bench/link_clearance.py``'s run store (the same
-specifications; a missing run is run).
+The defaults' rows on ``random`` were read from ``bench/link_clearance.py``'s run store. Since
+the adoption both widths are passed by value (``--param sigma_a=...``), so a re-run measures the
+same two settings; the stores written before it (keyed by the defaults, which now record the
+scaled lengths) are not read back.
 
     python bench/target_scale.py [--jobs 2] [--work runs/target-scale] [--out docs/results]
 """
@@ -53,13 +55,16 @@ from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
 CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 DEFAULT, SCENE_SCALE = 0.075, 0.2  # m: sigma_a scaled to the JAW-I's links (0.2 x 0.075 / 0.201, rounded), and unscaled
+SCALED = 0.2 * 0.075 / 0.201  # the scaled width exactly, as the controllers computed it before the change
 KEY = "sigma_a"
 HEADER = setting_header("sigma_a (m)")
 
 
 def pair(controller: str, scene: str, seeds: range, sigma_a: float, jobs: int, stores: tuple[Path, Path]) -> dict:
     """One controller at one ``sigma_a``: its runs seeing the obstacles and with them hidden (kept in ``stores``)."""
-    params = {} if sigma_a == DEFAULT else {KEY: sigma_a}
+    # both widths given explicitly: since this bench's adoption the default is 0.2 m, so a re-run
+    # must ask for the scaled width (0.2 m x 0.075 / 0.201) by value
+    params = {KEY: SCALED if sigma_a == DEFAULT else sigma_a}
     got = [run_many([RunSpec(controller, scene, "jaw-i", seed=s, params=dict(params), hide_obstacles=hidden) for s in seeds],
                     jobs=jobs, progress=False, store=store) for hidden, store in zip((False, True), stores, strict=True)]
     return setting_row(controller, KEY, sigma_a, *got)
@@ -71,8 +76,6 @@ def scene_rows(scene: str, seeds: range, a, work: Path) -> list[dict]:
         for value in (DEFAULT, SCENE_SCALE):
             tag = f"{c}-{scene}-a{value:g}" + ("" if seeds.start == 0 else f"-seeds{seeds.start}")
             stores = (work / f"{tag}-seen", work / f"{tag}-hidden")
-            if value == DEFAULT and scene == "random" and seeds.start == 0:  # the defaults' runs of bench/link_clearance.py
-                stores = (Path(a.defaults_store) / f"{c}-random-centre-seen", Path(a.defaults_store) / f"{c}-random-hidden")
             rows.append(pair(c, scene, seeds, value, a.jobs, stores))
             print(scene, seeds, setting_line(rows[-1], KEY), flush=True)
         d, r = rows[-2], rows[-1]
@@ -87,7 +90,6 @@ def acceptance(rows: list[dict]) -> str:
 
 def main() -> int:
     ap = protocol_parser("runs/target-scale", jobs=2, training_seeds=True)
-    ap.add_argument("--defaults-store", default="runs/link-clearance", help="bench/link_clearance.py's run store")
     a = ap.parse_args()
     work = Path(a.work)
     sweep = scene_rows("train-pegs", range(a.training_seeds), a, work)
