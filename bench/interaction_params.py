@@ -141,6 +141,14 @@ def setting_row(controller: str, key: str, value: float | str, seen: list[dict],
             "amplitude": statistics.mean(amps) if amps else None, "time_to_target": statistics.mean(times) if times else None}
 
 
+def seen_and_hidden(controller: str, key: str, value: float | str, specs, stores: tuple[Path, Path], jobs: int) -> dict:
+    """:func:`setting_row` of one controller at one value of ``key``: the runs ``specs(hidden)``
+    (a list of ``RunSpec``) seeing the obstacles and with them hidden, kept in ``stores`` (seen,
+    hidden): a finished run is read back, a missing one run."""
+    got = [run_many(specs(hidden), jobs=jobs, progress=False, store=store) for hidden, store in zip((False, True), stores, strict=True)]
+    return setting_row(controller, key, value, *got)
+
+
 def setting_header(label: str) -> list[str]:
     """The table header of :func:`setting_line`'s rows; ``label`` names the setting's column."""
     return [f"| controller | {label} | success (hidden) | collisions all / successful (hidden) | "

@@ -52,7 +52,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, seen_and_hidden, setting_header, setting_line, write_report  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
@@ -63,16 +63,14 @@ KEY = "clearance"
 HEADER = setting_header("gaps from the links'")
 
 
-def runs(controller: str, scene: str, robot: str, seeds: range, clearance: str, hidden: bool, jobs: int, store: Path) -> list[dict]:
+def specs(controller: str, scene: str, robot: str, seeds: range, clearance: str, hidden: bool) -> list[RunSpec]:
     settings = {} if clearance == DEFAULT or hidden else {KEY: clearance}  # hidden: no obstacle to grow, the default's runs
-    specs = [RunSpec(controller, scene, robot, seed=s, settings=dict(settings), hide_obstacles=hidden) for s in seeds]
-    return run_many(specs, jobs=jobs, progress=False, store=store)
+    return [RunSpec(controller, scene, robot, seed=s, settings=dict(settings), hide_obstacles=hidden) for s in seeds]
 
 
 def pair(controller: str, scene: str, robot: str, seeds: range, clearance: str, jobs: int, store: Path, tag: str) -> dict:
-    seen = runs(controller, scene, robot, seeds, clearance, False, jobs, store / f"{tag}-{clearance}-seen")
-    hidden = runs(controller, scene, robot, seeds, clearance, True, jobs, store / f"{tag}-hidden")
-    return setting_row(controller, KEY, clearance, seen, hidden)
+    return seen_and_hidden(controller, KEY, clearance, lambda hidden: specs(controller, scene, robot, seeds, clearance, hidden),
+                           (store / f"{tag}-{clearance}-seen", store / f"{tag}-hidden"), jobs)
 
 
 def scene_rows(scene: str, robot: str, seeds: range, a, work: Path) -> list[dict]:
@@ -98,7 +96,8 @@ def corridor(a, work: Path) -> dict[str, dict[str, float]]:
     out = {}
     for c in CONTROLLERS:
         for clearance in (DEFAULT, SURFACE):
-            got = runs(c, "corridor", "acm-r5", range(a.seeds), clearance, False, a.jobs, work / f"{c}-corridor-{clearance}")
+            got = run_many(specs(c, "corridor", "acm-r5", range(a.seeds), clearance, False), jobs=a.jobs, progress=False,
+                           store=work / f"{c}-corridor-{clearance}")
             out[f"{c} {clearance}"] = {"success": sum(r["success"] for r in got) / len(got),
                                        "collisions": sum(r["unexpected_collisions"] for r in got) / len(got)}
             print("corridor", c, clearance, out[f"{c} {clearance}"], flush=True)

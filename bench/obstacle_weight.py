@@ -67,9 +67,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, seen_and_hidden, setting_header, setting_line, write_report  # noqa: E402
 
-from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
+from pgm_snake.experiments import RunSpec  # noqa: E402
 
 CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 WEIGHTS = (3.0, 10.0)
@@ -83,17 +83,11 @@ STEP4 = ("Step 4: in Fig. 8.2's corridor with weight_r = 10 (`fig-8.2-weight_r10
          "held-out seeds (below). So the default stays weight_r = 1; `--param weight_r=10` gives the setting.")
 
 
-def runs(controller: str, scene: str, robot: str, seeds: range, weight: float, hidden: bool, jobs: int,
-         store: Path) -> list[dict]:
-    params = {} if weight == DEFAULT else {KEY: weight}
-    specs = [RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden) for s in seeds]
-    return run_many(specs, jobs=jobs, progress=False, store=store)
-
-
 def pair(controller: str, scene: str, robot: str, seeds: range, weight: float, jobs: int, store: Path, tag: str) -> dict:
-    seen = runs(controller, scene, robot, seeds, weight, False, jobs, store / f"{tag}-seen")
-    hidden = runs(controller, scene, robot, seeds, weight, True, jobs, store / f"{tag}-hidden")
-    return setting_row(controller, KEY, weight, seen, hidden)
+    params = {} if weight == DEFAULT else {KEY: weight}
+    specs = lambda hidden: [RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden)  # noqa: E731
+                            for s in seeds]
+    return seen_and_hidden(controller, KEY, weight, specs, (store / f"{tag}-seen", store / f"{tag}-hidden"), jobs)
 
 
 def scene_rows(scene: str, robot: str, seeds: range, best: float, a, defaults: Path, work: Path, suffix: str = "") -> list[dict]:

@@ -49,9 +49,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, seen_and_hidden, setting_header, setting_line, write_report  # noqa: E402
 
-from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
+from pgm_snake.experiments import RunSpec  # noqa: E402
 
 CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 DEFAULT, SCENE_SCALE = 0.075, 0.2  # m: sigma_a scaled to the JAW-I's links (0.2 x 0.075 / 0.201, rounded), and unscaled
@@ -65,9 +65,8 @@ def pair(controller: str, scene: str, seeds: range, sigma_a: float, jobs: int, s
     # both widths given explicitly: since this bench's adoption the default is 0.2 m, so a re-run
     # must ask for the scaled width (0.2 m x 0.075 / 0.201) by value
     params = {KEY: SCALED if sigma_a == DEFAULT else sigma_a}
-    got = [run_many([RunSpec(controller, scene, "jaw-i", seed=s, params=dict(params), hide_obstacles=hidden) for s in seeds],
-                    jobs=jobs, progress=False, store=store) for hidden, store in zip((False, True), stores, strict=True)]
-    return setting_row(controller, KEY, sigma_a, *got)
+    return seen_and_hidden(controller, KEY, sigma_a, lambda hidden: [
+        RunSpec(controller, scene, "jaw-i", seed=s, params=dict(params), hide_obstacles=hidden) for s in seeds], stores, jobs)
 
 
 def scene_rows(scene: str, seeds: range, a, work: Path) -> list[dict]:

@@ -44,7 +44,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import choose_shared, protocol_parser, score_lines, setting_header, setting_line, setting_row, write_report  # noqa: E402
+from interaction_params import choose_shared, protocol_parser, score_lines, seen_and_hidden, setting_header, setting_line, write_report  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
@@ -59,9 +59,9 @@ HEADER = setting_header("sigma_a (m)")
 
 def pair(controller: str, scene: str, robot: str, seeds: range, sigma_a: float, jobs: int, stores: tuple[Path, Path]) -> dict:
     params = {} if sigma_a == DEFAULT else {KEY: sigma_a}
-    got = [run_many([RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden) for s in seeds],
-                    jobs=jobs, progress=False, store=store) for hidden, store in zip((False, True), stores, strict=True)]
-    return {**setting_row(controller, KEY, sigma_a, *got), "robot": robot}
+    row = seen_and_hidden(controller, KEY, sigma_a, lambda hidden: [
+        RunSpec(controller, scene, robot, seed=s, params=dict(params), hide_obstacles=hidden) for s in seeds], stores, jobs)
+    return {**row, "robot": robot}
 
 
 def rows_for(scene: str, robot: str, seeds: range, a, work: Path) -> list[dict]:
