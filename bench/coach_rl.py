@@ -101,6 +101,21 @@ Sartoretti et al.'s forward progression (``robots.sim.links_env``), written to
 seeds, Table 7.1's criterion and budget; the question is whether DLDC converges at all on its own
 reward within 300 episodes (the thesis: 11k-19k episodes, and a local minimum where the snake
 "crawls around without approaching further").
+
+``--scene train-coach-hard`` trains and evaluates on the scene ``bench/coach_scene.py`` chose
+(``docs/results/coach-scene.md``: ``train-coach`` with the start heading jittered by 1.6 rad, where
+holding the start shape and random increments reach the target from 0 of the 10 evaluation
+seeds and the coach alone from 10). Protocol, fixed before it ran (2026-12-21, before any training
+on that scene): MFRL, CCRL as the thesis trains it (k = 1, the alternation, the agent's action
+credited) and CCRL imitating its coach's realised actions at the coached steps (``--imitation
+1``, the a-priori weight above), 10 training seeds each, Table 6.1's criterion, budget (300
+episodes) and SB3's update; the two CCRL rows in that order of priority, then DCRL on its
+coaches' DAgger labels (``--methods dcrl --imitation 1 --imitate all``) if the session's time
+allows. The question is the thesis's mechanism: where exploring alone rarely finds the reward,
+does the coach make CCRL converge in at most half MFRL's median episodes, with at least 9 of 10
+seeds? A run that does not converge within the budget counts as later than every converged one,
+so if 5 or more MFRL runs do not converge, MFRL's median is beyond 300 and a CCRL median of at
+most 150 meets the ratio.
 """
 
 from __future__ import annotations
@@ -130,6 +145,7 @@ def main() -> int:
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
+    ap.add_argument("--scene", default="train-coach", help="the training scene (default: the protocol's train-coach)")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     a = ap.parse_args()
     if a.sizes:
@@ -141,7 +157,7 @@ def main() -> int:
         return 0
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                                   reward=a.reward, joints=a.joints)
+                                   reward=a.reward, joints=a.joints, scene=a.scene)
     print(paths[0].read_text())
     return 0
 
