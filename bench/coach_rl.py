@@ -116,6 +116,11 @@ does the coach make CCRL converge in at most half MFRL's median episodes, with a
 seeds? A run that does not converge within the budget counts as later than every converged one,
 so if 5 or more MFRL runs do not converge, MFRL's median is beyond 300 and a CCRL median of at
 most 150 meets the ratio.
+After the start (2026-12-21): 13 of the first 14 runs to finish failed at a reset whose start pose
+lay over the obstacle (the heading jitter points some starts back; 4 of 200 seeds, and a run
+resets 300 times). The run was stopped and the scene withdrawn (``bench/coach_scene.py`` now
+checks that every seed starts clear; no candidate passes). The one run that finished, MFRL seed
+2, converged at 20 episodes (checks 0, 9, 10, 9). ``--scene`` stays for any scene that passes.
 """
 
 from __future__ import annotations
@@ -145,7 +150,7 @@ def main() -> int:
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
-    ap.add_argument("--scene", default="train-coach", help="the training scene (default: the protocol's train-coach)")
+    ap.add_argument("--scene", default="train-coach", help="the training scene, shipped or a JSON file (default: the protocol's train-coach)")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     a = ap.parse_args()
     if a.sizes:

@@ -71,8 +71,8 @@ def _check(settings: dict[str, Any]) -> None:
 def _tags(settings: dict[str, Any]) -> str:
     """The run-folder and file-name suffix of settings other than the protocol's own.
 
-    >>> _tags({"imitation": 2.0, "imitate": "all"}), _tags({})
-    ('-imitation2-dagger', '')
+    >>> _tags({"imitation": 2.0, "imitate": "all"}), _tags({}), _tags({"scene": "train-1"})
+    ('-imitation2-dagger', '', '-train-1')
     """
     o = {**PROTOCOL, **settings}
     return "".join(f"-{t}" for t in (o["schedule"], None if o["credit"] == "agent" else o["credit"],
