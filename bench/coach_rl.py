@@ -121,6 +121,22 @@ lay over the obstacle (the heading jitter points some starts back; 4 of 200 seed
 resets 300 times). The run was stopped and the scene withdrawn (``bench/coach_scene.py`` now
 checks that every seed starts clear; no candidate passes). The one run that finished, MFRL seed
 2, converged at 20 episodes (checks 0, 9, 10, 9). ``--scene`` stays for any scene that passes.
+
+``--coach-settings defaults`` gives the coach the controllers' interaction defaults (the
+reflected walk, now with a form for the modulated dynamics, the centroid anchor, the near set from
+the predicted links) instead of the plain settings every coach RL table above was measured with.
+Alone on peg-array with its 100 particles that coach collides 5.8 times per run against the plain
+coach's 8.6, with 100 % success against 82 % (``bench/coach_alone.py``, ``coach-alone.md``).
+Protocol, fixed before it ran (2026-12-21): CCRL imitating its coach's realised actions at the
+coached steps (``--imitation 1``, the setting whose policies routed fastest in Table 6.2), then
+CCRL as the thesis trains it, each k = 1, the alternation, SB3's update, 10 training seeds on
+train-coach under Table 6.1's criterion and budget, beside MFRL's 10 runs read back from
+``runs/coach-rl-session12``; then each setting's final policies uncoached on peg-array for
+evaluation seeds 0-3 beside MFRL's (``routing_experiment``). The questions: does CCRL converge in
+at most half MFRL's median episodes with at least 9 of 10 seeds, and do its policies route in at
+most 0.6x and collide at most 0.5x MFRL's? Reading, fixed first: the better coach alone still
+collides 1.1x as often as MFRL's policies, so the collision goal is not expected; the measure is
+whether CCRL's collisions follow its coach's down (8.5 per run with the plain coach and imitation).
 """
 
 from __future__ import annotations
@@ -151,6 +167,8 @@ def main() -> int:
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
     ap.add_argument("--scene", default="train-coach", help="the training scene, shipped or a JSON file (default: the protocol's train-coach)")
+    ap.add_argument("--coach-settings", choices=["plain", "defaults"], default="plain",
+                    help="the coach's interaction settings: the protocol's plain ones or the toolkit's defaults")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     a = ap.parse_args()
     if a.sizes:
@@ -162,7 +180,8 @@ def main() -> int:
         return 0
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                                   reward=a.reward, joints=a.joints, scene=a.scene)
+                                   reward=a.reward, joints=a.joints, training_scene=a.scene,
+                                   coach_settings=a.coach_settings)
     print(paths[0].read_text())
     return 0
 

@@ -359,6 +359,37 @@ class RandomWalk(ParameterSet):
         return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 
+def fold_into(y: torch.Tensor, low: torch.Tensor, width: torch.Tensor) -> torch.Tensor:
+    """``y`` reflected into the box ``[low, low + width]``, per component (any number of reflections)."""
+    z = torch.remainder(y - low, 2 * width)
+    return low + torch.where(z > width, 2 * width - z, z)
+
+
+def reflected_normal_log_prob(value: torch.Tensor, mean: torch.Tensor, sigma: torch.Tensor, low: torch.Tensor,
+                              width: torch.Tensor, images: int = 3) -> torch.Tensor:
+    """Per component, the log-density of ``fold_into(mean + N(0, sigma^2))`` at ``value``: the sum
+    of the Gaussian's reflected images centred at ``low + 2 k width +- (mean - low)``, ``|k| <= images``
+    (``mean`` may lie outside the box)."""
+    terms = []
+    for k in range(-images, images + 1):
+        for sign in (1.0, -1.0):
+            terms.append(normal_log_prob(value, low + 2 * k * width + sign * (mean - low), sigma))
+    return torch.logsumexp(torch.stack(terms), dim=0)
+
+
+def _checked_box(name: str, sigma: tuple[float, ...], low: Any, high: Any) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """``low`` and ``high`` as tuples of floats, one per component of ``sigma`` and ``low < high``,
+    or ``ValueError`` naming ``name``."""
+    try:
+        lo, hi = tuple(float(v) for v in low), tuple(float(v) for v in high)
+    except (TypeError, ValueError):
+        lo, hi = (), ()
+    if not (len(sigma) == len(lo) == len(hi)) or not all(math.isfinite(v) for v in lo + hi) \
+            or any(h <= a for a, h in zip(lo, hi, strict=True)):
+        raise ValueError(f"{name} needs one sigma, low and high per component with low < high; got {sigma}, {low}, {high}")
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class ReflectedRandomWalk(ParameterSet):
     """The random walk (3.11) kept inside a box: each component ``x + N(0, sigma^2)`` reflected at
@@ -389,9 +420,7 @@ class ReflectedRandomWalk(ParameterSet):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not (len(self.sigma) == len(self.low) == len(self.high)) or any(h <= lo for lo, h in zip(self.low, self.high, strict=True)):
-            raise ValueError(f"ReflectedRandomWalk needs one sigma, low and high per component with low < high; got "
-                             f"{self.sigma}, {self.low}, {self.high}")
+        _checked_box("ReflectedRandomWalk", self.sigma, self.low, self.high)
         shared = tuple(self.shared)
         if any(isinstance(c, bool) or not isinstance(c, int) or not 0 <= c < len(self.sigma) for c in shared) \
                 or len(set(shared)) != len(shared):
@@ -404,10 +433,8 @@ class ReflectedRandomWalk(ParameterSet):
         return lo, torch.as_tensor(self.high, dtype=like.dtype, device=like.device) - lo
 
     def fold(self, y: torch.Tensor) -> torch.Tensor:
-        """``y`` reflected into the box, per component (any number of reflections)."""
-        lo, width = self._box(y)
-        z = torch.remainder(y - lo, 2 * width)
-        return lo + torch.where(z > width, 2 * width - z, z)
+        """``y`` reflected into the box, per component (:func:`fold_into`)."""
+        return fold_into(y, *self._box(y))
 
     def sample(self, x: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
@@ -424,12 +451,7 @@ class ReflectedRandomWalk(ParameterSet):
         first link only; it needs ``event_dims = 2``, the whole ``[L, D]`` event)."""
         lo, width = self._box(x_old)
         s = torch.as_tensor(self.sigma, dtype=x_old.dtype, device=x_old.device)
-        terms = []
-        for k in range(-images, images + 1):
-            for sign in (1.0, -1.0):
-                centre = lo + 2 * k * width + sign * (x_old - lo)
-                terms.append(normal_log_prob(x_new, centre, s))
-        lp = torch.logsumexp(torch.stack(terms), dim=0)
+        lp = reflected_normal_log_prob(x_new, x_old, s, lo, width, images)
         if self.shared:
             if event_dims != 2:
                 raise ValueError("a shared increment's density is over the whole [L, D] event: event_dims=2")
@@ -445,16 +467,38 @@ class ModulatedRandomWalk(ParameterSet):
     With ``k = 0``, or with no action, this is the random walk (3.11): the coach alone. As
     dynamics and proposal it cancels from the weights.
 
+    With ``low`` and ``high`` (one bound per component, rad) the step is reflected into that box,
+    as :class:`ReflectedRandomWalk` reflects (3.11) (beyond the thesis, issue 12: the particles
+    stay in the range the gait commands); with ``k = 0`` it is that walk.
+
     >>> walk = ModulatedRandomWalk((0.02, 0.04), k=2.0)
     >>> x = torch.zeros(1, 3, 2)
     >>> walk.mean(x, torch.tensor([0.05, -0.1]))[0, 0].tolist()
     [0.10000000149011612, -0.20000000298023224]
+    >>> boxed = ModulatedRandomWalk((1e-9, 1e-9), k=1.0, low=(0.2, -0.5), high=(0.6, 0.5))  # 0.55 + 0.1 folds back to 0.55
+    >>> [round(v, 4) for v in boxed.sample(torch.tensor([[[0.55, 0.0]]]), torch.Generator(), torch.tensor([0.1, 0.0]))[0, 0].tolist()]
+    [0.55, 0.0]
     """
 
     sigma: tuple[float, ...] = param((0.02, 0.04), "rad", "random-walk std per step, per component", low=0.0)
     k: float | tuple[float, ...] = param(1.0, "1", "modulation coefficient (k_alpha, k_gamma), one or one per component",
                                          low=0.0, inclusive=True)
+    low: tuple[float, ...] | None = field(default=None, metadata={"numeric": False})
+    high: tuple[float, ...] | None = field(default=None, metadata={"numeric": False})
     label = "(6.7)-(6.8)"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if (self.low is None) != (self.high is None):
+            raise ValueError("ModulatedRandomWalk takes both bounds (low and high) or neither")
+        if self.low is not None:
+            lo, hi = _checked_box("ModulatedRandomWalk", self.sigma, self.low, self.high)
+            object.__setattr__(self, "low", lo)
+            object.__setattr__(self, "high", hi)
+
+    def _box(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        lo = torch.as_tensor(self.low, dtype=like.dtype, device=like.device)
+        return lo, torch.as_tensor(self.high, dtype=like.dtype, device=like.device) - lo
 
     def mean(self, x: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
         """``x + k a`` (``x`` itself without an action)."""
@@ -465,12 +509,16 @@ class ModulatedRandomWalk(ParameterSet):
 
     def sample(self, x: torch.Tensor, generator: torch.Generator, action: torch.Tensor | None = None) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
-        return self.mean(x, action) + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device)
+        y = self.mean(x, action) + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device)
+        return y if self.low is None else fold_into(y, *self._box(y))
 
     def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, action: torch.Tensor | None = None,
                  event_dims: int = 2) -> torch.Tensor:
-        """Summed over the last ``event_dims`` axes."""
-        lp = normal_log_prob(x_new, self.mean(x_old, action), torch.as_tensor(self.sigma, dtype=x_old.dtype, device=x_old.device))
+        """Summed over the last ``event_dims`` axes (with bounds, the reflected images of
+        :func:`reflected_normal_log_prob`)."""
+        s = torch.as_tensor(self.sigma, dtype=x_old.dtype, device=x_old.device)
+        mean = self.mean(x_old, action)
+        lp = normal_log_prob(x_new, mean, s) if self.low is None else reflected_normal_log_prob(x_new, mean, s, *self._box(x_old))
         return lp.sum(dim=tuple(range(lp.dim() - event_dims, lp.dim())))
 
 

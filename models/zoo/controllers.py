@@ -63,7 +63,8 @@ def head_filter_model(avoid_obstacles: bool, dynamics: RandomWalk | ReflectedRan
     return dbn.density("O[t] | X[t+1], X[t]", HeadInput(avoid_obstacles=avoid_obstacles))
 
 
-def coach_model(modulation: float | tuple[float, float] = 1.0, dynamics_sigma: tuple[float, ...] = tuple(SNAKE_DYNAMICS.sigma)) -> DBN:
+def coach_model(modulation: float | tuple[float, float] = 1.0, dynamics_sigma: tuple[float, ...] = tuple(SNAKE_DYNAMICS.sigma),
+                bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None) -> DBN:
     """CCRL's coach (Section 6.2) as the toolkit runs it: CenBC's graph (Fig. 3.1) with the agent's
     action ``A[t] -> X[t+1]`` (Fig. 6.2), the modulated dynamics (6.7)-(6.8) as its transition
     (:class:`models.densities.ModulatedRandomWalk`, ``k = modulation``), the snake input density as
@@ -72,7 +73,9 @@ def coach_model(modulation: float | tuple[float, float] = 1.0, dynamics_sigma: t
     The thesis's coach state is the whole body's ``<gamma, alpha>``; here it is CenBC's shape state
     ``[joints, 2]``, and the action's two increments ``(d_alpha, d_gamma)`` shift every joint's
     amplitude and offset alike. The body's shape is then the same whole-body serpenoid while the
-    increments are all the agent does, and with ``k = 0`` the coach is CenBC exactly.
+    increments are all the agent does, and with ``k = 0`` the coach is CenBC exactly. ``bounds``
+    (``(low, high)`` per component) reflects the step into the gait's range, as CenBC's reflected
+    walk does.
 
     >>> m = coach_model(2.0)
     >>> [f.describe() for f in m.factors][0]
@@ -80,16 +83,24 @@ def coach_model(modulation: float | tuple[float, float] = 1.0, dynamics_sigma: t
     """
     dbn = DBN(roles={"Q": "observed", "O": "input", "A": "action"}, name="CCRL coach (Figs. 3.1, 6.2)")
     dbn.add("X[t] -> X[t+1]", "A[t] -> X[t+1]", "X[t] -> Q[t]", "X[t] -> O[t]", "X[t+1] -> O[t]")
-    return attach_snake_densities(dbn, "gaussian", dynamics=ModulatedRandomWalk(tuple(dynamics_sigma), modulation))  # type: ignore[arg-type]
+    return attach_snake_densities(dbn, "gaussian", dynamics=_modulated(dynamics_sigma, modulation, bounds))  # type: ignore[arg-type]
+
+
+def _modulated(sigma: tuple[float, ...], modulation: float | tuple[float, float],
+               bounds: tuple[tuple[float, ...], tuple[float, ...]] | None) -> ModulatedRandomWalk:
+    """The coaches' transition (6.7)-(6.8), reflected into ``bounds`` where given."""
+    low, high = bounds if bounds is not None else (None, None)
+    return ModulatedRandomWalk(tuple(sigma), modulation, low=low, high=high)
 
 
 def link_coach_model(n_joints: int, modulation: float | tuple[float, float] = 1.0,
-                     dynamics_sigma: tuple[float, ...] = tuple(SNAKE_DYNAMICS.sigma)) -> DBN:
+                     dynamics_sigma: tuple[float, ...] = tuple(SNAKE_DYNAMICS.sigma),
+                     bounds: tuple[tuple[float, ...], tuple[float, ...]] | None = None) -> DBN:
     """DCRL's coaches (Section 7.2) as the toolkit runs them: DisBC's chain graph (Fig. 5.1) at the
     robot's size, each link's agent's action ``a[t,l] -> x[t+1,l]`` (Fig. 7.4a), the modulated
     dynamics (6.7) per link as the transition, the inter-link likelihood (5.9) as the
     neighbour term of (7.10), and DisBC's observation and input densities. With ``k = 0`` it is
-    DisBC.
+    DisBC; ``bounds`` as in :func:`coach_model`.
 
     >>> [f.describe() for f in link_coach_model(4).factors][0]
     'density x[t+1,l] | a[t,l], x[t,l]: ModulatedRandomWalk (6.7)-(6.8)'
@@ -100,4 +111,4 @@ def link_coach_model(n_joints: int, modulation: float | tuple[float, float] = 1.
               name=f"DCRL link coaches (Figs. 5.1, 7.4a, {n_joints} links)")
     dbn.add("x[t,l] -> x[t+1,l]", "a[t,l] -> x[t+1,l]", "x[t,l] -> q[t,l]", "x[t,l] -- x[t,l+1]",
             "x[t,l] -> o[t,l]", "x[t+1,l] -> o[t,l]")
-    return attach_snake_densities(dbn, "gaussian", dynamics=ModulatedRandomWalk(tuple(dynamics_sigma), modulation))  # type: ignore[arg-type]
+    return attach_snake_densities(dbn, "gaussian", dynamics=_modulated(dynamics_sigma, modulation, bounds))  # type: ignore[arg-type]

@@ -42,7 +42,7 @@ from pgm_snake.controllers.shape import ShapeFitter
 from pgm_snake.gait_calibration import MEASURED_GAINS
 from robots.protocol import Observation, Robot
 
-__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS",
+__all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS", "gait_box",
            "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
            "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS",
            "CLEARANCES", "link_clearance"]
@@ -260,6 +260,12 @@ def geometry_for(robot: Robot, gait: GaitSettings, horizon: float, anchor: str =
                          anchor=anchor, sweep=sweep, **chosen)
 
 
+def gait_box(gait: GaitSettings) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The range the gait commands, ``((min_amplitude, -max_offset), (max_amplitude, max_offset))``
+    (rad): the box the reflected walks keep the particles in."""
+    return (gait.min_amplitude, -gait.max_offset), (gait.max_amplitude, gait.max_offset)
+
+
 def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool,
                   shared_amplitude: bool = False) -> RandomWalk | ReflectedRandomWalk:
     """The shape state's random walk; with ``reflect`` kept inside the range the gait commands
@@ -270,8 +276,7 @@ def gait_dynamics(sigma: tuple[float, ...], gait: GaitSettings, reflect: bool,
         if shared_amplitude:
             raise ControllerError("shared_amplitude is a form of the reflected walk: give reflect=True (the default)")
         return RandomWalk(tuple(sigma))
-    return ReflectedRandomWalk(tuple(sigma), (gait.min_amplitude, -gait.max_offset), (gait.max_amplitude, gait.max_offset),
-                               shared=(0,) if shared_amplitude else ())
+    return ReflectedRandomWalk(tuple(sigma), *gait_box(gait), shared=(0,) if shared_amplitude else ())
 
 
 def surroundings_from(obs: Observation, clearance: float = 0.0) -> Surroundings:

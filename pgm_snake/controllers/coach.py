@@ -25,7 +25,7 @@ from inference import compile_filter
 from models.kinematics import SnakeGeometry
 from models.zoo import coach_model, link_coach_model
 from pgm_snake.controllers.base import ControllerError, GaitSettings, clamp_shape
-from pgm_snake.controllers.bayesian import PLAIN_SETTINGS, BayesianController, BayesianSettings
+from pgm_snake.controllers.bayesian import PLAIN_SETTINGS, BayesianController, BayesianSettings, gait_box
 from robots.protocol import Robot
 
 __all__ = ["CoachController"]
@@ -38,8 +38,8 @@ class CoachController(BayesianController):
     def __init__(self, modulation: float | tuple[float, float] = 1.0, settings: BayesianSettings | None = None,
                  gait: GaitSettings | None = None, geometry: SnakeGeometry | None = None, device: str = "cpu",
                  per_link: bool = False):
-        # the coach's modulated dynamics has no reflected form: its settings default to PLAIN_SETTINGS,
-        # those the coach RL experiments were measured with
+        # the coach's settings default to PLAIN_SETTINGS, those the coach RL experiments were measured
+        # with; reflect=True reflects its modulated dynamics into the gait's range
         settings = (settings or BayesianSettings()).resolved(PLAIN_SETTINGS)
         super().__init__("disbc" if per_link else "cenbc", settings, gait, geometry, device)
         self.per_link = per_link
@@ -48,8 +48,6 @@ class CoachController(BayesianController):
             raise ControllerError(f"modulation k must be a non-negative number or two of them (k_alpha, k_gamma), got {modulation!r}")
         if self.settings.fused is not False:
             raise ControllerError("the coach's step takes an action, which the fused step has no input for: use fused=False")
-        if self.settings.reflect:
-            raise ControllerError("the coach's modulated dynamics is not reflected: use reflect=False")
         if self.settings.shared_amplitude:
             raise ControllerError("the coach's modulated dynamics moves each joint apart: use shared_amplitude=False")
         self.name = "dcrl-coach" if per_link else "ccrl-coach"
@@ -91,10 +89,11 @@ class CoachController(BayesianController):
 
     def _compile(self, robot: Robot, geometry: SnakeGeometry):
         s = self.settings
+        bounds = gait_box(self.gait) if s.reflect else None
         if self.per_link:
-            model, backend = link_coach_model(robot.n_joints, self.modulation, tuple(s.dynamics_sigma)), "distributed"
+            model, backend = link_coach_model(robot.n_joints, self.modulation, tuple(s.dynamics_sigma), bounds), "distributed"
         else:
-            model, backend = coach_model(self.modulation, tuple(s.dynamics_sigma)), "sis"
+            model, backend = coach_model(self.modulation, tuple(s.dynamics_sigma), bounds), "sis"
         model, measurement = self._model_and_measurement(model)
         # the model carries the modulated dynamics with this k and sigma: no dynamics= override
         return compile_filter(model, backend=backend, particles=s.particles, rounds=s.rounds, seed=s.seed, geometry=geometry,

@@ -40,7 +40,8 @@ THESIS = {"ccrl": "120-354 episodes (Tables 6.1, 7.1)", "mfrl": "1.2k-2.4k episo
 #: the protocol's own training settings (TrainConfig fields, ``update`` naming :data:`UPDATES`); the
 #: experiments take others by these names, and a run with others is named and reported by them
 PROTOCOL: dict[str, Any] = {"schedule": None, "credit": "agent", "observe_coach": False, "update": "sb3", "imitation": 0.0,
-                            "imitate": "coached", "reward": "route", "joints": None, "scene": SCENE}
+                            "imitate": "coached", "reward": "route", "joints": None,
+                            "training_scene": SCENE, "coach_settings": "plain"}
 
 
 def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
@@ -59,7 +60,8 @@ def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {o['update']!r}")
     coached = method in ("ccrl", "dcrl")
     mine = {"schedule": coached, "credit": method == "ccrl", "observe_coach": coached, "update": True, "imitation": coached,
-            "imitate": coached, "reward": method in PER_LINK, "joints": True, "scene": True}
+            "imitate": coached, "reward": method in PER_LINK, "joints": True, "training_scene": True,
+            "coach_settings": coached}
     return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
 
 
@@ -71,8 +73,8 @@ def _check(settings: dict[str, Any]) -> None:
 def _tags(settings: dict[str, Any]) -> str:
     """The run-folder and file-name suffix of settings other than the protocol's own.
 
-    >>> _tags({"imitation": 2.0, "imitate": "all"}), _tags({}), _tags({"scene": "train-1"})
-    ('-imitation2-dagger', '', '-train-1')
+    >>> _tags({"imitation": 2.0, "imitate": "all"}), _tags({}), _tags({"training_scene": "train-1", "coach_settings": "defaults"})
+    ('-imitation2-dagger', '', '-train-1-coachdefaults')
     """
     o = {**PROTOCOL, **settings}
     return "".join(f"-{t}" for t in (o["schedule"], None if o["credit"] == "agent" else o["credit"],
@@ -81,7 +83,8 @@ def _tags(settings: dict[str, Any]) -> str:
                                      "dagger" if o["imitate"] == "all" else None,
                                      None if o["reward"] == "route" else o["reward"],
                                      None if o["joints"] is None else f"joints{o['joints']}",
-                                     None if o["scene"] == SCENE else o["scene"]) if t)
+                                     None if o["training_scene"] == SCENE else o["training_scene"],
+                                     None if o["coach_settings"] == "plain" else f"coach{o['coach_settings']}") if t)
 
 
 def _describe(settings: dict[str, Any]) -> str:
@@ -95,7 +98,10 @@ def _describe(settings: dict[str, Any]) -> str:
             + (", and the actions their coach would have taken in the uncoached episodes (DAgger)" if o["imitate"] == "all" else "")
             + ("" if o["reward"] == "route" else f", the per-link methods rewarded by {o['reward']!r}")
             + ("" if o["joints"] is None else f", the ACM-R5 with {o['joints']} joints ({o['joints'] + 1} links)")
-            + ("" if o["scene"] == SCENE else f", trained and evaluated on {o['scene']}"))
+            + ("" if o["training_scene"] == SCENE else f", trained and evaluated on {o['training_scene']}")
+            + ("" if o["coach_settings"] == "plain" else
+               f", the coach at the toolkit's interaction settings ({o['coach_settings']!r}: the reflected walk, the centroid "
+               "anchor, the near set from the predicted links)"))
 
 
 def _arguments(settings: dict[str, Any]) -> str:
@@ -109,7 +115,8 @@ def _one(job: tuple) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(1)
-    config = TrainConfig(method=method, scene=o["scene"], episodes=BUDGET, seed=seed, modulation=k, schedule=o["schedule"],
+    config = TrainConfig(method=method, scene=o["training_scene"], coach_settings=o["coach_settings"],
+                         episodes=BUDGET, seed=seed, modulation=k, schedule=o["schedule"],
                          credit=o["credit"], observe_coach=o["observe_coach"], imitation=o["imitation"], imitate=o["imitate"],
                          reward=o["reward"], joints=o["joints"], **UPDATES[o["update"]])
     folder = Path(runs) / f"{method}-k{k:g}{_tags(o)}-seed{seed}"
@@ -163,7 +170,7 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     sums = [_summary(rows, m) for m in order]
     fmt = lambda v: "-" if v is None else f"{v:.0f}"  # noqa: E731
     tags = _tags(settings)
-    lines = [f"# Episodes to convergence on {settings.get('scene', SCENE)}: {', '.join(m.upper() for m in order)} (coach k = {modulation:g}"
+    lines = [f"# Episodes to convergence on {settings.get('training_scene', SCENE)}: {', '.join(m.upper() for m in order)} (coach k = {modulation:g}"
              + _describe(settings) + ")", "",
              (f"Generated by `pgm-snake reproduce {'table-7.1' if any(m in ('dcrl', 'dldc') for m in methods) else 'table-6.1'}` "
               "(or `python bench/coach_rl.py`); the protocol is in"

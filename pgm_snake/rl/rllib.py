@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from pgm_snake.files import write_figure_atomic, write_text_atomic
-from pgm_snake.rl.training import EVAL_FIELDS, PER_LINK, TrainConfig, _converged_at, _csv, _eval_env, coach_defaults, evaluate_policy
+from pgm_snake.rl.training import EVAL_FIELDS, PER_LINK, TrainConfig, _converged_at, _csv, _eval_env, coach_defaults, coach_settings, evaluate_policy
 from pgm_snake.runs import open_run_folder
 
 __all__ = ["ENV_NAME", "POLICY", "RllibResult", "rllib_available", "make_links_env", "rllib_config", "train_rllib"]
@@ -75,12 +75,12 @@ def make_links_env(env_config: dict[str, Any]):
     import torch
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
-    from pgm_snake.controllers import BayesianSettings, CoachController
+    from pgm_snake.controllers import CoachController
     from pgm_snake.rl.links import CoachedLinksEnv
 
     torch.set_num_threads(1)  # one torch thread per rollout process
     config = TrainConfig(**{k: v for k, v in env_config.items() if k in TrainConfig.__dataclass_fields__})
-    coach = (CoachController(config.modulation, BayesianSettings(particles=config.particles, seed=config.seed), per_link=True)
+    coach = (CoachController(config.modulation, coach_settings(config), per_link=True)
              if config.coach_schedule != "never" else None)
     env = config.links_env()
     return ParallelPettingZooEnv(CoachedLinksEnv(env, coach, config.coach_schedule, config.observe_coach))

@@ -68,6 +68,10 @@ EVAL_SEED_BASE = 100_000
 CREDITS = ("agent", "realised")
 #: which steps the imitation term learns from (TrainConfig.imitate)
 IMITATE = ("coached", "all")
+#: the coach's interaction settings (TrainConfig.coach_settings): "plain", PLAIN_SETTINGS (the coach RL
+#: tables' protocol); "defaults", the controllers' INTERACTION_DEFAULTS (the reflected walk, the
+#: centroid anchor, the near set from the predicted links)
+COACH_SETTINGS = ("plain", "defaults")
 
 #: named A2C update settings (TrainConfig fields): "sb3" is SB3's A2C defaults (the protocol's
 #: update); "stable" a lower-variance one: 16 steps per update, GAE lambda 0.95, advantages
@@ -125,6 +129,8 @@ class TrainConfig:
     #: the per-link methods' reward (robots.sim.links_env.REWARDS): "route", (7.14) as the thesis
     #: gives it every method; "progress", DLDC's own (Sartoretti et al., 2019): forward progression
     reward: str = "route"
+    #: CCRL, DCRL: the coach's interaction settings (COACH_SETTINGS; :func:`coach_settings`)
+    coach_settings: str = "plain"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -173,6 +179,10 @@ class TrainConfig:
             raise ValueError(f"imitate must be one of {', '.join(IMITATE)}, got {self.imitate!r}")
         if self.imitate != "coached" and not self.imitation > 0:
             raise ValueError(f"imitate={self.imitate!r} says which steps the imitation term learns from; set imitation > 0")
+        if self.coach_settings not in COACH_SETTINGS:
+            raise ValueError(f"coach_settings must be one of {', '.join(COACH_SETTINGS)}, got {self.coach_settings!r}")
+        if self.coach_settings != "plain" and self.coach_schedule == "never":
+            raise ValueError(f"coach_settings are the coach's; {self.method.upper()} has no coach")
         from robots.sim.links_env import REWARDS
 
         if self.reward not in REWARDS:
@@ -370,6 +380,17 @@ def _complete(folder: Path, config: TrainConfig) -> bool:
     return bool(saved.get("complete")) and _same_config(saved, config)
 
 
+def coach_settings(config: TrainConfig) -> BayesianSettings:
+    """The coach's settings for ``config``: its particles and seed, and with ``coach_settings =
+    "defaults"`` the controllers' interaction defaults (the rest the coach's own, PLAIN_SETTINGS)."""
+    settings = BayesianSettings(particles=config.particles, seed=config.seed)
+    if config.coach_settings == "defaults":
+        from pgm_snake.controllers.bayesian import INTERACTION_DEFAULTS
+
+        settings = settings.resolved(INTERACTION_DEFAULTS)
+    return settings
+
+
 def coach_defaults(config: TrainConfig) -> dict[str, Any] | None:
     """What a coached run's coach takes from the toolkit's defaults (the density parameters, the
     interaction settings, the kinematic model's measured gains: ``pgm_snake.experiments``'s run
@@ -420,7 +441,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         state = {"episodes": 0, "curve": [], "evaluations": [], "seconds": 0.0, "timesteps": 0}
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a small MLP: one thread is faster, and the run is reproducible
-    settings = BayesianSettings(particles=config.particles, seed=config.seed)
+    settings = coach_settings(config)
     if config.method in PER_LINK:
         from pgm_snake.controllers import CoachController
         from pgm_snake.rl.links import LinksVecEnv
