@@ -500,6 +500,11 @@ class ModulatedRandomWalk(ParameterSet):
         lo = torch.as_tensor(self.low, dtype=like.dtype, device=like.device)
         return lo, torch.as_tensor(self.high, dtype=like.dtype, device=like.device) - lo
 
+    def fold(self, y: torch.Tensor) -> torch.Tensor:
+        """``y`` reflected into the box (:func:`fold_into`); ``y`` itself without bounds. The
+        backends that draw the step themselves (DisBC's per-link generators) call it."""
+        return y if self.low is None else fold_into(y, *self._box(y))
+
     def mean(self, x: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
         """``x + k a`` (``x`` itself without an action)."""
         if action is None:
@@ -509,8 +514,7 @@ class ModulatedRandomWalk(ParameterSet):
 
     def sample(self, x: torch.Tensor, generator: torch.Generator, action: torch.Tensor | None = None) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
-        y = self.mean(x, action) + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device)
-        return y if self.low is None else fold_into(y, *self._box(y))
+        return self.fold(self.mean(x, action) + noise * torch.as_tensor(self.sigma, dtype=x.dtype, device=x.device))
 
     def log_prob(self, x_new: torch.Tensor, x_old: torch.Tensor, action: torch.Tensor | None = None,
                  event_dims: int = 2) -> torch.Tensor:

@@ -5,9 +5,9 @@ import torch
 
 import inference
 from inference import CompileError, Prior, Surroundings
-from models.densities import ReflectedRandomWalk
+from models.densities import ModulatedRandomWalk, ReflectedRandomWalk
 from models.kinematics import SnakeGeometry
-from models.zoo import controller_model
+from models.zoo import coach_model, controller_model
 
 BOX = ReflectedRandomWalk((0.05, 0.08), (0.2, -0.5), (0.6, 0.5))
 
@@ -101,3 +101,50 @@ def test_a_shared_increment_is_refused_where_it_has_no_form():
         make_controller("cenbc", shared_amplitude=True, reflect=False)
     with pytest.raises(ControllerError, match="shared_amplitude must be True or False"):
         make_controller("decbc", shared_amplitude="yes")
+
+
+# ------------------------------------------------------------------ the coach's modulated walk, bounded
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_bounded_modulated_walk_is_the_reflected_walk_shifted_by_k_times_the_action(seed):
+    """At drawn parameters: with k = 0 (or no action) it draws exactly what ReflectedRandomWalk
+    draws; with an action it is that walk from ``x + k a``, its draws in the box, its density
+    one over the box, and a mean shift of k a away from the bounds."""
+    g = torch.Generator().manual_seed(seed)
+    sigma = tuple(float(v) for v in 0.02 + 0.08 * torch.rand(2, generator=g))
+    k = float(0.5 + 3 * torch.rand((), generator=g))
+    low, high = (0.2, -0.5), (0.6, 0.5)
+    boxed, plain = ModulatedRandomWalk(sigma, k, low=low, high=high), ReflectedRandomWalk(sigma, low, high)
+    x = torch.stack([0.2 + 0.4 * torch.rand(300, 3, generator=g), -0.5 + torch.rand(300, 3, generator=g)], -1)
+    for action in (None, torch.zeros(2)):
+        a = boxed.sample(x, torch.Generator().manual_seed(seed), action) if action is not None else \
+            boxed.sample(x, torch.Generator().manual_seed(seed))
+        torch.testing.assert_close(a, plain.sample(x, torch.Generator().manual_seed(seed)), rtol=0, atol=0)
+    act = torch.tensor([0.05, -0.1]) * float(torch.rand((), generator=g))
+    y = boxed.sample(x, g, act)
+    assert bool((y[..., 0] >= 0.2).all() and (y[..., 0] <= 0.6).all() and (y[..., 1].abs() <= 0.5).all())
+    torch.testing.assert_close(boxed.log_prob(y, x, act), plain.log_prob(y, boxed.mean(x, act)))
+    # the density over the box integrates to one, from a mean the action pushes out of it
+    x0, push = torch.tensor([[[0.59, 0.49]]]), torch.tensor([0.03, 0.04])
+    a_ = 0.2 + (torch.arange(200) + 0.5) * (0.4 / 200)
+    o_ = -0.5 + (torch.arange(200) + 0.5) * (1.0 / 200)
+    pts = torch.stack(torch.meshgrid(a_, o_, indexing="ij"), -1).reshape(-1, 1, 2)
+    dens = torch.exp(boxed.log_prob(pts, x0.expand(len(pts), 1, 2), push))
+    assert float(dens.sum() * (0.4 / 200) * (1.0 / 200)) == pytest.approx(1.0, abs=0.01)
+    # well inside the box, the draws' mean moves by k a
+    mid = torch.tensor([[[0.4, 0.0]]]).expand(40000, 1, 2)
+    small = ModulatedRandomWalk((0.005, 0.005), k, low=low, high=high)
+    shift = small.sample(mid, g, torch.tensor([0.01, -0.01])).mean(0)[0] - mid[0, 0]
+    torch.testing.assert_close(shift, torch.tensor([0.01 * k, -0.01 * k]), atol=2e-4, rtol=0)
+
+
+def test_the_bounded_modulated_walk_refuses_half_a_box_and_has_no_fused_form():
+    with pytest.raises(ValueError, match="both bounds"):
+        ModulatedRandomWalk((0.02, 0.04), 1.0, low=(0.2, -0.5))
+    with pytest.raises(ValueError, match="low < high"):
+        ModulatedRandomWalk((0.02, 0.04), 1.0, low=(0.6, -0.5), high=(0.2, 0.5))
+    with pytest.raises(ValueError, match="one sigma, low and high per component"):
+        ModulatedRandomWalk((0.02, 0.04), 1.0, low=(0.2,), high=(0.6,))
+    L = 3
+    with pytest.raises((CompileError, ValueError), match="modulated by an action"):
+        inference.compile(coach_model(1.0, bounds=((0.2, -0.5), (0.6, 0.5))), particles=20, geometry=SnakeGeometry(n_joints=L),
+                          fused="eager")

@@ -53,6 +53,44 @@ def test_a_coached_episode_with_k_zero_reproduces_the_cenbc_controller():
     coach.close()
 
 
+@pytest.mark.parametrize("per_link", [False, True])
+def test_a_coach_at_the_interaction_defaults_with_k_zero_is_the_controller_at_them(per_link):
+    """``coach_settings="defaults"``: the coach's settings are the controllers' interaction
+    defaults, its modulated walk reflected into the gait's range; with k = 0 it drives the
+    environment with CenBC's (per link: DisBC's) shapes at those settings, update for update."""
+    from pgm_snake.controllers.bayesian import INTERACTION_DEFAULTS
+    from pgm_snake.rl.training import coach_settings
+
+    settings = coach_settings(TrainConfig(method="dcrl" if per_link else "ccrl", particles=60, seed=4, coach_settings="defaults"))
+    assert {k: getattr(settings, k) for k in INTERACTION_DEFAULTS} == INTERACTION_DEFAULTS and settings.reflect
+    seed = 11
+    sim = SnakeSim("acm-r5", "train-coach", seed=0, sensors=SensorConfig(sensing_radius=3.0))
+    controller = BayesianController("disbc" if per_link else "cenbc", settings)
+    run_loop(sim, controller, seconds=1.0, reset_seed=seed, stop_at_target=False)
+    coach = CoachController(0.0, settings, per_link=per_link)
+    if per_link:
+        from robots.sim.links_env import SnakeLinksEnv
+
+        env = SnakeLinksEnv(scene="train-coach")
+        env.set_driver(coach)
+        env.reset(seed=0, options={"sim_seed": seed})
+        for _ in range(10):
+            env.step({a: np.array([2, 0]) for a in env.agents})
+    else:
+        env = SnakeNavEnv(scene="train-coach", action_mode="shape")
+        env.set_driver(coach)
+        env.reset(seed=0, options={"sim_seed": seed})
+        for _ in range(10):
+            env.step(np.array([2, 0]))
+    a = np.array([s for _, s in controller.history])
+    b = np.array([s for _, s in coach.history])
+    assert len(a) == len(b) == 10
+    np.testing.assert_array_equal(a, b)
+    particles = coach.filter.particles[..., 0]
+    assert float(particles.max()) <= coach.gait.max_amplitude + 1e-6  # reflected into the gait's range
+    coach.close()
+
+
 def test_with_k_positive_the_agents_increments_move_the_coachs_shape():
     env = SnakeNavEnv(scene="train-1", action_mode="shape")
     shapes = {}
@@ -139,6 +177,10 @@ def test_bad_training_configs_are_refused_by_name():
             TrainConfig(gae_lambda=bad)
     with pytest.raises(ValueError, match="normalize_advantage"):
         TrainConfig(normalize_advantage=1)
+    with pytest.raises(ValueError, match="coach_settings must be one of"):
+        TrainConfig(coach_settings="best")
+    with pytest.raises(ValueError, match="MFRL has no coach"):
+        TrainConfig(method="mfrl", coach_settings="defaults")
 
 
 def test_the_agent_takes_the_update_settings_and_the_experiment_names_them():
@@ -491,6 +533,9 @@ def test_the_experiments_hand_each_method_only_the_settings_that_apply_to_it(mon
     assert options["ccrl"]["imitation"] == 2.0 and options["ccrl"]["reward"] == "route"
     assert options["mfrl"]["imitation"] == 0.0 and options["mfrl"]["reward"] == "route"
     assert options["dldc"]["imitation"] == 0.0 and options["dldc"]["reward"] == "progress"
+    assert rx.applicable("ccrl", {"coach_settings": "defaults"})["coach_settings"] == "defaults"
+    assert rx.applicable("mfrl", {"coach_settings": "defaults"})["coach_settings"] == "plain"
+    assert rx._tags({"coach_settings": "defaults"}) == "-coachdefaults"
     assert rx._tags({"imitation": 2.0, "reward": "progress"}) == "-imitation2-progress"
     assert rx._tags({}) == rx._tags(rx.PROTOCOL) == ""  # the protocol's own runs keep their names
 
