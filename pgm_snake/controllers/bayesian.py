@@ -154,8 +154,8 @@ INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "a
                                         "propagation_ratio": "kernel", "obstacle_prediction": "local",
                                         "object_combine": "product", "clearance": "centre"}
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
-#: kernel ratio (the fused steps; the coach's modulated dynamics, with which the coach RL
-#: experiments were measured)
+#: kernel ratio (the fused steps), and the coach's default (the coach RL experiments were measured
+#: with them; ``TrainConfig(coach_settings="defaults")`` gives the coach INTERACTION_DEFAULTS)
 PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
                                   "propagation_ratio": "density", "obstacle_prediction": "local", "object_combine": "sum",
                                   "clearance": "centre"}
