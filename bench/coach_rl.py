@@ -137,6 +137,14 @@ at most half MFRL's median episodes with at least 9 of 10 seeds, and do its poli
 most 0.6x and collide at most 0.5x MFRL's? Reading, fixed first: the better coach alone still
 collides 1.1x as often as MFRL's policies, so the collision goal is not expected; the measure is
 whether CCRL's collisions follow its coach's down (8.5 per run with the plain coach and imitation).
+After the start: the first two seeds ran with the agent's push reflected at the box like the
+walk's noise, so that a push past the gait's cap turned into a push down. Stopped at 240-250
+episodes: their coached episodes reached the target in 98-99 % of cases, their uncoached ones in
+3-4 %, and no check reached more than 1 of 10. The push now saturates at the box (the noise is
+still reflected), and the protocol was started again from seed 0 with nothing else changed. The
+labels hardly differ (random agents, 6 coached episodes: the coach's realised amplitude
+increments are 34 % down, 43 % keep, 23 % up at the defaults, against 5 / 92 / 3 % with the plain
+coach, whose particles drift past the cap that the executed shape is clamped to).
 """
 
 from __future__ import annotations

@@ -467,17 +467,19 @@ class ModulatedRandomWalk(ParameterSet):
     With ``k = 0``, or with no action, this is the random walk (3.11): the coach alone. As
     dynamics and proposal it cancels from the weights.
 
-    With ``low`` and ``high`` (one bound per component, rad) the step is reflected into that box,
-    as :class:`ReflectedRandomWalk` reflects (3.11) (beyond the thesis, issue 12: the particles
-    stay in the range the gait commands); with ``k = 0`` it is that walk.
+    With ``low`` and ``high`` (one bound per component, rad) the particles stay in the range the
+    gait commands (beyond the thesis, issue 12): the push ``x + k a`` saturates at the box (a push
+    past the gait's cap holds the shape there; reflected, it would turn into a push the other way),
+    and the walk's noise from there is reflected into the box as :class:`ReflectedRandomWalk`
+    reflects (3.11). With ``k = 0`` it is that walk.
 
     >>> walk = ModulatedRandomWalk((0.02, 0.04), k=2.0)
     >>> x = torch.zeros(1, 3, 2)
     >>> walk.mean(x, torch.tensor([0.05, -0.1]))[0, 0].tolist()
     [0.10000000149011612, -0.20000000298023224]
-    >>> boxed = ModulatedRandomWalk((1e-9, 1e-9), k=1.0, low=(0.2, -0.5), high=(0.6, 0.5))  # 0.55 + 0.1 folds back to 0.55
+    >>> boxed = ModulatedRandomWalk((1e-9, 1e-9), k=1.0, low=(0.2, -0.5), high=(0.6, 0.5))  # 0.55 + 0.1 holds at 0.6
     >>> [round(v, 4) for v in boxed.sample(torch.tensor([[[0.55, 0.0]]]), torch.Generator(), torch.tensor([0.1, 0.0]))[0, 0].tolist()]
-    [0.55, 0.0]
+    [0.6, 0.0]
     """
 
     sigma: tuple[float, ...] = param((0.02, 0.04), "rad", "random-walk std per step, per component", low=0.0)
@@ -506,11 +508,15 @@ class ModulatedRandomWalk(ParameterSet):
         return y if self.low is None else fold_into(y, *self._box(y))
 
     def mean(self, x: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
-        """``x + k a`` (``x`` itself without an action)."""
+        """``x + k a`` (``x`` itself without an action), with bounds held inside the box."""
         if action is None:
             return x
         a = torch.as_tensor(action, dtype=x.dtype, device=x.device)
-        return x + torch.as_tensor(self.k, dtype=x.dtype, device=x.device) * a
+        pushed = x + torch.as_tensor(self.k, dtype=x.dtype, device=x.device) * a
+        if self.low is None:
+            return pushed
+        lo, width = self._box(pushed)
+        return torch.minimum(torch.maximum(pushed, lo), lo + width)
 
     def sample(self, x: torch.Tensor, generator: torch.Generator, action: torch.Tensor | None = None) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)

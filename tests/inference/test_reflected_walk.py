@@ -107,8 +107,9 @@ def test_a_shared_increment_is_refused_where_it_has_no_form():
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_the_bounded_modulated_walk_is_the_reflected_walk_shifted_by_k_times_the_action(seed):
     """At drawn parameters: with k = 0 (or no action) it draws exactly what ReflectedRandomWalk
-    draws; with an action it is that walk from ``x + k a``, its draws in the box, its density
-    one over the box, and a mean shift of k a away from the bounds."""
+    draws; with an action it is that walk from ``x + k a`` held in the box, its draws in the box,
+    its density one over the box, a mean shift of k a away from the bounds, and a push past the
+    cap holding the draws at the cap's side."""
     g = torch.Generator().manual_seed(seed)
     sigma = tuple(float(v) for v in 0.02 + 0.08 * torch.rand(2, generator=g))
     k = float(0.5 + 3 * torch.rand((), generator=g))
@@ -135,6 +136,11 @@ def test_the_bounded_modulated_walk_is_the_reflected_walk_shifted_by_k_times_the
     small = ModulatedRandomWalk((0.005, 0.005), k, low=low, high=high)
     shift = small.sample(mid, g, torch.tensor([0.01, -0.01])).mean(0)[0] - mid[0, 0]
     torch.testing.assert_close(shift, torch.tensor([0.01 * k, -0.01 * k]), atol=2e-4, rtol=0)
+    # at the cap a push up keeps the amplitude there: it never becomes a push down
+    top = torch.tensor([[[0.6, 0.0]]]).expand(40000, 1, 2)
+    held = small.sample(top, g, torch.tensor([0.05, 0.0]))[:, 0, 0]
+    kept = small.sample(top, g, torch.tensor([0.0, 0.0]))[:, 0, 0]
+    assert float(held.mean()) == pytest.approx(float(kept.mean()), abs=2e-4) and float(held.mean()) > 0.6 - 0.005
 
 
 def test_the_bounded_modulated_walk_refuses_half_a_box_and_has_no_fused_form():
