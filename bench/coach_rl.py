@@ -145,6 +145,12 @@ still reflected), and the protocol was started again from seed 0 with nothing el
 labels hardly differ (random agents, 6 coached episodes: the coach's realised amplitude
 increments are 34 % down, 43 % keep, 23 % up at the defaults, against 5 / 92 / 3 % with the plain
 coach, whose particles drift past the cap that the executed shape is clamped to).
+After the run (MuJoCo 4.2.0; ``coach-rl-convergence-imitation1-coachdefaults.md``,
+``coach-rl-convergence-coachdefaults.md``, ``table-6.2-coachdefaults-imitation.md``,
+``table-6.2-coachdefaults.md``): imitating the better coach, CCRL converged in 1 of 10 runs (at
+270); as the thesis trains it, in 4 of 10 (median 205 [170, 222]); MFRL, read back, 10 of 10
+(median 45). On peg-array 15 % success and 11.9 collisions, and 88 % and 8.5; MFRL 98 % and 5.3.
+Neither question is answered yes: the better coach makes CCRL learn less.
 """
 
 from __future__ import annotations
