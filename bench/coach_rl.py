@@ -151,6 +151,10 @@ After the run (MuJoCo 4.2.0; ``coach-rl-convergence-imitation1-coachdefaults.md`
 270); as the thesis trains it, in 4 of 10 (median 205 [170, 222]); MFRL, read back, 10 of 10
 (median 45). On peg-array 15 % success and 11.9 collisions, and 88 % and 8.5; MFRL 98 % and 5.3.
 Neither question is answered yes: the better coach makes CCRL learn less.
+These runs pushed the particles to ``clip(x + k a)``; the committed walk moves them by
+``clip(x + k a) - clip(x)``, so that k = 0 leaves a particle outside the box where it is (as the
+reflected walk does). The two differ only for particles outside the box, i.e. at the first update
+from the prior's draws: afterwards every particle is inside.
 """
 
 from __future__ import annotations

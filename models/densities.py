@@ -508,7 +508,9 @@ class ModulatedRandomWalk(ParameterSet):
         return y if self.low is None else fold_into(y, *self._box(y))
 
     def mean(self, x: torch.Tensor, action: torch.Tensor | None) -> torch.Tensor:
-        """``x + k a`` (``x`` itself without an action), with bounds held inside the box."""
+        """``x + k a`` (``x`` itself without an action). With bounds the push moves ``x`` only as
+        far as the box allows: by ``clip(x + k a) - clip(x)``, so that a push past the cap holds a
+        particle at it, and ``k = 0`` leaves every particle where it is (inside the box or not)."""
         if action is None:
             return x
         a = torch.as_tensor(action, dtype=x.dtype, device=x.device)
@@ -516,7 +518,8 @@ class ModulatedRandomWalk(ParameterSet):
         if self.low is None:
             return pushed
         lo, width = self._box(pushed)
-        return torch.minimum(torch.maximum(pushed, lo), lo + width)
+        hi = lo + width
+        return x + (torch.minimum(torch.maximum(pushed, lo), hi) - torch.minimum(torch.maximum(x, lo), hi))
 
     def sample(self, x: torch.Tensor, generator: torch.Generator, action: torch.Tensor | None = None) -> torch.Tensor:
         noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
