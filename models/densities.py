@@ -377,6 +377,12 @@ def reflected_normal_log_prob(value: torch.Tensor, mean: torch.Tensor, sigma: to
     return torch.logsumexp(torch.stack(terms), dim=0)
 
 
+def _box_tensors(low: tuple[float, ...], high: tuple[float, ...], like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The box's ``(low, width)`` as tensors of ``like``'s dtype and device."""
+    lo = torch.as_tensor(low, dtype=like.dtype, device=like.device)
+    return lo, torch.as_tensor(high, dtype=like.dtype, device=like.device) - lo
+
+
 def _checked_box(name: str, sigma: tuple[float, ...], low: Any, high: Any) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """``low`` and ``high`` as tuples of floats, one per component of ``sigma`` and ``low < high``,
     or ``ValueError`` naming ``name``."""
@@ -429,8 +435,7 @@ class ReflectedRandomWalk(ParameterSet):
         object.__setattr__(self, "shared", shared)
 
     def _box(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        lo = torch.as_tensor(self.low, dtype=like.dtype, device=like.device)
-        return lo, torch.as_tensor(self.high, dtype=like.dtype, device=like.device) - lo
+        return _box_tensors(self.low, self.high, like)
 
     def fold(self, y: torch.Tensor) -> torch.Tensor:
         """``y`` reflected into the box, per component (:func:`fold_into`)."""
@@ -468,10 +473,10 @@ class ModulatedRandomWalk(ParameterSet):
     dynamics and proposal it cancels from the weights.
 
     With ``low`` and ``high`` (one bound per component, rad) the particles stay in the range the
-    gait commands (beyond the thesis, issue 12): the push ``x + k a`` saturates at the box (a push
-    past the gait's cap holds the shape there; reflected, it would turn into a push the other way),
-    and the walk's noise from there is reflected into the box as :class:`ReflectedRandomWalk`
-    reflects (3.11). With ``k = 0`` it is that walk.
+    gait commands (beyond the thesis, issue 12): the push moves a particle only as far as the box
+    allows (:meth:`mean`: a push past the gait's cap holds the shape there; reflected, it would turn
+    into a push the other way), and the walk's noise from there is reflected into the box as
+    :class:`ReflectedRandomWalk` reflects (3.11). With ``k = 0`` it is that walk.
 
     >>> walk = ModulatedRandomWalk((0.02, 0.04), k=2.0)
     >>> x = torch.zeros(1, 3, 2)
@@ -499,8 +504,7 @@ class ModulatedRandomWalk(ParameterSet):
             object.__setattr__(self, "high", hi)
 
     def _box(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        lo = torch.as_tensor(self.low, dtype=like.dtype, device=like.device)
-        return lo, torch.as_tensor(self.high, dtype=like.dtype, device=like.device) - lo
+        return _box_tensors(self.low, self.high, like)
 
     def fold(self, y: torch.Tensor) -> torch.Tensor:
         """``y`` reflected into the box (:func:`fold_into`); ``y`` itself without bounds. The
