@@ -3,7 +3,7 @@ MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.expe
 (``pgm-snake reproduce table-6.1`` runs the same).
 
     python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--update stable]
-        [--imitation W [--imitate all]] [--reward progress] [--joints N | --sizes 5,11] [--out docs/results]
+        [--imitation W [--imitate all] [--imitation-batch N]] [--reward progress] [--joints N | --sizes 5,11] [--out docs/results]
 
 ``--update stable`` trains every method with the lower-variance A2C update of
 :data:`pgm_snake.rl.experiment.UPDATES` (16 steps per update, GAE lambda 0.95, normalised
@@ -51,6 +51,22 @@ changing the imitation step's own size much. 10 is the one value tried. After th
 converged (at 280), so a stronger imitation makes it worse, not steadier
 (``coach-rl-convergence-imitation10-dagger.md``; ``bench/coach_agreement.py`` measures how far the
 trained policies act as the coach would).
+
+``--imitation-batch N`` fits each imitation step to N steps drawn uniformly from every step
+labelled so far in the run (``TrainConfig.imitation_batch``; DAgger's aggregated dataset, Ross
+et al., 2011, whose policies are trained on the union of all the labelled data, not on the last
+rollout's), written to ``coach-rl-convergence-imitationW-dagger-aggregateN.md``. Protocol, fixed
+before it ran (2026-12-21, session 20, after the DAgger runs above had been seen): CCRL with
+the DAgger labels (``imitation = 1``, ``imitate = "all"``) and ``N = 64`` (chosen a priori:
+about the labelled steps of 13 rollouts; not tuned), k = 1, the alternation, SB3's update, 10
+training seeds on train-coach under Table 6.1's criterion and budget, beside MFRL's 10 runs
+read back from ``runs/coach-rl-session12``. The reason: with the rollout's own five labels, four
+seeds' uncoached policies reached the target from 10 of 10 at the first check and lost it; an
+imitation target that does not move with each rollout may hold what it taught. The question:
+does CCRL converge in at most half MFRL's median episodes (45, so at most 22.5) with at least 9
+of 10 seeds? If the session's time allows: DCRL the same way (its goal: no more episodes than
+CCRL), then the final CCRL policies uncoached on peg-array for evaluation seeds 0-3 beside
+MFRL's (``routing_experiment``).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
@@ -182,6 +198,8 @@ def main() -> int:
     ap.add_argument("--imitation", type=float, default=0.0, help="CCRL's imitation weight on the coach's realised actions")
     ap.add_argument("--imitate", choices=["coached", "all"], default="coached",
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
+    ap.add_argument("--imitation-batch", type=int, default=None,
+                    help="with --imitation: each imitation step on N steps drawn from every label so far (DAgger's aggregate)")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
     ap.add_argument("--scene", default="train-coach", help="the training scene, shipped or a JSON file (default: the protocol's train-coach)")
@@ -193,12 +211,12 @@ def main() -> int:
         sizes = tuple(int(n) for n in a.sizes.split(","))
         paths = link_episodes_experiment(sizes, tuple(m for m in a.methods.split(",") if m), a.seeds, a.jobs, a.runs, a.out,
                                          observe_coach=a.observe_coach, update=a.update, imitation=a.imitation,
-                                         imitate=a.imitate, reward=a.reward)
+                                         imitate=a.imitate, imitation_batch=a.imitation_batch, reward=a.reward)
         print(paths[0].read_text())
         return 0
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                                   reward=a.reward, joints=a.joints, training_scene=a.scene,
+                                   imitation_batch=a.imitation_batch, reward=a.reward, joints=a.joints, training_scene=a.scene,
                                    coach_settings=a.coach_settings)
     print(paths[0].read_text())
     return 0

@@ -46,7 +46,8 @@ __all__ = ["OutputError", "RunInterrupted", "RUN_FILES", "safe_name", "scene_lab
 RUN_FILES = ("config.json", "metrics.json", "trajectory.npz", "log.npz", "top_view.png", "joints.png", "shape.png",
              "factor_spread.png", "video.gif",
              # a training run (pgm-snake train)
-             "curve.csv", "evaluations.csv", "state.json", "checkpoint.zip", "policy.zip", "learning_curve.png")
+             "curve.csv", "evaluations.csv", "state.json", "checkpoint.zip", "labels.npz", "policy.zip",
+             "learning_curve.png")
 
 _SPECIAL_ROOTS = ("/proc", "/sys", "/dev")
 

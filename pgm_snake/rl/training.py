@@ -52,6 +52,7 @@ import torch
 from pgm_snake.controllers import BayesianSettings
 from pgm_snake.files import write_bytes_atomic, write_figure_atomic, write_text_atomic
 from pgm_snake.rl.coach import SCHEDULES, CoachWrapper, make_nav_env
+from pgm_snake.rl.imitation import LabelStore, imitate, imitation_step, rollout_labels
 from pgm_snake.runs import OutputError, RunInterrupted, deferred_signals, interruptible, open_run_folder
 
 __all__ = ["IMITATE", "METHODS", "UPDATES", "TrainConfig", "TrainResult", "train", "evaluate_policy", "imitation_step"]
@@ -126,6 +127,10 @@ class TrainConfig:
     #: at the coached steps; "all", also the uncoached steps, labelled by the coach watching the
     #: agent's own episodes (``suggested_action``, DAgger: Ross et al., 2011)
     imitate: str = "coached"
+    #: with ``imitation``: None, each imitation step fits the rollout's labelled steps; N, a
+    #: minibatch of N drawn from every step labelled so far (DAgger's aggregated dataset,
+    #: :class:`pgm_snake.rl.imitation.LabelStore`; kept in the checkpoint as ``labels.npz``)
+    imitation_batch: int | None = None
     #: the per-link methods' reward (robots.sim.links_env.REWARDS): "route", (7.14) as the thesis
     #: gives it every method; "progress", DLDC's own (Sartoretti et al., 2019): forward progression
     reward: str = "route"
@@ -179,6 +184,11 @@ class TrainConfig:
             raise ValueError(f"imitate must be one of {', '.join(IMITATE)}, got {self.imitate!r}")
         if self.imitate != "coached" and not self.imitation > 0:
             raise ValueError(f"imitate={self.imitate!r} says which steps the imitation term learns from; set imitation > 0")
+        if self.imitation_batch is not None:
+            if not (isinstance(self.imitation_batch, int) and not isinstance(self.imitation_batch, bool) and self.imitation_batch >= 1):
+                raise ValueError(f"imitation_batch must be a positive integer or None, got {self.imitation_batch!r}")
+            if not self.imitation > 0:
+                raise ValueError("imitation_batch sizes the imitation term's minibatch; set imitation > 0")
         if self.coach_settings not in COACH_SETTINGS:
             raise ValueError(f"coach_settings must be one of {', '.join(COACH_SETTINGS)}, got {self.coach_settings!r}")
         if self.coach_settings != "plain" and self.coach_schedule == "never":
@@ -243,30 +253,6 @@ def _agent(config: TrainConfig, env):
     return A2C("MlpPolicy", env, learning_rate=config.learning_rate, n_steps=config.n_steps, gamma=config.gamma,
                gae_lambda=config.gae_lambda, normalize_advantage=config.normalize_advantage, ent_coef=config.entropy, seed=config.seed, device="cpu", verbose=0,
                policy_kwargs=dict(net_arch=dict(pi=[h, h], vf=[h]), activation_fn=torch.nn.ReLU))
-
-
-def imitation_step(model: Any, demo: dict[int, np.ndarray], weight: float) -> float:
-    """One gradient step of ``model``'s policy on ``-weight`` x the mean log-probability it gives
-    the actions ``demo`` (rollout-buffer position -> action indices, ``[2]``, or ``[envs, 2]``
-    for the links as sub-environments) at the states stored there: the coach's realised actions,
-    imitated (``TrainConfig.imitation``). Returns the loss."""
-    if not demo:
-        raise ValueError("imitation_step needs at least one demonstrated step")
-    buf, policy = model.rollout_buffer, model.policy
-    where = np.array(sorted(demo))
-    if where.min() < 0 or where.max() >= buf.buffer_size:
-        raise ValueError(f"demonstrated positions must lie in the rollout buffer (0..{buf.buffer_size - 1}), got {where.tolist()}")
-    states = torch.as_tensor(buf.observations[where].reshape(-1, *buf.obs_shape), dtype=torch.float32)
-    actions = torch.as_tensor(np.stack([np.asarray(demo[i], dtype=np.float32).reshape(buf.n_envs, -1) for i in where]))
-    actions = actions.reshape(len(states), -1)
-    policy.set_training_mode(True)
-    _, log_prob, _ = policy.evaluate_actions(states, actions)
-    loss = -float(weight) * log_prob.mean()
-    policy.optimizer.zero_grad()
-    loss.backward()
-    torch.nn.utils.clip_grad_norm_(policy.parameters(), model.max_grad_norm)
-    policy.optimizer.step()
-    return float(loss.detach())
 
 
 def _eval_env(config: TrainConfig):
@@ -363,12 +349,15 @@ def _plot(folder: Path, curve: list[dict[str, Any]], evaluations: list[dict[str,
     write_figure_atomic(folder / "learning_curve.png", fig)
 
 
-def _save_checkpoint(folder: Path, model: Any, state: dict[str, Any]) -> None:
+def _save_checkpoint(folder: Path, model: Any, state: dict[str, Any], labels: LabelStore | None = None) -> None:
     with deferred_signals():
         buf = io.BytesIO()
         model.save(buf)
+        if labels is not None:  # the aggregated labels first: the state names the steps they hold
+            write_bytes_atomic(folder / "labels.npz", labels.to_bytes())
         write_bytes_atomic(folder / "checkpoint.zip", buf.getvalue())
-        write_text_atomic(folder / "state.json", json.dumps(state, indent=1))
+        write_text_atomic(folder / "state.json", json.dumps({**state, **({"labels": len(labels)} if labels is not None else {})},
+                                                            indent=1))
 
 
 def _complete(folder: Path, config: TrainConfig) -> bool:
@@ -421,6 +410,15 @@ def _resume_state(folder: Path, config: TrainConfig) -> dict[str, Any] | None:
         return None
     if not _same_config(saved, config):
         return None
+    if config.imitation_batch is not None:  # the aggregated labels must be the checkpoint's
+        try:
+            labels = LabelStore.from_bytes((folder / "labels.npz").read_bytes())
+        except (OSError, ValueError, KeyError):
+            return None
+        if len(labels) < state.get("labels", 0):
+            return None
+        # labels only grow: a store written after the last state (a kill between the two) starts with its labels
+        state["_labels"] = labels.first(state.get("labels", 0))
     return state
 
 
@@ -463,6 +461,9 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         model = _agent(config, env)
     _quiet(model)
     curve, evaluations = state["curve"], state["evaluations"]
+    labels = state.pop("_labels", None)
+    if labels is None and config.imitation_batch is not None:
+        labels = LabelStore()
     started = time.perf_counter() - state["seconds"]
 
     def snapshot() -> dict[str, Any]:
@@ -483,7 +484,12 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
 
         def _on_rollout_end(self) -> None:
             if self.demo:
-                imitation_step(self.model, self.demo, config.imitation)
+                if labels is None:
+                    imitation_step(self.model, self.demo, config.imitation)
+                else:  # DAgger's aggregated dataset: a minibatch of every step labelled so far
+                    labels.add(*rollout_labels(self.model, self.demo))
+                    rng = np.random.default_rng([config.seed, len(labels)])
+                    imitate(self.model, *labels.sample(config.imitation_batch, rng), config.imitation)
                 self.imitated += len(self.demo)
                 self.imitated_uncoached += self.demo_uncoached
                 self.demo, self.demo_uncoached = {}, 0
@@ -519,7 +525,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
                 if config.stop_at_convergence and _converged_at(evaluations, config) is not None:
                     self.stop = True
             if n % config.checkpoint_every == 0:
-                _save_checkpoint(folder, self.model, snapshot())
+                _save_checkpoint(folder, self.model, snapshot(), labels)
             return not (self.stop or n >= config.episodes)
 
     interrupted = False
@@ -530,7 +536,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
                 model.learn(total_timesteps=10**12, callback=counter, reset_num_timesteps=False)
     except RunInterrupted:
         interrupted = True
-        _save_checkpoint(folder, model, snapshot())
+        _save_checkpoint(folder, model, snapshot(), labels)
     finally:
         bar.close()
         torch.set_num_threads(threads)
