@@ -67,6 +67,23 @@ does CCRL converge in at most half MFRL's median episodes (45, so at most 22.5) 
 of 10 seeds? If the session's time allows: DCRL the same way (its goal: no more episodes than
 CCRL), then the final CCRL policies uncoached on peg-array for evaluation seeds 0-3 beside
 MFRL's (``routing_experiment``).
+After the run (MuJoCo 4.2.0; ``coach-rl-convergence-imitation1-dagger-aggregate64.md``): CCRL
+converged in 1 of 10 runs (at 10 episodes), MFRL (read back) in 10 of 10, median 45. Three runs
+reached 8-10 of 10 at their first check; afterwards the checks of every unconverged run hover at
+0-9, mostly 2-7, rather than jumping between 0 and 10. The aggregate holds the policy to what the
+labels say as a function of the agent's state, and that is little: fitted on one run's 26,210
+labels (seed 1, ``bench/coach_labels.py --run``), the actor's network predicts the held-out
+episodes' offset labels in 69 % of the steps, the constant "keep" in 66 %, and 72 % with the
+gait's phase (``coach-labels-ccrl-k1-imitation1-dagger-aggregate64-seed1.md``).
+DCRL the same way (``coach-rl-convergence-links-imitation1-dagger-aggregate64.md``): 10/10
+converged, median 10 [10, 10] episodes (one run at 20), 0.5 min per run: 0.22 times MFRL's 45.
+Its per-link labels are largely a function of the link agent's state: 95 % of one run's held-out
+amplitude labels predicted against the most common label's 70 %, 59 % of the offset labels against
+51 % (``coach-labels-dcrl-k1-imitation1-dagger-aggregate64-seed3.md``). On peg-array, 40 runs each
+(the DCRL rows were added to the protocol's routing step after its convergence had been seen):
+CCRL 48 % success, 10.1 s, 7.0 collisions (``table-6.2-dagger-aggregate64.md``); DCRL 92 %, 6.9 s,
+6.4 (``table-7.2-dagger-aggregate64.md``); MFRL 98 %, 14.5 s, 5.3. DCRL routes in 0.48 times
+MFRL's time and collides 1.2 times as often.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):

@@ -212,10 +212,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
                         "link nearest the object (Fig. 4.5)")
     p.add_argument("--object-combine", choices=["sum", "product"], default=None,
-                   help="DecBC: the MNSF sums over a group's objects, (4.13) (default), or multiplies their factors")
+                   help="DecBC: the MNSF sums over a group's objects, (4.13), or multiplies their factors (the default, "
+                        "docs/results/object-combine.md; sum with --fused)")
     p.add_argument("--propagation-ratio", choices=["density", "kernel"], default=None,
-                   help="DecBC: the MNSF's propagation ratio (4.15) as two normalised Gaussians (default) or their exponents "
-                        "only, which cannot reward nearness (docs/results/mnsf-propagation.md)")
+                   help="DecBC: the MNSF's propagation ratio (4.15) as two normalised Gaussians or their exponents only, "
+                        "which cannot reward nearness (the default, docs/results/mnsf-propagation.md; density with --fused)")
     p.add_argument("--obstacle-prediction", choices=["local", "body"], default=None,
                    help="DisBC: score a link's obstacles on its own straight prediction (default) or on its place in the "
                         "body predicted from its state (docs/results/disbc-obstacle-prediction.md)")

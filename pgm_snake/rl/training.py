@@ -20,7 +20,9 @@ imitation term learns from what the coach did instead. With ``imitate="all"`` th
 watches the uncoached episodes and labels their steps with what it would have done (DAgger, Ross
 et al., 2011: the learner's own states, labelled by the expert), and the term learns from those
 too: imitating coached steps only teaches the states the coach leads to, not the recovery from
-the agent's own mistakes.
+the agent's own mistakes. ``imitation_batch = N`` fits each imitation step to N steps drawn from
+every step labelled so far, DAgger's aggregated dataset (:mod:`pgm_snake.rl.imitation`), instead
+of the rollout's own.
 
 **Convergence** (fixed before any result was looked at): every ``eval_every`` training episodes
 (coached and uncoached alike count), the uncoached deterministic policy is run on ``eval_seeds``

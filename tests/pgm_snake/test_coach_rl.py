@@ -223,6 +223,13 @@ def test_the_train_command(tmp_path, capsys):
                  "--particles", "30", "--imitation", "1", "--imitate", "all", "--out", str(dagger), "--no-progress"]) == 0
     assert json.loads((dagger / "config.json").read_text())["imitate"] == "all"
     assert json.loads((dagger / "metrics.json").read_text())["imitated_uncoached_steps"] > 0
+    assert main(["train", "--method", "ccrl", "--imitation-batch", "8", "--out", str(tmp_path / "w")]) == 2
+    assert "imitation_batch sizes the imitation term's minibatch; set imitation > 0" in capsys.readouterr().err
+    aggregate = tmp_path / "aggregate"
+    assert main(["train", "--method", "ccrl", "--robot", "jaw-i", "--scene", "train-2", "--episodes", "2", "--max-steps", "6",
+                 "--particles", "30", "--imitation", "1", "--imitate", "all", "--imitation-batch", "8", "--out", str(aggregate),
+                 "--no-progress"]) == 0
+    assert json.loads((aggregate / "config.json").read_text())["imitation_batch"] == 8
 
 
 def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
