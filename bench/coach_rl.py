@@ -84,6 +84,14 @@ amplitude labels predicted against the most common label's 70 %, 59 % of the off
 CCRL 48 % success, 10.1 s, 7.0 collisions (``table-6.2-dagger-aggregate64.md``); DCRL 92 %, 6.9 s,
 6.4 (``table-7.2-dagger-aggregate64.md``); MFRL 98 %, 14.5 s, 5.3. DCRL routes in 0.48 times
 MFRL's time and collides 1.2 times as often.
+Then, its protocol written before it ran (2026-12-21, session 20): Fig. 7.7's episodes side and
+Table 7.2 at the thesis's 10 links with the aggregated dataset. DCRL with ``imitation = 1``,
+``imitate = "all"``, ``imitation_batch = 64``, k = 1, 10 training seeds at 5 joints (6 links) and
+at 11 joints (12 links) (``--sizes 5,11 --methods dcrl``), Table 7.1's criterion and budget; the
+ratio of the median episodes at 12 links to that at 6 (the goal: at most 2.5). Then the same at 9
+joints (10 links) beside MFRL's runs of ``table-7.2-10-links.md`` read back, and each final policy
+uncoached on peg-array at 9 joints for evaluation seeds 0-3
+(``routing_experiment((("dcrl", 1.0), ("mfrl", 1.0)), joints=9, name="table-7.2-10-links-aggregate64", ...)``).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
