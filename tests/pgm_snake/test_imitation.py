@@ -133,3 +133,28 @@ def test_imitation_batch_is_refused_without_imitation_and_named_in_the_experimen
     assert _tags({"imitation": 1.0, "imitate": "all", "imitation_batch": 64}) == "-imitation1-dagger-aggregate64"
     assert applicable("mfrl", {"imitation_batch": 64})["imitation_batch"] is None
     assert applicable("ccrl", {"imitation_batch": 64})["imitation_batch"] == 64
+
+
+def test_each_imitation_step_fits_a_minibatch_of_the_configured_size(tmp_path, monkeypatch):
+    """With imitation_batch = N every imitation step after the first few rollouts sees N labelled
+    steps, drawn from all the labels so far (not the rollout's own five)."""
+    import pgm_snake.rl.training as tr
+
+    sizes, stored = [], []
+    real = tr.imitate
+
+    def spy(model, states, actions, weight):
+        sizes.append(len(states))
+        return real(model, states, actions, weight)
+
+    real_add = LabelStore.add
+
+    def count(self, states, actions):
+        real_add(self, states, actions)
+        stored.append(len(self))
+
+    monkeypatch.setattr(tr, "imitate", spy)
+    monkeypatch.setattr(LabelStore, "add", count)
+    train(small(episodes=2, eval_every=2, checkpoint_every=2, imitation_batch=12), tmp_path / "run")
+    assert len(sizes) == len(stored) > 3
+    assert sizes == [min(12, n) for n in stored]
