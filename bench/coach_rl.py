@@ -3,7 +3,7 @@ MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.expe
 (``pgm-snake reproduce table-6.1`` runs the same).
 
     python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--update stable]
-        [--imitation W [--imitate all] [--imitation-batch N]] [--reward progress] [--joints N | --sizes 5,11] [--out docs/results]
+        [--imitation W [--imitate all] [--imitation-batch N] [--label-deadband D]] [--reward progress] [--joints N | --sizes 5,11] [--out docs/results]
 
 ``--update stable`` trains every method with the lower-variance A2C update of
 :data:`pgm_snake.rl.experiment.UPDATES` (16 steps per update, GAE lambda 0.95, normalised
@@ -92,6 +92,24 @@ ratio of the median episodes at 12 links to that at 6 (the goal: at most 2.5). T
 joints (10 links) beside MFRL's runs of ``table-7.2-10-links.md`` read back, and each final policy
 uncoached on peg-array at 9 joints for evaluation seeds 0-3
 (``routing_experiment((("dcrl", 1.0), ("mfrl", 1.0)), joints=9, name="table-7.2-10-links-aggregate64", ...)``).
+
+``--label-deadband D`` labels each coach's step with the direction of its change of the shape,
+keep only within D rad (``TrainConfig.label_deadband``), where the protocol's labels round the
+change to the nearest action (keep within half an increment, 0.025 rad), written to
+``coach-rl-convergence-...-directionD.md``. Protocol, fixed before it ran (2026-12-21, session 20,
+after ``bench/coach_labels.py --deadband 0.0025`` had been seen: a snake following those labels
+reaches the target in 37 of 40 episodes, against 29 of 40 with the rounded ones, and the actor's
+network predicts 86 % and 74 % of the held-out amplitude and offset labels, against 40 % and 45 %
+for the most common label; an exploratory probe before it had also tried 0.01): CCRL with the
+DAgger labels (``imitation = 1``, ``imitate = "all"``), the aggregated dataset (``imitation_batch =
+64``) and D = 0.0025 rad (a twentieth of the increment, the probe's value; not tuned on any
+training run), k = 1, the alternation, SB3's update, 10 training seeds on train-coach under Table
+6.1's criterion and budget, beside MFRL's 10 runs read back from ``runs/coach-rl-session12``.
+The questions: does CCRL converge in at most half MFRL's median episodes (at most 22.5) with at
+least 9 of 10 seeds, and do its final policies, uncoached on peg-array for evaluation seeds 0-3
+(``routing_experiment``, beside MFRL's), route in at most 0.6 times and collide at most 0.5 times
+MFRL's? Then, if the session's time allows, the same without the aggregate (the rollout's own
+labels) to tell the two changes apart.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
@@ -225,6 +243,8 @@ def main() -> int:
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--imitation-batch", type=int, default=None,
                     help="with --imitation: each imitation step on N steps drawn from every label so far (DAgger's aggregate)")
+    ap.add_argument("--label-deadband", type=float, default=None,
+                    help="the coach's labels: the direction of its change, keep within this many radians")
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
     ap.add_argument("--scene", default="train-coach", help="the training scene, shipped or a JSON file (default: the protocol's train-coach)")
@@ -236,12 +256,12 @@ def main() -> int:
         sizes = tuple(int(n) for n in a.sizes.split(","))
         paths = link_episodes_experiment(sizes, tuple(m for m in a.methods.split(",") if m), a.seeds, a.jobs, a.runs, a.out,
                                          observe_coach=a.observe_coach, update=a.update, imitation=a.imitation,
-                                         imitate=a.imitate, imitation_batch=a.imitation_batch, reward=a.reward)
+                                         imitate=a.imitate, imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward)
         print(paths[0].read_text())
         return 0
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                                   imitation_batch=a.imitation_batch, reward=a.reward, joints=a.joints, training_scene=a.scene,
+                                   imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward, joints=a.joints, training_scene=a.scene,
                                    coach_settings=a.coach_settings)
     print(paths[0].read_text())
     return 0

@@ -272,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--imitation-batch", type=_positive(int), default=None, metavar="N",
                    help="with --imitation: each imitation step fits N steps drawn from every step labelled so far (DAgger's "
                         "aggregated dataset) instead of the rollout's own (default)")
+    p.add_argument("--label-deadband", type=_non_negative, default=None, metavar="RAD",
+                   help="CCRL, DCRL: label a coach's step with the direction of its change of the shape, keep only within RAD "
+                        "(default: the action nearest to the change)")
     p.add_argument("--coach-settings", choices=["plain", "defaults"], default="plain",
                    help="CCRL, DCRL: the coach's interaction settings, the coach RL tables' plain ones (default) or the "
                         "controllers' defaults (the reflected walk, the centroid anchor, the near set from the predicted links)")
@@ -815,7 +818,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     config = TrainConfig(method=args.method, robot=args.robot, scene=args.scene, episodes=args.episodes, seed=args.seed,
                          modulation=args.modulation, schedule=args.schedule, credit=args.credit, observe_coach=args.observe_coach,
                          particles=args.particles, imitation=args.imitation, imitate=args.imitate, reward=args.reward,
-                         imitation_batch=args.imitation_batch, hidden=args.hidden, joints=args.joints, coach_settings=args.coach_settings,
+                         imitation_batch=args.imitation_batch, label_deadband=args.label_deadband, hidden=args.hidden,
+                         joints=args.joints, coach_settings=args.coach_settings,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going, **UPDATES[args.update])
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}",
                                                    "rllib" if args.engine == "rllib" else ""))

@@ -26,6 +26,7 @@ of coached steps come out high and those of uncoached steps low whatever the act
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -71,18 +72,36 @@ def coached_episode(schedule: str, episode: int, has_coach: bool = True) -> bool
     return schedule == "always" or episode % 2 == 0
 
 
-def realised_action(before: np.ndarray, after: np.ndarray, increment: float) -> np.ndarray:
-    """The action index (0, 1, 2 per component: decrease, keep, increase) nearest to the executed
-    whole-body change ``after - before`` of ``(A, gamma)``, each step being ``increment`` rad.
+def check_deadband(deadband: float | None) -> float | None:
+    """``deadband`` if it is None or a finite number >= 0, else ``ValueError`` naming it."""
+    if deadband is not None and (isinstance(deadband, bool) or not isinstance(deadband, (int, float))
+                                 or not math.isfinite(deadband) or deadband < 0):
+        raise ValueError(f"label_deadband must be None or a finite number of radians >= 0, got {deadband!r}")
+    return deadband
+
+
+def realised_action(before: np.ndarray, after: np.ndarray, increment: float, deadband: float | None = None) -> np.ndarray:
+    """The action index (0, 1, 2 per component: decrease, keep, increase) for the executed
+    whole-body change ``after - before`` of ``(A, gamma)``, each step being ``increment`` rad:
+    the nearest one (``deadband`` None), or the change's direction, keep only where the change
+    is at most ``deadband`` rad (``TrainConfig.label_deadband``: a drift smaller than half an
+    increment then still says which way the coach moves).
 
     >>> realised_action(np.array([0.5, 0.0]), np.array([0.53, -0.2]), 0.05).tolist()
     [2, 0]
+    >>> small = np.array([0.51, 0.001])  # an amplitude drift of 0.01 rad, an offset drift of 0.001
+    >>> realised_action(np.array([0.5, 0.0]), small, 0.05).tolist(), realised_action(np.array([0.5, 0.0]), small, 0.05, 0.0025).tolist()
+    ([1, 1], [2, 1])
     """
-    steps = np.clip(np.rint((after - before) / increment), -1, 1)
+    change = np.asarray(after, dtype=float) - np.asarray(before, dtype=float)
+    if deadband is None:
+        steps = np.clip(np.rint(change / increment), -1, 1)
+    else:
+        steps = np.where(np.abs(change) > deadband, np.sign(change), 0.0)
     return (steps + 1).astype(np.int64)
 
 
-def suggested_action(executed: np.ndarray, coach_shape: Any, increment: float) -> np.ndarray:
+def suggested_action(executed: np.ndarray, coach_shape: Any, increment: float, deadband: float | None = None) -> np.ndarray:
     """The action (as :func:`realised_action`) that moves the executed whole-body ``(A, gamma)``
     toward the coach's estimate ``coach_shape`` (per joint ``[n, 2]`` or whole-body ``[2]``,
     averaged over the joints): what a coach watching the agent's episode would have done.
@@ -91,7 +110,7 @@ def suggested_action(executed: np.ndarray, coach_shape: Any, increment: float) -
     [0, 2]
     """
     s = np.asarray(coach_shape, dtype=float).reshape(-1, 2).mean(axis=0)
-    return realised_action(np.asarray(executed, dtype=float), s, increment)
+    return realised_action(np.asarray(executed, dtype=float), s, increment, deadband)
 
 
 def make_nav_env(robot: str = "acm-r5", scene: str = "train-1", max_steps: int = 150, **kwargs: Any) -> gym.Env:
@@ -128,12 +147,14 @@ class CoachWatcher:
 
 class CoachWrapper(gym.Wrapper):
     """Coach the episodes of ``env`` (a shape-action SnakeNav) by ``schedule`` with ``coach``
-    (and with ``shadow``, let it watch the others)."""
+    (and with ``shadow``, let it watch the others); ``label_deadband`` is the labels' rule
+    (:func:`realised_action`)."""
 
     def __init__(self, env: gym.Env, coach: CoachController | None = None, schedule: str = "alternate",
                  modulation: float = 1.0, settings: BayesianSettings | None = None, observe_coach: bool = False,
-                 shadow: bool = False):
+                 shadow: bool = False, label_deadband: float | None = None):
         super().__init__(env)
+        self.label_deadband = check_deadband(label_deadband)
         self.observe_coach = bool(observe_coach)
         if self.observe_coach:  # the agent's state says whether the coach is there (the module docstring)
             box = env.observation_space
@@ -178,9 +199,10 @@ class CoachWrapper(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info["coached"] = self.coached
         if self.coached:  # what the coach executed, on the agent's action grid
-            info["realised_action"] = realised_action(before, np.asarray(base.shape, dtype=float), base.increment)
+            info["realised_action"] = realised_action(before, np.asarray(base.shape, dtype=float), base.increment,
+                                                      self.label_deadband)
         elif watching:  # what the watching coach would have done
-            info["suggested_action"] = suggested_action(before, self.watcher.shape, base.increment)
+            info["suggested_action"] = suggested_action(before, self.watcher.shape, base.increment, self.label_deadband)
         return self._state(obs), reward, terminated, truncated, info
 
     def close(self) -> None:

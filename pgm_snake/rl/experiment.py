@@ -40,7 +40,7 @@ THESIS = {"ccrl": "120-354 episodes (Tables 6.1, 7.1)", "mfrl": "1.2k-2.4k episo
 #: the protocol's own training settings (TrainConfig fields, ``update`` naming :data:`UPDATES`); the
 #: experiments take others by these names, and a run with others is named and reported by them
 PROTOCOL: dict[str, Any] = {"schedule": None, "credit": "agent", "observe_coach": False, "update": "sb3", "imitation": 0.0,
-                            "imitate": "coached", "imitation_batch": None, "reward": "route", "joints": None,
+                            "imitate": "coached", "imitation_batch": None, "label_deadband": None, "reward": "route", "joints": None,
                             "training_scene": SCENE, "coach_settings": "plain"}
 
 
@@ -60,7 +60,7 @@ def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
         raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {o['update']!r}")
     coached = method in ("ccrl", "dcrl")
     mine = {"schedule": coached, "credit": method == "ccrl", "observe_coach": coached, "update": True, "imitation": coached,
-            "imitate": coached, "imitation_batch": coached, "reward": method in PER_LINK, "joints": True, "training_scene": True,
+            "imitate": coached, "imitation_batch": coached, "label_deadband": coached, "reward": method in PER_LINK, "joints": True, "training_scene": True,
             "coach_settings": coached}
     return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
 
@@ -82,6 +82,7 @@ def _tags(settings: dict[str, Any]) -> str:
                                      f"imitation{o['imitation']:g}" if o["imitation"] else None,
                                      "dagger" if o["imitate"] == "all" else None,
                                      None if o["imitation_batch"] is None else f"aggregate{o['imitation_batch']}",
+                                     None if o["label_deadband"] is None else f"direction{o['label_deadband']:g}",
                                      None if o["reward"] == "route" else o["reward"],
                                      None if o["joints"] is None else f"joints{o['joints']}",
                                      None if o["training_scene"] == SCENE else o["training_scene"],
@@ -99,6 +100,8 @@ def _describe(settings: dict[str, Any]) -> str:
             + (", and the actions their coach would have taken in the uncoached episodes (DAgger)" if o["imitate"] == "all" else "")
             + ("" if o["imitation_batch"] is None else
                f", each imitation step on {o['imitation_batch']} steps drawn from every step labelled so far (DAgger's aggregated dataset)")
+            + ("" if o["label_deadband"] is None else
+               f", the coach's labels the direction of its change (keep within {o['label_deadband']:g} rad)")
             + ("" if o["reward"] == "route" else f", the per-link methods rewarded by {o['reward']!r}")
             + ("" if o["joints"] is None else f", the ACM-R5 with {o['joints']} joints ({o['joints'] + 1} links)")
             + ("" if o["training_scene"] == SCENE else f", trained and evaluated on {o['training_scene']}")
@@ -121,7 +124,8 @@ def _one(job: tuple) -> dict[str, Any]:
     config = TrainConfig(method=method, scene=o["training_scene"], coach_settings=o["coach_settings"],
                          episodes=BUDGET, seed=seed, modulation=k, schedule=o["schedule"],
                          credit=o["credit"], observe_coach=o["observe_coach"], imitation=o["imitation"], imitate=o["imitate"],
-                         imitation_batch=o["imitation_batch"], reward=o["reward"], joints=o["joints"], **UPDATES[o["update"]])
+                         imitation_batch=o["imitation_batch"], label_deadband=o["label_deadband"],
+                         reward=o["reward"], joints=o["joints"], **UPDATES[o["update"]])
     folder = Path(runs) / f"{method}-k{k:g}{_tags(o)}-seed{seed}"
     if _complete(folder, config):  # a finished run of this protocol: read it back
         m = json.loads((folder / "metrics.json").read_text())

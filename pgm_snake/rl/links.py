@@ -27,7 +27,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from pgm_snake.rl.coach import SCHEDULES, CoachWatcher, coached_episode, realised_action, suggested_action, with_coach_bound, with_coach_state
+from pgm_snake.rl.coach import SCHEDULES, CoachWatcher, check_deadband, coached_episode, realised_action, suggested_action, with_coach_bound, with_coach_state
 from robots.sim.links_env import SnakeLinksEnv
 
 __all__ = ["CoachedLinksEnv", "LinksVecEnv", "with_coach_flag"]
@@ -49,7 +49,8 @@ class CoachedLinksEnv(ParallelEnv):
     metadata = {"name": "pgm_snake_coached_links_v0", "render_modes": []}
 
     def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False,
-                 shadow: bool = False):
+                 shadow: bool = False, label_deadband: float | None = None):
+        self.label_deadband = check_deadband(label_deadband)
         if schedule not in SCHEDULES:
             raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}, got {schedule!r}")
         if shadow and coach is None:
@@ -97,12 +98,12 @@ class CoachedLinksEnv(ParallelEnv):
         if self.coached:  # what each link's coach executed, on the agent's action grid
             for a in out:
                 i = self.possible_agents.index(a)
-                out[a]["realised_action"] = realised_action(before[i], self.env.shape[i], self.env.increment)
+                out[a]["realised_action"] = realised_action(before[i], self.env.shape[i], self.env.increment, self.label_deadband)
         elif watching:  # what each link's watching coach would have done
             coach_shape = np.asarray(self.watcher.shape, dtype=float).reshape(-1, 2)
             for a in out:
                 i = self.possible_agents.index(a)
-                out[a]["suggested_action"] = suggested_action(before[i], coach_shape[i], self.env.increment)
+                out[a]["suggested_action"] = suggested_action(before[i], coach_shape[i], self.env.increment, self.label_deadband)
         return self._states(obs), rewards, term, trunc, out
 
     def close(self) -> None:
@@ -116,8 +117,8 @@ class LinksVecEnv(VecEnv):
     coach of :class:`CoachedLinksEnv`)."""
 
     def __init__(self, env: SnakeLinksEnv, coach: Any = None, schedule: str = "never", observe_coach: bool = False,
-                 shadow: bool = False):
-        self.links = CoachedLinksEnv(env, coach, schedule, observe_coach, shadow)
+                 shadow: bool = False, label_deadband: float | None = None):
+        self.links = CoachedLinksEnv(env, coach, schedule, observe_coach, shadow, label_deadband)
         self.env = env
         agents = env.possible_agents
         super().__init__(len(agents), self.links.observation_space(agents[0]), env.action_space(agents[0]))

@@ -133,6 +133,10 @@ class TrainConfig:
     #: minibatch of N drawn from every step labelled so far (DAgger's aggregated dataset,
     #: :class:`pgm_snake.rl.imitation.LabelStore`; kept in the checkpoint as ``labels.npz``)
     imitation_batch: int | None = None
+    #: CCRL, DCRL: the labels' rule (:func:`pgm_snake.rl.coach.realised_action`): None, the action
+    #: nearest to the coach's change of the shape; a number of radians, the change's direction, keep
+    #: only where it is at most that small (the realised actions of ``credit="realised"`` too)
+    label_deadband: float | None = None
     #: the per-link methods' reward (robots.sim.links_env.REWARDS): "route", (7.14) as the thesis
     #: gives it every method; "progress", DLDC's own (Sartoretti et al., 2019): forward progression
     reward: str = "route"
@@ -191,6 +195,11 @@ class TrainConfig:
                 raise ValueError(f"imitation_batch must be a positive integer or None, got {self.imitation_batch!r}")
             if not self.imitation > 0:
                 raise ValueError("imitation_batch sizes the imitation term's minibatch; set imitation > 0")
+        from pgm_snake.rl.coach import check_deadband
+
+        check_deadband(self.label_deadband)
+        if self.label_deadband is not None and self.coach_schedule == "never":
+            raise ValueError(f"label_deadband is the rule of the coach's labels; {self.method.upper()} has no coach")
         if self.coach_settings not in COACH_SETTINGS:
             raise ValueError(f"coach_settings must be one of {', '.join(COACH_SETTINGS)}, got {self.coach_settings!r}")
         if self.coach_settings != "plain" and self.coach_schedule == "never":
@@ -448,13 +457,13 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
 
         coach = CoachController(config.modulation, settings, per_link=True) if config.coach_schedule != "never" else None
         env = LinksVecEnv(config.links_env(), coach=coach, schedule=config.coach_schedule, observe_coach=config.observe_coach,
-                          shadow=config.shadow)
+                          shadow=config.shadow, label_deadband=config.label_deadband)
         env.episodes = state["episodes"]
         env.seed(config.seed)
     else:
         env = CoachWrapper(make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
                            schedule=config.coach_schedule, modulation=config.modulation, settings=settings,
-                           observe_coach=config.observe_coach, shadow=config.shadow)
+                           observe_coach=config.observe_coach, shadow=config.shadow, label_deadband=config.label_deadband)
         env.episodes = state["episodes"]  # the schedule goes on where it stopped
     eval_env = _eval_env(config)
     if (folder / "checkpoint.zip").is_file() and state["episodes"]:

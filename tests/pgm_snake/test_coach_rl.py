@@ -230,6 +230,8 @@ def test_the_train_command(tmp_path, capsys):
                  "--particles", "30", "--imitation", "1", "--imitate", "all", "--imitation-batch", "8", "--out", str(aggregate),
                  "--no-progress"]) == 0
     assert json.loads((aggregate / "config.json").read_text())["imitation_batch"] == 8
+    assert main(["train", "--method", "mfrl", "--label-deadband", "0.01", "--out", str(tmp_path / "v")]) == 2
+    assert "label_deadband is the rule of the coach's labels; MFRL has no coach" in capsys.readouterr().err
 
 
 def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):

@@ -158,3 +158,47 @@ def test_each_imitation_step_fits_a_minibatch_of_the_configured_size(tmp_path, m
     train(small(episodes=2, eval_every=2, checkpoint_every=2, imitation_batch=12), tmp_path / "run")
     assert len(sizes) == len(stored) > 3
     assert sizes == [min(12, n) for n in stored]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-0.2, 0.2, allow_nan=False), min_size=2, max_size=2), st.floats(0.0, 0.05), st.floats(0.01, 0.2))
+def test_the_direction_label_is_the_sign_of_the_change_outside_the_deadband(change, deadband, increment):
+    from pgm_snake.rl.coach import realised_action, suggested_action
+
+    before = np.array([0.5, 0.0])
+    after = before + np.array(change)
+    got = realised_action(before, after, increment, deadband)
+    want = [1 if abs(c) <= deadband else (2 if c > 0 else 0) for c in after - before]
+    assert got.tolist() == want
+    nearest = realised_action(before, after, increment)
+    assert nearest.tolist() == [int(np.clip(np.rint(c / increment), -1, 1)) + 1 for c in after - before]
+    per_joint = np.tile(after, (3, 1))  # the coach's estimate per joint, averaged over the joints
+    assert suggested_action(before, per_joint, increment, deadband).tolist() == want
+
+
+def test_the_coach_labels_by_the_configured_rule_and_bad_rules_are_refused():
+    from pgm_snake.controllers import BayesianSettings
+    from pgm_snake.rl.coach import CoachWrapper, make_nav_env, realised_action
+
+    env = CoachWrapper(make_nav_env("jaw-i", "train-2", 20), schedule="always", settings=BayesianSettings(particles=30),
+                       label_deadband=0.001)
+    try:
+        env.reset(seed=0)
+        base = env.unwrapped
+        moved = 0
+        for _ in range(4):
+            before = np.asarray(base.shape, dtype=float)
+            _, _, _, _, info = env.step(np.array([1, 1]))
+            after = np.asarray(base.shape, dtype=float)
+            np.testing.assert_array_equal(info["realised_action"], realised_action(before, after, base.increment, 0.001))
+            moved += int(np.any(info["realised_action"] != realised_action(before, after, base.increment)))
+        assert moved > 0  # the coach's small drifts are labelled by their direction, not rounded to "keep"
+    finally:
+        env.close()
+    for bad in (-0.1, float("nan"), True, "0.01"):
+        with pytest.raises(ValueError, match="label_deadband must be None or a finite number"):
+            TrainConfig(label_deadband=bad)
+    with pytest.raises(ValueError, match="MFRL has no coach"):
+        TrainConfig(method="mfrl", label_deadband=0.01)
+    assert _tags({"imitation": 1.0, "label_deadband": 0.0025}) == "-imitation1-direction0.0025"
+    assert applicable("mfrl", {"label_deadband": 0.01})["label_deadband"] is None
