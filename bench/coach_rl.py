@@ -92,6 +92,8 @@ ratio of the median episodes at 12 links to that at 6 (the goal: at most 2.5). T
 joints (10 links) beside MFRL's runs of ``table-7.2-10-links.md`` read back, and each final policy
 uncoached on peg-array at 9 joints for evaluation seeds 0-3
 (``routing_experiment((("dcrl", 1.0), ("mfrl", 1.0)), joints=9, name="table-7.2-10-links-aggregate64", ...)``).
+After the run (MuJoCo 4.2.0; ``fig-7.7-episodes-imitation1-dagger-aggregate64.md``): 10/10 at
+both sizes, median 10 [10, 10] at 6 links and 15 [10, 20] at 12, a ratio of 1.50.
 
 ``--label-deadband D`` labels each coach's step with the direction of its change of the shape,
 keep only within D rad (``TrainConfig.label_deadband``), where the protocol's labels round the
