@@ -94,6 +94,10 @@ uncoached on peg-array at 9 joints for evaluation seeds 0-3
 (``routing_experiment((("dcrl", 1.0), ("mfrl", 1.0)), joints=9, name="table-7.2-10-links-aggregate64", ...)``).
 After the run (MuJoCo 4.2.0; ``fig-7.7-episodes-imitation1-dagger-aggregate64.md``): 10/10 at
 both sizes, median 10 [10, 10] at 6 links and 15 [10, 20] at 12, a ratio of 1.50.
+At 10 links (``coach-rl-convergence-links-imitation1-dagger-aggregate64-joints9.md``,
+``table-7.2-10-links-aggregate64.md``): DCRL 10/10, median 10 [10, 10] (one run at 70); MFRL
+(read back) 10/10, 30; on peg-array DCRL 100 % success, 8.3 s, 9.6 collisions, MFRL 95 %, 12.1 s,
+6.2.
 
 ``--label-deadband D`` labels each coach's step with the direction of its change of the shape,
 keep only within D rad (``TrainConfig.label_deadband``), where the protocol's labels round the
@@ -112,6 +116,12 @@ least 9 of 10 seeds, and do its final policies, uncoached on peg-array for evalu
 (``routing_experiment``, beside MFRL's), route in at most 0.6 times and collide at most 0.5 times
 MFRL's? Then, if the session's time allows, the same without the aggregate (the rollout's own
 labels) to tell the two changes apart.
+After the run (MuJoCo 4.2.0; ``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025.md``):
+CCRL converged in 10 of 10 runs, median 10 [10, 20] episodes (six at 10, three at 20, one at 40),
+1.2 min per run; MFRL (read back) 10/10, median 45 [22, 105]. CCRL needs 0.22 times MFRL's median:
+the convergence goal is met. Then, written before they ran: the same without the aggregate
+(``--label-deadband 0.0025`` alone with ``--imitation 1 --imitate all``), and DCRL with the
+direction labels and the aggregate (the goal compares DCRL with CCRL: DCRL in CCRL's setting).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
