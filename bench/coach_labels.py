@@ -80,16 +80,18 @@ def collect(episodes: int, deadband: float | None = None) -> list[dict[str, np.n
         for e in range(episodes):
             obs, _ = watched_reset(env, e)
             base = env.unwrapped
-            states, phases, labels, action, done = [], [], [], np.array([1, 1]), False
+            states, phases, labels, changes, action, done = [], [], [], [], np.array([1, 1]), False
             while not done:
                 phase = base.omega * base.sim.time
+                before = np.asarray(base.shape, dtype=float)
                 obs_next, _, term, trunc, info = env.step(action)
                 states.append(obs)
                 phases.append([math.sin(phase), math.cos(phase)])
                 labels.append(info["suggested_action"])
+                changes.append(np.asarray(env.watcher.shape, dtype=float).reshape(-1, 2).mean(0) - before)  # what the label encodes
                 action, obs, done = info["suggested_action"], obs_next, term or trunc
             out.append({"states": np.array(states, dtype=np.float32), "phases": np.array(phases, dtype=np.float32),
-                        "labels": np.array(labels, dtype=np.int64), "reached": bool(info["reached"])})
+                        "labels": np.array(labels, dtype=np.int64), "changes": np.array(changes), "reached": bool(info["reached"])})
     finally:
         env.close()
     return out
@@ -183,6 +185,12 @@ def main() -> int:
              f"offset {np.round(shares[1], 2).tolist()}.", "",
              "| predictor | held-out accuracy, amplitude | held-out accuracy, offset |", "|---|---|---|"]
     lines += [f"| {name} | {100 * acc[0]:.0f} % | {100 * acc[1]:.0f} % |" for name, acc in rows]
+    changes = np.abs(np.concatenate([d["changes"] for d in data])) if "changes" in data[0] else None
+    if changes is not None:  # the coach's change of the shape in a decision, which the label encodes
+        q = np.quantile(changes, [0.5, 0.9], axis=0)
+        lines += ["", f"The watching coach's change of the shape in one decision (the label's input), median / 90th percentile: "
+                      f"amplitude {q[0, 0]:.4f} / {q[1, 0]:.4f} rad, offset {q[0, 1]:.4f} / {q[1, 1]:.4f} rad (an action's increment: "
+                      "0.05 rad)."]
     out = Path(a.out)
     name = ("coach-labels" + ("" if a.deadband is None else f"-direction{a.deadband:g}") if a.run is None
             else f"coach-labels-{Path(a.run).name}")

@@ -122,6 +122,9 @@ CCRL converged in 10 of 10 runs, median 10 [10, 20] episodes (six at 10, three a
 the convergence goal is met. Then, written before they ran: the same without the aggregate
 (``--label-deadband 0.0025`` alone with ``--imitation 1 --imitate all``), and DCRL with the
 direction labels and the aggregate (the goal compares DCRL with CCRL: DCRL in CCRL's setting).
+After the run: without the aggregate CCRL converged in 10 of 10 runs too, median 10 [10, 20], 0.6
+min per run (``coach-rl-convergence-imitation1-dagger-direction0.0025.md``): the direction labels
+are the change that matters.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
