@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from pgm_snake.rl import TrainConfig, train
@@ -167,6 +167,7 @@ def test_the_direction_label_is_the_sign_of_the_change_outside_the_deadband(chan
 
     before = np.array([0.5, 0.0])
     after = before + np.array(change)
+    assume(all(abs(abs(c) - deadband) > 1e-9 for c in after - before))  # not on the boundary, where rounding decides
     got = realised_action(before, after, increment, deadband)
     want = [1 if abs(c) <= deadband else (2 if c > 0 else 0) for c in after - before]
     assert got.tolist() == want
