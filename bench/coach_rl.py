@@ -125,6 +125,9 @@ direction labels and the aggregate (the goal compares DCRL with CCRL: DCRL in CC
 After the run: without the aggregate CCRL converged in 10 of 10 runs too, median 10 [10, 20], 0.6
 min per run (``coach-rl-convergence-imitation1-dagger-direction0.0025.md``): the direction labels
 are the change that matters.
+DCRL with the direction labels and the aggregate
+(``coach-rl-convergence-links-imitation1-dagger-aggregate64-direction0.0025.md``): 10/10, median
+10 [10, 10] episodes, 0.6 min per run: no more than CCRL's 10 [10, 20] in the same setting.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
