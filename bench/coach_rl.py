@@ -128,6 +128,13 @@ are the change that matters.
 DCRL with the direction labels and the aggregate
 (``coach-rl-convergence-links-imitation1-dagger-aggregate64-direction0.0025.md``): 10/10, median
 10 [10, 10] episodes, 0.6 min per run: no more than CCRL's 10 [10, 20] in the same setting.
+Then, written before it ran (2026-12-21, session 20): CCRL with the direction labels (DAgger,
+``imitation = 1``, ``imitation_batch = 64``, ``label_deadband = 0.0025``) at Fig. 7.7's sizes, 5 and
+11 joints (6 and 12 links), and at the thesis's 10 links (9 joints), 10 seeds each, Table 7.1's
+criterion and budget, beside DCRL's rows of the aggregated dataset read back (at 6 and 12 links with
+the rounded labels, the rows above). The question is Fig. 7.7's: does CCRL fall behind DCRL as the
+links grow? At 10 links, each final policy uncoached on peg-array for evaluation seeds 0-3 beside
+MFRL's (``table-7.2-10-links-ccrl-direction0.0025``).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
