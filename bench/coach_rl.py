@@ -136,6 +136,21 @@ the rounded labels, the rows above). The question is Fig. 7.7's: does CCRL fall 
 links grow? At 10 links, each final policy uncoached on peg-array for evaluation seeds 0-3 beside
 MFRL's (``table-7.2-10-links-ccrl-direction0.0025``).
 
+``--keep-going`` trains every run the whole budget (``keep_going``, tag ``-wholebudget``), where the
+protocol stops a run at convergence, so that its final policy has had about 30 episodes if it
+converged at the first check; ``--routing`` then runs each method's final policies uncoached on
+peg-array (evaluation seeds 0-3, ``routing_experiment``) into ``table-6.2[TAGS].md``. Protocol,
+fixed before it ran (2026-12-21, session 21, after the direction-label policies stopped at
+convergence had routed in 0.95 times MFRL's time with 4.5 times its collisions): MFRL and CCRL
+with the direction labels (DAgger, ``imitation = 1``, ``imitation_batch = 64``, ``label_deadband =
+0.0025``), k = 1, the alternation, SB3's update, 10 training seeds on train-coach, each trained all
+300 episodes, then routed on peg-array. The questions: at equal training, does CCRL route in at
+most 0.6 times and collide at most 0.5 times MFRL's (Table 6.2's goal), and do its collisions
+fall from those of its policies stopped at convergence (24.1 per run) towards its coach's alone
+(8.6)? Reading, fixed first: with the coach alone at 1.6 times MFRL's collisions the 0.5 goal is
+not expected; convergence is still read off the checks of the whole run (the first of three
+passing checks in a row), so a seed may count as converged and end worse.
+
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
@@ -249,7 +264,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pgm_snake.rl.experiment import UPDATES, convergence_experiment, link_episodes_experiment  # noqa: E402
+from pgm_snake.rl.experiment import UPDATES, _tags, convergence_experiment, link_episodes_experiment, routing_experiment  # noqa: E402
 
 
 def main() -> int:
@@ -276,6 +291,9 @@ def main() -> int:
     ap.add_argument("--coach-settings", choices=["plain", "defaults"], default="plain",
                     help="the coach's interaction settings: the protocol's plain ones or the toolkit's defaults")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
+    ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
+    ap.add_argument("--routing", action="store_true",
+                    help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2's comparison)")
     a = ap.parse_args()
     if a.sizes:
         sizes = tuple(int(n) for n in a.sizes.split(","))
@@ -287,8 +305,16 @@ def main() -> int:
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
                                    imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward, joints=a.joints, training_scene=a.scene,
-                                   coach_settings=a.coach_settings)
+                                   coach_settings=a.coach_settings, keep_going=a.keep_going)
     print(paths[0].read_text())
+    if a.routing:
+        settings = dict(observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
+                        imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, joints=a.joints,
+                        coach_settings=a.coach_settings, keep_going=a.keep_going)
+        methods = tuple((m, a.modulation if m in ("ccrl", "dcrl") else 1.0) for m in a.methods.split(",") if m)
+        paths = routing_experiment(methods, a.seeds, jobs=a.jobs, runs=a.runs, out=a.out, echo=False,
+                                   name="table-6.2" + _tags(settings), **settings)
+        print(paths[0].read_text())
     return 0
 
 

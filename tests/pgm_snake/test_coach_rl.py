@@ -2,6 +2,7 @@
 wrapper, and a short CCRL training run that writes its folder and resumes after an interruption."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -705,3 +706,24 @@ def test_fig_7_7_s_episodes_side_is_the_ratio_of_the_two_sizes_medians(monkeypat
     assert [a["joints"] for a in asked] == [5, 11] and all(a["imitate"] == "all" for a in asked)
     assert json.loads(js.read_text())["ratio"]["dcrl"] == pytest.approx(160 / 40)
     assert md.name == "fig-7.7-episodes-imitation1-dagger.md" and "| DCRL | 12 | 9/10 | 160 [10, 90] |" in md.read_text()
+
+
+def test_keep_going_trains_every_method_the_whole_budget(tmp_path, monkeypatch):
+    """keep_going applies to every method, names its folders and files, and reaches TrainConfig."""
+    from pgm_snake.rl import experiment as rx
+
+    seen = []
+
+    def fake(config, folder):
+        seen.append((config, Path(folder)))
+        raise RuntimeError("not trained in this test")
+
+    monkeypatch.setattr(rx, "train", fake)
+    for method in ("mfrl", "ccrl"):
+        r = rx._one((method, 0, 1.0, str(tmp_path), {"keep_going": True, "imitation": 1.0}))
+        assert "not trained in this test" in r["error"]
+    (mfrl, mfolder), (ccrl, cfolder) = seen
+    assert not mfrl.stop_at_convergence and not ccrl.stop_at_convergence
+    assert mfolder.name == "mfrl-k1-wholebudget-seed0" and cfolder.name == "ccrl-k1-imitation1-wholebudget-seed0"
+    assert rx._one(("mfrl", 0, 1.0, str(tmp_path), {}))["error"] and seen[-1][0].stop_at_convergence
+    assert "whole budget" in rx._describe({"keep_going": True})
