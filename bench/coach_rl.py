@@ -135,6 +135,12 @@ criterion and budget, beside DCRL's rows of the aggregated dataset read back (at
 the rounded labels, the rows above). The question is Fig. 7.7's: does CCRL fall behind DCRL as the
 links grow? At 10 links, each final policy uncoached on peg-array for evaluation seeds 0-3 beside
 MFRL's (``table-7.2-10-links-ccrl-direction0.0025``).
+After the run (sessions 20-21, MuJoCo 4.2.0): at 6 links 2 of 10 converged (at 110 and 240),
+every check from the first on between 1 and 10 successes, mostly 4-8
+(``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-joints5.md``); at 10 links
+10 of 10, median 15 [10, 20], 0.8 min per run (``...-joints9.md``). Not run: 12 links and the
+10-link routing (the session's machine was restarted mid-way and its runs lost; the time left
+went to the equal-training comparison below).
 
 ``--keep-going`` trains every run the whole budget (``keep_going``, tag ``-wholebudget``), where the
 protocol stops a run at convergence, so that its final policy has had about 30 episodes if it
