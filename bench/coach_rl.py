@@ -138,9 +138,10 @@ MFRL's (``table-7.2-10-links-ccrl-direction0.0025``).
 After the run (sessions 20-21, MuJoCo 4.2.0): at 6 links 2 of 10 converged (at 110 and 240),
 every check from the first on between 1 and 10 successes, mostly 4-8
 (``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-joints5.md``); at 10 links
-10 of 10, median 15 [10, 20], 0.8 min per run (``...-joints9.md``). Not run: 12 links and the
-10-link routing (the session's machine was restarted mid-way and its runs lost; the time left
-went to the equal-training comparison below).
+10 of 10, median 15 [10, 20], 0.8 min per run (``...-joints9.md``); on peg-array at 10 links
+90 % success, 12.1 s, 21.8 collisions, against MFRL's 95 %, 12.1 s and 6.2 (MFRL retrained in the
+same run; ``table-7.2-10-links-ccrl-direction0.0025.md``). The session's machine was restarted
+mid-way and its runs lost; the runs were started again from seed 0.
 
 ``--keep-going`` trains every run the whole budget (``keep_going``, tag ``-wholebudget``), where the
 protocol stops a run at convergence, so that its final policy has had about 30 episodes if it
