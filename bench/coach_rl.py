@@ -141,7 +141,8 @@ every check from the first on between 1 and 10 successes, mostly 4-8
 10 of 10, median 15 [10, 20], 0.8 min per run (``...-joints9.md``); on peg-array at 10 links
 90 % success, 12.1 s, 21.8 collisions, against MFRL's 95 %, 12.1 s and 6.2 (MFRL retrained in the
 same run; ``table-7.2-10-links-ccrl-direction0.0025.md``). The session's machine was restarted
-mid-way and its runs lost; the runs were started again from seed 0.
+mid-way and its runs lost; the runs were started again from seed 0. At 12 links (run after): 10 of 10,
+median 25 [10, 30], 1.2 min per run (``...-joints11.md``; DCRL 15 [10, 20]).
 
 ``--keep-going`` trains every run the whole budget (``keep_going``, tag ``-wholebudget``), where the
 protocol stops a run at convergence, so that its final policy has had about 30 episodes if it
@@ -157,6 +158,13 @@ fall from those of its policies stopped at convergence (24.1 per run) towards it
 (8.6)? Reading, fixed first: with the coach alone at 1.6 times MFRL's collisions the 0.5 goal is
 not expected; convergence is still read off the checks of the whole run (the first of three
 passing checks in a row), so a seed may count as converged and end worse.
+After the run (MuJoCo 4.2.0; ``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-wholebudget.md``,
+``table-6.2-imitation1-dagger-aggregate64-direction0.0025-wholebudget.md``): convergence as in the
+stopped runs (CCRL 10/10, median 10 [10, 20]; MFRL 10/10, 45 [22, 105]); after converging every
+CCRL run's checks stay at 9-10 of 10, MFRL's swing between 0 and 10. On peg-array CCRL 90 %,
+12.8 s, 16.4 collisions per run (24.1 when stopped at convergence), MFRL 100 %, 14.0 s, 6.5
+(5.3): 0.91 times the time and 2.5 times the collisions. Neither goal is met; the collisions fall
+with training but stay above the coach's own 8.6.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
