@@ -166,6 +166,17 @@ CCRL run's checks stay at 9-10 of 10, MFRL's swing between 0 and 10. On peg-arra
 (5.3): 0.91 times the time and 2.5 times the collisions. Neither goal is met; the collisions fall
 with training but stay above the coach's own 8.6.
 
+``--imitation-until convergence`` (with ``--keep-going``; ``TrainConfig.imitation_until``, tag
+``-imitateuntilconvergence``) stops the imitation term at the check that completes a run's
+convergence streak; A2C trains on alone, the coach's alternation unchanged. Protocol, fixed before
+it ran (2026-12-21, session 21, after the equal-training comparison above): CCRL with the
+direction labels and the aggregate as above, k = 1, 10 training seeds, all 300 episodes, the
+imitation term stopped at convergence; on peg-array beside the same MFRL runs (read back). The
+question: do the policies collide less when, after learning to reach the target from their
+coach, they learn from the reward alone (whose collision term MFRL's policies learn from)? The
+goals are Table 6.2's (0.6x the routing time, 0.5x the collisions); the comparison that matters
+is with the 16.4 collisions per run of the policies that imitated to the end.
+
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
@@ -307,6 +318,8 @@ def main() -> int:
                     help="the coach's interaction settings: the protocol's plain ones or the toolkit's defaults")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
+    ap.add_argument("--imitation-until", choices=["end", "convergence"], default="end",
+                    help="with --imitation and --keep-going: the imitation term stops at convergence")
     ap.add_argument("--routing", action="store_true",
                     help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2's comparison)")
     a = ap.parse_args()
@@ -320,12 +333,12 @@ def main() -> int:
     paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
                                    observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
                                    imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward, joints=a.joints, training_scene=a.scene,
-                                   coach_settings=a.coach_settings, keep_going=a.keep_going)
+                                   coach_settings=a.coach_settings, keep_going=a.keep_going, imitation_until=a.imitation_until)
     print(paths[0].read_text())
     if a.routing:
         settings = dict(observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
                         imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, joints=a.joints,
-                        coach_settings=a.coach_settings, keep_going=a.keep_going)
+                        coach_settings=a.coach_settings, keep_going=a.keep_going, imitation_until=a.imitation_until)
         methods = tuple((m, a.modulation if m in ("ccrl", "dcrl") else 1.0) for m in a.methods.split(",") if m)
         paths = routing_experiment(methods, a.seeds, jobs=a.jobs, runs=a.runs, out=a.out, echo=False,
                                    name="table-6.2" + _tags(settings), **settings)

@@ -294,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-runners", type=int, default=0,
                    help="--engine rllib: sampling actors, one core each (default 0: sample in the driver)")
     p.add_argument("--keep-going", action="store_true", help="train the whole budget, not only until convergence")
+    p.add_argument("--imitation-until", choices=["end", "convergence"], default="end",
+                   help="with --imitation and --keep-going: the imitation term trains to the end (default) or stops at convergence")
     p.add_argument("--fresh", action="store_true", help="start over even if --out holds an interrupted run of this config")
     p.add_argument("--out", default=None, help="the run folder (default runs/train-METHOD-SCENE-seedSEED)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -820,7 +822,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          particles=args.particles, imitation=args.imitation, imitate=args.imitate, reward=args.reward,
                          imitation_batch=args.imitation_batch, label_deadband=args.label_deadband, hidden=args.hidden,
                          joints=args.joints, coach_settings=args.coach_settings,
-                         max_steps=args.max_steps, stop_at_convergence=not args.keep_going, **UPDATES[args.update])
+                         max_steps=args.max_steps, stop_at_convergence=not args.keep_going,
+                         imitation_until=args.imitation_until, **UPDATES[args.update])
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}",
                                                    "rllib" if args.engine == "rllib" else ""))
     if args.engine == "rllib":

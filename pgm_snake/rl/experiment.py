@@ -41,7 +41,8 @@ THESIS = {"ccrl": "120-354 episodes (Tables 6.1, 7.1)", "mfrl": "1.2k-2.4k episo
 #: experiments take others by these names, and a run with others is named and reported by them
 PROTOCOL: dict[str, Any] = {"schedule": None, "credit": "agent", "observe_coach": False, "update": "sb3", "imitation": 0.0,
                             "imitate": "coached", "imitation_batch": None, "label_deadband": None, "reward": "route", "joints": None,
-                            "training_scene": SCENE, "coach_settings": "plain", "keep_going": False}
+                            "training_scene": SCENE, "coach_settings": "plain", "keep_going": False,
+                            "imitation_until": "end"}
 
 
 def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
@@ -61,7 +62,8 @@ def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
     coached = method in ("ccrl", "dcrl")
     mine = {"schedule": coached, "credit": method == "ccrl", "observe_coach": coached, "update": True, "imitation": coached,
             "imitate": coached, "imitation_batch": coached, "label_deadband": coached, "reward": method in PER_LINK, "joints": True, "training_scene": True,
-            "coach_settings": coached, "keep_going": True}
+            "coach_settings": coached, "keep_going": True,
+            "imitation_until": coached}
     return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
 
 
@@ -87,7 +89,8 @@ def _tags(settings: dict[str, Any]) -> str:
                                      None if o["joints"] is None else f"joints{o['joints']}",
                                      None if o["training_scene"] == SCENE else o["training_scene"],
                                      None if o["coach_settings"] == "plain" else f"coach{o['coach_settings']}",
-                                     "wholebudget" if o["keep_going"] else None) if t)
+                                     "wholebudget" if o["keep_going"] else None,
+                                     None if o["imitation_until"] == "end" else f"imitateuntil{o['imitation_until']}") if t)
 
 
 def _describe(settings: dict[str, Any]) -> str:
@@ -109,7 +112,8 @@ def _describe(settings: dict[str, Any]) -> str:
             + ("" if o["coach_settings"] == "plain" else
                f", the coach at the toolkit's interaction settings ({o['coach_settings']!r}: the reflected walk, the centroid "
                "anchor, the near set from the predicted links)")
-            + (f", every run trained the whole budget of {BUDGET} episodes (not stopped at convergence)" if o["keep_going"] else ""))
+            + (f", every run trained the whole budget of {BUDGET} episodes (not stopped at convergence)" if o["keep_going"] else "")
+            + ("" if o["imitation_until"] == "end" else ", the imitation term stopped once a run converged (A2C alone afterwards)"))
 
 
 def _arguments(settings: dict[str, Any]) -> str:
@@ -127,7 +131,8 @@ def _one(job: tuple) -> dict[str, Any]:
                          episodes=BUDGET, seed=seed, modulation=k, schedule=o["schedule"],
                          credit=o["credit"], observe_coach=o["observe_coach"], imitation=o["imitation"], imitate=o["imitate"],
                          imitation_batch=o["imitation_batch"], label_deadband=o["label_deadband"],
-                         reward=o["reward"], joints=o["joints"], stop_at_convergence=not o["keep_going"], **UPDATES[o["update"]])
+                         reward=o["reward"], joints=o["joints"], stop_at_convergence=not o["keep_going"],
+                         imitation_until=o["imitation_until"], **UPDATES[o["update"]])
     folder = Path(runs) / f"{method}-k{k:g}{_tags(o)}-seed{seed}"
     if _complete(folder, config):  # a finished run of this protocol: read it back
         m = json.loads((folder / "metrics.json").read_text())

@@ -71,6 +71,8 @@ EVAL_SEED_BASE = 100_000
 CREDITS = ("agent", "realised")
 #: which steps the imitation term learns from (TrainConfig.imitate)
 IMITATE = ("coached", "all")
+#: how long the imitation term trains (TrainConfig.imitation_until)
+IMITATION_UNTIL = ("end", "convergence")
 #: the coach's interaction settings (TrainConfig.coach_settings): "plain", PLAIN_SETTINGS (the coach RL
 #: tables' protocol); "defaults", the controllers' INTERACTION_DEFAULTS (the reflected walk, the
 #: centroid anchor, the near set from the predicted links)
@@ -133,6 +135,10 @@ class TrainConfig:
     #: minibatch of N drawn from every step labelled so far (DAgger's aggregated dataset,
     #: :class:`pgm_snake.rl.imitation.LabelStore`; kept in the checkpoint as ``labels.npz``)
     imitation_batch: int | None = None
+    #: with ``imitation``: "end", the imitation term trains to the run's end; "convergence", it stops
+    #: once the run has converged (at the check that completes the streak), and A2C trains on alone
+    #: (with the coach's schedule unchanged); with ``stop_at_convergence=False`` only
+    imitation_until: str = "end"
     #: CCRL, DCRL: the labels' rule (:func:`pgm_snake.rl.coach.realised_action`): None, the action
     #: nearest to the coach's change of the shape; a number of radians, the change's direction, keep
     #: only where it is at most that small (the realised actions of ``credit="realised"`` too)
@@ -195,6 +201,11 @@ class TrainConfig:
                 raise ValueError(f"imitation_batch must be a positive integer or None, got {self.imitation_batch!r}")
             if not self.imitation > 0:
                 raise ValueError("imitation_batch sizes the imitation term's minibatch; set imitation > 0")
+        if self.imitation_until not in IMITATION_UNTIL:
+            raise ValueError(f"imitation_until must be one of {', '.join(IMITATION_UNTIL)}, got {self.imitation_until!r}")
+        if self.imitation_until != "end" and not (self.imitation > 0 and not self.stop_at_convergence):
+            raise ValueError("imitation_until='convergence' stops the imitation term when the run converges; "
+                             "set imitation > 0 and stop_at_convergence=False (--keep-going)")
         from pgm_snake.rl.coach import check_deadband
 
         check_deadband(self.label_deadband)
@@ -492,6 +503,9 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
             self.demo: dict[int, np.ndarray] = {}  # this rollout's labelled steps: buffer position -> the coach's action
             self.imitated, self.imitated_uncoached = 0, 0
             self.demo_uncoached = 0  # of this rollout's labelled steps, those the watching coach labelled
+            # the imitation term trains until the run's end or, with imitation_until="convergence", until it converges
+            self.imitating = config.imitation > 0 and not (config.imitation_until == "convergence"
+                                                           and _converged_at(evaluations, config) is not None)
 
         def _on_rollout_end(self) -> None:
             if self.demo:
@@ -508,7 +522,7 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         def _on_step(self) -> bool:
             info = self.locals["infos"][0]
             label = "realised_action" if info.get("coached") else "suggested_action"
-            if config.imitation > 0 and label in info:
+            if self.imitating and label in info:
                 # the buffer adds this step (every sub-environment's) at its current position after the callback
                 self.demo[int(self.model.rollout_buffer.pos)] = np.stack([np.asarray(i[label]) for i in self.locals["infos"]])
                 self.demo_uncoached += label == "suggested_action"
@@ -533,8 +547,10 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
                             reward=f"{np.mean([r['return'] for r in last]):.2f}", refresh=False)
             if n % config.eval_every == 0:
                 evaluations.append({"episode": n, "successes": evaluate_policy(self.model, config, eval_env), "of": config.eval_seeds})
-                if config.stop_at_convergence and _converged_at(evaluations, config) is not None:
-                    self.stop = True
+                if _converged_at(evaluations, config) is not None:
+                    self.stop = config.stop_at_convergence
+                    if config.imitation_until == "convergence":
+                        self.imitating, self.demo, self.demo_uncoached = False, {}, 0
             if n % config.checkpoint_every == 0:
                 _save_checkpoint(folder, self.model, snapshot(), labels)
             return not (self.stop or n >= config.episodes)

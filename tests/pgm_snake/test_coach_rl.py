@@ -233,6 +233,9 @@ def test_the_train_command(tmp_path, capsys):
     assert json.loads((aggregate / "config.json").read_text())["imitation_batch"] == 8
     assert main(["train", "--method", "mfrl", "--label-deadband", "0.01", "--out", str(tmp_path / "v")]) == 2
     assert "label_deadband is the rule of the coach's labels; MFRL has no coach" in capsys.readouterr().err
+    assert main(["train", "--method", "ccrl", "--imitation", "1", "--imitation-until", "convergence",
+                 "--out", str(tmp_path / "u")]) == 2
+    assert "set imitation > 0 and stop_at_convergence=False (--keep-going)" in capsys.readouterr().err
 
 
 def test_a_trained_policy_runs_as_a_controller(tmp_path, capsys):
@@ -727,3 +730,25 @@ def test_keep_going_trains_every_method_the_whole_budget(tmp_path, monkeypatch):
     assert mfolder.name == "mfrl-k1-wholebudget-seed0" and cfolder.name == "ccrl-k1-imitation1-wholebudget-seed0"
     assert rx._one(("mfrl", 0, 1.0, str(tmp_path), {}))["error"] and seen[-1][0].stop_at_convergence
     assert "whole budget" in rx._describe({"keep_going": True})
+
+
+def test_the_imitation_term_stops_at_convergence_when_asked(tmp_path, monkeypatch):
+    """imitation_until="convergence": the steps after the check that completes the streak are not
+    imitated (every check passes here, so the run converges at its first, after episode 2); the
+    run trains on to its budget."""
+    import pgm_snake.rl.training as tr
+
+    monkeypatch.setattr(tr, "evaluate_policy", lambda model, config, env=None: config.eval_seeds)
+    kw = dict(episodes=4, eval_every=2, checkpoint_every=2, max_steps=12, imitation=1.0, imitate="all")
+    until = train(small(**kw, imitation_until="convergence"), tmp_path / "until")
+    end = train(small(**kw), tmp_path / "end")
+    m_until = json.loads((tmp_path / "until" / "metrics.json").read_text())
+    m_end = json.loads((tmp_path / "end" / "metrics.json").read_text())
+    assert until.converged_at == end.converged_at == 2 and until.episodes == end.episodes == 4
+    first_two = sum(r["decisions"] for r in until.curve[:2])
+    assert 0 < m_until["imitated_steps"] <= first_two < m_end["imitated_steps"]
+    for bad, match in (({"imitation_until": "never"}, "imitation_until must be one of"),
+                       ({"imitation_until": "convergence", "imitation": 0.0, "imitate": "coached"}, "set imitation > 0"),
+                       ({"imitation_until": "convergence", "stop_at_convergence": True}, "stop_at_convergence=False")):
+        with pytest.raises(ValueError, match=match):
+            small(**{**kw, **bad})
