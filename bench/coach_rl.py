@@ -177,7 +177,7 @@ coach, they learn from the reward alone (whose collision term MFRL's policies le
 goals are Table 6.2's (0.6x the routing time, 0.5x the collisions); the comparison that matters
 is with the 16.4 collisions per run of the policies that imitated to the end.
 After the run (MuJoCo 4.2.0; ``...-wholebudget-imitateuntilconvergence.md``): convergence as before
-(10/10, median 10 [10, 20]), then in every run the check after the streak falls to 0-1 of 10 and
+(10/10, median 10 [10, 20]), then in 9 of 10 runs the check after the streak falls to 0-1 of 10 (in the tenth three checks later) and
 the checks swing between 0 and 10 to the end, as MFRL's do. On peg-array 55 % success, 19.0 s,
 8.7 collisions per run (10.5 in the successful runs), against 90 %, 12.8 s and 16.4 imitating to
 the end, and MFRL's 100 %, 14.0 s and 6.5: A2C alone undoes what the imitation taught, and
