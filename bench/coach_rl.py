@@ -336,18 +336,16 @@ def main() -> int:
                                          imitate=a.imitate, imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward)
         print(paths[0].read_text())
         return 0
-    paths = convergence_experiment(tuple(m for m in a.methods.split(",") if m), a.seeds, a.modulation, a.jobs, a.runs, a.out,
-                                   observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                                   imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward, joints=a.joints, training_scene=a.scene,
-                                   coach_settings=a.coach_settings, keep_going=a.keep_going, imitation_until=a.imitation_until)
+    settings = dict(observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
+                    imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward, joints=a.joints,
+                    training_scene=a.scene, coach_settings=a.coach_settings, keep_going=a.keep_going,
+                    imitation_until=a.imitation_until)
+    methods = tuple(m for m in a.methods.split(",") if m)
+    paths = convergence_experiment(methods, a.seeds, a.modulation, a.jobs, a.runs, a.out, **settings)
     print(paths[0].read_text())
-    if a.routing:
-        settings = dict(observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
-                        imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, joints=a.joints,
-                        coach_settings=a.coach_settings, keep_going=a.keep_going, imitation_until=a.imitation_until)
-        methods = tuple((m, a.modulation if m in ("ccrl", "dcrl") else 1.0) for m in a.methods.split(",") if m)
-        paths = routing_experiment(methods, a.seeds, jobs=a.jobs, runs=a.runs, out=a.out, echo=False,
-                                   name="table-6.2" + _tags(settings), **settings)
+    if a.routing:  # the same runs (every method at the same k, as convergence_experiment trains them)
+        paths = routing_experiment(tuple((m, a.modulation) for m in methods), a.seeds, jobs=a.jobs, runs=a.runs, out=a.out,
+                                   echo=False, name="table-6.2" + _tags(settings), **settings)
         print(paths[0].read_text())
     return 0
 

@@ -46,7 +46,7 @@ def rollout_labels(model: Any, demo: dict[int, np.ndarray]) -> tuple[np.ndarray,
     ``[envs, 2]`` for the links as sub-environments), the states read from ``model``'s rollout
     buffer: ``([n, *obs], [n, 2])``, one row per sub-environment and position."""
     if not demo:
-        raise ValueError("imitation_step needs at least one demonstrated step")
+        raise ValueError("the imitation term needs at least one demonstrated step")
     buf = model.rollout_buffer
     where = np.array(sorted(demo))
     if where.min() < 0 or where.max() >= buf.buffer_size:
