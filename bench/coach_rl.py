@@ -183,6 +183,19 @@ the checks swing between 0 and 10 to the end, as MFRL's do. On peg-array 55 % su
 the end, and MFRL's 100 %, 14.0 s and 6.5: A2C alone undoes what the imitation taught, and
 neither goal is met.
 
+Table 7.2 at 10 links with DCRL on the direction labels (``--methods mfrl,dcrl --imitation 1
+--imitate all --imitation-batch 64 --label-deadband 0.0025 --joints 9 --routing``; with a per-link
+method among ``--methods`` the routing file is ``table-7.2[TAGS].md``). Protocol, fixed before it
+ran (2026-12-21, session 22): DCRL with the direction labels and the aggregate, k = 1, 10 training
+seeds on train-coach at 9 joints, Table 7.1's criterion and budget (stopped at convergence),
+beside MFRL's 10 runs at 9 joints read back from ``runs/coach-rl-session12`` (the runs of
+``table-7.2-10-links-ccrl-direction0.0025.md``); then each method's final policies uncoached on
+peg-array at 9 joints for evaluation seeds 0-3. Session 20 ran DCRL's training in this setting
+(median 10 episodes) and lost the runs before routing them; they are trained again from seed 0.
+The questions are Table 7.2's: does DCRL route faster and collide less than MFRL at 10 links (the
+thesis: 25.7 s and 4 against 64.0 s and 23), and less than CCRL in the same setting (90 %, 12.1 s,
+21.8 collisions)?
+
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
@@ -327,7 +340,7 @@ def main() -> int:
     ap.add_argument("--imitation-until", choices=["end", "convergence"], default="end",
                     help="with --imitation and --keep-going: the imitation term stops at convergence")
     ap.add_argument("--routing", action="store_true",
-                    help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2's comparison)")
+                    help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2; Table 7.2 with dcrl or dldc)")
     a = ap.parse_args()
     if a.sizes:
         sizes = tuple(int(n) for n in a.sizes.split(","))
@@ -344,8 +357,9 @@ def main() -> int:
     paths = convergence_experiment(methods, a.seeds, a.modulation, a.jobs, a.runs, a.out, **settings)
     print(paths[0].read_text())
     if a.routing:  # the same runs (every method at the same k, as convergence_experiment trains them)
+        table = "table-7.2" if set(methods) & {"dcrl", "dldc"} else "table-6.2"  # per-link methods: Table 7.2
         paths = routing_experiment(tuple((m, a.modulation) for m in methods), a.seeds, jobs=a.jobs, runs=a.runs, out=a.out,
-                                   echo=False, name="table-6.2" + _tags(settings), **settings)
+                                   echo=False, name=table + _tags(settings), **settings)
         print(paths[0].read_text())
     return 0
 
