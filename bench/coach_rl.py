@@ -195,6 +195,14 @@ peg-array at 9 joints for evaluation seeds 0-3. Session 20 ran DCRL's training i
 The questions are Table 7.2's: does DCRL route faster and collide less than MFRL at 10 links (the
 thesis: 25.7 s and 4 against 64.0 s and 23), and less than CCRL in the same setting (90 %, 12.1 s,
 21.8 collisions)?
+After the run (MuJoCo 4.2.0; ``coach-rl-convergence-links-imitation1-dagger-aggregate64-direction0.0025-joints9.md``,
+``table-7.2-imitation1-dagger-aggregate64-direction0.0025-joints9.md``): DCRL 10/10 converged,
+median 10 [10, 10] (one run at 50), 0.5 min per run; MFRL (read back) 10/10, 30 [20, 88]. On
+peg-array DCRL 85 % success, 7.6 s, 10.4 collisions per run (7.2 in the successful runs), MFRL
+95 %, 12.1 s, 6.2 (3.9): 0.63 times the routing time and 1.7 times the collisions. Against CCRL
+in the same setting (90 %, 12.1 s, 21.8) DCRL routes in 0.63 times the time with half the
+collisions, the thesis's ordering (DCRL 25.7 s and 4, CCRL 24.1 s and 10); against MFRL it
+collides more, where the thesis's MFRL collides most (23).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
