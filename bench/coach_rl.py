@@ -204,6 +204,17 @@ in the same setting (90 %, 12.1 s, 21.8) DCRL routes in 0.63 times the time with
 collisions, the thesis's ordering (DCRL 25.7 s and 4, CCRL 24.1 s and 10); against MFRL it
 collides more, where the thesis's MFRL collides most (23).
 
+The commanded amplitude (the routing rows record each run's mean commanded amplitude since
+2026-12-21, session 22; ``bench/policy_amplitude.py`` reads them). Protocol, written before any
+amplitude was looked at: the whole-budget policies of MFRL and CCRL (direction labels, aggregate)
+and CCRL's policies with the imitation term stopped at convergence are routed again on peg-array
+(``--keep-going --routing``, and ``--imitation-until convergence``; the same 40 runs each, whose
+other figures must come out as before). The questions: do CCRL's policies keep the wave wider than
+MFRL's, and do the policies' collisions grow with the amplitude they command (Spearman's rank
+correlation over the policies, each policy's four runs averaged)? If both hold, CCRL's collision
+gap is its coach's wide wave (the filters do not narrow it, ``docs/interaction.md``), learned by
+imitation.
+
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)

@@ -27,6 +27,7 @@ import numpy as np
 
 from pgm_snake.files import write_text_atomic
 from pgm_snake.rl.training import PER_LINK, UPDATES, TrainConfig, _complete, train
+from robots.sim.env import MAX_AMPLITUDE, MIN_AMPLITUDE, START_AMPLITUDE
 
 __all__ = ["SCENE", "BUDGET", "PROTOCOL", "UPDATES", "applicable", "convergence_experiment", "routing_experiment", "evaluate_policies", "routing_summary",
            "link_scaling_experiment", "link_episodes_experiment", "FIG_7_7_JOINTS", "TABLE_7_2"]
@@ -227,32 +228,37 @@ def evaluate_policies(folders: list[Path], scene: str, eval_seeds: int, jobs: in
     """Each trained policy (a ``pgm-snake train`` run folder) run uncoached on ``scene`` for
     evaluation seeds ``0..eval_seeds-1`` (on the ACM-R5 with ``joints`` joints where given, as it
     was trained): one row per run with its success, time to the target (None when it did not
-    reach it) and collisions."""
+    reach it), collisions and the mean commanded amplitude (rad, ``pgm_snake.experiments.mean_amplitude``:
+    how wide the policy keeps the wave)."""
     from pgm_snake.experiments import RunSpec, run_many
 
     specs = [RunSpec("policy", scene, seed=e, seconds=seconds, settings={"policy": str(f)}, joints=joints)
              for f in folders for e in range(eval_seeds)]
     results = run_many(specs, jobs=jobs, progress=progress)
     return [{"policy": spec.settings["policy"], "eval_seed": spec.seed, "success": bool(m["success"]),
-             "time_to_target": m["time_to_target"], "collisions": m["unexpected_collisions"]}
+             "time_to_target": m["time_to_target"], "collisions": m["unexpected_collisions"],
+             "mean_amplitude": m["mean_amplitude"]}
             for spec, m in zip(specs, results, strict=True)]
 
 
 def routing_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Success rate, routing time (median and quartiles of the successful runs' time to the target)
-    and mean collisions over all runs and over the successful ones.
+    and mean collisions over all runs and over the successful ones; the mean commanded amplitude
+    over the runs that record it.
 
-    >>> routing_summary([{"success": True, "time_to_target": 10.0, "collisions": 2},
-    ...                  {"success": False, "time_to_target": None, "collisions": 6}])["collisions_mean"]
+    >>> routing_summary([{"success": True, "time_to_target": 10.0, "collisions": 2, "mean_amplitude": 0.2},
+    ...                  {"success": False, "time_to_target": None, "collisions": 6, "mean_amplitude": 0.4}])["collisions_mean"]
     4.0
     """
+    amplitudes = [x["mean_amplitude"] for x in rows if x.get("mean_amplitude") is not None]
     ok = [x for x in rows if x["success"]]
     t = [x["time_to_target"] for x in ok]
     return {"runs": len(rows), "success": len(ok) / len(rows) if rows else None,
             "routing_time_median": float(np.median(t)) if t else None,
             "routing_time_quartiles": np.percentile(t, [25, 75]).tolist() if t else None,
             "collisions_mean": float(np.mean([x["collisions"] for x in rows])) if rows else None,
-            "collisions_mean_successful": float(np.mean([x["collisions"] for x in ok])) if ok else None}
+            "collisions_mean_successful": float(np.mean([x["collisions"] for x in ok])) if ok else None,
+            "amplitude_mean": float(np.mean(amplitudes)) if amplitudes else None}
 
 
 def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), ("ccrl", 4.0), ("mfrl", 1.0)),
@@ -299,9 +305,11 @@ def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), 
              f"(train-coach, {training_seeds} training seeds per setting, a budget of {BUDGET} episodes, each run's final",
              f"policy), each run without the coach on {scene} for evaluation seeds 0..{eval_seeds - 1}. Routing time is the",
              "time to the target of the runs that reach it (median [quartiles]); collisions are contact onsets with obstacles",
-             "and walls, over all runs and over the successful ones.", "",
+             "and walls, over all runs and over the successful ones; amplitude is the gait's amplitude the policy",
+             f"commanded, averaged over the run (rad; the policies start at {START_AMPLITUDE:g} and may command "
+             f"{MIN_AMPLITUDE:g}-{MAX_AMPLITUDE:g}).", "",
              "| method | k | policies (converged) | policies | runs | success | routing time (s) | collisions (all runs) | "
-             "collisions (successful runs) | thesis |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "collisions (successful runs) | amplitude (rad) | thesis |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in sums:
         for which in ("all", "converged"):
             a = s[which]
@@ -311,7 +319,7 @@ def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), 
             rt = "-" if q is None else f"{a['routing_time_median']:.1f} [{q[0]:.1f}, {q[1]:.1f}]"
             lines.append(f"| {s['method'].upper()} | {s['modulation']:g} | {s['converged_policies']}/{s['policies']} | {which} | "
                          f"{a['runs']} | {100 * a['success']:.0f} % | {rt} | {f(a['collisions_mean'])} | "
-                         f"{f(a['collisions_mean_successful'])} | {thesis[s['method']]} |")
+                         f"{f(a['collisions_mean_successful'])} | {f(a.get('amplitude_mean'), 2)} | {thesis[s['method']]} |")
     out = Path(out)
     md, js = out / f"{name}.md", out / f"{name}.json"
     write_text_atomic(md, "\n".join(lines) + "\n")

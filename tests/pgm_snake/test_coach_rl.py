@@ -329,8 +329,13 @@ def test_trained_policies_are_evaluated_on_another_scene(tmp_path):
     rows = evaluate_policies([tmp_path / "run"], "peg-array", 2, seconds=2.0)
     assert [r["eval_seed"] for r in rows] == [0, 1] and all(r["policy"] == str(tmp_path / "run") for r in rows)
     assert all(isinstance(r["success"], bool) and r["collisions"] >= 0 for r in rows)
+    from robots.sim.env import MAX_AMPLITUDE, MIN_AMPLITUDE
+
+    assert all(MIN_AMPLITUDE <= r["mean_amplitude"] <= MAX_AMPLITUDE for r in rows)  # what the policy commanded
     s = routing_summary(rows)
     assert s["runs"] == 2 and 0.0 <= s["success"] <= 1.0
+    assert s["amplitude_mean"] == pytest.approx(np.mean([r["mean_amplitude"] for r in rows]))
+    assert routing_summary([{**r, "mean_amplitude": None} for r in rows])["amplitude_mean"] is None  # older rows have none
 
 
 def test_coached_steps_report_the_realised_action_and_can_be_credited_with_it(tmp_path):
