@@ -214,6 +214,13 @@ MFRL's, and do the policies' collisions grow with the amplitude they command (Sp
 correlation over the policies, each policy's four runs averaged)? If both hold, CCRL's collision
 gap is its coach's wide wave (the filters do not narrow it, ``docs/interaction.md``), learned by
 imitation.
+After the run (MuJoCo 4.2.0; ``table-6.2-...-wholebudget.md``, ``...-imitateuntilconvergence.md``;
+every other figure came out as before): neither holds. MFRL's policies keep the wave the widest,
+0.76 rad on average (quartiles of the policies 0.80 and 0.80: the cap), CCRL's 0.57 [0.56, 0.59],
+the coach's own range; within either method a policy's collisions do not follow its amplitude
+(rank correlations +0.09 and -0.11, p 0.8). With the imitation term stopped at convergence
+CCRL's policies go to the cap too (0.79) and collide less (8.7). So the collision gap is not the
+wave's width; the wide wave is what A2C finds on this reward.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
