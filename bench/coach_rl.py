@@ -222,6 +222,24 @@ the coach's own range; within either method a policy's collisions do not follow 
 CCRL's policies go to the cap too (0.79) and collide less (8.7). So the collision gap is not the
 wave's width; the wide wave is what A2C finds on this reward.
 
+The better coach on the direction labels (``--coach-settings defaults --imitation 1 --imitate all
+--imitation-batch 64 --label-deadband 0.0025 --keep-going --routing``). First a probe,
+``bench/policy_obstacle_response.py``, on the whole-budget policies: asked at 4,000 drawn states
+near an obstacle, MFRL's policies change their offset action when the obstacle's bearing is
+mirrored in 46 % of the states, CCRL's in 28 % (in 54 % once the imitation term stopped at
+convergence): CCRL's policies steer less by the obstacle's side than MFRL's. Their coach, at the
+plain settings, barely weighs the obstacles (its repulsion spread a 90th percentile of 0.0004
+nats, ``docs/interaction.md``), so its labels teach little avoidance. Protocol, fixed after the
+probe and before the run (2026-12-21, session 22): CCRL with the coach at the toolkit's interaction
+defaults (alone on peg-array 5.8 collisions per run against the plain coach's 8.6), the direction
+labels and the aggregate, k = 1, the alternation, SB3's update, 10 training seeds on train-coach,
+each trained all 300 episodes, beside MFRL's whole-budget runs read back; then the final policies
+on peg-array, evaluation seeds 0-3, and the probe on them. The earlier runs with that coach used
+the rounded labels, which fail with the plain coach too. The questions: does CCRL still converge
+in at most half MFRL's median (22.5) with at least 9 of 10 seeds, do its policies collide less
+than the plain coach's (16.4 per run) and route in at most 0.6x and collide at most 0.5x MFRL's
+(14.0 s, 6.5), and do they answer the obstacle's side more (above 28 %)?
+
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
