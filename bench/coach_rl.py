@@ -239,6 +239,16 @@ the rounded labels, which fail with the plain coach too. The questions: does CCR
 in at most half MFRL's median (22.5) with at least 9 of 10 seeds, do its policies collide less
 than the plain coach's (16.4 per run) and route in at most 0.6x and collide at most 0.5x MFRL's
 (14.0 s, 6.5), and do they answer the obstacle's side more (above 28 %)?
+After the run (MuJoCo 4.2.0; ``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-coachdefaults-wholebudget.md``,
+``table-6.2-imitation1-dagger-aggregate64-direction0.0025-coachdefaults-wholebudget.md``): CCRL
+converged in 10 of 10 runs, median 10 [10, 10] (one at 20), 3.0 min per run of 300 episodes, every
+check after the streak at 9-10 of 10. On peg-array 98 % success, 9.0 s [7.7, 11.5], 12.3
+collisions per run (11.4 in the successful runs), against the plain coach's policies' 90 %,
+12.8 s, 16.4 and MFRL's 100 %, 14.0 s, 6.5: 0.64 times MFRL's routing time and 1.9 times its
+collisions. The convergence goal is met; the routing goals are not (0.6x and 0.5x). The probe's
+expectation does not hold: these policies answer the obstacle's side in 7 % of the states (the
+plain coach's: 28 %), and they command 0.52 rad; within the setting a policy's collisions fall as
+its amplitude grows (rank correlation -0.76, p 0.011).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
