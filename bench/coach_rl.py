@@ -250,6 +250,18 @@ expectation does not hold: these policies answer the obstacle's side in 7 % of t
 plain coach's: 28 %), and they command 0.52 rad; within the setting a policy's collisions fall as
 its amplitude grows (rank correlation -0.76, p 0.011).
 
+DCRL on the direction labels at the ACM-R5's 9 links, routed (session 20 trained it, median 10
+episodes, and lost the runs before routing them), and the same with the coaches at the interaction
+defaults. Protocol, written before they ran (2026-12-21, session 22): DCRL with the direction labels
+and the aggregate, k = 1, 10 training seeds on train-coach under Table 7.1's criterion and budget
+(stopped at convergence), beside MFRL's 10 runs of the protocol (trained again where ``--runs``
+lacks them); then the same DCRL with ``--coach-settings defaults`` beside the same MFRL runs; each
+setting's final policies uncoached on peg-array for evaluation seeds 0-3 (``--routing``, into
+``table-7.2[TAGS].md``). The questions: does DCRL still converge in no more episodes than CCRL
+(10 [10, 20] and 10 [10, 10] in the matching settings), and how do its policies route against
+MFRL's and against CCRL's of the same setting (12.8 s and 16.4 collisions, 9.0 s and 12.3, both
+trained the whole budget)?
+
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
 DCRL with ``imitation = 1``, ``imitate = "all"``, k = 1, 10 training seeds at 5 joints (6 links)
