@@ -261,6 +261,11 @@ setting's final policies uncoached on peg-array for evaluation seeds 0-3 (``--ro
 (10 [10, 20] and 10 [10, 10] in the matching settings), and how do its policies route against
 MFRL's and against CCRL's of the same setting (12.8 s and 16.4 collisions, 9.0 s and 12.3, both
 trained the whole budget)?
+Then, written before it ran (the same session): CCRL with the better coach on the direction labels
+stopped at convergence, as the protocol stops every run (``--coach-settings defaults`` with the
+direction labels and the aggregate, without ``--keep-going``), 10 seeds, routed beside MFRL's runs
+of the protocol; the question is whether its policies, trained some 30 episodes, route as its
+whole-budget ones do (98 %, 9.0 s, 12.3 collisions).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
