@@ -266,6 +266,16 @@ stopped at convergence, as the protocol stops every run (``--coach-settings defa
 direction labels and the aggregate, without ``--keep-going``), 10 seeds, routed beside MFRL's runs
 of the protocol; the question is whether its policies, trained some 30 episodes, route as its
 whole-budget ones do (98 %, 9.0 s, 12.3 collisions).
+After the DCRL runs (MuJoCo 4.2.0; ``coach-rl-convergence-links-imitation1-dagger-aggregate64-direction0.0025[-coachdefaults].md``,
+``table-7.2-imitation1-dagger-aggregate64-direction0.0025[-coachdefaults].md``): with either coach
+DCRL converged in 10 of 10 runs, median 10 [10, 10], 0.6 min per run; MFRL, trained again (its
+runs were lost with session 20's), 10 of 10, median 45 [22, 105], as before. On peg-array DCRL on
+the plain coaches 82 %, 7.9 s, 10.6 collisions per run; on the better coaches 88 %, 7.2 s, 8.7;
+MFRL's policies 98 %, 14.5 s, 5.1 (5.3 when first routed, in an earlier session). Against CCRL
+of the same settings trained the whole budget (12.8 s and 16.4; 9.0 s and 12.3) DCRL routes
+faster and collides less, and against MFRL in half the time with 1.7-2.1 times the collisions.
+MFRL's policies stopped at convergence command 0.32 rad (the quartiles at the 0.2 floor), its
+whole-budget ones 0.76: its collisions are about the same either way.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
