@@ -276,6 +276,15 @@ of the same settings trained the whole budget (12.8 s and 16.4; 9.0 s and 12.3) 
 faster and collides less, and against MFRL in half the time with 1.7-2.1 times the collisions.
 MFRL's policies stopped at convergence command 0.32 rad (the quartiles at the 0.2 floor), its
 whole-budget ones 0.76: its collisions are about the same either way.
+After the CCRL run (``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-coachdefaults.md``,
+``table-6.2-imitation1-dagger-aggregate64-direction0.0025-coachdefaults.md``): 10 of 10 converged,
+median 10 [10, 10] (one at 20), 0.4 min per run; on peg-array 100 % success, 8.3 s [7.7, 8.9],
+7.4 collisions per run, against MFRL's 98 %, 14.5 s and 5.1 in the same run: 0.57 times MFRL's
+routing time, which meets Table 6.2's 0.6, and 1.45 times its collisions (the goal: 0.5). Stopped
+at convergence these policies do better than those trained the whole budget (9.0 s, 12.3) and
+come near their coach alone (7.3 s, 5.8 collisions, ``coach-alone.md``). They command 0.48 rad and
+answer the obstacle's side in 6 % of the probe's states (MFRL's policies of the same run: 0.32
+rad and 30 %).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
