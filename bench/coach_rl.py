@@ -285,6 +285,12 @@ at convergence these policies do better than those trained the whole budget (9.0
 come near their coach alone (7.3 s, 5.8 collisions, ``coach-alone.md``). They command 0.48 rad and
 answer the obstacle's side in 6 % of the probe's states (MFRL's policies of the same run: 0.32
 rad and 30 %).
+Then, written before it ran (the same session): the same CCRL (the better coach, the direction
+labels, the aggregate, stopped at convergence) at the thesis's 10 links (``--joints 9``), 10 seeds,
+beside MFRL's 10-link runs read back, each final policy on peg-array at 9 joints for evaluation
+seeds 0-3 (``--methods mfrl,ccrl --routing``, into ``table-6.2[TAGS].md``). The question is Table
+7.2's at 10 links: does this CCRL route faster and collide less than the plain coach's (12.1 s,
+21.8) and than DCRL's (7.6 s, 10.4), and against MFRL's (12.1 s, 6.2)?
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
