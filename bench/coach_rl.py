@@ -291,6 +291,12 @@ beside MFRL's 10-link runs read back, each final policy on peg-array at 9 joints
 seeds 0-3 (``--methods mfrl,ccrl --routing``, into ``table-6.2[TAGS].md``). The question is Table
 7.2's at 10 links: does this CCRL route faster and collide less than the plain coach's (12.1 s,
 21.8) and than DCRL's (7.6 s, 10.4), and against MFRL's (12.1 s, 6.2)?
+After the run (``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-joints9-coachdefaults.md``,
+``table-6.2-imitation1-dagger-aggregate64-direction0.0025-joints9-coachdefaults.md``): 10 of 10
+converged, median 10 [10, 10], 0.4 min per run; MFRL (read back) 10/10, 30 [20, 88]. On peg-array
+100 % success, 8.0 s [7.1, 9.3], 8.3 collisions per run; MFRL's policies 95 %, 12.1 s, 6.2: 0.66
+times the routing time and 1.34 times the collisions. It routes faster and collides less than the
+plain coach's CCRL (12.1 s, 21.8) and than DCRL on the plain coaches (7.6 s, 10.4).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
