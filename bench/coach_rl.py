@@ -297,6 +297,11 @@ converged, median 10 [10, 10], 0.4 min per run; MFRL (read back) 10/10, 30 [20, 
 100 % success, 8.0 s [7.1, 9.3], 8.3 collisions per run; MFRL's policies 95 %, 12.1 s, 6.2: 0.66
 times the routing time and 1.34 times the collisions. It routes faster and collides less than the
 plain coach's CCRL (12.1 s, 21.8) and than DCRL on the plain coaches (7.6 s, 10.4).
+Then, written before it ran (the same session): Fig. 7.7's sizes for the same CCRL (the better
+coach, the direction labels, the aggregate, stopped at convergence), ``--methods ccrl --joints 5``
+and ``--joints 11`` (6 and 12 links), 10 seeds each, Table 7.1's criterion and budget. The question
+is Fig. 7.7's: does this CCRL converge at 6 links, where the plain coach's converged in 2 of 10, and
+how does it compare with DCRL's 10 [10, 10] and 15 [10, 20] episodes at 6 and 12 links?
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
