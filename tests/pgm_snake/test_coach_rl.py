@@ -338,6 +338,21 @@ def test_trained_policies_are_evaluated_on_another_scene(tmp_path):
     assert routing_summary([{**r, "mean_amplitude": None} for r in rows])["amplitude_mean"] is None  # older rows have none
 
 
+@pytest.mark.parametrize("amplitude_action, narrower", [(0, True), (2, False)])
+def test_the_routing_rows_record_the_amplitude_the_policy_commanded(tmp_path, monkeypatch, amplitude_action, narrower):
+    """A policy that always lowers the amplitude (or always raises it) gives a run's mean
+    commanded amplitude below (above) the start's."""
+    from stable_baselines3 import A2C
+
+    from pgm_snake.rl.experiment import evaluate_policies
+    from robots.sim.env import START_AMPLITUDE
+
+    train(small(), tmp_path / "run")
+    monkeypatch.setattr(A2C, "predict", lambda self, state, deterministic=True: (np.array([amplitude_action, 1]), None))
+    (row,) = evaluate_policies([tmp_path / "run"], "peg-array", 1, seconds=2.0)
+    assert (row["mean_amplitude"] < START_AMPLITUDE - 0.2) if narrower else (row["mean_amplitude"] > START_AMPLITUDE + 0.1)
+
+
 def test_coached_steps_report_the_realised_action_and_can_be_credited_with_it(tmp_path):
     from pgm_snake.rl.coach import realised_action
 
