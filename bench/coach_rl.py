@@ -302,6 +302,11 @@ coach, the direction labels, the aggregate, stopped at convergence), ``--methods
 and ``--joints 11`` (6 and 12 links), 10 seeds each, Table 7.1's criterion and budget. The question
 is Fig. 7.7's: does this CCRL converge at 6 links, where the plain coach's converged in 2 of 10, and
 how does it compare with DCRL's 10 [10, 10] and 15 [10, 20] episodes at 6 and 12 links?
+After the run (``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0025-joints5-coachdefaults.md``,
+``...-joints11-coachdefaults.md``): at 6 links 10 of 10 converged, median 95 [45, 115] episodes,
+2.6 min per run, the checks mostly at 7-9 of 10 before the streak; at 12 links 10 of 10, median
+10 [10, 10], 0.4 min per run. Against DCRL's 10 and 15 this CCRL is slower at 6 links and no
+slower at 12: the opposite of the thesis's Fig. 7.7, where CCRL falls behind beyond about 7 links.
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
