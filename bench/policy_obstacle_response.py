@@ -42,6 +42,9 @@ def responses(policy_zip: Path, states: np.ndarray) -> tuple[float, float, float
     from stable_baselines3 import A2C
 
     model = A2C.load(policy_zip, device="cpu")
+    if model.observation_space.shape != (states.shape[1],):
+        raise SystemExit(f"error: {policy_zip} takes states of shape {model.observation_space.shape}; the probe is for the "
+                         f"whole-body agent's (6.1) and shape, {states.shape[1]} values (CCRL, MFRL without --observe-coach)")
     hidden, mirrored = states.copy(), states.copy()
     hidden[:, 2], hidden[:, 3] = MAX_RANGE, 0.0
     mirrored[:, 3] = -states[:, 3]
