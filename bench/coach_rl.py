@@ -307,6 +307,11 @@ After the run (``coach-rl-convergence-imitation1-dagger-aggregate64-direction0.0
 2.6 min per run, the checks mostly at 7-9 of 10 before the streak; at 12 links 10 of 10, median
 10 [10, 10], 0.4 min per run. Against DCRL's 10 and 15 this CCRL is slower at 6 links and no
 slower at 12: the opposite of the thesis's Fig. 7.7, where CCRL falls behind beyond about 7 links.
+Then, written before it ran (the same session): DCRL with the coaches at the interaction defaults
+on the direction labels at 10 links (``--methods mfrl,dcrl --coach-settings defaults --joints 9
+--routing``, MFRL's 10-link runs read back), 10 seeds, stopped at convergence, routed on peg-array
+for evaluation seeds 0-3; beside this CCRL at 10 links (8.0 s, 8.3 collisions) and DCRL on the
+plain coaches (7.6 s, 10.4).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
