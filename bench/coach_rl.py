@@ -312,6 +312,12 @@ on the direction labels at 10 links (``--methods mfrl,dcrl --coach-settings defa
 --routing``, MFRL's 10-link runs read back), 10 seeds, stopped at convergence, routed on peg-array
 for evaluation seeds 0-3; beside this CCRL at 10 links (8.0 s, 8.3 collisions) and DCRL on the
 plain coaches (7.6 s, 10.4).
+After the run (``coach-rl-convergence-links-imitation1-dagger-aggregate64-direction0.0025-joints9-coachdefaults.md``,
+``table-7.2-imitation1-dagger-aggregate64-direction0.0025-joints9-coachdefaults.md``): 10 of 10
+converged, median 20 [10, 35], 0.7 min per run; on peg-array 82 % success, 6.6 s, 11.3 collisions
+per run (5.8 in the successful runs), against MFRL's 95 %, 12.1 s and 6.2: no fewer collisions
+than on the plain coaches (10.4); at 10 links CCRL with the better coach collides least of the
+coached methods (8.3).
 
 Fig. 7.7's episodes side (``--joints N``: the ACM-R5 with N joints, N + 1 links). Protocol,
 fixed before it ran (2026-12-20, after DCRL with the DAgger labels had converged at 8 joints):
