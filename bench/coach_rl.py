@@ -433,6 +433,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pgm_snake.rl.experiment import UPDATES, _tags, convergence_experiment, link_episodes_experiment, routing_experiment  # noqa: E402
+from pgm_snake.rl.training import COACH_SETTINGS, IMITATE, IMITATION_UNTIL, PER_LINK  # noqa: E402
 
 
 def main() -> int:
@@ -447,7 +448,7 @@ def main() -> int:
     ap.add_argument("--update", choices=sorted(UPDATES), default="sb3",
                     help="the agent's update: SB3's A2C defaults (the protocol's) or the lower-variance 'stable' one")
     ap.add_argument("--imitation", type=float, default=0.0, help="CCRL's imitation weight on the coach's realised actions")
-    ap.add_argument("--imitate", choices=["coached", "all"], default="coached",
+    ap.add_argument("--imitate", choices=IMITATE, default="coached",
                     help="with --imitation: the coached steps only, or all (the coach labels the uncoached ones: DAgger)")
     ap.add_argument("--imitation-batch", type=int, default=None,
                     help="with --imitation: each imitation step on N steps drawn from every label so far (DAgger's aggregate)")
@@ -456,11 +457,11 @@ def main() -> int:
     ap.add_argument("--reward", choices=["route", "progress"], default="route", help="the per-link methods' reward")
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
     ap.add_argument("--scene", default="train-coach", help="the training scene, shipped or a JSON file (default: the protocol's train-coach)")
-    ap.add_argument("--coach-settings", choices=["plain", "defaults"], default="plain",
+    ap.add_argument("--coach-settings", choices=COACH_SETTINGS, default="plain",
                     help="the coach's interaction settings: the protocol's plain ones or the toolkit's defaults")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
-    ap.add_argument("--imitation-until", choices=["end", "convergence"], default="end",
+    ap.add_argument("--imitation-until", choices=IMITATION_UNTIL, default="end",
                     help="with --imitation and --keep-going: the imitation term stops at convergence")
     ap.add_argument("--routing", action="store_true",
                     help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2; Table 7.2 with dcrl or dldc)")
@@ -480,7 +481,7 @@ def main() -> int:
     paths = convergence_experiment(methods, a.seeds, a.modulation, a.jobs, a.runs, a.out, **settings)
     print(paths[0].read_text())
     if a.routing:  # the same runs (every method at the same k, as convergence_experiment trains them)
-        table = "table-7.2" if set(methods) & {"dcrl", "dldc"} else "table-6.2"  # per-link methods: Table 7.2
+        table = "table-7.2" if set(methods) & set(PER_LINK) else "table-6.2"  # per-link methods: Table 7.2
         paths = routing_experiment(tuple((m, a.modulation) for m in methods), a.seeds, jobs=a.jobs, runs=a.runs, out=a.out,
                                    echo=False, name=table + _tags(settings), **settings)
         print(paths[0].read_text())

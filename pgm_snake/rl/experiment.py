@@ -319,7 +319,7 @@ def routing_experiment(methods: tuple[tuple[str, float], ...] = (("ccrl", 1.0), 
             rt = "-" if q is None else f"{a['routing_time_median']:.1f} [{q[0]:.1f}, {q[1]:.1f}]"
             lines.append(f"| {s['method'].upper()} | {s['modulation']:g} | {s['converged_policies']}/{s['policies']} | {which} | "
                          f"{a['runs']} | {100 * a['success']:.0f} % | {rt} | {f(a['collisions_mean'])} | "
-                         f"{f(a['collisions_mean_successful'])} | {f(a.get('amplitude_mean'), 2)} | {thesis[s['method']]} |")
+                         f"{f(a['collisions_mean_successful'])} | {f(a['amplitude_mean'], 2)} | {thesis[s['method']]} |")
     out = Path(out)
     md, js = out / f"{name}.md", out / f"{name}.json"
     write_text_atomic(md, "\n".join(lines) + "\n")

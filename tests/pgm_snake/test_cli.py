@@ -233,3 +233,20 @@ def test_derive_checks_a_derivation_file_and_exits_1_when_a_step_fails(tmp_path,
     bad.write_text("p(X[t+1] | Q[1:t])\n= sum_{X[t]} (p(X[t+1] | X[t]) p(X[t] | Q[1:t-1]))\n")
     assert main(["derive", "cenbc", str(bad)]) == 1
     assert "fails at" in capsys.readouterr().out
+
+
+def test_the_train_commands_choices_are_the_training_layers():
+    """The parser spells the choices out (so that building it imports no torch); they must be
+    exactly the values TrainConfig accepts."""
+    import argparse
+
+    from pgm_snake.cli import build_parser
+    from pgm_snake.rl.training import COACH_SETTINGS, IMITATE, IMITATION_UNTIL, METHODS
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    train = sub.choices["train"]
+    choices = {a.dest: tuple(a.choices) for a in train._actions if a.choices}
+    assert set(choices["method"]) == set(METHODS)
+    assert choices["coach_settings"] == COACH_SETTINGS
+    assert choices["imitate"] == IMITATE
+    assert choices["imitation_until"] == IMITATION_UNTIL
