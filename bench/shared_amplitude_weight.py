@@ -1,0 +1,168 @@
+"""Experiment (issue 12): the obstacle factor tempered (``weight_r``) with the joints' amplitudes moving as one.
+
+Two settings were each measured alone and rejected. ``weight_r = 10``
+(``bench/obstacle_weight.py``) made the obstacle terms outweigh the target term, but CenBC
+collided more on peg-array (8.4 against 5.3) and left the corridor's line; its commanded
+amplitude fell unevenly over the joints. ``shared_amplitude`` (``bench/shared_amplitude.py``)
+keeps the wave's shape (one amplitude increment per particle for every joint), but at the
+default weight the obstacle term is too weak to change what the filter does. The question:
+with the wave held in shape, does the ten-times repulsion steer the body clear of the pegs?
+CenBC and DecBC only, the two filters that take ``shared_amplitude``.
+
+One exploratory look came before the protocol. It used CenBC on ``train-pegs``, seeds 20-25,
+which the protocol below does not use. Seen / hidden ratios: 0.41 with both settings, 0.95
+with ``weight_r = 10`` alone, 0.57 at the defaults. The commanded amplitude was 0.57 rad seeing
+and hidden. Those figures only prompted the protocol; they are not reported.
+
+The protocol, fixed before any of its runs (2026-12-21):
+
+1. ``train-pegs``, seeds 0-9, the ACM-R5: CenBC and DecBC at four settings, each seeing the
+   obstacles and with them hidden: the defaults; ``weight_r = 10``; ``shared_amplitude``; both.
+   A hidden run evaluates no obstacle term, so the hidden runs are run without the weight.
+2. Per controller, both settings together qualify if three things hold. Their success seeing
+   is at least the defaults' less 10 points. Their seen / hidden ratio is below the defaults'
+   and below each setting's alone. Their mean collisions seeing are no higher than the
+   defaults'.
+3. For each qualifying controller: ``peg-array`` (ACM-R5) and ``random`` (JAW-I), seeds 0-39,
+   seeing and hidden, with both settings and at the defaults. Reported beside the issue's
+   acceptance: a ratio of at most 0.5, with the success no lower than the defaults'. Where a
+   row meets it, the same rows on held-out seeds 40-79 confirm it or not.
+4. For each qualifying controller: Fig. 8.2's corridor, with both settings, at its five sample
+   sizes and 40 seeds. It is compared with ``docs/results/fig-8.2.json``, the defaults. The
+   setting keeps the corridor if every sample size's success is within 10 points of the
+   defaults'.
+
+No default can change by this bench. ``weight_r`` is one density parameter shared by every
+controller, and at ``weight_r = 10`` DisBC's success in the corridor fell to 85 % at 500
+samples, against 100 % at the defaults (``fig-8.2-weight_r10.md``). That fails step 4 of
+``bench/obstacle_weight.py``'s rule for any setting with that weight. So every row here is
+exploratory: it shows whether the two settings together make the obstacle terms work.
+
+    python bench/shared_amplitude_weight.py [--jobs 2] [--work runs/shared-amplitude-weight] [--out docs/results]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from interaction_params import protocol_parser, seen_and_hidden, setting_header, setting_line, summary, write_report  # noqa: E402
+
+from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
+
+CONTROLLERS = ("cenbc", "decbc")
+WEIGHT = 10.0
+#: the four settings of step 1: name -> (density parameters, controller settings)
+SETTINGS = {"defaults": ({}, {}),
+            f"weight_r={WEIGHT:g}": ({"weight_r": WEIGHT}, {}),
+            "shared": ({}, {"shared_amplitude": True}),
+            f"shared, weight_r={WEIGHT:g}": ({"weight_r": WEIGHT}, {"shared_amplitude": True})}
+BOTH = f"shared, weight_r={WEIGHT:g}"
+SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
+KEY = "setting"
+HEADER = setting_header("setting")
+FIG_8_2_SIZES = (200, 300, 400, 500, 600)
+
+
+def row(controller: str, scene: str, robot: str, seeds: range, setting: str, a, tag: str = "") -> dict:
+    """One controller at one setting on ``scene``, seeing and hidden (the hidden runs without the weight)."""
+    params, settings = SETTINGS[setting]
+
+    def specs(hidden: bool) -> list[RunSpec]:
+        p = {} if hidden else params
+        return [RunSpec(controller, scene, robot, seed=s, params=dict(p), settings=dict(settings), hide_obstacles=hidden)
+                for s in seeds]
+
+    hidden_setting = "shared" if settings else "defaults"
+    name = lambda s: f"{controller}-{scene}{tag}-{s.replace(', ', '-').replace('=', '')}"  # noqa: E731
+    stores = (Path(a.work) / f"{name(setting)}-seen", Path(a.work) / f"{name(hidden_setting)}-hidden")
+    r = seen_and_hidden(controller, KEY, setting, specs, stores, a.jobs)
+    print(scene, tag, setting_line(r, KEY), flush=True)
+    return r
+
+
+def qualifies(rows: dict[str, dict]) -> bool:
+    """Step 2 for one controller's four rows on the training scene."""
+    both, base = rows[BOTH], rows["defaults"]
+    return (both["success"] >= base["success"] - 0.1
+            and all(both["ratio"]["ratio"] < rows[s]["ratio"]["ratio"] for s in SETTINGS if s != BOTH)
+            and both["collisions"] <= base["collisions"])
+
+
+def scene_rows(controller: str, scene: str, robot: str, seeds: range, a, tag: str = "") -> list[dict]:
+    """Step 3's pair of rows: the defaults and both settings, with the acceptance on the latter."""
+    base, both = (row(controller, scene, robot, seeds, s, a, tag) for s in ("defaults", BOTH))
+    both["meets_acceptance"] = both["ratio"]["ratio"] <= 0.5 and both["success"] >= base["success"]
+    return [base, both]
+
+
+def corridor(controller: str, a) -> dict:
+    """Step 4: Fig. 8.2's corridor with both settings, against ``fig-8.2.json``'s defaults."""
+    params, settings = SETTINGS[BOTH]
+    defaults = {r["setting"]: r for r in json.loads(Path(a.fig_8_2).read_text())["summary"]}
+    sizes = []
+    for n in FIG_8_2_SIZES:
+        got = run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, particles=n, params=dict(params), settings=dict(settings))
+                        for s in range(a.seeds)], jobs=a.jobs, progress=False,
+                       store=Path(a.work) / f"{controller}-corridor-{n}-shared-weight_r{WEIGHT:g}")
+        base = defaults[f"{controller}-{n}"]
+        s = summary(got)
+        sizes.append({"particles": n, "success": s["success"], "collisions": s["collisions"],
+                      "success_defaults": base["success"]["mean"], "collisions_defaults": base["unexpected_collisions"]["mean"]})
+        print("corridor", controller, n, json.dumps(sizes[-1]), flush=True)
+    return {"sizes": sizes, "keeps": all(z["success"] >= z["success_defaults"] - 0.1 for z in sizes)}
+
+
+def main() -> int:
+    ap = protocol_parser("runs/shared-amplitude-weight", jobs=2, training_seeds=True)
+    ap.add_argument("--fig-8-2", default="docs/results/fig-8.2.json", help="Fig. 8.2's figures at the defaults")
+    a = ap.parse_args()
+    report: dict = {"train": {}, "qualifies": {}, "scenes": {}, "confirm": {}, "corridor": {}}
+    lines = ["# The obstacle factor tempered, with the amplitudes moving as one (issue 12, exploratory)", "",
+             "Generated by `python bench/shared_amplitude_weight.py`; the protocol is in its docstring, fixed before its "
+             f"runs. `weight_r={WEIGHT:g}`: the log of every obstacle factor times {WEIGHT:g}; `shared`: one amplitude increment "
+             "per particle for every joint. The hidden runs are run without the weight (no obstacle term is evaluated "
+             "there). Every other setting is the controllers' default.", "",
+             f"## Training scene `train-pegs` (ACM-R5, seeds 0-{a.training_seeds - 1})", "", *HEADER]
+    chosen = []
+    for c in CONTROLLERS:
+        rows = {s: row(c, "train-pegs", "acm-r5", range(a.training_seeds), s, a) for s in SETTINGS}
+        report["train"][c] = list(rows.values())
+        report["qualifies"][c] = qualifies(rows)
+        lines += [setting_line(r, KEY) for r in rows.values()]
+        if report["qualifies"][c]:
+            chosen.append(c)
+    lines += ["", "By step 2, both settings together qualify for: " + (", ".join(chosen) if chosen else "none") + ".", ""]
+    for scene, robot in SCENES:
+        rows = [r for c in chosen for r in scene_rows(c, scene, robot, range(a.seeds), a)]
+        if not rows:
+            continue
+        report["scenes"][scene] = rows
+        lines += [f"## `{scene}` ({robot}, seeds 0-{a.seeds - 1})", "", *HEADER, *(setting_line(r, KEY) for r in rows), "",
+                  "The issue's acceptance with both settings (ratio at most 0.5, success no lower than at the defaults): "
+                  + ", ".join(f"{r['controller']} {'yes' if r['meets_acceptance'] else 'no'}" for r in rows if r[KEY] == BOTH)
+                  + ".", ""]
+        met = [r["controller"] for r in rows if r.get("meets_acceptance")]
+        if met:
+            held = range(a.seeds, 2 * a.seeds)
+            rows = [r for c in met for r in scene_rows(c, scene, robot, held, a, tag=f"-seeds{held.start}")]
+            report["confirm"][scene] = rows
+            lines += [f"### `{scene}`, held-out seeds {held.start}-{held.stop - 1}", "", *HEADER,
+                      *(setting_line(r, KEY) for r in rows), "", "Confirmed: " + ", ".join(
+                          f"{r['controller']} {'yes' if r['meets_acceptance'] else 'no'}" for r in rows if r[KEY] == BOTH) + ".", ""]
+    for c in chosen:
+        report["corridor"][c] = got = corridor(c, a)
+        lines += [f"## Fig. 8.2's corridor, {c}, both settings (step 4)", "",
+                  "| samples | success, both settings (defaults) | collisions, both settings (defaults) |", "|---|---|---|",
+                  *(f"| {z['particles']} | {z['success']:.0%} ({z['success_defaults']:.0%}) | {z['collisions']:.1f} "
+                    f"({z['collisions_defaults']:.1f}) |" for z in got["sizes"]), "",
+                  f"Every sample size's success within 10 points of the defaults': {'yes' if got['keeps'] else 'no'}.", ""]
+    write_report(Path(a.out), "shared-amplitude-weight", report, lines)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
