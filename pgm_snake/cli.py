@@ -858,7 +858,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The ``pgm-snake`` command; returns its exit status (0 done, 1 a claim that fails, 2 bad
-    input, 3 the servo bus lost, 130 interrupted by SIGINT or SIGTERM)."""
+    input, 3 the servo bus lost, 4 a worker process of a parallel job died, 130 interrupted by
+    SIGINT or SIGTERM)."""
     command = "?"
     try:
         with interruptible():
@@ -873,6 +874,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _dispatch(args: argparse.Namespace) -> int:
     from models.errors import GraphError
     from pgm_snake.controllers import ControllerError
+    from pgm_snake.processes import WorkerDied
     from robots.errors import RobotError
 
     commands = {"verify": _cmd_verify, "check": _cmd_check, "derive": _cmd_derive, "models": _cmd_models, "simulate": _cmd_simulate,
@@ -886,6 +888,9 @@ def _dispatch(args: argparse.Namespace) -> int:
     except OSError as err:  # a file that cannot be written or read, named by the error
         print(f"pgm-snake {args.command}: {err.strerror or err}: {err.filename or ''}".rstrip(": "), file=sys.stderr)
         return 2
+    except WorkerDied as err:  # a parallel job's worker process killed (out of memory, say)
+        print(f"pgm-snake {args.command}: {err}", file=sys.stderr)
+        return 4
 
 
 def entry() -> None:

@@ -14,7 +14,6 @@ import json
 import math
 import os
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from pgm_snake.controllers import CONTROLLERS, NO_PARTICLES, make_controller
 from pgm_snake.controllers.bayesian import BAYESIAN_ONLY_SETTINGS, JOINT_STATE_SETTINGS
 from pgm_snake.files import write_text_atomic
 from pgm_snake.loop import LoopStats, run_loop
+from pgm_snake.processes import in_processes
 from pgm_snake.runs import check_output_folder, deferred_signals, open_run_folder, safe_name, scene_label
 
 __all__ = ["run_defaults", "RunSpec", "RunsInterrupted", "run_in_simulation", "run_many", "compare", "summarise", "format_table", "METRICS"]
@@ -258,10 +258,6 @@ def spread_metrics(spreads: Sequence[tuple[float, dict[str, float]]] | None) -> 
     return out
 
 
-def _run_quiet(spec: RunSpec) -> dict[str, Any]:
-    return run_in_simulation(spec)
-
-
 #: density parameters added after runs were stored, at the default that leaves every step unchanged
 #: (``reach_a = 0``: the attraction (3.13) everywhere; ``weight_r = 1``: the repulsion (3.14) untempered)
 _ADDED_LATER: dict[str, float] = {"reach_a": 0.0, "weight_r": 1.0}
@@ -358,26 +354,9 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
     try:
         if engine == "ray":
             _run_on_ray(specs, todo, jobs, keep)
-        elif jobs <= 1 or len(todo) <= 1:
-            for i in todo:
-                keep(i, run_in_simulation(specs[i]))
         else:
-            import multiprocessing as mp
-
-            pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
-            try:
-                futures = {pool.submit(_run_quiet, specs[i]): i for i in todo}
-                for fut in as_completed(futures):
-                    keep(futures[fut], fut.result())
-            except BaseException:
-                workers = list((getattr(pool, "_processes", None) or {}).values())  # no public way to stop running ones
-                for proc in workers:
-                    proc.terminate()
-                pool.shutdown(wait=False, cancel_futures=True)
-                for proc in workers:
-                    proc.join(timeout=5)
-                raise
-            pool.shutdown()
+            for k, metrics in in_processes(run_in_simulation, [specs[i] for i in todo], jobs):
+                keep(todo[k], metrics)
     except KeyboardInterrupt as stop:
         raise RunsInterrupted(len(results), len(specs), folder, getattr(stop, "signal", "SIGINT")) from None
     finally:
@@ -395,7 +374,7 @@ def _run_on_ray(specs: Sequence[RunSpec], todo: list[int], jobs: int, keep) -> N
         address = os.environ.get("RAY_ADDRESS")
         local = {} if address else {"num_cpus": max(jobs, 1), "object_store_memory": 256 * 2**20}
         ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False, **local)
-    task = ray.remote(num_cpus=1, max_retries=1)(_run_quiet)
+    task = ray.remote(num_cpus=1, max_retries=1)(run_in_simulation)
     waiting: dict[Any, int] = {}
     queue = list(todo)
     try:

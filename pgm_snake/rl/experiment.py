@@ -19,13 +19,13 @@ same protocol is read back rather than trained again, so an interrupted experime
 from __future__ import annotations
 
 import json
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from pgm_snake.files import write_text_atomic
+from pgm_snake.processes import in_processes
 from pgm_snake.rl.training import PER_LINK, UPDATES, TrainConfig, _complete, train
 from robots.sim.env import MAX_AMPLITUDE, MIN_AMPLITUDE, START_AMPLITUDE
 
@@ -173,11 +173,10 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     _check(settings)
     jobs_ = [(m, s, modulation, str(runs), applicable(m, settings)) for s in range(seeds) for m in methods]
     rows: list[dict[str, Any]] = []
-    with get_context("spawn").Pool(max(1, jobs)) as pool:
-        for r in pool.imap_unordered(_one, jobs_):
-            rows.append(r)
-            if echo:
-                print(json.dumps(r), flush=True)
+    for _, r in in_processes(_one, jobs_, jobs, serial_here=False):
+        rows.append(r)
+        if echo:
+            print(json.dumps(r), flush=True)
     rows.sort(key=lambda r: (r["method"], r["seed"]))
     failed = [r for r in rows if "error" in r]
     if failed:
@@ -400,8 +399,7 @@ def link_scaling_experiment(methods: tuple[str, ...] = ("dcrl", "ccrl"), joints:
     import matplotlib.pyplot as plt
 
     work = [(m, n, episodes, seed, str(runs)) for m in methods for n in joints]
-    with get_context("spawn").Pool(max(1, jobs)) as pool:
-        rows = list(pool.imap(_scaling_run, work))
+    rows = [r for _, r in sorted(in_processes(_scaling_run, work, jobs, serial_here=False), key=lambda got: got[0])]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ratios = {}
