@@ -38,6 +38,29 @@ samples, against 100 % at the defaults (``fig-8.2-weight_r10.md``). That fails s
 ``bench/obstacle_weight.py``'s rule for any setting with that weight. So every row here is
 exploratory: it shows whether the two settings together make the obstacle terms work.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/shared-amplitude-weight.md``):
+
+- ``train-pegs``: both settings together qualified for CenBC (ratio 0.67 against 0.80 at the
+  defaults, 0.79 with the weight alone and 0.91 with the shared increment alone; 5.0 collisions
+  against 6.6). They did not qualify for DecBC (0.83 against 0.66 at the defaults).
+- ``random`` (JAW-I), CenBC: ratio 0.04 (0.00-0.09) on seeds 0-39 and 0.13 (0.03-0.23) on the
+  held-out seeds 40-79, against 0.51 and 0.48 at the defaults, every run arriving. This is the
+  issue's acceptance, confirmed on held-out seeds, for the first time for a filter on a
+  reporting scene.
+- ``peg-array``, CenBC: 8.8 collisions seeing against 5.3 at the defaults, ratio 1.50
+  (1.21-1.88). Its hidden twin collides 5.8 times. The obstacle term moves the weights by more
+  than 0.1 nats in 99.6 % of the updates there (median spread 15 nats), against 54 % on random
+  (median 1.0). The body takes 10.4 s to the target against 7.3 s, on a 6.3 m path against
+  5.3 m. So it spends longer among the pegs, and touches them at 0.85 onsets per second against
+  0.73. About two thirds of the extra collisions come from the longer time.
+- The corridor: CenBC's success is 60-75 % against 98-100 %, with 21-24 collisions against 4-5.
+  That is what ``weight_r = 10`` alone gave (68-82 %, 22-30). Holding the wave in shape does
+  not keep the body on the corridor's line.
+- So the two together make the obstacle term work where the obstacles are sparse (random), and
+  not where they are dense (peg-array, the corridor's posts and crates). Train-pegs did not
+  predict peg-array here, as it did not for ``weight_r = 10`` alone (0.79 there, 1.13 on
+  peg-array). No default changes.
+
     python bench/shared_amplitude_weight.py [--jobs 2] [--work runs/shared-amplitude-weight] [--out docs/results]
 """
 

@@ -200,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["local", "ray"], default="local",
                    help="local processes (default) or Ray tasks on RAY_ADDRESS's cluster or a local Ray ([cluster] extra)")
     p.add_argument("--out", default=None, help="folder for runs.json, summary.json, table.md (default runs/compare-<scene>)")
+    p.add_argument("--param", action="append", type=_param, default=[], metavar="NAME=VALUE",
+                   help="every filter controller with this density parameter, e.g. weight_r=10 (repeatable)")
     p.add_argument("--ablate", action="store_true",
                    help="also run every controller with the obstacles hidden from it, and report collisions seen / hidden")
     p.add_argument("--near", choices=["current", "predicted"], default=None,
@@ -724,7 +726,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"attraction_point": args.attraction_point} if args.attraction_point else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {}),
                                     **({"clearance": args.clearance} if args.clearance else {})} or None,
-                          policy=args.policy, densities=args.densities)
+                          policy=args.policy, densities=args.densities, params=dict(args.param))
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130

@@ -478,7 +478,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
             progress: bool = True, engine: str = "local", ablate: bool = False,
             settings: dict[str, Any] | None = None, policy: str | None = None,
-            densities: str | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            densities: str | None = None, params: dict[str, float] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
@@ -489,9 +489,15 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     interval over the seeds (:func:`collision_ratio`), and ``table.md`` a second table of them.
     ``settings`` go to every filter controller (e.g. ``{"near": "predicted"}``); ``policy`` is the
     run folder of the ``policy`` controller (a policy trained by ``pgm-snake train``); ``densities``
-    a learned density set for the Bayesian controllers (``"thesis"`` or a folder, :mod:`models.learned`)."""
+    a learned density set for the Bayesian controllers (``"thesis"`` or a folder, :mod:`models.learned`);
+    ``params`` density parameters for every filter controller (e.g. ``{"weight_r": 10}``; the
+    baselines without a filter have none)."""
     filters = ("bf", "pfc", "cenbc", "decbc", "disbc")
     settings = dict(settings or {})
+    params = dict(params or {})
+
+    def own_params(c: str) -> dict[str, float]:
+        return dict(params) if c in filters else {}
 
     def own(c: str) -> dict[str, Any]:
         if c == "policy":
@@ -504,12 +510,12 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
                 mine.pop(k, None)
         return {**mine, **learned} if c in filters else {}
 
-    for c in controllers:  # fail early on bad names and settings
-        make_controller(c, particles=particles if c not in NO_PARTICLES else None, **own(c))
+    for c in controllers:  # fail early on bad names, settings and parameters
+        make_controller(c, particles=particles if c not in NO_PARTICLES else None, params=own_params(c) or None, **own(c))
     folder = check_output_folder(out) if out is not None else None
     hidden = (False, True) if ablate else (False,)
-    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in NO_PARTICLES else None, hide_obstacles=h,
-                     settings=own(c))
+    specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in NO_PARTICLES else None, own_params(c), own(c),
+                     hide_obstacles=h)
              for c in controllers for h in hidden for seed in range(seeds)]
     runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None, engine=engine)
     for spec, r in zip(specs, runs, strict=True):
@@ -529,7 +535,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     if folder is not None:
         write_text_atomic(folder / "runs.json", json.dumps(runs, indent=1))
         write_text_atomic(folder / "summary.json", json.dumps(rows, indent=1))
-        header = f"{', '.join(controllers)} on {scene} with {robot}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
+        with_params = "".join(f", `{k} = {v:g}`" for k, v in sorted(params.items()))
+        header = f"{', '.join(controllers)} on {scene} with {robot}{with_params}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
         text = header + format_table(rows) + "\n"
         if ablate:
             text += "\nThe obstacle ablation: each controller with the obstacles hidden from it (the physics keeps them)\n\n"

@@ -110,6 +110,8 @@ def test_run_and_compare_take_the_shared_amplitude_where_it_has_a_form(tmp_path,
     (["run", "--param", "sigma_z=1"], "unknown density parameter"),
     (["run", "--param", "sigma_a=-1"], "positive"),
     (["compare", "--controllers", "bf,,xyz"], "unknown controller 'xyz'"),
+    (["compare", "--param", "sigma_z=1"], "unknown density parameter"),
+    (["compare", "--param", "weight_r=-1"], "weight_r"),
     (["reproduce", "table-9.9"], "invalid choice"),
 ])
 def test_run_and_compare_reject_bad_arguments(argv, message, capsys):
@@ -154,6 +156,18 @@ def test_compare_passes_the_interaction_settings_to_the_controllers_that_take_th
     assert main(["run", "--controller", "pfc", "--scene", "open", "--particles", "30", "--seconds", "1",
                  "--clearance", "surface", "--out", str(run), "--no-progress"]) == 0
     assert json.loads((run / "config.json").read_text())["settings"]["clearance"] == "surface"
+
+
+def test_compare_gives_a_density_parameter_to_every_filter_controller(tmp_path, capsys):
+    """--param reaches the filters' run specs (which make their controllers) and the table's header,
+    not the baselines that have no filter."""
+    out = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "serpenoid,pfc,cenbc", "--scene", "open", "--seeds", "1", "--seconds", "1",
+                 "--particles", "30", "--param", "weight_r=10", "--param", "reach_a=0.5", "--out", str(out), "--no-progress"]) == 0
+    specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
+    assert {s["controller"]: s["params"] for s in specs} == {"serpenoid": {}, "pfc": {"weight_r": 10.0, "reach_a": 0.5},
+                                                             "cenbc": {"weight_r": 10.0, "reach_a": 0.5}}
+    assert "`reach_a = 0.5`, `weight_r = 10`" in (out / "table.md").read_text().splitlines()[0]
 
 
 def test_reproduce_writes_markdown_json_and_a_plot(tmp_path, capsys):
