@@ -14,6 +14,7 @@ import json
 import math
 import os
 from collections.abc import Iterable, Sequence
+from contextlib import closing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -355,8 +356,9 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
         if engine == "ray":
             _run_on_ray(specs, todo, jobs, keep)
         else:
-            for k, metrics in in_processes(run_in_simulation, [specs[i] for i in todo], jobs):
-                keep(todo[k], metrics)
+            with closing(in_processes(run_in_simulation, [specs[i] for i in todo], jobs)) as done:
+                for k, metrics in done:
+                    keep(todo[k], metrics)
     except KeyboardInterrupt as stop:
         raise RunsInterrupted(len(results), len(specs), folder, getattr(stop, "signal", "SIGINT")) from None
     finally:

@@ -37,8 +37,9 @@ def in_processes(fn: Callable[[Any], Any], items: Iterable[Any], jobs: int, seri
     processes. With ``serial_here``, when ``jobs <= 1`` or there is one item, it runs here
     instead, in order; without it, always in a worker (whose settings, a torch thread count
     say, stay there). ``fn`` must be importable (a module-level function). A dead worker raises :class:`WorkerDied`. An
-    exception from ``fn`` is re-raised as it is. On an interrupt, or when the caller stops
-    iterating, the running workers are terminated."""
+    exception from ``fn`` is re-raised as it is. On an interrupt, or when the generator is
+    closed, the running workers are terminated: iterate it under ``contextlib.closing`` so that
+    an exception in the caller's loop closes it at once."""
     items = list(items)
     if serial_here and (jobs <= 1 or len(items) <= 1):
         for i, item in enumerate(items):

@@ -19,6 +19,7 @@ same protocol is read back rather than trained again, so an interrupted experime
 from __future__ import annotations
 
 import json
+from contextlib import closing
 from pathlib import Path
 from typing import Any
 
@@ -173,10 +174,11 @@ def convergence_experiment(methods: tuple[str, ...] = ("mfrl", "ccrl"), seeds: i
     _check(settings)
     jobs_ = [(m, s, modulation, str(runs), applicable(m, settings)) for s in range(seeds) for m in methods]
     rows: list[dict[str, Any]] = []
-    for _, r in in_processes(_one, jobs_, jobs, serial_here=False):
-        rows.append(r)
-        if echo:
-            print(json.dumps(r), flush=True)
+    with closing(in_processes(_one, jobs_, jobs, serial_here=False)) as done:
+        for _, r in done:
+            rows.append(r)
+            if echo:
+                print(json.dumps(r), flush=True)
     rows.sort(key=lambda r: (r["method"], r["seed"]))
     failed = [r for r in rows if "error" in r]
     if failed:

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -26,6 +27,21 @@ def _pid(_: object) -> int:
 
 def _fail(x: int) -> int:
     raise ValueError(f"item {x} is bad")
+
+
+def _sleep_after_noting_pid(job: tuple[str, float]) -> int:
+    folder, seconds = job
+    Path(folder, f"{os.getpid()}.pid").write_text("")
+    time.sleep(seconds)
+    return os.getpid()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def _die(x: int) -> int:
@@ -55,6 +71,17 @@ def test_a_worker_that_dies_raises_worker_died_naming_the_causes() -> None:
     with pytest.raises(WorkerDied, match="stopped before it returned its result") as caught:
         list(in_processes(_die, [0, 1, 2], 2))
     assert "__main__" in str(caught.value) and "out of memory" in str(caught.value)
+
+
+def test_closing_the_generator_terminates_the_workers_still_running(tmp_path: Path) -> None:
+    work = in_processes(_sleep_after_noting_pid, [(str(tmp_path), 0.0), (str(tmp_path), 120.0), (str(tmp_path), 120.0)], 2)
+    next(work)  # the quick one; a worker now sleeps on a long one
+    deadline = time.monotonic() + 60
+    while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    work.close()
+    pids = [int(p.stem) for p in tmp_path.glob("*.pid")]
+    assert not any(_alive(pid) for pid in pids)
 
 
 def test_a_script_without_the_main_guard_gets_the_error_not_a_hang(tmp_path: Path) -> None:
