@@ -45,7 +45,8 @@ def test_unknown_preset():
 
 
 def test_shipped_scenes():
-    assert set(scene_names()) == {"open", "random", "peg-array", "corridor", "wall-like", "train-1", "train-2", "train-pegs", "train-coach", "desk"}
+    assert set(scene_names()) == {"open", "random", "peg-array", "corridor", "wall-like", "train-1", "train-2", "train-pegs",
+                                  "train-array", "train-coach", "desk"}
     random = load_scene("random", seed=3)
     assert random.arena == (5.0, 5.0) and len(random.obstacles) == 20  # Section 2.1
     assert len(load_scene("train-1").obstacles) == 1
