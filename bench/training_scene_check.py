@@ -28,6 +28,17 @@ The protocol, fixed before its runs (2026-12-21):
    this bench. If ``train-array`` gets more right than ``train-pegs``, the docs say so, and
    later choices should be made on it.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/training-scene-check.md``):
+``train-array`` gets 3 of the 4 comparisons right and ``train-pegs`` 2.
+
+- ``train-array`` gets both of CenBC's right. ``weight_r = 10`` takes its ratio from 0.71 to
+  1.12 there, against 0.72 to 1.13 on peg-array. The weight with the shared increment takes it
+  from 0.71 to 1.00 (peg-array: 1.50).
+- It gets DisBC's wrong. There the weight raises the ratio, from 1.05 to 1.33, and on peg-array
+  it lowers it, from 1.25 to 0.78.
+- Four comparisons cannot show that one scene predicts better than the other. So the docs
+  recommend that a later setting must help on both training scenes.
+
     python bench/training_scene_check.py [--jobs 2] [--work runs/training-scene-check] [--out docs/results]
 """
 

@@ -334,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("collect", help="collect training data for the learned densities (closed-loop rollouts on a training scene)",
                        description="Each trial is one seed's rollout, written as trial-NNN.npz with a manifest.json; "
                                    "an interrupted collection resumes with the same command.")
-    p.add_argument("--scene", default="train-2", help="a training scene (train-1, train-2, train-pegs, train-coach; default train-2)")
+    p.add_argument("--scene", default="train-2", help=f"a training scene ({', '.join(n for n in scene_names() if n.startswith('train'))}; default train-2)")
     p.add_argument("--trials", type=_positive(int), default=25, help="rollouts, seeds FIRST.. (default 25, as Fig. 4.4)")
     p.add_argument("--first-seed", type=_seed, default=0, help="the first trial's seed (default 0)")
     p.add_argument("--controller", type=_controller, default="cenbc", help="the controller that drives the rollouts (default cenbc)")

@@ -61,7 +61,7 @@ class DataError(ValueError):
 
 def is_training_scene(scene: str) -> bool:
     """Whether ``scene`` (a shipped scene's name or a JSON file) is a training scene: its name
-    starts with ``train`` (``train-1``, ``train-2``, ``train-pegs``, ``train-coach``). The tables
+    starts with ``train`` (``train-1``, ``train-2``, ``train-pegs``, ``train-array``, ``train-coach``). The tables
     report on the other scenes, so densities are never learned there."""
     name = scene_label(scene)
     if str(scene).endswith(".json") and Path(scene).is_file():
@@ -194,7 +194,7 @@ def collect(scene: str, trials: int, out: str | Path, controller: str = "cenbc",
             raise DataError(f"the camera images need an OpenGL backend: {why}")
     if not allow_any_scene and not is_training_scene(scene):
         raise DataError(f"{scene!r} is not a training scene: densities are learned on the training scenes (train-1, train-2, "
-                        f"train-pegs, train-coach), never on the scenes the tables report")
+                        f"train-pegs, train-array, train-coach), never on the scenes the tables report")
     from pgm_snake.controllers.bayesian import BAYESIAN, BAYESIAN_ONLY_SETTINGS, PLAIN_SETTINGS
     from pgm_snake.controllers.registry import DEFAULT_PARTICLES
 
