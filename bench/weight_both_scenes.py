@@ -24,6 +24,17 @@ The protocol, fixed before its runs (2026-12-21), with no look at ``weight_r = 3
 Exploratory whatever the result: ``weight_r`` is one parameter shared by every controller,
 and DecBC collides more at 3.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/weight-both-scenes.md``):
+
+- CenBC did not qualify. On ``train-array`` it collided 8.7 times against 8.1, with a ratio of
+  0.76 against 0.71, where ``train-pegs`` had 0.52 against 0.80.
+- DisBC qualified on both scenes.
+- On ``random`` (JAW-I), DisBC meets the issue's acceptance on seeds 0-39 and on the held-out
+  seeds 40-79. Its ratios are 0.34 (0.18-0.51) and 0.28 (0.12-0.54), against 0.49 and 0.52 at
+  the defaults, and every run arrives.
+- On ``peg-array`` DisBC's ratio is 1.24 against 1.25: no change. Its success is 98 % against
+  92 %.
+
     python bench/weight_both_scenes.py [--jobs 2] [--work runs/weight-both-scenes]
         [--check-work runs/training-scene-check] [--out docs/results]
 """
