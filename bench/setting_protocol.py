@@ -1,0 +1,88 @@
+"""The steps shared by the benches that try a combination of settings against the defaults (issue 12).
+
+A *table* maps a setting's name to ``(density parameters, controller settings, hidden)``.
+``hidden`` names the setting whose runs with the obstacles hidden stand for it. Parts that
+only act on obstacles (``weight_r``, ``sweep``) change nothing when the obstacles are hidden,
+so the hidden runs are run without them. The steps: one controller's row at a setting, seeing
+and hidden, kept in a run store; the rule that a candidate beats the defaults and each of its
+parts; a reporting scene's pair of rows with the issue's acceptance; and Fig. 8.2's corridor
+against ``fig-8.2.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from interaction_params import seen_and_hidden, setting_line, summary
+
+from pgm_snake.experiments import RunSpec, run_many
+
+#: name -> (density parameters, controller settings, the setting that stands for it with the obstacles hidden)
+Table = dict[str, tuple[dict, dict, str]]
+KEY = "setting"
+FIG_8_2_SIZES = (200, 300, 400, 500, 600)
+
+
+def slug(name: str) -> str:
+    """A setting's name as part of a run store's folder name."""
+    return name.replace(", ", "-").replace("=", "")
+
+
+def row(controller: str, scene: str, robot: str, seeds: range, name: str, table: Table, work: Path, jobs: int,
+        tag: str = "") -> dict:
+    """One controller at setting ``name`` on ``scene``, seeing the obstacles and with them hidden."""
+    params, settings, hidden = table[name]
+
+    def specs(hide: bool) -> list[RunSpec]:
+        p, s = (table[hidden][0], table[hidden][1]) if hide else (params, settings)
+        return [RunSpec(controller, scene, robot, seed=i, params=dict(p), settings=dict(s), hide_obstacles=hide) for i in seeds]
+
+    stem = f"{controller}-{scene}{tag}"
+    r = seen_and_hidden(controller, KEY, name, specs, (work / f"{stem}-{slug(name)}-seen", work / f"{stem}-{slug(hidden)}-hidden"),
+                        jobs)
+    print(scene, tag, setting_line(r, KEY), flush=True)
+    return r
+
+
+def qualifies(rows: dict[str, dict], candidate: str) -> bool:
+    """The candidate's success seeing is at least the defaults' less 10 points, its seen / hidden
+    ratio is below every other setting's, and its collisions seeing are no higher than the defaults'."""
+    mine, base = rows[candidate], rows["defaults"]
+    return (mine["success"] >= base["success"] - 0.1
+            and all(mine["ratio"]["ratio"] < r["ratio"]["ratio"] for name, r in rows.items() if name != candidate)
+            and mine["collisions"] <= base["collisions"])
+
+
+def scene_rows(controller: str, scene: str, robot: str, seeds: range, table: Table, candidate: str, work: Path, jobs: int,
+               tag: str = "") -> list[dict]:
+    """The defaults and the candidate on a reporting scene, the issue's acceptance on the latter
+    (a ratio of at most 0.5, with the success no lower than the defaults')."""
+    base, mine = (row(controller, scene, robot, seeds, s, table, work, jobs, tag) for s in ("defaults", candidate))
+    mine["meets_acceptance"] = mine["ratio"]["ratio"] <= 0.5 and mine["success"] >= base["success"]
+    return [base, mine]
+
+
+def corridor(controller: str, table: Table, candidate: str, seeds: int, fig_8_2: Path, work: Path, jobs: int) -> dict:
+    """Fig. 8.2's corridor with the candidate at every sample size, against ``fig-8.2.json``'s
+    defaults; ``keeps``: every size's success within 10 points of the defaults'."""
+    params, settings, _ = table[candidate]
+    defaults = {r["setting"]: r for r in json.loads(fig_8_2.read_text())["summary"]}
+    sizes = []
+    for n in FIG_8_2_SIZES:
+        got = run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, particles=n, params=dict(params), settings=dict(settings))
+                        for s in range(seeds)], jobs=jobs, progress=False, store=work / f"{controller}-corridor-{n}-{slug(candidate)}")
+        base, s = defaults[f"{controller}-{n}"], summary(got)
+        sizes.append({"particles": n, "success": s["success"], "collisions": s["collisions"],
+                      "success_defaults": base["success"]["mean"], "collisions_defaults": base["unexpected_collisions"]["mean"]})
+        print("corridor", controller, n, json.dumps(sizes[-1]), flush=True)
+    return {"sizes": sizes, "keeps": all(z["success"] >= z["success_defaults"] - 0.1 for z in sizes)}
+
+
+def corridor_lines(controller: str, got: dict, label: str) -> list[str]:
+    """Markdown for :func:`corridor`'s result."""
+    return [f"## Fig. 8.2's corridor, {controller}, {label}", "",
+            "| samples | success (defaults) | collisions (defaults) |", "|---|---|---|",
+            *(f"| {z['particles']} | {z['success']:.0%} ({z['success_defaults']:.0%}) | {z['collisions']:.1f} "
+              f"({z['collisions_defaults']:.1f}) |" for z in got["sizes"]), "",
+            f"Every sample size's success within 10 points of the defaults': {'yes' if got['keeps'] else 'no'}.", ""]
