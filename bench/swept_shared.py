@@ -65,6 +65,14 @@ samples. Reported: success, collisions and wall contacts. The rule is step 4's. 
 sensing the walls would change every scene with walls, and the reporting scenes were not run
 with it.
 
+After step 7 (``docs/results/swept-corridor-walls.md``): with the walls sensed, CenBC with
+``sweep = 4`` keeps the corridor. It arrives in 95-98 % of the runs at every sample size,
+against 98-100 % at the defaults. It collides more: 5.8-8.0 times per run against 3.9-4.8,
+with 2.2-3.5 wall contacts. The defaults with the walls sensed arrive in 98 %, with 4.3
+collisions and 0.2 wall contacts. No default changes here. Adopting ``sweep = 4`` for CenBC
+needs the walls sensed in every scene, and the reporting scenes and every table of
+``docs/results/`` re-run with them.
+
     python bench/swept_shared.py [--jobs 2] [--work runs/swept-shared] [--out docs/results] [--step6 | --step7]
 """
 
