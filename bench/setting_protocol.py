@@ -65,9 +65,12 @@ def scene_rows(controller: str, scene: str, robot: str, seeds: range, table: Tab
 
 def corridor(controller: str, table: Table, candidate: str, seeds: int, fig_8_2: Path, work: Path, jobs: int) -> dict:
     """Fig. 8.2's corridor with the candidate at every sample size, against ``fig-8.2.json``'s
-    defaults; ``keeps``: every size's success within 10 points of the defaults'."""
+    defaults; ``keeps``: every size's success within 10 points of the defaults' (None, with a
+    ``note``, for a controller that Fig. 8.2 does not run)."""
     params, settings, _ = table[candidate]
     defaults = {r["setting"]: r for r in json.loads(fig_8_2.read_text())["summary"]}
+    if not any(k.startswith(f"{controller}-") for k in defaults):
+        return {"sizes": [], "keeps": None, "note": f"Fig. 8.2 has no {controller} rows"}
     sizes = []
     for n in FIG_8_2_SIZES:
         got = run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, particles=n, params=dict(params), settings=dict(settings))
@@ -81,6 +84,8 @@ def corridor(controller: str, table: Table, candidate: str, seeds: int, fig_8_2:
 
 def corridor_lines(controller: str, got: dict, label: str) -> list[str]:
     """Markdown for :func:`corridor`'s result."""
+    if got["keeps"] is None:
+        return [f"## Fig. 8.2's corridor, {controller}, {label}", "", f"Not run: {got['note']}.", ""]
     return [f"## Fig. 8.2's corridor, {controller}, {label}", "",
             "| samples | success (defaults) | collisions (defaults) |", "|---|---|---|",
             *(f"| {z['particles']} | {z['success']:.0%} ({z['success_defaults']:.0%}) | {z['collisions']:.1f} "

@@ -78,6 +78,13 @@ and DisBC, with ``sweep = 4`` the only part (the shared increment has no form fo
 same rule, the same steps after it, into ``swept-alone-pfc-disbc.md``. If every filter then
 passed, ``sweep = 4`` could be one setting shared by all of them; DecBC has already failed it.
 
+After step 8 (``docs/results/swept-alone-pfc-disbc.md``): DisBC failed on ``train-array``
+(ratio 1.12 against 1.05). PFC passed on both training scenes, but on peg-array it collides
+more: 5.8 times against 4.5, ratio 1.23 against 0.95. On random it gets 0.44 (0.29-0.62), and
+0.52 on the held-out seeds, so it is not confirmed. Fig. 8.2 has no PFC rows, so the corridor
+step did not run for it. So ``sweep = 4`` is not one setting for every filter. CenBC alone gains
+from it on the reporting scenes.
+
     python bench/swept_shared.py [--jobs 2] [--work runs/swept-shared] [--out docs/results] [--step6 | --step7 | --step8]
 """
 
