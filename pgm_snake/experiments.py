@@ -60,6 +60,7 @@ class RunSpec:
     settings: dict[str, Any] = field(default_factory=dict)
     hide_obstacles: bool = False  # the ablation: the physics keeps the obstacles, the controller never sees them
     joints: int | None = None  # the robot's joints (None: the preset's), e.g. Table 7.2's 10-link snake
+    sense_walls: bool = False  # the scene's walls sensed as obstacles too (robots.sim.SensorConfig(walls=True))
 
     def robot_spec(self) -> Any:
         """The robot to simulate: the preset, with ``joints`` joints where given (``ValueError`` if it cannot have them)."""
@@ -77,7 +78,7 @@ class RunSpec:
         """A name for the run's folder, safe as one path component (``decbc-peg-array-acm-r5-seed0``)."""
         n = f"n{self.particles}" if self.particles else ""
         return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"joints{self.joints}" if self.joints else "",
-                         f"seed{self.seed}",
+                         f"seed{self.seed}", "walls-sensed" if self.sense_walls else "",
                          "obstacles-hidden" if self.hide_obstacles else "")
 
 
@@ -174,6 +175,12 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
                                      **spec.settings)
     period = getattr(getattr(controller, "settings", None), "update_period", 0.0)
+    if spec.sense_walls:
+        from dataclasses import replace
+
+        from robots.sim import SensorConfig
+
+        sensors = replace(sensors if sensors is not None else SensorConfig(), walls=True)
     sim = SnakeSim(spec.robot_spec(), spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ()), period))
     try:
         seconds = float(spec.seconds or sim.scene.duration)
@@ -290,10 +297,12 @@ def run_defaults() -> dict[str, Any]:
 
 def _spec_record(spec: RunSpec) -> dict[str, Any]:
     """``spec`` as stored with a finished run; a field at the default that runs stored before it
-    existed lack (``joints=None``) is left out, so that their stores stay valid."""
+    existed lack (``joints=None``, ``sense_walls=False``) is left out, so that their stores stay valid."""
     d = asdict(spec)
     if d.get("joints") is None:
         d.pop("joints", None)
+    if not d.get("sense_walls"):
+        d.pop("sense_walls", None)
     return d
 
 
@@ -480,7 +489,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
             particles: int | None = None, seconds: float | None = None, jobs: int = 1, out: str | Path | None = None,
             progress: bool = True, engine: str = "local", ablate: bool = False,
             settings: dict[str, Any] | None = None, policy: str | None = None,
-            densities: str | None = None, params: dict[str, float] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            densities: str | None = None, params: dict[str, float] | None = None,
+            sense_walls: bool = False) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
@@ -493,7 +503,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     run folder of the ``policy`` controller (a policy trained by ``pgm-snake train``); ``densities``
     a learned density set for the Bayesian controllers (``"thesis"`` or a folder, :mod:`models.learned`);
     ``params`` density parameters for every filter controller (e.g. ``{"weight_r": 10}``; the
-    baselines without a filter have none)."""
+    baselines without a filter have none); ``sense_walls`` senses the scene's walls as obstacles
+    too, for every controller (:attr:`RunSpec.sense_walls`)."""
     filters = ("bf", "pfc", "cenbc", "decbc", "disbc")
     settings = dict(settings or {})
     params = dict(params or {})
@@ -517,7 +528,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     folder = check_output_folder(out) if out is not None else None
     hidden = (False, True) if ablate else (False,)
     specs = [RunSpec(c, scene, robot, seed, seconds, particles if c not in NO_PARTICLES else None, own_params(c), own(c),
-                     hide_obstacles=h)
+                     hide_obstacles=h, sense_walls=sense_walls)
              for c in controllers for h in hidden for seed in range(seeds)]
     runs = run_many(specs, jobs=jobs, progress=progress, store=folder / "runs" if folder is not None else None, engine=engine)
     for spec, r in zip(specs, runs, strict=True):
@@ -538,7 +549,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
         write_text_atomic(folder / "runs.json", json.dumps(runs, indent=1))
         write_text_atomic(folder / "summary.json", json.dumps(rows, indent=1))
         with_params = "".join(f", `{k} = {v:g}`" for k, v in sorted(params.items()))
-        header = f"{', '.join(controllers)} on {scene} with {robot}{with_params}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
+        walls = ", the walls sensed" if sense_walls else ""
+        header = f"{', '.join(controllers)} on {scene} with {robot}{with_params}{walls}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
         text = header + format_table(rows) + "\n"
         if ablate:
             text += "\nThe obstacle ablation: each controller with the obstacles hidden from it (the physics keeps them)\n\n"

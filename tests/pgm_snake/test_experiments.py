@@ -44,6 +44,24 @@ def test_a_run_takes_the_robot_s_joints_and_earlier_stores_stay_valid(tmp_path):
     assert len(np.load(tmp_path / "run" / "trajectory.npz")["joint_angles"][0]) == 5
     assert "joints5" in RunSpec("serpenoid", joints=5).label() and "joints" not in RunSpec("serpenoid").label()
     plain = RunSpec("serpenoid")
-    assert _spec_record(plain) == {k: v for k, v in asdict(plain).items() if k != "joints"}
+    assert _spec_record(plain) == {k: v for k, v in asdict(plain).items() if k not in ("joints", "sense_walls")}
     with pytest.raises(ValueError, match="joints"):
         RunSpec("serpenoid", joints=0).robot_spec()
+
+
+def test_a_run_can_sense_the_walls_and_earlier_stores_stay_valid():
+    """RunSpec(sense_walls=True) gives the controller the corridor's walls as obstacles (their
+    nearest points to the links); without it the walls are physics only. A spec at the default
+    keeps its stored form."""
+    from pgm_snake.experiments import RunSpec, _spec_record, run_in_simulation
+
+    def sensed(spec: RunSpec) -> set[str]:
+        names: set[str] = set()
+        run_in_simulation(spec, on_step=lambda robot, step, obs: names.update(o.name for o in obs.objects))
+        return names
+
+    walls = RunSpec("pfc", "corridor", seconds=0.3, particles=30, sense_walls=True)
+    assert {n.split("@")[0] for n in sensed(walls) if n.startswith("wall:")} == {"wall:north", "wall:south"}
+    assert not any(n.startswith("wall:") for n in sensed(RunSpec("pfc", "corridor", seconds=0.3, particles=30)))
+    assert "walls-sensed" in walls.label() and "walls" not in RunSpec("pfc").label()
+    assert _spec_record(walls)["sense_walls"] is True and "sense_walls" not in _spec_record(RunSpec("pfc"))
