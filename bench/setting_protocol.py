@@ -91,3 +91,32 @@ def corridor_lines(controller: str, got: dict, label: str) -> list[str]:
             *(f"| {z['particles']} | {z['success']:.0%} ({z['success_defaults']:.0%}) | {z['collisions']:.1f} "
               f"({z['collisions_defaults']:.1f}) |" for z in got["sizes"]), "",
             f"Every sample size's success within 10 points of the defaults': {'yes' if got['keeps'] else 'no'}.", ""]
+
+
+def reporting(candidates: list[tuple[str, str]], scenes: tuple[tuple[str, str], ...], table: Table, seeds: int, work: Path,
+              jobs: int, header: list[str], report: dict) -> list[str]:
+    """The reporting scenes for each ``(controller, candidate setting)``: the defaults and the
+    candidate on seeds ``0..seeds-1`` with the issue's acceptance, and where a row meets it the
+    same rows on the held-out seeds ``seeds..2 seeds-1``. Fills ``report["scenes"]`` and
+    ``report["confirm"]``; returns the Markdown."""
+    lines: list[str] = []
+
+    def verdicts(rows: list[dict]) -> str:
+        return ", ".join(f"{r['controller']} with {r[KEY]} {'yes' if r['meets_acceptance'] else 'no'}"
+                         for r in rows if r[KEY] != "defaults")
+
+    for scene, robot in scenes:
+        rows = [r for c, s in candidates for r in scene_rows(c, scene, robot, range(seeds), table, s, work, jobs)]
+        if not rows:
+            continue
+        report.setdefault("scenes", {})[scene] = rows
+        lines += [f"## `{scene}` ({robot}, seeds 0-{seeds - 1})", "", *header, *(setting_line(r, KEY) for r in rows), "",
+                  f"The issue's acceptance (a ratio of at most 0.5, the success no lower than the defaults'): {verdicts(rows)}.", ""]
+        met = [(r["controller"], r[KEY]) for r in rows if r.get("meets_acceptance")]
+        if met:
+            held = range(seeds, 2 * seeds)
+            rows = [r for c, s in met for r in scene_rows(c, scene, robot, held, table, s, work, jobs, tag=f"-seeds{held.start}")]
+            report.setdefault("confirm", {})[scene] = rows
+            lines += [f"### `{scene}`, held-out seeds {held.start}-{held.stop - 1}", "", *header,
+                      *(setting_line(r, KEY) for r in rows), "", f"Confirmed: {verdicts(rows)}.", ""]
+    return lines

@@ -72,7 +72,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from interaction_params import protocol_parser, setting_header, setting_line, write_report  # noqa: E402
-from setting_protocol import KEY, Table, corridor, corridor_lines, qualifies, row, scene_rows  # noqa: E402
+from setting_protocol import KEY, Table, corridor, corridor_lines, qualifies, reporting, row  # noqa: E402
 
 CONTROLLERS = ("cenbc", "decbc")
 WEIGHT = 10.0
@@ -107,23 +107,7 @@ def main() -> int:
         if report["qualifies"][c]:
             chosen.append(c)
     lines += ["", "By step 2, both settings together qualify for: " + (", ".join(chosen) if chosen else "none") + ".", ""]
-    for scene, robot in SCENES:
-        rows = [r for c in chosen for r in scene_rows(c, scene, robot, range(a.seeds), SETTINGS, BOTH, work, a.jobs)]
-        if not rows:
-            continue
-        report["scenes"][scene] = rows
-        lines += [f"## `{scene}` ({robot}, seeds 0-{a.seeds - 1})", "", *HEADER, *(setting_line(r, KEY) for r in rows), "",
-                  "The issue's acceptance with both settings (ratio at most 0.5, success no lower than at the defaults): "
-                  + ", ".join(f"{r['controller']} {'yes' if r['meets_acceptance'] else 'no'}" for r in rows if r[KEY] == BOTH)
-                  + ".", ""]
-        met = [r["controller"] for r in rows if r.get("meets_acceptance")]
-        if met:
-            held = range(a.seeds, 2 * a.seeds)
-            rows = [r for c in met for r in scene_rows(c, scene, robot, held, SETTINGS, BOTH, work, a.jobs, tag=f"-seeds{held.start}")]
-            report["confirm"][scene] = rows
-            lines += [f"### `{scene}`, held-out seeds {held.start}-{held.stop - 1}", "", *HEADER,
-                      *(setting_line(r, KEY) for r in rows), "", "Confirmed: " + ", ".join(
-                          f"{r['controller']} {'yes' if r['meets_acceptance'] else 'no'}" for r in rows if r[KEY] == BOTH) + ".", ""]
+    lines += reporting([(c, BOTH) for c in chosen], SCENES, SETTINGS, a.seeds, work, a.jobs, HEADER, report)
     for c in chosen:
         report["corridor"][c] = got = corridor(c, SETTINGS, BOTH, a.seeds, Path(a.fig_8_2), work, a.jobs)
         lines += corridor_lines(c, got, "both settings (step 4)")
