@@ -92,15 +92,17 @@ hidden, at the defaults and with ``sweep = 4``, all with the walls sensed. A hid
 sensed walls with the obstacles. Reported beside the issue's acceptance, exploratory, as the
 first step of an adoption that would sense the walls everywhere.
 
-After step 9 (``docs/results/swept-walls-sensed.md``): with the walls sensed, every figure on
-peg-array and random is the same to the digit. No wall came within the sensing radius of a link:
+After step 9 (``docs/results/swept-walls-sensed.md``): with the walls sensed, every one of
+CenBC's figures on peg-array and random is the same to the digit. No wall came within the sensing radius of a link:
 counted on seed 0 of each, no wall was sensed at all. So sensing the walls changes only scenes
 whose walls the body comes near, such as the corridor. CenBC with ``sweep = 4`` and the walls
 sensed meets the ratio on both reporting scenes and keeps the corridor (step 7). Adopting it
 would take three things. CenBC needs a ``sweep`` default of its own. The closed-loop runs need
 the walls sensed by default (the RL environment's state reads the same observation, so not in
 the robot layer). And the tables with CenBC rows or the corridor must be re-run: Tables 4.2 and
-5.1, Figs. 8.2 and 3.4, and the ablations.
+5.1, Figs. 8.2 and 3.4, and the ablations. All three were done the same day. ``sweep = 4`` is
+CenBC's default (``CONTROLLER_DEFAULTS``), the walls are sensed in every closed-loop run, and
+the tables were re-run (``docs/interaction.md``).
 
     python bench/swept_shared.py [--jobs 2] [--work runs/swept-shared] [--out docs/results] [--step6 | --step7 | --step8 | --step9]
 """

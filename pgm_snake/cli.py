@@ -161,9 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clearance", choices=["centre", "surface"], default=None,
                    help="filters: the obstacle factors' gaps from the links' centres (default) or their surface, every "
                         "obstacle grown by the robot's capsule radius (docs/results/link-clearance.md)")
-    p.add_argument("--sense-walls", action="store_true",
-                   help="the simulation: sense the scene's walls as obstacles too, each as its nearest point to every link "
-                        "(docs/results/swept-corridor-walls.md)")
+    p.add_argument("--sense-walls", action=argparse.BooleanOptionalAction, default=None,
+                   help="the simulation senses the scene's walls as obstacles too, each as its nearest point to every link "
+                        "(default: on; docs/results/swept-corridor-walls.md)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="--controller policy: the run folder of pgm-snake train")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="cenbc, decbc, disbc: learned densities, 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) or a folder of pgm-snake fit-density")
@@ -243,8 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clearance", choices=["centre", "surface"], default=None,
                    help="the filters' obstacle gaps from the links' centres (default) or their surface, every obstacle "
                         "grown by the robot's capsule radius (docs/results/link-clearance.md)")
-    p.add_argument("--sense-walls", action="store_true",
-                   help="sense the scene's walls as obstacles too, for every controller (docs/results/swept-corridor-walls.md)")
+    p.add_argument("--sense-walls", action=argparse.BooleanOptionalAction, default=None,
+                   help="sense the scene's walls as obstacles too, for every controller (default: on; "
+                        "docs/results/swept-corridor-walls.md)")
     p.add_argument("--policy", default=None, metavar="RUN_FOLDER", help="the policy controller's run folder (pgm-snake train)")
     p.add_argument("--densities", default=None, metavar="NAME",
                    help="the Bayesian controllers with learned densities: 'thesis', 'thesis-image' or 'thesis-stimulus' (shipped) "
@@ -601,7 +602,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.policy is not None or args.controller == "policy":
         settings["policy"] = args.policy
     spec = RunSpec(args.controller, args.scene, args.robot, args.seed, args.seconds, particles, dict(args.param), settings,
-                   sense_walls=args.sense_walls)
+                   sense_walls=args.sense_walls is not False)
     folder = Path(args.out) if args.out else Path("runs") / spec.label()
     check_output_folder(folder)  # before the controller is compiled
     controller = make_controller(spec.controller, particles=particles, seed=args.seed, params=spec.params or None, **settings)
@@ -634,7 +635,7 @@ def _run_jaw_i(args: argparse.Namespace) -> int:
     if args.port and args.emulate:
         print("pgm-snake run: give either --port (the robot) or --emulate (the emulator), not both", file=sys.stderr)
         return 2
-    if args.sense_walls:
+    if args.sense_walls is not None:
         print("pgm-snake run: --sense-walls is the simulation's sensing; the JAW-I's camera reports the obstacles it sees",
               file=sys.stderr)
         return 2
@@ -736,7 +737,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"attraction_point": args.attraction_point} if args.attraction_point else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {}),
                                     **({"clearance": args.clearance} if args.clearance else {})} or None,
-                          policy=args.policy, densities=args.densities, params=dict(args.param), sense_walls=args.sense_walls)
+                          policy=args.policy, densities=args.densities, params=dict(args.param), sense_walls=args.sense_walls is not False)
     except KeyboardInterrupt as stop:
         print(f"\npgm-snake compare: {stop}", file=sys.stderr)
         return 130

@@ -60,7 +60,9 @@ class RunSpec:
     settings: dict[str, Any] = field(default_factory=dict)
     hide_obstacles: bool = False  # the ablation: the physics keeps the obstacles, the controller never sees them
     joints: int | None = None  # the robot's joints (None: the preset's), e.g. Table 7.2's 10-link snake
-    sense_walls: bool = False  # the scene's walls sensed as obstacles too (robots.sim.SensorConfig(walls=True))
+    # the scene's walls sensed as obstacles too (robots.sim.SensorConfig(walls=True)); the default since
+    # CenBC scores its obstacles along the horizon, which the corridor needs (docs/results/swept-corridor-walls.md)
+    sense_walls: bool = True
 
     def robot_spec(self) -> Any:
         """The robot to simulate: the preset, with ``joints`` joints where given (``ValueError`` if it cannot have them)."""
@@ -78,7 +80,7 @@ class RunSpec:
         """A name for the run's folder, safe as one path component (``decbc-peg-array-acm-r5-seed0``)."""
         n = f"n{self.particles}" if self.particles else ""
         return safe_name(self.controller, n, scene_label(self.scene), self.robot, f"joints{self.joints}" if self.joints else "",
-                         f"seed{self.seed}", "walls-sensed" if self.sense_walls else "",
+                         f"seed{self.seed}", "" if self.sense_walls else "walls-unsensed",
                          "obstacles-hidden" if self.hide_obstacles else "")
 
 
@@ -282,7 +284,7 @@ def run_defaults() -> dict[str, Any]:
     import mujoco
 
     from models.kinematics import SnakeGeometry
-    from pgm_snake.controllers.bayesian import DEFAULT_PARAMS, INTERACTION_DEFAULTS, LENGTH_PARAMS, PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import CONTROLLER_DEFAULTS, DEFAULT_PARAMS, INTERACTION_DEFAULTS, LENGTH_PARAMS, PLAIN_SETTINGS
     from pgm_snake.gait_calibration import MEASURED_GAINS
 
     # a parameter added later whose default leaves the step exactly as it was is left out, so that
@@ -291,13 +293,14 @@ def run_defaults() -> dict[str, Any]:
     interaction, plain = ({k: v for k, v in d.items() if _SETTINGS_ADDED_LATER.get(k, object()) != v}
                           for d in (INTERACTION_DEFAULTS, PLAIN_SETTINGS))
     return json.loads(json.dumps({"params": params, "lengths": LENGTH_PARAMS, "interaction": interaction, "plain": plain,
+                                  "controller_interaction": CONTROLLER_DEFAULTS,
                                   "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
                                   "mujoco": mujoco.__version__}))
 
 
 def _spec_record(spec: RunSpec) -> dict[str, Any]:
-    """``spec`` as stored with a finished run; a field at the default that runs stored before it
-    existed lack (``joints=None``, ``sense_walls=False``) is left out, so that their stores stay valid."""
+    """``spec`` as stored with a finished run; a field at the value that runs stored before it
+    existed had (``joints=None``, ``sense_walls=False``) is left out, so that their stores stay valid."""
     d = asdict(spec)
     if d.get("joints") is None:
         d.pop("joints", None)
@@ -490,7 +493,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
             progress: bool = True, engine: str = "local", ablate: bool = False,
             settings: dict[str, Any] | None = None, policy: str | None = None,
             densities: str | None = None, params: dict[str, float] | None = None,
-            sense_walls: bool = False) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+            sense_walls: bool = True) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every controller on seeds ``0..seeds-1``; returns (runs, summary rows) and, with
     ``out``, writes ``runs.json``, ``summary.json`` and ``table.md`` there. Each finished run is
     kept in ``out/runs/`` as it completes, and a comparison started again resumes from them.
@@ -503,8 +506,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
     run folder of the ``policy`` controller (a policy trained by ``pgm-snake train``); ``densities``
     a learned density set for the Bayesian controllers (``"thesis"`` or a folder, :mod:`models.learned`);
     ``params`` density parameters for every filter controller (e.g. ``{"weight_r": 10}``; the
-    baselines without a filter have none); ``sense_walls`` senses the scene's walls as obstacles
-    too, for every controller (:attr:`RunSpec.sense_walls`)."""
+    baselines without a filter have none); ``sense_walls`` (the default) senses the scene's walls
+    as obstacles too, for every controller (:attr:`RunSpec.sense_walls`)."""
     filters = ("bf", "pfc", "cenbc", "decbc", "disbc")
     settings = dict(settings or {})
     params = dict(params or {})
@@ -549,7 +552,7 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
         write_text_atomic(folder / "runs.json", json.dumps(runs, indent=1))
         write_text_atomic(folder / "summary.json", json.dumps(rows, indent=1))
         with_params = "".join(f", `{k} = {v:g}`" for k, v in sorted(params.items()))
-        walls = ", the walls sensed" if sense_walls else ""
+        walls = "" if sense_walls else ", the walls unsensed"
         header = f"{', '.join(controllers)} on {scene} with {robot}{with_params}{walls}, seeds 0..{seeds - 1} (mean ± 95 % CI)\n\n"
         text = header + format_table(rows) + "\n"
         if ablate:

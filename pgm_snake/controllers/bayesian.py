@@ -44,7 +44,8 @@ from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS", "gait_box",
            "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
-           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS",
+           "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "CONTROLLER_DEFAULTS", "interaction_defaults",
+           "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS",
            "CLEARANCES", "link_clearance"]
 
 # controller name -> backend (the model is models.zoo.controller_model(name, n_joints))
@@ -74,7 +75,7 @@ class BayesianSettings:
     DecBC's MNSF with the kernel form of its propagation ratio and its group's objects' factors
     multiplied (``object_combine="product"``, ``bench/object_combine.py``), the gaps from the links'
     centres (``clearance``, :func:`link_clearance`); chosen on the training scene
-    ``train-pegs``), except where the step has no form for them, the fused steps and the coach's
+    ``train-pegs``; CenBC's ``sweep`` is its own, :data:`CONTROLLER_DEFAULTS`), except where the step has no form for them, the fused steps and the coach's
     modulated dynamics, which take :data:`PLAIN_SETTINGS` (and learned MNSF terms, which give
     their own ratio: ``"density"``)."""
 
@@ -153,6 +154,19 @@ class BayesianSettings:
 INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1,
                                         "propagation_ratio": "kernel", "obstacle_prediction": "local",
                                         "object_combine": "product", "clearance": "centre"}
+#: a controller's own interaction defaults, over INTERACTION_DEFAULTS: CenBC scores its obstacle
+#: factors at 4 instants over the horizon (bench/swept_shared.py: on both training scenes it lowered
+#: CenBC's collisions and ratio; peg-array 0.48, random 0.28, with the walls sensed in every run,
+#: which the corridor needs; docs/results/swept-alone.md, swept-corridor-walls.md)
+CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = {"cenbc": {"sweep": 4}}
+
+
+def interaction_defaults(name: str) -> dict[str, Any]:
+    """The interaction settings controller ``name`` takes where its settings leave them None:
+    :data:`INTERACTION_DEFAULTS` with its own (:data:`CONTROLLER_DEFAULTS`) over them."""
+    return {**INTERACTION_DEFAULTS, **CONTROLLER_DEFAULTS.get(name, {})}
+
+
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
 #: kernel ratio (the fused steps), and the coach's default (the coach RL experiments were measured
 #: with them; ``TrainConfig(coach_settings="defaults")`` gives the coach INTERACTION_DEFAULTS)
@@ -312,7 +326,7 @@ class BayesianController(GaitController):
                                       f"anchor='head', sweep=1, propagation_ratio='density' and object_combine='sum' (or leave "
                                       f"them to default) with fused")
             settings = settings.resolved(PLAIN_SETTINGS)
-        self.settings = settings.resolved(INTERACTION_DEFAULTS)
+        self.settings = settings.resolved(interaction_defaults(name))
         joint_only = [f"{k}={getattr(self.settings, k)!r}" for k in JOINT_STATE_SETTINGS
                       if getattr(self.settings, k) != getattr(BayesianSettings, k)]
         if joint_only and (self.backend == "distributed" or self.settings.fused is not False):

@@ -233,7 +233,8 @@ def evaluate_policies(folders: list[Path], scene: str, eval_seeds: int, jobs: in
     how wide the policy keeps the wave)."""
     from pgm_snake.experiments import RunSpec, run_many
 
-    specs = [RunSpec("policy", scene, seed=e, seconds=seconds, settings={"policy": str(f)}, joints=joints)
+    # the walls unsensed, as in the environment the policies were trained in
+    specs = [RunSpec("policy", scene, seed=e, seconds=seconds, settings={"policy": str(f)}, joints=joints, sense_walls=False)
              for f in folders for e in range(eval_seeds)]
     results = run_many(specs, jobs=jobs, progress=progress)
     return [{"policy": spec.settings["policy"], "eval_seed": spec.seed, "success": bool(m["success"]),

@@ -170,19 +170,21 @@ def test_compare_gives_a_density_parameter_to_every_filter_controller(tmp_path, 
     assert "`reach_a = 0.5`, `weight_r = 10`" in (out / "table.md").read_text().splitlines()[0]
 
 
-def test_compare_and_run_sense_the_walls_when_asked(tmp_path, capsys):
-    """--sense-walls reaches every run spec of compare and the table's header; on the JAW-I robot
-    or its emulator, whose camera senses the obstacles, run refuses it in one line."""
-    out = tmp_path / "cmp"
-    assert main(["compare", "--controllers", "serpenoid,pfc", "--scene", "corridor", "--seeds", "1", "--seconds", "0.5",
-                 "--particles", "30", "--sense-walls", "--out", str(out), "--no-progress"]) == 0
-    specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
-    assert len(specs) == 2 and all(s["sense_walls"] is True for s in specs)
-    assert "the walls sensed" in (out / "table.md").read_text().splitlines()[0]
+def test_compare_and_run_sense_the_walls_unless_told_not_to(tmp_path, capsys):
+    """The walls are sensed by default in every run spec of compare; --no-sense-walls reaches every
+    spec and the table's header; on the JAW-I robot or its emulator, whose camera senses the
+    obstacles, run refuses the option in one line."""
+    for flag, sensed in (([], True), (["--no-sense-walls"], False)):
+        out = tmp_path / f"cmp{sensed}"
+        assert main(["compare", "--controllers", "serpenoid,pfc", "--scene", "corridor", "--seeds", "1", "--seconds", "0.5",
+                     "--particles", "30", *flag, "--out", str(out), "--no-progress"]) == 0
+        specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json")))]
+        assert len(specs) == 2 and all(s.get("sense_walls", False) is sensed for s in specs)
+        assert ("the walls unsensed" in (out / "table.md").read_text().splitlines()[0]) is not sensed
     run = tmp_path / "run"
-    assert main(["run", "--controller", "pfc", "--scene", "corridor", "--particles", "30", "--seconds", "0.3", "--sense-walls",
+    assert main(["run", "--controller", "pfc", "--scene", "corridor", "--particles", "30", "--seconds", "0.3", "--no-sense-walls",
                  "--out", str(run), "--no-progress"]) == 0
-    assert json.loads((run / "config.json").read_text())["sense_walls"] is True
+    assert json.loads((run / "config.json").read_text())["sense_walls"] is False
     assert main(["run", "--robot", "jaw-i", "--emulate", "--sense-walls", "--no-progress", "--out", str(tmp_path / "j")]) == 2
     assert "--sense-walls is the simulation's sensing" in capsys.readouterr().err
 

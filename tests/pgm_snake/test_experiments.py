@@ -49,10 +49,10 @@ def test_a_run_takes_the_robot_s_joints_and_earlier_stores_stay_valid(tmp_path):
         RunSpec("serpenoid", joints=0).robot_spec()
 
 
-def test_a_run_can_sense_the_walls_and_earlier_stores_stay_valid():
-    """RunSpec(sense_walls=True) gives the controller the corridor's walls as obstacles (their
-    nearest points to the links); without it the walls are physics only. A spec at the default
-    keeps its stored form."""
+def test_a_run_senses_the_walls_unless_asked_not_to_and_earlier_stores_stay_valid():
+    """RunSpec() gives the controller the corridor's walls as obstacles (their nearest points to
+    the links); with sense_walls=False the walls are physics only. A spec with the walls
+    unsensed, as every run was before the default, keeps its stored form."""
     from pgm_snake.experiments import RunSpec, _spec_record, run_in_simulation
 
     def sensed(spec: RunSpec) -> set[str]:
@@ -60,8 +60,10 @@ def test_a_run_can_sense_the_walls_and_earlier_stores_stay_valid():
         run_in_simulation(spec, on_step=lambda robot, step, obs: names.update(o.name for o in obs.objects))
         return names
 
-    walls = RunSpec("pfc", "corridor", seconds=0.3, particles=30, sense_walls=True)
+    walls = RunSpec("pfc", "corridor", seconds=0.3, particles=30)
+    assert walls.sense_walls is True
     assert {n.split("@")[0] for n in sensed(walls) if n.startswith("wall:")} == {"wall:north", "wall:south"}
-    assert not any(n.startswith("wall:") for n in sensed(RunSpec("pfc", "corridor", seconds=0.3, particles=30)))
-    assert "walls-sensed" in walls.label() and "walls" not in RunSpec("pfc").label()
-    assert _spec_record(walls)["sense_walls"] is True and "sense_walls" not in _spec_record(RunSpec("pfc"))
+    unsensed = RunSpec("pfc", "corridor", seconds=0.3, particles=30, sense_walls=False)
+    assert not any(n.startswith("wall:") for n in sensed(unsensed))
+    assert "walls-unsensed" in unsensed.label() and "walls" not in walls.label()
+    assert _spec_record(walls)["sense_walls"] is True and "sense_walls" not in _spec_record(unsensed)
