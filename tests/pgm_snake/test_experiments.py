@@ -44,7 +44,7 @@ def test_a_run_takes_the_robot_s_joints_and_earlier_stores_stay_valid(tmp_path):
     assert len(np.load(tmp_path / "run" / "trajectory.npz")["joint_angles"][0]) == 5
     assert "joints5" in RunSpec("serpenoid", joints=5).label() and "joints" not in RunSpec("serpenoid").label()
     plain = RunSpec("serpenoid")
-    assert _spec_record(plain) == {k: v for k, v in asdict(plain).items() if k not in ("joints", "sense_walls")}
+    assert _spec_record(plain) == {k: v for k, v in asdict(plain).items() if k != "joints"}
     with pytest.raises(ValueError, match="joints"):
         RunSpec("serpenoid", joints=0).robot_spec()
 
