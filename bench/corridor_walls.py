@@ -44,6 +44,18 @@ CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 SETTINGS = (("defaults", {}), ("sigma_a = 0.5 m", {"sigma_a": 0.5}), ("weight_r = 10", {"weight_r": 10.0}))
 
 
+def contact_counts(touching: list[frozenset[str]]) -> dict[str, int]:
+    """Contact onsets with walls and with obstacles over a run's control steps (each step's set
+    of touched names), merged within ``COLLISION_MERGE`` as the collision metric does."""
+    from robots.sim.metrics import COLLISION_MERGE, collision_onsets
+
+    merge = round(COLLISION_MERGE / 0.01)
+    counts = {"wall": 0, "obstacle": 0}
+    for n in sorted({n for t in touching for n in t}):
+        counts["wall" if n.startswith("wall:") else "obstacle"] += collision_onsets(np.array([[n in t] for t in touching]), merge)
+    return counts
+
+
 def one(job: tuple) -> dict:
     """One corridor run, with its contacts with walls and with obstacles counted."""
     controller, params, walls, seed = job
@@ -51,18 +63,11 @@ def one(job: tuple) -> dict:
 
     torch.set_num_threads(1)
     from pgm_snake.experiments import RunSpec, run_in_simulation
-    from robots.sim import SensorConfig
-    from robots.sim.metrics import COLLISION_MERGE, collision_onsets
 
     touching: list[frozenset[str]] = []
-    m = run_in_simulation(RunSpec(controller, "corridor", seed=seed, params=dict(params)), sensors=SensorConfig(walls=walls),
+    m = run_in_simulation(RunSpec(controller, "corridor", seed=seed, params=dict(params), sense_walls=walls),
                           on_step=lambda robot, step, obs: touching.append(robot._touching()))
-    names = sorted({n for t in touching for n in t})
-    merge = round(COLLISION_MERGE / 0.01)
-    counts = {"wall": 0, "obstacle": 0}
-    for n in names:
-        counts["wall" if n.startswith("wall:") else "obstacle"] += collision_onsets(np.array([[n in t] for t in touching]), merge)
-    return {"success": bool(m["success"]), **counts}
+    return {"success": bool(m["success"]), **contact_counts(touching)}
 
 
 def main() -> int:

@@ -183,19 +183,14 @@ def step6(a, work: Path, controllers: tuple[str, ...] = CONTROLLERS, parts: tupl
 def corridor_run(job: tuple) -> dict:
     """One corridor run with the walls sensed or not: success, collisions, and contacts with walls (onsets)."""
     settings, particles, walls, seed = job
-    import numpy as np
+    from corridor_walls import contact_counts
 
     from pgm_snake.experiments import run_in_simulation
-    from robots.sim import SensorConfig
-    from robots.sim.metrics import COLLISION_MERGE, collision_onsets
 
     touching: list[frozenset[str]] = []
-    m = run_in_simulation(RunSpec("cenbc", "corridor", seed=seed, particles=particles, settings=dict(settings)),
-                          sensors=SensorConfig(walls=walls), on_step=lambda robot, step, obs: touching.append(robot._touching()))
-    merge = round(COLLISION_MERGE / 0.01)
-    walls_hit = sum(collision_onsets(np.array([[n in t] for t in touching]), merge)
-                    for n in sorted({n for t in touching for n in t}) if n.startswith("wall:"))
-    return {"success": bool(m["success"]), "collisions": m["unexpected_collisions"], "wall_contacts": walls_hit}
+    m = run_in_simulation(RunSpec("cenbc", "corridor", seed=seed, particles=particles, settings=dict(settings), sense_walls=walls),
+                          on_step=lambda robot, step, obs: touching.append(robot._touching()))
+    return {"success": bool(m["success"]), "collisions": m["unexpected_collisions"], "wall_contacts": contact_counts(touching)["wall"]}
 
 
 def step7(a) -> int:

@@ -177,12 +177,12 @@ def _run(spec: RunSpec, out, progress: bool, sensors, controller, on_step) -> di
         controller = make_controller(spec.controller, particles=spec.particles, seed=spec.seed, params=spec.params or None,
                                      **spec.settings)
     period = getattr(getattr(controller, "settings", None), "update_period", 0.0)
-    if spec.sense_walls:
+    if sensors is not None or spec.sense_walls:  # the spec says whether the walls are sensed, whatever ``sensors`` says
         from dataclasses import replace
 
         from robots.sim import SensorConfig
 
-        sensors = replace(sensors if sensors is not None else SensorConfig(), walls=True)
+        sensors = replace(sensors if sensors is not None else SensorConfig(), walls=spec.sense_walls)
     sim = SnakeSim(spec.robot_spec(), spec.scene, seed=spec.seed, sensors=with_images(sensors, getattr(controller, "sensor_images", ()), period))
     try:
         seconds = float(spec.seconds or sim.scene.duration)

@@ -65,5 +65,10 @@ def test_a_run_senses_the_walls_unless_asked_not_to_and_earlier_stores_stay_vali
     assert {n.split("@")[0] for n in sensed(walls) if n.startswith("wall:")} == {"wall:north", "wall:south"}
     unsensed = RunSpec("pfc", "corridor", seconds=0.3, particles=30, sense_walls=False)
     assert not any(n.startswith("wall:") for n in sensed(unsensed))
+    from robots.sim import SensorConfig  # the spec decides, whatever sensors are handed in
+
+    names: set[str] = set()
+    run_in_simulation(unsensed, sensors=SensorConfig(walls=True), on_step=lambda robot, step, obs: names.update(o.name for o in obs.objects))
+    assert not any(n.startswith("wall:") for n in names)
     assert "walls-unsensed" in unsensed.label() and "walls" not in walls.label()
     assert _spec_record(walls)["sense_walls"] is True and "sense_walls" not in _spec_record(unsensed)
