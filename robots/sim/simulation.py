@@ -172,6 +172,7 @@ class SnakeSim(ClosedOnExit):
         self._seed = seed
         spec = self._scene_spec
         self.scene = spec if isinstance(spec, Scene) else load_scene(spec, seed=seed)
+        self._wall_geometry = None  # built from the scene's walls when first sensed
         self._check_fits(self.scene)
         xml = scene_xml(self.robot, self.scene)
         try:
@@ -414,17 +415,25 @@ class SnakeSim(ClosedOnExit):
 
     def _sensed_walls(self, centres: np.ndarray, radius: float) -> list[DetectedObject]:
         """Each wall as obstacles: for every link whose centre is within ``radius`` of the wall's
-        surface, the point of its centre line nearest to that link, of half its thickness."""
-        out = []
-        for w in self.scene.walls:
-            a, b = np.asarray(w.start, dtype=float), np.asarray(w.end, dtype=float)
-            ab = b - a
-            t = np.clip(((centres - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-            points = a + t[:, None] * ab  # [links, 2]
-            gap = np.linalg.norm(centres - points, axis=1) - 0.5 * w.thickness
-            for i in np.flatnonzero(gap <= radius):
-                out.append(DetectedObject("obstacle", points[i].copy(), 0.5 * w.thickness, f"wall:{w.name}@{i}", (int(i),)))
-        return out
+        surface, the point of its centre line nearest to that link, of half its thickness. All
+        walls at once (the sim loop calls it every control step); their geometry is built once."""
+        walls = self.scene.walls
+        if not walls:
+            return []
+        geometry = getattr(self, "_wall_geometry", None)
+        if geometry is None:
+            a = np.array([w.start for w in walls], dtype=float)  # [W, 2]
+            ab = np.array([w.end for w in walls], dtype=float) - a
+            length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
+            half = np.array([0.5 * w.thickness for w in walls])
+            geometry = self._wall_geometry = (a, ab, length2, half)
+        a, ab, length2, half = geometry
+        rel = centres[None, :, :] - a[:, None, :]  # [W, links, 2]
+        t = np.clip((rel[..., 0] * ab[:, None, 0] + rel[..., 1] * ab[:, None, 1]) / length2[:, None], 0.0, 1.0)
+        points = a[:, None, :] + t[..., None] * ab[:, None, :]  # [W, links, 2]
+        gap = np.linalg.norm(centres[None, :, :] - points, axis=2) - half[:, None]
+        return [DetectedObject("obstacle", points[k, i].copy(), float(half[k]), f"wall:{walls[k].name}@{i}", (int(i),))
+                for k, i in zip(*np.nonzero(gap <= radius), strict=True)]
 
     def __repr__(self) -> str:
         return f"SnakeSim({self.robot.name!r}, scene={self.scene.name!r}, seed={self._seed}, t={self.time:.2f} s)"

@@ -205,3 +205,38 @@ def test_walls_are_sensed_as_their_nearest_points_only_when_asked():
             assert o.radius == thickness / 2 and o.near_links == (i,) and not o.movable
     with pytest.raises(ValueError, match="walls must be True or False"):
         SensorConfig(walls="yes")
+
+
+def test_sensed_walls_are_each_walls_nearest_point_to_each_near_link_at_drawn_geometry():
+    """The walls sensed at once (one array over walls and links) against the point-to-segment
+    distance worked out wall by wall, link by link, at drawn walls (oblique ones and points), link
+    centres and radii."""
+    from types import SimpleNamespace
+
+    from robots.sim.scenes import Wall
+    from robots.sim.simulation import SnakeSim
+
+    rng = np.random.default_rng(3)
+    for trial in range(50):
+        walls = []
+        for k in range(int(rng.integers(1, 6))):
+            a = rng.uniform(-2, 2, 2)
+            b = a if k == 0 and trial % 5 == 0 else rng.uniform(-2, 2, 2)  # now and then a wall of zero length
+            walls.append(Wall(f"w{k}", tuple(a), tuple(b), thickness=float(rng.uniform(0.01, 0.2))))
+        holder = SimpleNamespace(scene=SimpleNamespace(walls=tuple(walls)))
+        centres = rng.uniform(-2.5, 2.5, (int(rng.integers(1, 12)), 2))
+        radius = float(rng.uniform(0.1, 1.5))
+        got = SnakeSim._sensed_walls(holder, centres, radius)
+        want = []
+        for w in walls:
+            a, b = np.array(w.start), np.array(w.end)
+            for i, c in enumerate(centres):
+                L2 = float((b - a) @ (b - a))
+                t = 0.0 if L2 < 1e-12 else min(max(float((c - a) @ (b - a)) / L2, 0.0), 1.0)
+                p = a + t * (b - a)
+                if np.hypot(*(c - p)) - w.thickness / 2 <= radius:
+                    want.append((f"wall:{w.name}@{i}", p, w.thickness / 2))
+        assert [o.name for o in got] == [n for n, _, _ in want]
+        for o, (_, p, r) in zip(got, want, strict=True):
+            np.testing.assert_allclose(o.position, p, atol=1e-9)
+            assert o.radius == pytest.approx(r) and o.kind == "obstacle"
