@@ -54,6 +54,14 @@ def qualifies(rows: dict[str, dict], candidate: str) -> bool:
             and mine["collisions"] <= base["collisions"])
 
 
+def helps(mine: dict, base: dict) -> bool:
+    """The rule for a setting on one training scene (``bench/weight_both_scenes.py``, step 2): success
+    seeing at least the defaults' less 10 points, and the collisions seeing and the seen / hidden
+    ratio both lower than the defaults'."""
+    return (mine["success"] >= base["success"] - 0.1 and mine["collisions"] < base["collisions"]
+            and mine["ratio"]["ratio"] < base["ratio"]["ratio"])
+
+
 def scene_rows(controller: str, scene: str, robot: str, seeds: range, table: Table, candidate: str, work: Path, jobs: int,
                tag: str = "") -> list[dict]:
     """The defaults and the candidate on a reporting scene, the issue's acceptance on the latter

@@ -116,7 +116,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from interaction_params import protocol_parser, seen_and_hidden, setting_header, setting_line, write_report  # noqa: E402
-from setting_protocol import KEY, Table, corridor, corridor_lines, qualifies, reporting, row, slug  # noqa: E402
+from setting_protocol import KEY, Table, corridor, corridor_lines, helps, qualifies, reporting, row, slug  # noqa: E402
 
 from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
 
@@ -138,13 +138,6 @@ def realtime(controller: str, scene: str, seeds: range, work: Path) -> float:
     got = run_many([RunSpec(controller, scene, "acm-r5", seed=s, settings=dict(settings)) for s in seeds], jobs=1, progress=False,
                    store=work / f"{controller}-{scene}-{slug(BOTH)}-seen")
     return statistics.mean(r["realtime_factor"] for r in got)
-
-
-def helps(mine: dict, base: dict) -> bool:
-    """Step 6's rule on one training scene: the success kept within 10 points, the collisions
-    seeing and the ratio both lower than the defaults'."""
-    return (mine["success"] >= base["success"] - 0.1 and mine["collisions"] < base["collisions"]
-            and mine["ratio"]["ratio"] < base["ratio"]["ratio"])
 
 
 def step6(a, work: Path, controllers: tuple[str, ...] = CONTROLLERS, parts: tuple[str, ...] = (f"sweep={SWEEP}", "shared"),

@@ -48,6 +48,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from interaction_params import protocol_parser, seen_and_hidden, setting_header, setting_line, write_report  # noqa: E402
+from setting_protocol import helps as better  # noqa: E402
 
 from pgm_snake.experiments import RunSpec  # noqa: E402
 
@@ -67,12 +68,6 @@ def row(controller: str, scene: str, robot: str, seeds: range, weight: float, se
     r = seen_and_hidden(controller, KEY, weight, specs, (seen_store, hidden_store), jobs)
     print(scene, setting_line(r, KEY), flush=True)
     return r
-
-
-def better(setting: dict, base: dict) -> bool:
-    """Step 2 on one training scene."""
-    return (setting["success"] >= base["success"] - 0.1 and setting["collisions"] < base["collisions"]
-            and setting["ratio"]["ratio"] < base["ratio"]["ratio"])
 
 
 def scene_rows(controller: str, scene: str, robot: str, seeds: range, a, tag: str) -> list[dict]:
