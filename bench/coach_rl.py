@@ -422,6 +422,19 @@ These runs pushed the particles to ``clip(x + k a)``; the committed walk moves t
 ``clip(x + k a) - clip(x)``, so that k = 0 leaves a particle outside the box where it is (as the
 reflected walk does). The two differ only for particles outside the box, i.e. at the first update
 from the prior's draws: afterwards every particle is inside.
+
+``--coach-settings controller`` gives CCRL's coach CenBC's own defaults: the interaction defaults
+with its obstacle factors scored at four instants over the horizon (``sweep = 4``,
+``CONTROLLER_DEFAULTS``), which brought CenBC's ratio on peg-array to 0.48. Protocol, written
+before it ran (2026-12-21, session 24): first ``bench/coach_alone.py`` again at today's defaults,
+whose row "CenBC, the toolkit's defaults, 100 particles" is now this coach alone. Then CCRL on the
+direction labels with the aggregate, stopped at convergence (``--methods mfrl,ccrl --imitation 1
+--imitate all --imitation-batch 64 --label-deadband 0.0025 --coach-settings controller --routing
+--runs runs/coach-rl-session12``), 10 training seeds, k = 1, beside MFRL's 10 runs read back,
+routed on peg-array for evaluation seeds 0-3. The question: do its policies' collisions follow
+their coach's down from the ``defaults`` coach's (7.4 per run, 1.45x MFRL's; that coach alone
+5.8), and do they reach 0.5x MFRL's? Reading, fixed first: if the coach alone collides more than
+half as often as MFRL's policies, the goal is not expected, as before.
 """
 
 from __future__ import annotations
@@ -458,7 +471,8 @@ def main() -> int:
     ap.add_argument("--joints", type=int, default=None, help="the ACM-R5's joints (default: the preset's 8; Fig. 7.7: 5-12)")
     ap.add_argument("--scene", default="train-coach", help="the training scene, shipped or a JSON file (default: the protocol's train-coach)")
     ap.add_argument("--coach-settings", choices=COACH_SETTINGS, default="plain",
-                    help="the coach's interaction settings: the protocol's plain ones or the toolkit's defaults")
+                    help="the coach's interaction settings: the protocol's plain ones, the toolkit's defaults, or those of "
+                         "the controller the coach is (CenBC's own)")
     ap.add_argument("--sizes", default=None, help="Fig. 7.7's episodes side: two joint counts, e.g. 5,11 (6 and 12 links)")
     ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
     ap.add_argument("--imitation-until", choices=IMITATION_UNTIL, default="end",

@@ -283,9 +283,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--label-deadband", type=_non_negative, default=None, metavar="RAD",
                    help="CCRL, DCRL: label a coach's step with the direction of its change of the shape, keep only within RAD "
                         "(default: the action nearest to the change)")
-    p.add_argument("--coach-settings", choices=["plain", "defaults"], default="plain",
-                   help="CCRL, DCRL: the coach's interaction settings, the coach RL tables' plain ones (default) or the "
-                        "controllers' defaults (the reflected walk, the centroid anchor, the near set from the predicted links)")
+    p.add_argument("--coach-settings", choices=["plain", "defaults", "controller"], default="plain",
+                   help="CCRL, DCRL: the coach's interaction settings, the coach RL tables' plain ones (default), the "
+                        "controllers' defaults (the reflected walk, the centroid anchor, the near set from the predicted links), "
+                        "or the defaults of the controller the coach is (CenBC's own: its obstacle factors scored along the "
+                        "horizon; per link DisBC's)")
     p.add_argument("--reward", choices=["route", "progress"], default="route",
                    help="DCRL, DLDC: the per-link reward, (7.14) with its route planning (default) or DLDC's own forward "
                         "progression (Sartoretti et al., 2019)")

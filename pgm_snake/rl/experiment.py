@@ -113,7 +113,9 @@ def _describe(settings: dict[str, Any]) -> str:
             + ("" if o["training_scene"] == SCENE else f", trained and evaluated on {o['training_scene']}")
             + ("" if o["coach_settings"] == "plain" else
                f", the coach at the toolkit's interaction settings ({o['coach_settings']!r}: the reflected walk, the centroid "
-               "anchor, the near set from the predicted links)")
+               "anchor, the near set from the predicted links"
+               + (", and the coach's controller's own: CenBC's obstacle factors scored along the horizon)"
+                  if o["coach_settings"] == "controller" else ")"))
             + (f", every run trained the whole budget of {BUDGET} episodes (not stopped at convergence)" if o["keep_going"] else "")
             + ("" if o["imitation_until"] == "end" else ", the imitation term stopped once a run converged (A2C alone afterwards)"))
 

@@ -75,8 +75,10 @@ IMITATE = ("coached", "all")
 IMITATION_UNTIL = ("end", "convergence")
 #: the coach's interaction settings (TrainConfig.coach_settings): "plain", PLAIN_SETTINGS (the coach RL
 #: tables' protocol); "defaults", the controllers' INTERACTION_DEFAULTS (the reflected walk, the
-#: centroid anchor, the near set from the predicted links)
-COACH_SETTINGS = ("plain", "defaults")
+#: centroid anchor, the near set from the predicted links); "controller", the interaction defaults
+#: of the controller the coach is (interaction_defaults: CenBC's own, its obstacle factors scored
+#: along the horizon, for CCRL; DisBC's, the same as "defaults", per link)
+COACH_SETTINGS = ("plain", "defaults", "controller")
 
 #: named A2C update settings (TrainConfig fields): "sb3" is SB3's A2C defaults (the protocol's
 #: update); "stable" a lower-variance one: 16 steps per update, GAE lambda 0.95, advantages
@@ -393,12 +395,17 @@ def _complete(folder: Path, config: TrainConfig) -> bool:
 
 def coach_settings(config: TrainConfig) -> BayesianSettings:
     """The coach's settings for ``config``: its particles and seed, and with ``coach_settings =
-    "defaults"`` the controllers' interaction defaults (the rest the coach's own, PLAIN_SETTINGS)."""
+    "defaults"`` the controllers' interaction defaults, with ``"controller"`` those of the
+    controller the coach is (CenBC, per link DisBC); the rest the coach's own, PLAIN_SETTINGS."""
     settings = BayesianSettings(particles=config.particles, seed=config.seed)
     if config.coach_settings == "defaults":
         from pgm_snake.controllers.bayesian import INTERACTION_DEFAULTS
 
         settings = settings.resolved(INTERACTION_DEFAULTS)
+    elif config.coach_settings == "controller":
+        from pgm_snake.controllers.bayesian import interaction_defaults
+
+        settings = settings.resolved(interaction_defaults("disbc" if config.method in PER_LINK else "cenbc"))
     return settings
 
 

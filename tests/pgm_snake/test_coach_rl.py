@@ -54,16 +54,19 @@ def test_a_coached_episode_with_k_zero_reproduces_the_cenbc_controller():
     coach.close()
 
 
-@pytest.mark.parametrize("per_link", [False, True])
-def test_a_coach_at_the_interaction_defaults_with_k_zero_is_the_controller_at_them(per_link):
+@pytest.mark.parametrize("per_link, which", [(False, "defaults"), (True, "defaults"), (False, "controller"), (True, "controller")])
+def test_a_coach_at_the_interaction_defaults_with_k_zero_is_the_controller_at_them(per_link, which):
     """``coach_settings="defaults"``: the coach's settings are the controllers' interaction
-    defaults, its modulated walk reflected into the gait's range; with k = 0 it drives the
-    environment with CenBC's (per link: DisBC's) shapes at those settings, update for update."""
-    from pgm_snake.controllers.bayesian import INTERACTION_DEFAULTS
+    defaults, its modulated walk reflected into the gait's range; ``"controller"``: those of the
+    controller the coach is (CenBC's own sweep; DisBC's, the same as "defaults"). With k = 0 it
+    drives the environment with CenBC's (per link: DisBC's) shapes at those settings, update for update."""
+    from pgm_snake.controllers.bayesian import INTERACTION_DEFAULTS, interaction_defaults
     from pgm_snake.rl.training import coach_settings
 
-    settings = coach_settings(TrainConfig(method="dcrl" if per_link else "ccrl", particles=60, seed=4, coach_settings="defaults"))
-    assert {k: getattr(settings, k) for k in INTERACTION_DEFAULTS} == INTERACTION_DEFAULTS and settings.reflect
+    settings = coach_settings(TrainConfig(method="dcrl" if per_link else "ccrl", particles=60, seed=4, coach_settings=which))
+    expected = interaction_defaults("disbc" if per_link else "cenbc") if which == "controller" else INTERACTION_DEFAULTS
+    assert {k: getattr(settings, k) for k in expected} == expected and settings.reflect
+    assert settings.sweep == (4 if which == "controller" and not per_link else 1)
     seed = 11
     sim = SnakeSim("acm-r5", "train-coach", seed=0, sensors=SensorConfig(sensing_radius=3.0))
     controller = BayesianController("disbc" if per_link else "cenbc", settings)
