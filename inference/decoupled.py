@@ -23,7 +23,15 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
-from models.densities import link_constraint, object_link_stimulus, propagation_kernel_ratio, relative_posture, stimulus_log_factor, stimulus_propagation
+from models.densities import (
+    link_constraint,
+    object_link_stimulus,
+    propagation_kernel_ratio,
+    relative_posture,
+    repulsion_log_factor,
+    stimulus_log_factor,
+    stimulus_propagation,
+)
 from models.kinematics import SnakeGeometry
 
 __all__ = ["InteractionGroup", "group_interactions", "MNSF"]
@@ -135,7 +143,13 @@ class MNSF:
         xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
         if self.stimulus_link == "nearest":  # per particle, the link of L(k) nearest the object k
             touch = near[:, objs]  # [links, K'] (with the head link where the mask has it)
-            gap, bearing = relative_posture(link_xy_pred[:, :, None, :], link_heading[:, :, None], centres, radii)  # [N, links, K']
+            rows = touch.any(1).nonzero().flatten()  # the links that touch some object: the others never are nearest
+            touch, link_xy_pred = touch[rows], link_xy_pred[:, rows]
+            if self.stimulus is None:  # (3.14) falls with the gap, so the nearest link's factor is the one at the least gap
+                gap = torch.linalg.vector_norm(centres - link_xy_pred[:, :, None, :], dim=-1) - radii  # [N, links', K']
+                gap = gap.masked_fill_(~touch[None], float("inf")).amin(1)
+                return repulsion_log_factor(gap, self.sigma_r, self.alpha_r, self.weight_r)
+            gap, bearing = relative_posture(link_xy_pred[:, :, None, :], link_heading[:, rows, None], centres, radii)  # [N, links', K']
             gap = torch.where(touch[None], gap, torch.full_like(gap, float("inf")))
             nearest = gap.argmin(1, keepdim=True)  # [N, 1, K']
             gap, bearing = gap.gather(1, nearest)[:, 0], bearing.gather(1, nearest)[:, 0]
