@@ -214,8 +214,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep the filters' particles inside the gait's range, a reflected random walk (default: on; "
                         "off with --fused and for the coach)")
     p.add_argument("--stimulus-link", choices=["first", "nearest"], default=None,
-                   help="DecBC: the MNSF's object-link stimulus on each group's first link (default) or on each particle's "
-                        "link nearest the object (Fig. 4.5)")
+                   help="DecBC: the MNSF's object-link stimulus on each group's first link or on each particle's link "
+                        "nearest the object (Fig. 4.5; DecBC's default)")
     p.add_argument("--object-combine", choices=["sum", "product"], default=None,
                    help="DecBC: the MNSF sums over a group's objects, (4.13), or multiplies their factors (the default, "
                         "docs/results/object-combine.md; sum with --fused)")
@@ -239,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(BF, PFC and DisBC run without it)")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="the filters score the obstacles on the body predicted at S instants over the horizon "
-                        "(docs/results/sweep-closed-loop.md; 1 with --fused)")
+                        "(default: 4 for CenBC and DecBC, 1 for the others and with --fused; docs/results/sweep-closed-loop.md)")
     p.add_argument("--clearance", choices=["centre", "surface"], default=None,
                    help="the filters' obstacle gaps from the links' centres (default) or their surface, every obstacle "
                         "grown by the robot's capsule radius (docs/results/link-clearance.md)")

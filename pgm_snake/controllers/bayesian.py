@@ -68,16 +68,17 @@ class BayesianSettings:
     """The filter's size and densities; ``params`` overrides the density parameters of
     :func:`inference.compile_filter` (``sigma_a``, ``sigma_r``, ``alpha_r``, ``sigma_m``, ...).
 
-    ``near``, ``reflect``, ``anchor``, ``sweep``, ``propagation_ratio``, ``object_combine`` and ``clearance`` left as None take the
-    controller's defaults: the interaction settings of issue 12 (:data:`INTERACTION_DEFAULTS`: the
-    near set from the predicted links, the particles kept in the gait's range, the kinematic model
-    anchored at the body's centroid, the obstacles scored at ``sweep`` instants over the horizon,
-    DecBC's MNSF with the kernel form of its propagation ratio and its group's objects' factors
-    multiplied (``object_combine="product"``, ``bench/object_combine.py``), the gaps from the links'
-    centres (``clearance``, :func:`link_clearance`); chosen on the training scene
-    ``train-pegs``; CenBC's ``sweep`` is its own, :data:`CONTROLLER_DEFAULTS`), except where the step has no form for them, the fused steps and the coach's
-    modulated dynamics, which take :data:`PLAIN_SETTINGS` (and learned MNSF terms, which give
-    their own ratio: ``"density"``)."""
+    ``near``, ``reflect``, ``anchor``, ``sweep``, ``stimulus_link``, ``propagation_ratio``, ``object_combine`` and
+    ``clearance`` left as None take the controller's defaults: the interaction settings of issue 12
+    (:data:`INTERACTION_DEFAULTS`: the near set from the predicted links, the particles kept in the
+    gait's range, the kinematic model anchored at the body's centroid, the obstacles scored at
+    ``sweep`` instants over the horizon, DecBC's MNSF with the kernel form of its propagation ratio
+    and its group's objects' factors multiplied (``object_combine="product"``,
+    ``bench/object_combine.py``), the gaps from the links' centres (``clearance``,
+    :func:`link_clearance`); chosen on the training scene ``train-pegs``; CenBC's ``sweep`` and
+    DecBC's ``sweep`` and ``stimulus_link`` are their own, :data:`CONTROLLER_DEFAULTS`), except
+    where the step has no form for them, the fused steps and the coach's modulated dynamics, which
+    take :data:`PLAIN_SETTINGS` (and learned MNSF terms, which give their own ratio: ``"density"``)."""
 
     particles: int = 300
     rounds: int = 3
@@ -91,7 +92,7 @@ class BayesianSettings:
     fused: bool | str = False  # CenBC and DecBC: the fused step (inference.compile_filter(fused=...))
     near: str | None = None  # where the obstacles near a link are looked for: "current" links or "predicted" ones (Sec. 3.2.1)
     reflect: bool | None = None  # keep the particles inside the gait's range (a reflected random walk, issue 12)
-    stimulus_link: str = "first"  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
+    stimulus_link: str | None = None  # DecBC: the MNSF's stimulus on a group's first link or each particle's nearest (Fig. 4.5)
     object_combine: str | None = None  # DecBC: the MNSF sums over a group's objects (4.13) or multiplies their factors (OBJECT_COMBINES)
     propagation_ratio: str | None = None  # DecBC: the MNSF's propagation ratio (4.15), "density" (normalised Gaussians) or "kernel"
     obstacle_prediction: str | None = None  # DisBC: a link's obstacles on its own "local" prediction or its place in the "body"
@@ -134,7 +135,7 @@ class BayesianSettings:
             raise ControllerError(f"sweep must be a whole number of instants, at least 1, got {self.sweep!r}")
         if self.object_combine is not None and self.object_combine not in OBJECT_COMBINES:
             raise ControllerError(f"object_combine must be one of {', '.join(OBJECT_COMBINES)}, got {self.object_combine!r}")
-        if self.stimulus_link not in STIMULUS_LINKS:
+        if self.stimulus_link is not None and self.stimulus_link not in STIMULUS_LINKS:
             raise ControllerError(f"stimulus_link must be one of {', '.join(STIMULUS_LINKS)}, got {self.stimulus_link!r}")
         if self.obstacle_prediction is not None and self.obstacle_prediction not in OBSTACLE_PREDICTIONS:
             raise ControllerError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, "
@@ -152,13 +153,17 @@ class BayesianSettings:
 #: (docs/results/interaction-defaults.md); DecBC's propagation ratio by the rule of
 #: bench/mnsf_propagation.py (docs/results/mnsf-propagation.md)
 INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "anchor": "centroid", "sweep": 1,
-                                        "propagation_ratio": "kernel", "obstacle_prediction": "local",
+                                        "stimulus_link": "first", "propagation_ratio": "kernel", "obstacle_prediction": "local",
                                         "object_combine": "product", "clearance": "centre"}
 #: a controller's own interaction defaults, over INTERACTION_DEFAULTS: CenBC scores its obstacle
 #: factors at 4 instants over the horizon (bench/swept_shared.py: on both training scenes it lowered
 #: CenBC's collisions and ratio; peg-array 0.48, random 0.28, with the walls sensed in every run,
-#: which the corridor needs; docs/results/swept-alone.md, swept-corridor-walls.md)
-CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = {"cenbc": {"sweep": 4}}
+#: which the corridor needs; docs/results/swept-alone.md, swept-corridor-walls.md); DecBC scores its
+#: MNSF's object-link stimulus on each particle's link nearest the object (Fig. 4.5) at 4 instants
+#: (bench/decbc_nearest_swept.py: on fresh seeds of both training scenes it lowered DecBC's collisions
+#: and ratio, kept the corridor and 11.2x real time; peg-array 0.47, random 0.49;
+#: docs/results/decbc-nearest-swept-step7.md, decbc-nearest-swept-reporting.md)
+CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = {"cenbc": {"sweep": 4}, "decbc": {"stimulus_link": "nearest", "sweep": 4}}
 
 
 def interaction_defaults(name: str) -> dict[str, Any]:
@@ -170,7 +175,7 @@ def interaction_defaults(name: str) -> dict[str, Any]:
 #: the settings of the steps that have no form for INTERACTION_DEFAULTS' reflection, anchor and
 #: kernel ratio (the fused steps), and the coach's default (the coach RL experiments were measured
 #: with them; ``TrainConfig(coach_settings="defaults")`` gives the coach INTERACTION_DEFAULTS)
-PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1,
+PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor": "head", "sweep": 1, "stimulus_link": "first",
                                   "propagation_ratio": "density", "obstacle_prediction": "local", "object_combine": "sum",
                                   "clearance": "centre"}
 

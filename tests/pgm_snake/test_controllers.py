@@ -174,15 +174,22 @@ def test_decbc_multiplies_a_group_s_objects_by_default_and_the_fused_step_sums_t
         BayesianController("decbc", BayesianSettings(fused=True, object_combine="product"))
 
 
-def test_cenbc_scores_its_obstacles_along_the_horizon_by_default_and_a_given_setting_wins():
-    """CONTROLLER_DEFAULTS: CenBC takes sweep = 4 where its settings leave it, the others
-    INTERACTION_DEFAULTS' 1; a sweep the user gives wins; the fused step keeps its plain sweep."""
+def test_cenbc_and_decbc_score_their_obstacles_along_the_horizon_by_default_and_a_given_setting_wins():
+    """CONTROLLER_DEFAULTS: CenBC and DecBC take sweep = 4 where their settings leave it, DecBC its
+    stimulus on each particle's nearest link too, the others INTERACTION_DEFAULTS' 1 and first
+    link; a setting the user gives wins; the fused step keeps its plain sweep and first link."""
     from pgm_snake.controllers import make_controller
     from pgm_snake.controllers.bayesian import CONTROLLER_DEFAULTS, INTERACTION_DEFAULTS, interaction_defaults
 
     assert CONTROLLER_DEFAULTS["cenbc"]["sweep"] == 4 and INTERACTION_DEFAULTS["sweep"] == 1
-    assert interaction_defaults("cenbc")["sweep"] == 4 and interaction_defaults("decbc") == INTERACTION_DEFAULTS
+    assert interaction_defaults("cenbc")["sweep"] == 4 and interaction_defaults("disbc") == INTERACTION_DEFAULTS
+    assert interaction_defaults("decbc") == {**INTERACTION_DEFAULTS, "sweep": 4, "stimulus_link": "nearest"}
     assert make_controller("cenbc", particles=20).settings.sweep == 4
-    assert make_controller("decbc", particles=20).settings.sweep == 1
+    assert make_controller("disbc", particles=20).settings.sweep == 1
+    decbc = make_controller("decbc", particles=20).settings
+    assert (decbc.sweep, decbc.stimulus_link) == (4, "nearest")
+    assert make_controller("decbc", particles=20, stimulus_link="first").settings.stimulus_link == "first"
+    fused = make_controller("decbc", particles=20, fused=True).settings
+    assert (fused.sweep, fused.stimulus_link) == (1, "first")
     assert make_controller("cenbc", particles=20, sweep=2).settings.sweep == 2
     assert make_controller("cenbc", particles=20, fused=True).settings.sweep == 1
