@@ -61,6 +61,14 @@ DecBC's default only if it passes on the fresh seeds, keeps the corridor, and ke
 10x real time side by side with the defaults (``bench/decbc_realtime.py``, nothing else
 running). Step 6's ratios are below the defaults' on both reporting scenes.
 
+After step 7 (``docs/results/decbc-nearest-swept-step7.md``, ``decbc-realtime.md``): on the
+fresh seeds it helps on both training scenes. ``train-pegs``: 5.7 collisions and 0.65
+(0.48-0.86) against 8.8 and 0.99. ``train-array``: 5.5 and 0.51 (0.39-0.66) against 10.0 and
+0.91. The corridor keeps its success (92-100 % against 98-100 %), with 4.9-6.5 collisions
+against 4.2-4.5. Side by side, one process, nothing else running: 11.2x real time against 18.6x
+for the defaults. So ``nearest, sweep=4`` is DecBC's default (``CONTROLLER_DEFAULTS``), and
+Table 4.2, Fig. 8.2 and the ablations were re-run with it.
+
     python bench/decbc_nearest_swept.py [--jobs 2] [--work runs/decbc-nearest-swept] [--out docs/results] [--exploratory | --step7]
 """
 
