@@ -19,8 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from inference.base import Surroundings
 from models.densities import (
@@ -46,7 +44,9 @@ class InteractionGroup:
 
 
 def group_interactions(near: torch.Tensor) -> list[InteractionGroup]:
-    """Groups from a ``[links, K]`` interaction mask: connected components of the bipartite graph.
+    """Groups from a ``[links, K]`` interaction mask: connected components of the bipartite graph
+    (a union-find over its few nodes; each group's objects and links in increasing order, the
+    groups by their first link).
 
     >>> import torch
     >>> near = torch.zeros(6, 5, dtype=torch.bool)
@@ -56,18 +56,25 @@ def group_interactions(near: torch.Tensor) -> list[InteractionGroup]:
     [((0,), (0,)), ((1,), (2,)), ((2, 3, 4), (3, 4, 5))]
     """
     m = near.cpu().numpy()
-    n_links, n_obj = m.shape
+    n_links = m.shape[0]
     links, objects = np.nonzero(m)
     if links.size == 0:
         return []
-    adj = coo_matrix((np.ones(links.size), (links, n_links + objects)), shape=(n_links + n_obj,) * 2)
-    _, label = connected_components(adj, directed=False)
-    used_obj = np.unique(objects)
+    parent = list(range(n_links + m.shape[1]))  # union-find over links 0..L-1 and objects L..L+K-1
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for l, k in zip(links.tolist(), objects.tolist(), strict=True):
+        parent[root(n_links + k)] = root(l)
     groups: dict[int, tuple[list[int], list[int]]] = {}
-    for k in used_obj:
-        groups.setdefault(int(label[n_links + k]), ([], []))[0].append(int(k))
-    for l in np.unique(links):
-        groups[int(label[l])][1].append(int(l))
+    for k in np.unique(objects).tolist():
+        groups.setdefault(root(n_links + k), ([], []))[0].append(k)
+    for l in np.unique(links).tolist():
+        groups[root(l)][1].append(l)
     out = [InteractionGroup(tuple(o), tuple(ls)) for o, ls in groups.values()]
     return sorted(out, key=lambda g: g.links[0])
 

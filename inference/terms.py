@@ -8,6 +8,7 @@ current geometry only).
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from inference.base import Surroundings
@@ -25,7 +26,24 @@ from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry, centroid_offset, layout_centroid, link_centres, predicted_pose, swept, travel_heading
 from models.learned import LearnedObservation
 
-__all__ = ["InputInfluence", "Measurement"]
+__all__ = ["InputInfluence", "Measurement", "distinct_particles"]
+
+
+def distinct_particles(x: torch.Tensor) -> torch.Tensor:
+    """The distinct particles of ``x`` ``[N, ...]``, each once, in the order of their first copy:
+    after resampling most particles are copies, and a set that depends only on which particles
+    there are (the near set's union) needs each once. Rows are compared byte for byte, so only
+    exact copies merge.
+
+    >>> import torch
+    >>> distinct_particles(torch.tensor([[1.0, 2.0], [3.0, 4.0], [1.0, 2.0]])).tolist()
+    [[1.0, 2.0], [3.0, 4.0]]
+    """
+    n = x.shape[0]
+    flat = np.ascontiguousarray(x.detach().reshape(n, -1).cpu().numpy())
+    rows = flat.view(np.dtype((np.void, flat.dtype.itemsize * flat.shape[1])))[:, 0]
+    first = np.unique(rows, return_index=True)[1]
+    return x if first.size == n else x[torch.as_tensor(np.sort(first), device=x.device)]
 
 
 class InputInfluence:
@@ -75,8 +93,9 @@ class InputInfluence:
         if self._mask_for is not s or (self.near == "predicted" and self._mask_x is not x_old):
             if self.near == "predicted":  # around the links predicted at any of the sweep's instants
                 self._mask = None
+                distinct = distinct_particles(x_old)  # the union over the particles: a resampled particle's copies count once
                 for g in swept(self.geometry):
-                    xy = link_centres(*predicted_pose(x_old, s.link_xy[0], self.heading(s), s.time, g, offset=self.offset(s)), g)
+                    xy = link_centres(*predicted_pose(distinct, s.link_xy[0], self.heading(s), s.time, g, offset=self.offset(s)), g)
                     m = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
                     self._mask = m if self._mask is None else self._mask | m
             else:

@@ -4,6 +4,8 @@ compile's refusals."""
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import inference
 from inference import CompileError, DistributedFilter, Prior, Surroundings, group_interactions
@@ -48,6 +50,24 @@ def test_grouping_reproduces_section_4_2():
     groups = group_interactions(near)
     assert [g.objects for g in groups] == [(0,), (1,), (2, 3, 4)]
     assert [g.links for g in groups] == [(0,), (2,), (3, 4, 5)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 10), st.integers(1, 12), st.floats(0.0, 0.6), st.integers(0, 2**31 - 1))
+def test_the_groups_are_the_connected_components_of_the_link_object_graph(links, objects, density, seed):
+    """Against networkx: each group is one component's objects and links, both in increasing
+    order, the groups in the order of their first link; links and objects in no pair are left out."""
+    import networkx as nx
+
+    g = torch.Generator().manual_seed(seed)
+    near = torch.rand(links, objects, generator=g) < density
+    graph = nx.Graph()
+    graph.add_edges_from((("link", int(l)), ("object", int(k))) for l, k in near.nonzero().tolist())
+    expected = []
+    for comp in nx.connected_components(graph):
+        expected.append((tuple(sorted(i for kind, i in comp if kind == "object")), tuple(sorted(i for kind, i in comp if kind == "link"))))
+    expected.sort(key=lambda t: t[1][0])
+    assert [(gr.objects, gr.links) for gr in group_interactions(near)] == expected
 
 
 def test_mnsf_groups_objects_near_the_robot():
