@@ -186,6 +186,33 @@ def test_the_mnsf_s_nearest_link_is_each_particle_s_link_nearest_the_object():
     assert not torch.allclose(first_expected, expected - expected.mean(), atol=1e-2)  # the first link is another one
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_nearest_link_stimulus_at_drawn_parameters_is_the_brute_force_minimum(seed):
+    """The (3.14) fast path of ``stimulus_link="nearest"`` (the least gap over a group's links,
+    no bearing) against a brute force over each object's near links, at drawn ``sigma_r``,
+    ``alpha_r`` and ``weight_r``, with the objects multiplied: a parameter it ignored would show."""
+    from inference.decoupled import MNSF
+    from models.densities import near_obstacles, repulsion_log_factor
+
+    g = torch.Generator().manual_seed(100 + seed)
+    sigma_r, alpha_r, weight_r = (float(v) for v in (0.05 + 0.3 * torch.rand(1, generator=g), 1.0 + 2.0 * torch.rand(1, generator=g),
+                                                     0.5 + 5.0 * torch.rand(1, generator=g)))
+    xy = BODY[None] + 0.05 * torch.randn(N, L + 1, 2, generator=g)
+    heading = 0.3 * torch.randn(N, L + 1, generator=g)
+    obstacles = torch.tensor([[-0.3, 0.2], [-0.9, -0.25], [-0.5, 0.3]]) + 0.05 * torch.randn(3, 2, generator=g)
+    radii = torch.tensor([0.05, 0.1, 0.04])
+    near = near_obstacles(BODY, obstacles, radii, 0.35)
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacles, radii)
+    x = torch.zeros(N, L, 2)  # no increments and an endless reach: the propagation ratio is one constant
+    m = MNSF(GEO, 0.35, 0.1, sigma_r, alpha_r, 1e9, stimulus_link="nearest", weight_r=weight_r, object_combine="product")
+    got = m.evaluate(x, x, xy, s, near, heading)
+    gaps = torch.cdist(xy, obstacles) - radii  # [N, links, K]
+    expected = sum(repulsion_log_factor(torch.where(near[None, :, k], gaps[:, :, k], torch.tensor(float("inf"))).min(1).values,
+                                        sigma_r, alpha_r, weight_r) for k in range(3) if near[:, k].any())
+    assert torch.allclose(got - got.mean(), expected - expected.mean(), atol=1e-4)
+    assert float(expected.max() - expected.min()) > 0.05  # the drawn obstacles move the weights
+
+
 def _increment_density(kind: str, std: float):
     """A learned density of ``v^{l+1}`` given ``v^l``: ``N(v^{l+1}; v^l, std^2)`` (affine: tabulated exactly)."""
     from models.learned import LearnedGaussian
