@@ -23,6 +23,12 @@ reversed):
    meets the acceptance; then Fig. 8.2's corridor. It would become DisBC's default only if the
    corridor keeps its success and its ratio on both reporting scenes is below the defaults'.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-body-swept.md``): it does not pass.
+It makes DisBC collide more on both training scenes: ``train-pegs`` 11.2 against 8.6, ratio 1.19
+(0.96-1.46) against 0.92; ``train-array`` 6.6 against 3.8, ratio 1.38 (1.01-1.86) against 0.80.
+Its obstacle spread doubles (7.7-8.0 nats against 4.3-4.4) and the path lengthens (6.6 m
+against 5.8 m on ``train-pegs``). So steps 3 did not run and DisBC's defaults stay.
+
     python bench/disbc_body_swept.py [--jobs 2] [--work runs/disbc-body-swept] [--out docs/results]
 """
 
