@@ -143,15 +143,16 @@ class MNSF:
         return plan
 
     def _stimulus(self, link_xy_pred: torch.Tensor, link_heading: torch.Tensor | None, near: torch.Tensor, L: int,
-                  objs: torch.Tensor, first: torch.Tensor, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
+                  objs: torch.Tensor, first: torch.Tensor, centres: torch.Tensor, radii: torch.Tensor,
+                  touching: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         """The object-link stimulus (4.15) of each interacting object ``[N, K']`` on one predicted
         body: the (3.14) kernel or the learned one, on the group's first link or each particle's
-        nearest."""
+        nearest (``touching``: the links that touch some object and their ``[links', K']`` mask,
+        the same at every instant of the sweep)."""
         xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
         if self.stimulus_link == "nearest":  # per particle, the link of L(k) nearest the object k
-            touch = near[:, objs]  # [links, K'] (with the head link where the mask has it)
-            rows = touch.any(1).nonzero().flatten()  # the links that touch some object: the others never are nearest
-            touch, link_xy_pred = touch[rows], link_xy_pred[:, rows]
+            rows, touch = touching
+            link_xy_pred = link_xy_pred[:, rows]
             if self.stimulus is None:  # (3.14) falls with the gap, so the nearest link's factor is the one at the least gap
                 gap = torch.linalg.vector_norm(centres - link_xy_pred[:, :, None, :], dim=-1) - radii  # [N, links', K']
                 gap = gap.masked_fill_(~touch[None], float("inf")).amin(1)
@@ -187,9 +188,14 @@ class MNSF:
         dev = x_new.device
         objs, first, member = objs.to(dev), first.to(dev), member.to(dev)
         centres, radii = objects.obstacles[objs], objects.radii[objs]  # [K']
-        term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii)
+        touching = None
+        if self.stimulus_link == "nearest":  # the links of each L(k) (with the head link where the mask has it), once per step
+            touch = near[:, objs]  # [links, K']
+            rows = touch.any(1).nonzero().flatten()  # the links that touch some object: the others never are nearest
+            touching = (rows, touch[rows])
+        term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii, touching)
         for xy_k, heading_k in earlier:
-            term = term + self._stimulus(xy_k, heading_k, near, L, objs, first, centres, radii)
+            term = term + self._stimulus(xy_k, heading_k, near, L, objs, first, centres, radii, touching)
         if pair_obj.numel():
             pair_obj, pair_a, pair_b = pair_obj.to(dev), pair_a.to(dev), pair_b.to(dev)
             v = x_new - x_old
