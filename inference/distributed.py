@@ -39,6 +39,7 @@ import torch
 
 from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, factor_spread, guard_log_weights, positive_int
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
+from inference.terms import body_obstacle_log_factor
 from models.densities import (
     RandomWalk,
     attraction_log_factor,
@@ -53,7 +54,17 @@ from models.densities import (
     stimulus_log_factor,
 )
 from models.image_density import ImageObservation
-from models.kinematics import SnakeGeometry, centroid_offset, predict_head, predict_link_local, predict_links, swept, travel_heading
+from models.kinematics import (
+    SnakeGeometry,
+    centroid_offset,
+    link_centres,
+    predict_head,
+    predict_link_local,
+    predict_links,
+    predicted_pose,
+    swept,
+    travel_heading,
+)
 from models.learned import LearnedCoupling, LearnedObservation, LearnedStimulus
 
 __all__ = ["DistributedFilter", "message", "pair_log_likelihood", "subsampled_message", "gaussian_message", "MESSAGE_SCHEMES", "AUTO_EXACT_BUDGET",
@@ -150,8 +161,9 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
 
 
 #: where the distributed backend scores a link's obstacles (DistributedFilter.obstacle_prediction): the
-#: link's own straight local prediction, or its place in the body predicted from the link's state
-OBSTACLE_PREDICTIONS = ("local", "body")
+#: link's own straight local prediction, its place in the body predicted from the link's state, or
+#: the whole body predicted with the link's joint at its state and every other joint at its estimate
+OBSTACLE_PREDICTIONS = ("local", "body", "conditional")
 
 
 def check_link_action(action: object, takes_action: bool, links: int, dim: int, dtype: torch.dtype = torch.float32,
@@ -230,6 +242,9 @@ class DistributedFilter:
         if combine not in ("product", "sum"):
             raise ValueError(f"combine must be 'product' or 'sum', got {combine!r}")
         self.combine = combine
+        if obstacle_prediction == "conditional" and combine != "product":
+            raise ValueError("obstacle_prediction='conditional' scores the predicted body's near (link, obstacle) pairs as (3.14)'s "
+                             "product; combine='sum' has no form for it")
         self.L = len(neighbours)
         if sorted(neighbours) != list(range(self.L)):
             raise ValueError(f"neighbours must map every link 0..L-1, got keys {sorted(neighbours)}")
@@ -272,6 +287,7 @@ class DistributedFilter:
         self.chunk_bytes = chunk_bytes
         self.particles: torch.Tensor | None = None
         self.log_weights: torch.Tensor | None = None
+        self.state: torch.Tensor | None = None  # the last estimate [L, D]: what the other joints hold in "conditional"
         self.degenerate_steps = 0
         self.peak_message_bytes = 0
         self.record_factors = False  # True: estimates carry info["factor_spread"] (inference.base.factor_spread)
@@ -291,7 +307,9 @@ class DistributedFilter:
         self.particles = mean + std * self._randn((self.n, self.D))
         self.log_weights = torch.full((self.L, self.n), -math.log(self.n), device=self.device, dtype=self.dtype)
         self.degenerate_steps = 0
-        return self._estimate(self.particles, self.log_weights, False, torch.zeros(self.L, dtype=torch.bool), [])
+        est = self._estimate(self.particles, self.log_weights, False, torch.zeros(self.L, dtype=torch.bool), [])
+        self.state = est.state
+        return est
 
     def _estimate(self, x, log_w, resampled, recovered, missing) -> Estimate:
         w = torch.exp(log_w)
@@ -351,7 +369,44 @@ class DistributedFilter:
         return [predict_links(every, objects.link_xy[0], heading, objects.time, g, offset=offset)[rows, cols].reshape(self.L, self.n, 2)
                 for g in swept(self.geometry)]
 
-    def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None) -> torch.Tensor:
+    def _conditional_obstacles(self, x_new: torch.Tensor, objects: Surroundings, heading: float,
+                               others: torch.Tensor | None) -> torch.Tensor:
+        """``[L, N]``: each link's obstacle factor with ``obstacle_prediction="conditional"``: CenBC's
+        repulsion (3.14) over the near (link, obstacle) pairs of the whole body, predicted (anchor
+        and sweep as CenBC's, :func:`inference.terms.body_obstacle_log_factor`) with the link's joint
+        at the particle's state and every other joint at its current estimate ``others``
+        ``[joints, D]`` (joint order; default: this filter's last estimate, when it hosts every joint).
+        The coordinate-wise (mean-field) form of CenBC's joint factor: within a link's filter only
+        its own joint varies, so the rest of the body enters as a constant. O(N L) per link."""
+        geo = self.geometry
+        n_all = geo.n_joints
+        joints = self.link_index.to(x_new.device)
+        if others is None:
+            if self.L != n_all or self.state is None:
+                raise ValueError("distributed: obstacle_prediction='conditional' needs every joint's estimate (others=[joints, "
+                                 f"{self.D}]); this filter hosts {self.L} of the robot's {n_all} joints")
+            others = torch.empty(n_all, self.D, dtype=self.dtype, device=self.device)
+            others[joints] = self.state
+        others = torch.as_tensor(others, dtype=self.dtype, device=self.device)
+        if tuple(others.shape) != (n_all, self.D):
+            raise ValueError(f"distributed: others must be every joint's estimate [{n_all}, {self.D}], got {list(others.shape)}")
+        L, n = self.L, self.n
+        body = others[:, :2].expand(L, n, n_all, 2).clone()
+        body[torch.arange(L, device=x_new.device)[:, None], torch.arange(n, device=x_new.device)[None, :], joints[:, None]] = x_new[..., :2]
+        body = body.reshape(L * n, n_all, 2)
+        offset = centroid_offset(objects.link_xy) if geo.anchor == "centroid" else None
+        instants = swept(geo)
+        poses = [predicted_pose(body, objects.link_xy[0], heading, objects.time, g, offset=offset) for g in instants]
+        if self.near == "predicted":  # around the bodies the particles predict, at any of the sweep's instants
+            mask = functools.reduce(torch.logical_or, [near_predicted_obstacles(link_centres(*p, g), objects.obstacles, objects.radii,
+                                                                                self.radius) for p, g in zip(poses, instants, strict=True)])
+        else:
+            mask = near_obstacles(objects.link_xy, objects.obstacles, objects.radii, self.radius)
+        rep = body_obstacle_log_factor(poses, geo, objects, mask.nonzero(as_tuple=True), self.sigma_r, self.alpha_r, self.weight_r,
+                                       self.stimulus_density)
+        return rep.reshape(L, n)
+
+    def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None, others: torch.Tensor | None = None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
 
         Obstacles repel each link's own predicted centre (3.14). With ``obstacle_prediction="local"``
@@ -360,7 +415,9 @@ class DistributedFilter:
         earlier instants of that straight path (the factors multiply). With ``"body"`` it is the
         link's place in the body the kinematic model predicts if every joint took the link's own
         state (:func:`predict_links`, the anchor and the sweep's instants as CenBC's): the link's
-        hypothesis scored on the same body prediction as its target term, O(N L) per link.
+        hypothesis scored on the same body prediction as its target term, O(N L) per link. With
+        ``"conditional"`` it is every near pair of the whole body predicted with the link's joint at
+        its state and the other joints at their estimates ``others`` (:meth:`_conditional_obstacles`).
         With ``predictor="body"`` (the default) the target attracts the head that the body model
         predicts if every joint took the link's own state (:func:`predict_head`, (3.13)): only
         the link's own particles and the current poses (which every link receives with the
@@ -390,7 +447,10 @@ class DistributedFilter:
         if objects.target is not None:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a, self.reach_a))
             self.last_input_parts["target"] = terms[-1]
-        if objects.obstacles.numel():
+        if objects.obstacles.numel() and self.obstacle_prediction == "conditional":
+            terms.append(self._conditional_obstacles(x_new, objects, heading, others))
+            self.last_input_parts["obstacles"] = terms[-1]
+        elif objects.obstacles.numel():
             if self.obstacle_prediction == "body":
                 path = self._body_paths(x_new, objects, heading)
                 xy = path[-1]
@@ -484,17 +544,21 @@ class DistributedFilter:
         self._pending = (x_new, prev, obs_lp)
         return x_new, prev, obs_lp
 
-    def weigh(self, messages: torch.Tensor, objects: Surroundings | None, missing: list[tuple[int, int]]) -> Estimate:
-        """Phase 2: add the neighbours' messages ``[L, N]`` and the inputs, normalise, resample."""
+    def weigh(self, messages: torch.Tensor, objects: Surroundings | None, missing: list[tuple[int, int]],
+              others: torch.Tensor | None = None) -> Estimate:
+        """Phase 2: add the neighbours' messages ``[L, N]`` and the inputs, normalise, resample.
+        ``others``: every joint's last estimate ``[joints, D]``, for ``obstacle_prediction="conditional"``
+        in a filter hosting some of the joints (a worker's)."""
         x_new, prev, obs_lp = self._pending
         if objects is not None:
             objects = objects.to(self.device, self.dtype)
-        inputs = self._inputs(x_new, objects)
+        inputs = self._inputs(x_new, objects, others)
         incr = obs_lp + messages + inputs
         log_w, dead = guard_log_weights(prev, prev + incr, dim=-1)
         self.degenerate_steps += int(dead.sum())
         log_w = normalise_log_weights(log_w)
         estimate = self._estimate(x_new, log_w, False, dead, missing)
+        self.state = estimate.state
         ess = effective_sample_size(log_w)
         low = (ess < self.ess_threshold * self.n).nonzero().flatten().tolist()
         if low:

@@ -62,9 +62,10 @@ class _LinkActor:
         x_new, prev, obs_lp = self.f.propagate(observation, action)
         return x_new[0], (prev + obs_lp)[0], True
 
-    def weigh(self, objects: Surroundings | None, *flat: torch.Tensor) -> tuple:
-        """``flat``: the neighbours' particles and log-weights, alternating (Ray resolves each)."""
-        return weigh_link(self.f, list(zip(flat[0::2], flat[1::2], strict=True)), objects)
+    def weigh(self, objects: Surroundings | None, others: torch.Tensor, *flat: torch.Tensor) -> tuple:
+        """``others``: every link's last estimate; ``flat``: the neighbours' particles and log-weights,
+        alternating (Ray resolves each)."""
+        return weigh_link(self.f, list(zip(flat[0::2], flat[1::2], strict=True)), objects, others)
 
     def pid(self) -> int:
         return os.getpid()
@@ -162,6 +163,7 @@ class RayDistributedFilter:
             for i in range(self.L) if i not in self.dead}
         done = set(self._results({i: c[2] for i, c in calls.items()}))  # the flags only: the particles stay put
         missing, phase2 = [], {}
+        others = torch.cat([part[0] for part in self._last])  # every link's last estimate ("conditional")
         for i in range(self.L):
             refs = []
             for j in self.neighbours[i]:
@@ -170,7 +172,7 @@ class RayDistributedFilter:
                 else:
                     missing.append((i, j))
             if i in done:
-                phase2[i] = self._actors[i].weigh.remote(objects, *refs)
+                phase2[i] = self._actors[i].weigh.remote(objects, others, *refs)
         weighed = self._results(phase2)
         parts = []
         for i in range(self.L):

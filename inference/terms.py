@@ -26,7 +26,7 @@ from models.image_density import ImageObservation
 from models.kinematics import SnakeGeometry, centroid_offset, layout_centroid, link_centres, predicted_pose, swept, travel_heading
 from models.learned import LearnedObservation
 
-__all__ = ["InputInfluence", "Measurement", "distinct_particles"]
+__all__ = ["InputInfluence", "Measurement", "distinct_particles", "body_obstacle_log_factor"]
 
 
 def distinct_particles(x: torch.Tensor) -> torch.Tensor:
@@ -44,6 +44,28 @@ def distinct_particles(x: torch.Tensor) -> torch.Tensor:
     rows = flat.view(np.dtype((np.void, flat.dtype.itemsize * flat.shape[1])))[:, 0]
     first = np.unique(rows, return_index=True)[1]
     return x if first.size == n else x[torch.as_tensor(np.sort(first), device=x.device)]
+
+
+def body_obstacle_log_factor(poses: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]], geo: SnakeGeometry, s: Surroundings,
+                             pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float, alpha_r: float, weight_r: float = 1.0,
+                             stimulus=None) -> torch.Tensor:
+    """``[N]``: the obstacle factor (3.14) of predicted bodies, summed over the near (link, obstacle)
+    ``pairs`` and over ``poses``, the bodies' (head x ``[N]``, head y ``[N]``, link headings ``[N, L+1]``)
+    at the sweep's instants (:func:`models.kinematics.predicted_pose`); the factors multiply. With
+    ``stimulus`` (a learned object-link stimulus) each pair's kernel is ``log P(no contact)`` at the
+    link's posture (Fig. 4.5). CenBC's repulsion and DisBC's conditional prediction both call it."""
+    rep = torch.zeros(poses[0][0].shape[0], dtype=poses[0][0].dtype, device=poses[0][0].device)
+    if not pairs[0].numel():
+        return rep
+    li, ki = pairs
+    for px, py, ph in poses:
+        if stimulus is not None:
+            gap, bearing = relative_posture(link_centres(px, py, ph, geo)[:, li], ph[:, li], s.obstacles[ki], s.radii[ki])
+            rep = rep + stimulus_log_factor(gap, bearing, sigma_r, alpha_r, stimulus, weight_r).sum(-1)
+        else:
+            cx, cy = link_centres(px, py, ph, geo, stacked=False)  # x and y apart: contiguous gathers
+            rep = rep + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, pairs, sigma_r, alpha_r, weight_r)
+    return rep
 
 
 class InputInfluence:
@@ -135,18 +157,9 @@ class InputInfluence:
             if self.mnsf is not None:
                 rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask, heading,
                                          earlier=[(link_centres(*p, geo), p[2]) for p in earlier])
-            elif self._pairs[0].numel() and self.stimulus is not None:
-                li, ki = self._pairs
-                rep = 0.0
-                for px, py, ph in (*earlier, (hx, hy, heading)):
-                    gap, bearing = relative_posture(link_centres(px, py, ph, geo)[:, li], ph[:, li], s.obstacles[ki], s.radii[ki])
-                    rep = rep + stimulus_log_factor(gap, bearing, self.sigma_r, self.alpha_r, self.stimulus, self.weight_r).sum(-1)
             elif self._pairs[0].numel():
-                rep = 0.0
-                for px, py, ph in (*earlier, (hx, hy, heading)):
-                    cx, cy = link_centres(px, py, ph, geo, stacked=False)  # x and y apart: contiguous gathers
-                    rep = rep + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, self._pairs, self.sigma_r, self.alpha_r,
-                                                     self.weight_r)
+                rep = body_obstacle_log_factor([*earlier, (hx, hy, heading)], geo, s, self._pairs, self.sigma_r, self.alpha_r,
+                                               self.weight_r, self.stimulus)
             if rep is not None:
                 out = out + rep
                 self.last_parts["obstacles"] = rep

@@ -72,10 +72,10 @@ def receive_messages(f: DistributedFilter, x_new: torch.Tensor,
 
 
 def weigh_link(f: DistributedFilter, neighbours: Iterable[tuple[torch.Tensor, torch.Tensor]],
-               objects: Surroundings | None) -> tuple:
+               objects: Surroundings | None, others: torch.Tensor | None = None) -> tuple:
     """Phase 2 for a one-link filter: the messages from ``neighbours``, then
-    :meth:`DistributedFilter.weigh`; the estimate as a tuple."""
-    est = f.weigh(receive_messages(f, f._pending[0], [list(neighbours)]), objects, [])
+    :meth:`DistributedFilter.weigh` (``others``: every joint's last estimate); the estimate as a tuple."""
+    est = f.weigh(receive_messages(f, f._pending[0], [list(neighbours)]), objects, [], others)
     return (est.state, est.ess, est.particles, est.log_weights, est.resampled, est.recovered)
 
 
@@ -122,7 +122,7 @@ def _worker(conn, n: int, seeds: list[int], links: list[int], neighbours: dict[i
                     views[i][:, f.D] = sent[local[i]].numpy()
             conn.send(True)
         elif cmd == "weigh":
-            up, failed, objects = payload
+            up, failed, objects, others = payload
             x_new, prev, obs_lp = f._pending
             sent = prev + obs_lp
             senders = []
@@ -137,7 +137,7 @@ def _worker(conn, n: int, seeds: list[int], links: list[int], neighbours: dict[i
                         board = views[j]
                         nbrs.append((torch.from_numpy(board[:, : f.D].copy()), torch.from_numpy(board[:, f.D].copy())))
                 senders.append(nbrs)
-            est = f.weigh(receive_messages(f, x_new, senders), objects, [])
+            est = f.weigh(receive_messages(f, x_new, senders), objects, [], others)
             conn.send([_link_tuples(est, k) for k in range(len(links))])
         elif cmd == "close":
             for shm in shms.values():
@@ -279,7 +279,8 @@ class ProcessDistributedFilter:
                                 for w, g in enumerate(self.groups)})
         up = {i for w in phase1 for i in self.groups[w]}
         missing = sorted((i, j) for i in range(self.L) for j in self.neighbours[i] if j in failed or j not in up)
-        weighed = self._ask_all({w: ("weigh", (up, failed, objects)) for w in phase1})
+        others = torch.cat([part[0] for part in self._last])  # every link's last estimate: "conditional" holds the others there
+        weighed = self._ask_all({w: ("weigh", (up, failed, objects, others)) for w in phase1})
         for w, g in enumerate(self.groups):
             if w in weighed:
                 for i, part in zip(g, weighed[w], strict=True):
