@@ -458,9 +458,10 @@ def compile_filter(
     ``stimulus_link`` (``"first"`` or ``"nearest"``) sets which link of an interaction group the
     decoupled MNSF's object-link stimulus acts on (the snake input density's field);
     ``propagation_ratio`` (``"density"`` or ``"kernel"``) the form of its propagation ratio (4.15).
-    ``obstacle_prediction`` (``distributed``: ``"local"``, ``"body"`` or ``"conditional"``) where a
-    link's obstacles are scored: its own straight local prediction, its place in the body predicted
-    from its state, or the whole body predicted with the other joints at their estimates
+    ``obstacle_prediction`` (``distributed``: ``"local"``, ``"body"``, ``"conditional"`` or
+    ``"conditional-share"``) where a link's obstacles are scored: its own straight local prediction,
+    its place in the body predicted from its state, or the whole body predicted with the other
+    joints at their estimates (whole, or a 1/J share per link)
     (:class:`~inference.distributed.DistributedFilter`).
 
     A model with an *action* (a variable with role ``"action"`` and an edge ``a[t] -> x[t+1]``,

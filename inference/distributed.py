@@ -163,7 +163,8 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
 #: where the distributed backend scores a link's obstacles (DistributedFilter.obstacle_prediction): the
 #: link's own straight local prediction, its place in the body predicted from the link's state, or
 #: the whole body predicted with the link's joint at its state and every other joint at its estimate
-OBSTACLE_PREDICTIONS = ("local", "body", "conditional")
+#: (with "conditional-share" each of the J links takes a 1/J share of that body's factor)
+OBSTACLE_PREDICTIONS = ("local", "body", "conditional", "conditional-share")
 
 
 def check_link_action(action: object, takes_action: bool, links: int, dim: int, dtype: torch.dtype = torch.float32,
@@ -242,7 +243,7 @@ class DistributedFilter:
         if combine not in ("product", "sum"):
             raise ValueError(f"combine must be 'product' or 'sum', got {combine!r}")
         self.combine = combine
-        if obstacle_prediction == "conditional" and combine != "product":
+        if obstacle_prediction.startswith("conditional") and combine != "product":
             raise ValueError("obstacle_prediction='conditional' scores the predicted body's near (link, obstacle) pairs as (3.14)'s "
                              "product; combine='sum' has no form for it")
         self.L = len(neighbours)
@@ -377,7 +378,10 @@ class DistributedFilter:
         at the particle's state and every other joint at its current estimate ``others``
         ``[joints, D]`` (joint order; default: this filter's last estimate, when it hosts every joint).
         The coordinate-wise (mean-field) form of CenBC's joint factor: within a link's filter only
-        its own joint varies, so the rest of the body enters as a constant. O(N L) per link."""
+        its own joint varies, so the rest of the body enters as a constant. O(N L) per link. With
+        ``"conditional-share"`` the factor is divided by the number of joints J: all J links update
+        at once, each as if it alone moved, and the J shares multiply to the body's factor once
+        (a damped, Jacobi-style coordinate update)."""
         geo = self.geometry
         n_all = geo.n_joints
         joints = self.link_index.to(x_new.device)
@@ -404,7 +408,8 @@ class DistributedFilter:
             mask = near_obstacles(objects.link_xy, objects.obstacles, objects.radii, self.radius)
         rep = body_obstacle_log_factor(poses, geo, objects, mask.nonzero(as_tuple=True), self.sigma_r, self.alpha_r, self.weight_r,
                                        self.stimulus_density)
-        return rep.reshape(L, n)
+        share = 1.0 / n_all if self.obstacle_prediction == "conditional-share" else 1.0
+        return rep.reshape(L, n) * share
 
     def _inputs(self, x_new: torch.Tensor, objects: Surroundings | None, others: torch.Tensor | None = None) -> torch.Tensor:
         """``[L, N]``: the log environmental input of each link, (5.17) with (5.19)-(5.20).
@@ -417,7 +422,8 @@ class DistributedFilter:
         state (:func:`predict_links`, the anchor and the sweep's instants as CenBC's): the link's
         hypothesis scored on the same body prediction as its target term, O(N L) per link. With
         ``"conditional"`` it is every near pair of the whole body predicted with the link's joint at
-        its state and the other joints at their estimates ``others`` (:meth:`_conditional_obstacles`).
+        its state and the other joints at their estimates ``others`` (:meth:`_conditional_obstacles`;
+        ``"conditional-share"``: a 1/J share of it).
         With ``predictor="body"`` (the default) the target attracts the head that the body model
         predicts if every joint took the link's own state (:func:`predict_head`, (3.13)): only
         the link's own particles and the current poses (which every link receives with the
@@ -447,7 +453,7 @@ class DistributedFilter:
         if objects.target is not None:
             terms.append(attraction_log_factor(((aim - objects.target) ** 2).sum(-1), self.sigma_a, self.reach_a))
             self.last_input_parts["target"] = terms[-1]
-        if objects.obstacles.numel() and self.obstacle_prediction == "conditional":
+        if objects.obstacles.numel() and self.obstacle_prediction.startswith("conditional"):
             terms.append(self._conditional_obstacles(x_new, objects, heading, others))
             self.last_input_parts["obstacles"] = terms[-1]
         elif objects.obstacles.numel():

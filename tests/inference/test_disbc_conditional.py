@@ -117,3 +117,14 @@ def test_a_filter_hosting_some_joints_needs_the_others_and_the_sum_has_no_form()
     assert torch.isfinite(f.weigh(torch.zeros(2, 8), s, [], others=torch.full((4, 2), 0.3)).state).all()
     with pytest.raises(ValueError, match="combine='sum' has no form"):
         DistributedFilter(8, {0: (), 1: ()}, RandomWalk(0.05), combine="sum", **kw)
+
+
+def test_the_share_is_the_conditional_factor_over_the_number_of_joints():
+    g = torch.Generator().manual_seed(7)
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.4, None, BODY[1:4] + torch.tensor([0.8, 0.1]), torch.full((3,), 0.05))
+    others = torch.stack([0.2 + 0.6 * torch.rand(L, generator=g), 0.3 * torch.randn(L, generator=g)], -1)
+    x = torch.stack([0.2 + 0.6 * torch.rand(L, N, generator=g), 0.6 * torch.randn(L, N, generator=g)], -1)
+    whole, share = (DistributedFilter(N, {i: () for i in range(L)}, RandomWalk(0.05), geometry=GEO, obstacle_prediction=p, radius=1.5)
+                    ._conditional_obstacles(x, s, 0.0, others) for p in ("conditional", "conditional-share"))
+    assert float(whole.std(1).max()) > 0.05
+    torch.testing.assert_close(share, whole / L)
