@@ -40,6 +40,13 @@ the whole of a contact the others are also moving to clear: J joints overshoot b
 4. Steps 1-3 again with the candidates ``conditional-share`` and ``conditional-share, sweep=4``,
    the same rule, seeds and reporting steps.
 
+After step 4 (2026-12-21, the same report): neither passes. Shared, the factor barely moves the
+weights (0.2-1.0 nats of obstacle spread) and DisBC collides about as it does blind (ratios
+1.05-1.09), more than at the defaults on both scenes (``train-pegs`` 9.8-10.3 against 8.6,
+``train-array`` 5.2 against 3.8). So step 3 did not run and DisBC's defaults stay: of every
+obstacle prediction tried for DisBC, its own straight local one is the only one that lowers its
+collisions on the training scenes (ratios 0.80-0.92).
+
     python bench/disbc_conditional.py [--jobs 2] [--work runs/disbc-conditional] [--out docs/results]
 """
 
