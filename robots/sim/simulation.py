@@ -340,6 +340,20 @@ class SnakeSim(ClosedOnExit):
             out[self._geom_link[robot[hit]]] = True
         return out
 
+    def touching_pairs(self) -> frozenset[tuple[int, str]]:
+        """The (link index, obstacle or wall name) pairs in contact now: which link touches what
+        (link 0 is the head). Every object of ``trajectory.contacts`` appears with its links."""
+        d = self.data
+        if d.ncon == 0:
+            return frozenset()
+        pairs = d.contact.geom[: d.ncon]
+        out: set[tuple[int, str]] = set()
+        for robot, other in ((pairs[:, 0], pairs[:, 1]), (pairs[:, 1], pairs[:, 0])):
+            hit = self._robot_geom[robot] & (self._object_index[other] >= 0)
+            out.update((int(self._geom_link[r]), self._geom_object_names[self._object_index[o]])
+                       for r, o in zip(robot[hit], other[hit], strict=True))
+        return frozenset(out)
+
     def _link_poses(self) -> np.ndarray:
         """(n_links, 3) ground-truth link-centre poses, computed once per step."""
         d = self.data

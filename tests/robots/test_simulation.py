@@ -151,6 +151,9 @@ def test_the_links_touching_an_obstacle_agree_with_the_recorded_contacts():
         obstacles = {n for n in sim.trajectory.contacts[-1] if n.startswith("obstacle:")}
         assert links.shape == (sim.robot.n_links,)
         assert bool(links.any()) == bool(obstacles)
+        pairs = sim.touching_pairs()  # which link touches what: the same objects, the same links
+        assert {o for _, o in pairs} == set(sim.trajectory.contacts[-1])
+        assert {k for k, o in pairs if o.startswith("obstacle:")} == set(np.flatnonzero(links).tolist())
         if links.any():
             touched += 1
             xy = sim.trajectory.link_xy[-1]
