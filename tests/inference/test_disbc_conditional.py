@@ -2,7 +2,7 @@
 particle is scored by CenBC's repulsion (3.14) on the whole body predicted with that link's joint
 at the particle's state and every other joint at its current estimate. Checked against CenBC's
 own input term (:class:`inference.terms.InputInfluence`) body by body at drawn parameters, for
-the weight it exists to lower, and in the worker mode."""
+the weight it exists to lower (the worker mode: tests/inference/test_workers.py)."""
 
 import dataclasses
 
@@ -14,11 +14,9 @@ import inference
 from inference import Prior, Surroundings
 from inference.distributed import DistributedFilter
 from inference.terms import InputInfluence
-from inference.workers import ProcessDistributedFilter
 from models.densities import RandomWalk
 from models.kinematics import SnakeGeometry, centroid_offset, link_centres, predict_links, predicted_pose, swept, travel_heading
 from models.zoo import controller_model
-from tests.inference.modes import assert_same_steps
 
 L, N = 6, 24
 GEO = SnakeGeometry(n_joints=L, horizon=1.0)
@@ -86,21 +84,6 @@ def test_an_obstacle_on_the_body_one_link_s_hypothesis_predicts_lowers_that_link
     assert float(drop[LINK, : N // 2].mean() - drop[LINK, N // 2:].mean()) < -0.5
     for other in set(range(L)) - {LINK}:  # every particle of another link holds the same state: its weights stay level
         assert float(drop[other].max() - drop[other].min()) < 1e-4
-
-
-def test_worker_groups_hold_the_others_at_the_batched_filter_s_estimates():
-    chain = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < 4) for i in range(4)}
-    kw = dict(sigma_c=0.1, geometry=SnakeGeometry(n_joints=4, anchor="centroid", sweep=2), obstacle_prediction="conditional",
-              near="predicted")
-    prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
-    xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(5)])
-    s = Surroundings(xy, torch.zeros(5), 0.3, torch.tensor([2.0, 0.0]), torch.tensor([[0.1, 0.15], [-0.5, -0.12]]),
-                     torch.tensor([0.05, 0.05]))
-    batched = DistributedFilter(40, chain, RandomWalk(0.05), seed=5, **kw)
-    batched.init(prior)
-    with ProcessDistributedFilter(40, chain, RandomWalk(0.05), seed=5, timeout=60, processes=2, **kw) as procs:
-        procs.init(prior)
-        assert_same_steps(batched, procs, s, links=4, seed=2)
 
 
 def test_a_filter_hosting_some_joints_needs_the_others_and_the_sum_has_no_form():
