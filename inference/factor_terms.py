@@ -160,6 +160,8 @@ class FactorTerm:
         else:
             self.inputs = _Inputs(factor, state, observation, inputs, layout, action)
         self.uses_action = self.inputs is not None and self.inputs.uses_action
+        #: the last call's parts (a toolkit density with ``log_parts``, e.g. PFC's target and obstacles), for the factor spreads
+        self.last_parts: dict[str, torch.Tensor] = {}
 
     def __call__(self, xn: torch.Tensor, xo: torch.Tensor, q: torch.Tensor | None, s, action: torch.Tensor | None = None) -> torch.Tensor:
         n = xn.shape[0]
@@ -180,6 +182,10 @@ class FactorTerm:
             if not self._checked:
                 self._check_event(dist)
             return _summed(dist.log_prob(values[0]), n, f.family)
+        if f.form == "toolkit" and hasattr(f.density, "log_parts"):
+            total, parts = f.density.log_parts(*values)
+            self.last_parts = {k: _summed(v, n, f.family) for k, v in parts.items()}
+            return _summed(total, n, f.family)
         return _summed(f.log_prob(*values), n, f.family)
 
     def _check_event(self, dist: Distribution) -> None:

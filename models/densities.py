@@ -239,12 +239,18 @@ class HeadInput(ParameterSet):
         check_near(type(self).__name__, self.near)
 
     def log_prob(self, objects: Any, x_new: torch.Tensor, x_old: torch.Tensor) -> torch.Tensor:
+        return self.log_parts(objects, x_new, x_old)[0]
+
+    def log_parts(self, objects: Any, x_new: torch.Tensor, x_old: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """:meth:`log_prob` ``[N]`` and its parts, the target's (3.13) and (PFC) the obstacles' (3.14),
+        for the factor spreads (a compiled filter records each part's spread over the particles)."""
         if objects is None:
-            return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device)
+            return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device), {}
         full = x_new.expand(-1, self.geometry.n_joints, -1)  # the followers take the head's shape
         xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry,
                            offset=centroid_offset(objects.link_xy))
         out = target_attraction(xy, objects.target, self.sigma_a, self.reach_a)
+        parts = {"target": out}
         if self.avoid_obstacles and objects.obstacles.numel():
             heads = [xy[:, :1]]  # the head at the horizon's end, and at the sweep's earlier instants (kinematics.swept)
             heads += [predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, g,
@@ -254,10 +260,12 @@ class HeadInput(ParameterSet):
                                                                                     self.radius + self.near_margin) for h in heads])
             else:
                 mask = near_obstacles(objects.link_xy[:1], objects.obstacles, objects.radii, self.radius)
-            for h in heads:
-                out = out + obstacle_repulsion(h, objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r,
-                                               weight_r=self.weight_r)
-        return out
+            reps = [obstacle_repulsion(h, objects.obstacles, objects.radii, mask, self.sigma_r, self.alpha_r, weight_r=self.weight_r)
+                    for h in heads]
+            for r in reps:  # added one by one, as the weights always were
+                out = out + r
+            parts["obstacles"] = functools.reduce(torch.add, reps)
+        return out, parts
 
 
 #: the toolkit's density classes whose parameters a filter can be given by name

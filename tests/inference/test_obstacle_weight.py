@@ -107,12 +107,17 @@ def test_pfc_an_obstacle_on_a_particle_s_predicted_head_lowers_its_weight(near):
     x = torch.empty(N, 1, 2)
     x[: N // 2], x[N // 2:] = HIT, CLEAR
     f.particles = x
-    lw = f.step(None, s).log_weights
+    f.record_factors = True
+    est = f.step(None, s)
+    lw, spreads = est.log_weights, est.info["factor_spread"]
     hit, clear = lw[: N // 2].mean(), lw[N // 2:].mean()
     if near == "predicted":
         assert hit < clear - 0.5, (float(hit), float(clear))
+        assert spreads["input_obstacles"] > 0.5  # the run's factor spreads show the head's repulsion apart from the target's
     else:
         assert abs(float(hit - clear)) < 1e-6
+        assert spreads["input_obstacles"] < 1e-6
+    assert set(spreads) >= {"input", "input_target", "input_obstacles"}
 
 
 @pytest.mark.parametrize("backend, extra", [("sis", {}), ("decoupled", {"stimulus_link": "nearest"}),
