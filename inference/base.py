@@ -48,7 +48,8 @@ class Surroundings:
 
     ``link_xy`` ``[links, 2]`` and ``link_yaw`` ``[links]`` are the current link centres and
     headings, ``time`` the gait clock (s), ``target`` ``[2]`` or None, ``obstacles`` ``[K, 2]`` with
-    ``radii`` ``[K]``.
+    ``radii`` ``[K]``; ``commanded`` ``[links - 1, 2]`` or None, the (A, gamma) each joint's gait
+    command holds now (the head filters' follow-the-leader prediction, ``HeadInput.follow_lag``).
     """
 
     link_xy: torch.Tensor
@@ -57,15 +58,16 @@ class Surroundings:
     target: torch.Tensor | None = None
     obstacles: torch.Tensor = field(default_factory=lambda: torch.zeros(0, 2))
     radii: torch.Tensor = field(default_factory=lambda: torch.zeros(0))
+    commanded: torch.Tensor | None = None
 
     def __post_init__(self) -> None:
         def bad(name: str, want: str, got: object) -> ValueError:
             shape = tuple(got.shape) if isinstance(got, torch.Tensor) else type(got).__name__
             return ValueError(f"Surroundings.{name} must be {want}, got {shape}")
 
-        for name in ("link_xy", "link_yaw", "obstacles", "radii", "target"):
+        for name in ("link_xy", "link_yaw", "obstacles", "radii", "target", "commanded"):
             value = getattr(self, name)
-            if value is None and name == "target":
+            if value is None and name in ("target", "commanded"):
                 continue
             if not isinstance(value, torch.Tensor):
                 raise bad(name, "a torch tensor", value)
@@ -82,9 +84,11 @@ class Surroundings:
             raise bad("obstacles", "[K, 2] (x, y of each obstacle, m)", self.obstacles)
         if self.radii.shape != (self.obstacles.shape[0],):
             raise bad("radii", f"[{self.obstacles.shape[0]}] (one radius per obstacle, m)", self.radii)
+        if self.commanded is not None and self.commanded.shape != (links - 1, 2):
+            raise bad("commanded", f"[{links - 1}, 2] (each joint's commanded amplitude and offset, rad) or None", self.commanded)
         if not isinstance(self.time, (int, float)) or isinstance(self.time, bool) or not math.isfinite(self.time):
             raise ValueError(f"Surroundings.time must be a finite number of seconds, got {self.time!r}")
-        for name in ("link_xy", "link_yaw", "target", "obstacles", "radii"):
+        for name in ("link_xy", "link_yaw", "target", "obstacles", "radii", "commanded"):
             value = getattr(self, name)
             if value is not None and value.numel() and not bool(torch.isfinite(value).all()):
                 raise ValueError(f"Surroundings.{name} holds NaN or inf")
@@ -99,7 +103,7 @@ class Surroundings:
             return self
         conv = lambda t: None if t is None else t.to(device=device, dtype=dtype)  # noqa: E731
         return Surroundings(conv(self.link_xy), conv(self.link_yaw), self.time, conv(self.target),
-                            conv(self.obstacles), conv(self.radii))
+                            conv(self.obstacles), conv(self.radii), conv(self.commanded))
 
 
 @dataclass(frozen=True)

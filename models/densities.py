@@ -217,7 +217,10 @@ class HeadInput(ParameterSet):
     predicted with every joint taking the head's shape, its head attracted to the target (3.13);
     with ``avoid_obstacles`` (PFC) also the (3.14) repulsion of the head link from the obstacles
     within ``radius`` of it, at each of the geometry's sweep instants (:func:`models.kinematics.swept`).
-    ``objects`` are the step's surroundings, the state ``[N, 1, 2]``."""
+    ``objects`` are the step's surroundings, the state ``[N, 1, 2]``. With ``follow_lag = d > 0`` the
+    prediction follows the controllers' follow-the-leader law: joint ``l`` takes the head's new shape
+    ``l d`` seconds on, so over a horizon ``h`` it holds its commanded shape (``objects.commanded``)
+    for ``min(l d, h)`` and the new one for the rest, and is predicted at that time-weighted mean."""
 
     sigma_a: float = param(SnakeInput().sigma_a, "m", "target attraction length (3.13)", low=0.0)
     reach_a: float = param(SnakeInput().reach_a, "m", "distance beyond which the attraction's pull stops growing; 0: none",
@@ -229,6 +232,8 @@ class HeadInput(ParameterSet):
     radius: float = param(SnakeInput().radius, "m", "distance within which an obstacle counts as near the head", low=0.0)
     near_margin: float = param(SnakeInput().near_margin, "m", "with near='predicted': the margin beyond radius", low=0.0,
                                inclusive=True)
+    follow_lag: float = param(0.0, "s", "delay per joint with which the followers take the head's shape, in the prediction; "
+                              "0: every joint at once (the thesis's prediction)", low=0.0, inclusive=True)
     avoid_obstacles: bool = field(default=False, metadata={"numeric": False})
     near: str = field(default="current", metadata={"numeric": False})
     geometry: Any = field(default=None, metadata={"numeric": False})
@@ -241,20 +246,33 @@ class HeadInput(ParameterSet):
     def log_prob(self, objects: Any, x_new: torch.Tensor, x_old: torch.Tensor) -> torch.Tensor:
         return self.log_parts(objects, x_new, x_old)[0]
 
+    def _followers(self, x_new: torch.Tensor, objects: Any, geo: Any) -> torch.Tensor:
+        """``[N, joints, 2]``: every joint's shape over ``geo.horizon`` for head shapes ``x_new``
+        ``[N, 1, 2]``: the head's (``follow_lag = 0``), or the time-weighted mean of the joint's
+        commanded shape and the head's."""
+        if self.follow_lag <= 0:
+            return x_new.expand(-1, geo.n_joints, -1)
+        held = getattr(objects, "commanded", None)
+        if held is None:
+            raise ValueError("HeadInput with follow_lag > 0 needs each joint's commanded shape (Surroundings.commanded)")
+        delay = self.follow_lag * torch.arange(geo.n_joints, dtype=x_new.dtype, device=x_new.device)
+        new = ((geo.horizon - delay) / geo.horizon).clamp(0.0, 1.0)[None, :, None]  # the share of the horizon at the new shape
+        return new * x_new + (1.0 - new) * held.to(x_new)[None]
+
     def log_parts(self, objects: Any, x_new: torch.Tensor, x_old: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """:meth:`log_prob` ``[N]`` and its parts, the target's (3.13) and (PFC) the obstacles' (3.14),
         for the factor spreads (a compiled filter records each part's spread over the particles)."""
         if objects is None:
             return torch.zeros(x_new.shape[0], dtype=x_new.dtype, device=x_new.device), {}
-        full = x_new.expand(-1, self.geometry.n_joints, -1)  # the followers take the head's shape
+        full = self._followers(x_new, objects, self.geometry)
         xy = predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, self.geometry,
                            offset=centroid_offset(objects.link_xy))
         out = target_attraction(xy, objects.target, self.sigma_a, self.reach_a)
         parts = {"target": out}
         if self.avoid_obstacles and objects.obstacles.numel():
             heads = [xy[:, :1]]  # the head at the horizon's end, and at the sweep's earlier instants (kinematics.swept)
-            heads += [predict_links(full, objects.link_xy[0], travel_heading(objects.link_yaw), objects.time, g,
-                                    offset=centroid_offset(objects.link_xy))[:, :1] for g in swept(self.geometry)[:-1]]
+            heads += [predict_links(self._followers(x_new, objects, g), objects.link_xy[0], travel_heading(objects.link_yaw),
+                                    objects.time, g, offset=centroid_offset(objects.link_xy))[:, :1] for g in swept(self.geometry)[:-1]]
             if self.near == "predicted":  # the obstacles near any particle's predicted head, at any instant
                 mask = functools.reduce(torch.logical_or, [near_predicted_obstacles(h, objects.obstacles, objects.radii,
                                                                                     self.radius + self.near_margin) for h in heads])

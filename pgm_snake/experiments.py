@@ -269,8 +269,9 @@ def spread_metrics(spreads: Sequence[tuple[float, dict[str, float]]] | None) -> 
 
 
 #: density parameters added after runs were stored, at the default that leaves every step unchanged
-#: (``reach_a = 0``: the attraction (3.13) everywhere; ``weight_r = 1``: the repulsion (3.14) untempered)
-_ADDED_LATER: dict[str, float] = {"reach_a": 0.0, "weight_r": 1.0}
+#: (``reach_a = 0``: the attraction (3.13) everywhere; ``weight_r = 1``: the repulsion (3.14) untempered;
+#: ``follow_lag = 0``: the head filters' followers take the head's shape at once in the prediction)
+_ADDED_LATER: dict[str, float] = {"reach_a": 0.0, "weight_r": 1.0, "follow_lag": 0.0}
 #: interaction settings added after runs were stored, likewise (``clearance="centre"``: the gaps from
 #: the links' centres, as before the setting existed)
 _SETTINGS_ADDED_LATER: dict[str, Any] = {"clearance": "centre"}

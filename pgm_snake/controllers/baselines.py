@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -111,14 +111,18 @@ class HeadFilterController(GaitController):
     """BF (``avoid_obstacles=False``) or PFC (``True``): a particle filter over the head joint's
     shape ``[N, 1, 2]``, the other joints following it. ``near``, ``reflect``, ``anchor``,
     ``sweep`` and ``clearance`` default to the Bayesian controllers' interaction settings (``INTERACTION_DEFAULTS``);
-    ``gains`` picks the kinematic model's speed and turn gains (``bayesian.GAINS``)."""
+    ``gains`` picks the kinematic model's speed and turn gains (``bayesian.GAINS``). ``follow=True``
+    predicts the body as the followers will move (``HeadInput.follow_lag``: joint ``l`` takes a new
+    head shape ``l`` lags later, holding its command until then); the default, every joint taking
+    it at once, is the thesis's prediction."""
 
     def __init__(self, name: str, particles: int = 1000, avoid_obstacles: bool = False, update_period: float = 0.1,
                  dynamics_sigma: tuple[float, ...] = SNAKE_DYNAMICS.sigma, params: dict[str, Any] | None = None,
                  gait: GaitSettings | None = None, seed: int = 0, horizon: float = 1.0,
                  near: str = INTERACTION_DEFAULTS["near"], reflect: bool = INTERACTION_DEFAULTS["reflect"],
                  anchor: str = INTERACTION_DEFAULTS["anchor"], gains: str = "nominal",
-                 sweep: int = INTERACTION_DEFAULTS["sweep"], clearance: str = INTERACTION_DEFAULTS["clearance"]):
+                 sweep: int = INTERACTION_DEFAULTS["sweep"], clearance: str = INTERACTION_DEFAULTS["clearance"],
+                 follow: bool = False):
         super().__init__(gait)
         try:
             positive_int("particles", particles)
@@ -142,6 +146,9 @@ class HeadFilterController(GaitController):
         if clearance not in CLEARANCES:
             raise ControllerError(f"{name}: clearance must be one of {', '.join(CLEARANCES)}, got {clearance!r}")
         self.clearance_mode, self.clearance = clearance, 0.0
+        if not isinstance(follow, bool):
+            raise ControllerError(f"{name}: follow must be True or False, got {follow!r}")
+        self.follow = follow
         try:
             self.user_params = check_density_params(params)
         except ValueError as err:
@@ -152,7 +159,8 @@ class HeadFilterController(GaitController):
         super().reset(robot, observation)
         self.geometry = geometry_for(robot, self.gait, self.horizon, self.anchor, self.gains, self.sweep)
         self.clearance = link_clearance(robot, self.clearance_mode)  # how much the obstacles the filter sees are grown (m)
-        self.params = {**scaled_params(self.geometry), **self.user_params}
+        self.lag = abs(self.geometry.phase_lag) / self.gait.omega  # follow-the-leader: joint l takes the head's shape l lags on
+        self.params = {**scaled_params(self.geometry), **self.user_params, **({"follow_lag": self.lag} if self.follow else {})}
         model = head_filter_model(self.avoid, gait_dynamics(self.dynamics_sigma, self.gait, self.reflect))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,
                                      params=self.params, near=self.near)
@@ -161,7 +169,6 @@ class HeadFilterController(GaitController):
         self.filter.init(Prior(torch.tensor([[self.gait.amplitude, 0.0]]), torch.tensor([[0.05, 0.05]])))
         self.fitter = ShapeFitter(robot.n_joints, omega=self.gait.omega)
         self.fitter.add(observation.time, observation.joint_angles)
-        self.lag = abs(self.geometry.phase_lag) / self.gait.omega
         horizon = self.lag * robot.n_joints + 1.0
         self.head_history: deque[tuple[float, np.ndarray]] = deque(maxlen=max(2, int(horizon / self.update_period) + 2))
         self.head_history.append((observation.time, self.shape[0].copy()))
@@ -182,7 +189,10 @@ class HeadFilterController(GaitController):
         self._next_update += self.update_period
         q = self.fitter.shape()
         q_head = None if q is None else torch.as_tensor(q[:1], dtype=torch.float32)
-        est = self.filter.step(q_head, surroundings_from(observation, self.clearance))
+        s = surroundings_from(observation, self.clearance)
+        if self.follow:  # what each joint commands now: the followers hold it until the head's new shape reaches them
+            s = replace(s, commanded=torch.as_tensor(self.shape, dtype=torch.float32))
+        est = self.filter.step(q_head, s)
         self.last_estimate = est
         self.updates += 1
         if "factor_spread" in est.info:
