@@ -153,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulation (docs/results/gait-calibration.md)")
     p.add_argument("--shared-amplitude", action="store_true", default=None,
                    help="CenBC, DecBC: one amplitude increment per particle for every joint (default: one per joint)")
+    p.add_argument("--follow", action="store_true", default=None,
+                   help="BF, PFC: predict the body as the followers will move, each joint taking the head's new shape "
+                        "its lag later (default: every joint at once, the thesis's; docs/results/pfc-follow.md)")
     p.add_argument("--attraction-point", choices=["head", "centroid"], default=None,
                    help="CenBC, DecBC: the target attraction (3.13) on the predicted head (default) or the body's centroid")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
@@ -236,6 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shared-amplitude", action="store_true", default=None,
                    help="CenBC, DecBC: one amplitude increment per particle for every joint (default: one per joint; "
                         "BF, PFC and DisBC run without it)")
+    p.add_argument("--follow", action="store_true", default=None,
+                   help="BF, PFC: predict the body as the followers will move (default: every joint at once; "
+                        "the other controllers run without it; docs/results/pfc-follow.md)")
     p.add_argument("--attraction-point", choices=["head", "centroid"], default=None,
                    help="CenBC, DecBC: the target attraction (3.13) on the predicted head (default) or the body's centroid "
                         "(BF, PFC and DisBC run without it)")
@@ -599,7 +605,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     settings = {"fused": True} if args.fused else {}
     settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor),
                                        ("gains", args.gains), ("sweep", args.sweep), ("clearance", args.clearance),
-                                       ("shared_amplitude", args.shared_amplitude),
+                                       ("shared_amplitude", args.shared_amplitude), ("follow", args.follow),
                                        ("attraction_point", args.attraction_point)) if v is not None})
     if args.densities is not None:
         settings["densities"] = args.densities
@@ -738,6 +744,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"anchor": args.anchor} if args.anchor else {}),
                                     **({"gains": args.gains} if args.gains else {}),
                                     **({"shared_amplitude": True} if args.shared_amplitude else {}),
+                                    **({"follow": True} if args.follow else {}),
                                     **({"attraction_point": args.attraction_point} if args.attraction_point else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {}),
                                     **({"clearance": args.clearance} if args.clearance else {})} or None,

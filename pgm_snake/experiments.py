@@ -522,6 +522,8 @@ def compare(controllers: Sequence[str], scene: str = "peg-array", seeds: int = 1
         bayesian = c in ("cenbc", "decbc", "disbc")
         learned = {"densities": str(densities)} if densities is not None and bayesian else {}
         mine = {k: v for k, v in settings.items() if bayesian or k not in BAYESIAN_ONLY_SETTINGS}  # BF and PFC take none of these
+        if bayesian:
+            mine.pop("follow", None)  # the head filters' follow-the-leader prediction: theirs alone
         if c == "disbc":  # DisBC filters each link apart: no shared increment, no joint-state attraction point
             for k in JOINT_STATE_SETTINGS:
                 mine.pop(k, None)

@@ -101,6 +101,21 @@ def test_run_and_compare_take_the_shared_amplitude_where_it_has_a_form(tmp_path,
     assert {s["controller"]: s["settings"].get("shared_amplitude") for s in specs} == {"pfc": None, "cenbc": True, "disbc": None}
 
 
+def test_run_and_compare_take_the_follow_prediction_for_the_head_filters(tmp_path, capsys):
+    """--follow reaches PFC (config.json, compare's specs), not CenBC; a run asking CenBC for it is refused."""
+    out = tmp_path / "run"
+    assert main(["run", "--controller", "pfc", "--scene", "open", "--particles", "40", "--seconds", "1", "--follow",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["settings"]["follow"] is True
+    assert main(["run", "--controller", "cenbc", "--follow", "--no-progress", "--out", str(tmp_path / "x")]) == 2
+    assert "follow" in capsys.readouterr().err
+    cmp = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "pfc,cenbc", "--scene", "open", "--seeds", "1", "--seconds", "1",
+                 "--particles", "30", "--follow", "--out", str(cmp), "--no-progress"]) == 0
+    specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((cmp / "runs").glob("*.json")))]
+    assert {s["controller"]: s["settings"].get("follow") for s in specs} == {"pfc": True, "cenbc": None}
+
+
 @pytest.mark.parametrize("argv, message", [
     (["run", "--param", "reach_a=-1"], "reach_a"),
     (["run", "--controller", "decbx"], "did you mean 'decbc'"),
