@@ -27,6 +27,16 @@ The protocol, fixed before its runs (2026-12-21, session 25):
    default only if the corridor keeps its success (within 10 points) and its ratio on both
    reporting scenes is below the defaults'.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/pfc-follow.md``): neither passes.
+``follow`` helps on ``train-array`` (8.0 collisions against 9.6, ratio 0.88 against 1.22, 100 %
+success against 85 %) and fails on ``train-pegs`` (9.7 against 6.0; its ratio, 0.77 against 1.11,
+is lower only because its hidden runs collide far more, 12.6 against 5.5). The target's spread
+falls to 7 nats from 26-29, but the obstacles' falls too (0.01-0.04 nats median); the path
+lengthens (7.3-8.0 m against 5.7-6.1). Predicting a third of the turn, the filter asks for larger
+offsets, which the followers carry on after the head has turned: the path winds. With the sweep,
+``train-array`` fails too (10.0 against 9.6). So step 3 did not run; PFC keeps the thesis's
+prediction.
+
     python bench/pfc_follow.py [--jobs 2] [--work runs/pfc-follow] [--out docs/results]
 """
 
