@@ -54,17 +54,18 @@ def body_obstacle_log_factor(poses: list[tuple[torch.Tensor, torch.Tensor, torch
     at the sweep's instants (:func:`models.kinematics.predicted_pose`); the factors multiply. With
     ``stimulus`` (a learned object-link stimulus) each pair's kernel is ``log P(no contact)`` at the
     link's posture (Fig. 4.5). CenBC's repulsion and DisBC's conditional prediction both call it."""
-    rep = torch.zeros(poses[0][0].shape[0], dtype=poses[0][0].dtype, device=poses[0][0].device)
     if not pairs[0].numel():
-        return rep
+        return torch.zeros(poses[0][0].shape[0], dtype=poses[0][0].dtype, device=poses[0][0].device)
     li, ki = pairs
+    rep = None
     for px, py, ph in poses:
         if stimulus is not None:
             gap, bearing = relative_posture(link_centres(px, py, ph, geo)[:, li], ph[:, li], s.obstacles[ki], s.radii[ki])
-            rep = rep + stimulus_log_factor(gap, bearing, sigma_r, alpha_r, stimulus, weight_r).sum(-1)
+            term = stimulus_log_factor(gap, bearing, sigma_r, alpha_r, stimulus, weight_r).sum(-1)
         else:
             cx, cy = link_centres(px, py, ph, geo, stacked=False)  # x and y apart: contiguous gathers
-            rep = rep + obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, pairs, sigma_r, alpha_r, weight_r)
+            term = obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, pairs, sigma_r, alpha_r, weight_r)
+        rep = term if rep is None else rep + term
     return rep
 
 
