@@ -163,8 +163,9 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
 #: where the distributed backend scores a link's obstacles (DistributedFilter.obstacle_prediction): the
 #: link's own straight local prediction, its place in the body predicted from the link's state, or
 #: the whole body predicted with the link's joint at its state and every other joint at its estimate
-#: (with "conditional-share" each of the J links takes a 1/J share of that body's factor)
-OBSTACLE_PREDICTIONS = ("local", "body", "conditional", "conditional-share")
+#: (with "conditional-share" each of the J links takes a 1/J share of that body's factor; with
+#: "conditional-amplitude" only the link's amplitude varies, its offset held at its estimate)
+OBSTACLE_PREDICTIONS = ("local", "body", "conditional", "conditional-share", "conditional-amplitude")
 
 
 def check_link_action(action: object, takes_action: bool, links: int, dim: int, dtype: torch.dtype = torch.float32,
@@ -381,7 +382,9 @@ class DistributedFilter:
         its own joint varies, so the rest of the body enters as a constant. O(N L) per link. With
         ``"conditional-share"`` the factor is divided by the number of joints J: all J links update
         at once, each as if it alone moved, and the J shares multiply to the body's factor once
-        (a damped, Jacobi-style coordinate update)."""
+        (a damped, Jacobi-style coordinate update). With ``"conditional-amplitude"`` the link's joint
+        takes only the particle's amplitude and keeps its estimated offset: the obstacles then set
+        how wide each link swings, and the offsets steer by the target alone."""
         geo = self.geometry
         n_all = geo.n_joints
         joints = self.link_index.to(x_new.device)
@@ -396,7 +399,9 @@ class DistributedFilter:
             raise ValueError(f"distributed: others must be every joint's estimate [{n_all}, {self.D}], got {list(others.shape)}")
         L, n = self.L, self.n
         body = others[:, :2].expand(L, n, n_all, 2).clone()
-        body[torch.arange(L, device=x_new.device)[:, None], torch.arange(n, device=x_new.device)[None, :], joints[:, None]] = x_new[..., :2]
+        mine = slice(0, 1) if self.obstacle_prediction == "conditional-amplitude" else slice(0, 2)
+        body[torch.arange(L, device=x_new.device)[:, None], torch.arange(n, device=x_new.device)[None, :], joints[:, None], mine] = \
+            x_new[..., mine]
         body = body.reshape(L * n, n_all, 2)
         offset = centroid_offset(objects.link_xy) if geo.anchor == "centroid" else None
         instants = swept(geo)

@@ -225,10 +225,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--propagation-ratio", choices=["density", "kernel"], default=None,
                    help="DecBC: the MNSF's propagation ratio (4.15) as two normalised Gaussians or their exponents only, "
                         "which cannot reward nearness (the default, docs/results/mnsf-propagation.md; density with --fused)")
-    p.add_argument("--obstacle-prediction", choices=["local", "body", "conditional", "conditional-share"], default=None,
+    p.add_argument("--obstacle-prediction", choices=["local", "body", "conditional", "conditional-share", "conditional-amplitude"], default=None,
                    help="DisBC: score a link's obstacles on its own straight prediction (default), on its place in the "
                         "body predicted from its state (docs/results/disbc-obstacle-prediction.md), or on the whole body "
                         "predicted with the other joints at their estimates (conditional; conditional-share: a 1/J share of it per link; "
+                        "conditional-amplitude: the link's amplitude alone; "
                         "docs/results/disbc-conditional.md)")
     p.add_argument("--anchor", choices=["head", "centroid"], default=None,
                    help="BF, PFC, CenBC, DecBC: the kinematic model moves the head or the body's centroid (the default; "

@@ -111,3 +111,23 @@ def test_the_share_is_the_conditional_factor_over_the_number_of_joints():
                     ._conditional_obstacles(x, s, 0.0, others) for p in ("conditional", "conditional-share"))
     assert float(whole.std(1).max()) > 0.05
     torch.testing.assert_close(share, whole / L)
+
+
+def test_the_amplitude_form_varies_the_link_s_amplitude_alone():
+    """``conditional-amplitude``: the link's joint takes the particle's amplitude and keeps its
+    estimated offset, so particles that differ only in their offset score alike, and the factor is
+    the conditional one of particles whose offset is the estimate's."""
+    g = torch.Generator().manual_seed(3)
+    s = Surroundings(BODY, torch.zeros(L + 1), 0.4, None, BODY[1:4] + torch.tensor([0.8, 0.1]), torch.full((3,), 0.05))
+    others = torch.stack([0.2 + 0.6 * torch.rand(L, generator=g), 0.3 * torch.randn(L, generator=g)], -1)
+    x = torch.stack([0.2 + 0.6 * torch.rand(L, N, generator=g), 0.6 * torch.randn(L, N, generator=g)], -1)
+    amp, whole = (DistributedFilter(N, {i: () for i in range(L)}, RandomWalk(0.05), geometry=GEO, obstacle_prediction=p, radius=1.5)
+                  for p in ("conditional-amplitude", "conditional"))
+    at_estimate = x.clone()
+    at_estimate[..., 1] = others[:, None, 1]
+    got = amp._conditional_obstacles(x, s, 0.0, others)
+    assert float(got.std(1).max()) > 0.05
+    torch.testing.assert_close(got, whole._conditional_obstacles(at_estimate, s, 0.0, others))
+    shifted = x.clone()
+    shifted[..., 1] += 0.5  # the offsets changed, the amplitudes not: the same factor
+    torch.testing.assert_close(amp._conditional_obstacles(shifted, s, 0.0, others), got)
