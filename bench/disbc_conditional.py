@@ -58,6 +58,11 @@ by the target, so the links no longer all turn to clear one contact.
 5. Steps 1-3 again with ``conditional-amplitude`` and ``conditional-amplitude, sweep=4``, whole
    (no share), the same rule, seeds and reporting steps.
 
+After step 5 (the same report): neither passes. One link's amplitude barely moves the predicted
+body: the obstacle spread is 0.2-0.8 nats, the commanded amplitude stays at 0.58-0.59 rad (no
+narrowing), and DisBC collides a little more than at the defaults (``train-pegs`` 9.2-9.7 against
+8.6, ``train-array`` 4.1 against 3.8).
+
     python bench/disbc_conditional.py [--jobs 2] [--work runs/disbc-conditional] [--out docs/results]
 """
 
