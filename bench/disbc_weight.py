@@ -22,6 +22,12 @@ The protocol, fixed before its runs (2026-12-21, session 25):
    points at every size) and on both reporting scenes its collisions seeing are no higher than
    the defaults' and its success no lower.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-weight.md``): it does not pass. On
+the fresh seeds it collides more on both training scenes: ``train-pegs`` 9.4 against 8.6 (ratio
+1.01 against 0.92, 93 % success against 100 %), ``train-array`` 4.2 against 3.6 (0.85 against
+0.72). Seeds 0-9 had said the opposite on both, a third time that ten seeds misled. Step 3 did
+not run; DisBC keeps ``weight_r = 1``.
+
     python bench/disbc_weight.py [--jobs 2] [--work runs/disbc-weight] [--out docs/results]
 """
 
