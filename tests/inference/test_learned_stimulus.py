@@ -190,7 +190,8 @@ def test_the_mnsf_s_nearest_link_is_each_particle_s_link_nearest_the_object():
 def test_the_nearest_link_stimulus_at_drawn_parameters_is_the_brute_force_minimum(seed):
     """The (3.14) fast path of ``stimulus_link="nearest"`` (the least gap over a group's links,
     no bearing) against a brute force over each object's near links, at drawn ``sigma_r``,
-    ``alpha_r`` and ``weight_r``, with the objects multiplied: a parameter it ignored would show."""
+    ``alpha_r`` and ``weight_r``, with the objects multiplied, with and without the sweep's earlier
+    instants (scored in one batch): a parameter or an instant it ignored would show."""
     from inference.decoupled import MNSF
     from models.densities import near_obstacles, repulsion_log_factor
 
@@ -205,10 +206,14 @@ def test_the_nearest_link_stimulus_at_drawn_parameters_is_the_brute_force_minimu
     s = Surroundings(BODY, torch.zeros(L + 1), 0.0, None, obstacles, radii)
     x = torch.zeros(N, L, 2)  # no increments and an endless reach: the propagation ratio is one constant
     m = MNSF(GEO, 0.35, 0.1, sigma_r, alpha_r, 1e9, stimulus_link="nearest", weight_r=weight_r, object_combine="product")
-    got = m.evaluate(x, x, xy, s, near, heading)
-    gaps = torch.cdist(xy, obstacles) - radii  # [N, links, K]
-    expected = sum(repulsion_log_factor(torch.where(near[None, :, k], gaps[:, :, k], torch.tensor(float("inf"))).min(1).values,
-                                        sigma_r, alpha_r, weight_r) for k in range(3) if near[:, k].any())
+    # the sweep's earlier instants (odd seeds): bodies elsewhere, scored too, their factors multiplying
+    earlier = [(xy + 0.1 * k * torch.randn(N, L + 1, 2, generator=g), heading) for k in (1, 2)] if seed % 2 else []
+    got = m.evaluate(x, x, xy, s, near, heading, earlier=earlier)
+    expected = 0.0
+    for body in (xy, *(e[0] for e in earlier)):
+        gaps = torch.cdist(body, obstacles) - radii  # [N, links, K]
+        expected = expected + sum(repulsion_log_factor(torch.where(near[None, :, k], gaps[:, :, k], torch.tensor(float("inf"))).min(1).values,
+                                                       sigma_r, alpha_r, weight_r) for k in range(3) if near[:, k].any())
     assert torch.allclose(got - got.mean(), expected - expected.mean(), atol=1e-4)
     assert float(expected.max() - expected.min()) > 0.05  # the drawn obstacles move the weights
 
