@@ -193,17 +193,9 @@ class MNSF:
             touch = near[:, objs]  # [links, K']
             rows = touch.any(1).nonzero().flatten()  # the links that touch some object: the others never are nearest
             touching = (rows, touch[rows])
-        if earlier and self.stimulus_link == "nearest" and self.stimulus is None:
-            # the sweep's instants in one batch (the same numbers row by row), added in the same order
-            parts = self._stimulus(torch.cat([link_xy_pred, *(xy_k for xy_k, _ in earlier)]), None, near, L, objs, first, centres,
-                                   radii, touching).split(n)
-            term = parts[0]
-            for part in parts[1:]:
-                term = term + part
-        else:
-            term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii, touching)
-            for xy_k, heading_k in earlier:
-                term = term + self._stimulus(xy_k, heading_k, near, L, objs, first, centres, radii, touching)
+        term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii, touching)
+        for xy_k, heading_k in earlier:
+            term = term + self._stimulus(xy_k, heading_k, near, L, objs, first, centres, radii, touching)
         if pair_obj.numel():
             pair_obj, pair_a, pair_b = pair_obj.to(dev), pair_a.to(dev), pair_b.to(dev)
             v = x_new - x_old

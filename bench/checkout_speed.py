@@ -1,0 +1,74 @@
+"""Benchmark: one controller's closed loop in this checkout against another checkout, side by side.
+
+A speed-up that leaves the runs as they were (the same numbers to the digit) is measured here:
+both checkouts run the same specs, one process at a time on one core, alternating A, B, A, B,
+so that the machine's drift (it ran 1.5x slower within an hour once) falls on both alike. Each
+run reports the simulated seconds over the wall seconds of the whole loop (x real time); the
+ratio of the medians is the speed-up. The runs' metrics must agree, which the script checks.
+
+Measured (2026-12-21, session 25): DecBC's nearest-link stimulus with the sweep's four instants
+scored in one batch, against one call per instant: 8.2x against 8.3x real time (ratio 0.99; 3
+seeds x 10 s x 3 rounds, on a slow stretch of the machine), the runs identical. The batch bought
+nothing, so it was taken out again.
+
+    git worktree add /tmp/before <commit>
+    python bench/checkout_speed.py --other /tmp/before [--controller decbc] [--scene peg-array] [--seeds 3] [--rounds 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+ONE_RUN = """
+import json, sys, time, torch
+torch.set_num_threads(1)
+sys.path.insert(0, {root!r})
+from pgm_snake.experiments import RunSpec, run_in_simulation
+spec = RunSpec({controller!r}, {scene!r}, {robot!r}, seed={seed}, seconds={seconds})
+t = time.perf_counter()
+m = run_in_simulation(spec)
+wall = time.perf_counter() - t
+print(json.dumps({{"wall": wall, "seconds": {seconds}, "collisions": m["unexpected_collisions"], "path": m["path_length"]}}))
+"""
+
+
+def one(root: Path, python: str, a: argparse.Namespace, seed: int) -> dict:
+    code = ONE_RUN.format(root=str(root), controller=a.controller, scene=a.scene, robot=a.robot, seed=seed, seconds=a.seconds)
+    out = subprocess.run([python, "-c", code], cwd=root, capture_output=True, text=True, check=True,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"})
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--other", required=True, help="the other checkout (e.g. a git worktree at an earlier commit)")
+    ap.add_argument("--controller", default="decbc")
+    ap.add_argument("--scene", default="peg-array")
+    ap.add_argument("--robot", default="acm-r5")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--rounds", type=int, default=2)
+    a = ap.parse_args()
+    here, other = Path(__file__).resolve().parents[1], Path(a.other).resolve()
+    python = sys.executable
+    got: dict[str, list[dict]] = {"this": [], "other": []}
+    for _ in range(a.rounds):
+        for seed in range(a.seeds):
+            for name, root in (("this", here), ("other", other)):
+                got[name].append({"seed": seed, **one(root, python, a, seed)})
+    same = all(x["collisions"] == y["collisions"] and x["path"] == y["path"] for x, y in zip(got["this"], got["other"], strict=True))
+    rt = {k: statistics.median(r["seconds"] / r["wall"] for r in v) for k, v in got.items()}
+    print(f"{a.controller} on {a.scene}, {a.seeds} seeds x {a.seconds:g} s x {a.rounds} rounds, one core, alternating")
+    print(f"  this checkout: {rt['this']:.1f}x real time; the other ({other}): {rt['other']:.1f}x; ratio {rt['this'] / rt['other']:.2f}")
+    print(f"  the same runs in both: {'yes' if same else 'NO'}")
+    return 0 if same else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
