@@ -23,6 +23,14 @@ The protocol, fixed before its runs (2026-12-21, session 25):
    would become PFC's default only if the corridor keeps its success (within 10 points) and on
    both reporting scenes it collides no more seeing than the defaults and succeeds no less often.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/pfc-balance.md``): it passes and is
+adopted (``CONTROLLER_PARAMS["pfc"]``). Training: ``train-pegs`` 2.6 collisions against 6.0 (ratio
+0.40 against 1.11), ``train-array`` 6.2 against 9.6 (0.85 against 1.22, 100 % success against
+85 %). ``peg-array``: 2.2 against 4.7, ratio 0.51 (0.37-0.68) against 0.99, 100 % success against
+98 %. ``random``: 0.3 against 1.0, ratio 0.25 (0.09-0.46), held-out 0.45 (0.15-0.92), every run
+arriving. The corridor: 100 % success and 4.6 collisions either way. The obstacle spread rises to
+2.1-3.3 nats per update, the target's falls to 6 from 26-29.
+
     python bench/pfc_balance.py [--jobs 2] [--work runs/pfc-balance] [--out docs/results]
 """
 

@@ -277,15 +277,23 @@ _ADDED_LATER: dict[str, float] = {"reach_a": 0.0, "weight_r": 1.0, "follow_lag":
 _SETTINGS_ADDED_LATER: dict[str, Any] = {"clearance": "centre"}
 
 
-def run_defaults() -> dict[str, Any]:
+def run_defaults(controller: str | None = None) -> dict[str, Any]:
     """What a spec leaves to the toolkit's defaults: the density parameters and which of them scale
     with the robot's links, the controllers' interaction settings, the kinematic model's measured gains, and the physics engine's version
-    (the closed loop is chaotic: another MuJoCo gives other figures per seed). A stored run counts
-    only while these are unchanged."""
+    (the closed loop is chaotic: another MuJoCo gives other figures per seed); for ``controller``,
+    also its own density parameters where it has any (``CONTROLLER_PARAMS``: they invalidate its
+    stored runs only). A stored run counts only while these are unchanged."""
     import mujoco
 
     from models.kinematics import SnakeGeometry
-    from pgm_snake.controllers.bayesian import CONTROLLER_DEFAULTS, DEFAULT_PARAMS, INTERACTION_DEFAULTS, LENGTH_PARAMS, PLAIN_SETTINGS
+    from pgm_snake.controllers.bayesian import (
+        CONTROLLER_DEFAULTS,
+        CONTROLLER_PARAMS,
+        DEFAULT_PARAMS,
+        INTERACTION_DEFAULTS,
+        LENGTH_PARAMS,
+        PLAIN_SETTINGS,
+    )
     from pgm_snake.gait_calibration import MEASURED_GAINS
 
     # a parameter added later whose default leaves the step exactly as it was is left out, so that
@@ -293,10 +301,11 @@ def run_defaults() -> dict[str, Any]:
     params = {k: v for k, v in DEFAULT_PARAMS.items() if _ADDED_LATER.get(k, object()) != v}
     interaction, plain = ({k: v for k, v in d.items() if _SETTINGS_ADDED_LATER.get(k, object()) != v}
                           for d in (INTERACTION_DEFAULTS, PLAIN_SETTINGS))
+    own = {"controller_params": CONTROLLER_PARAMS[controller]} if controller in CONTROLLER_PARAMS else {}
     return json.loads(json.dumps({"params": params, "lengths": LENGTH_PARAMS, "interaction": interaction, "plain": plain,
                                   "controller_interaction": CONTROLLER_DEFAULTS,
                                   "gains": MEASURED_GAINS, "geometry": asdict(SnakeGeometry(n_joints=1)),
-                                  "mujoco": mujoco.__version__}))
+                                  "mujoco": mujoco.__version__, **own}))
 
 
 def _spec_record(spec: RunSpec) -> dict[str, Any]:
@@ -313,7 +322,7 @@ def _spec_record(spec: RunSpec) -> dict[str, Any]:
 def _stored_path(store: Path, spec: RunSpec) -> Path:
     """Where a finished run of ``spec`` is kept: its label and a digest of the whole spec and of
     the defaults it relies on."""
-    key = {"spec": _spec_record(spec), "defaults": run_defaults()}
+    key = {"spec": _spec_record(spec), "defaults": run_defaults(spec.controller)}
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:10]
     return store / f"{spec.label()}-{digest}.json"
 
@@ -325,7 +334,7 @@ def _load_stored(store: Path, spec: RunSpec) -> dict[str, Any] | None:
     except (OSError, ValueError):
         return None  # not run yet (or unreadable: run again)
     same = (isinstance(data, dict) and data.get("spec") == json.loads(json.dumps(_spec_record(spec)))
-            and data.get("defaults") == run_defaults())
+            and data.get("defaults") == run_defaults(spec.controller))
     return data["metrics"] if same else None
 
 
@@ -359,7 +368,7 @@ def run_many(specs: Sequence[RunSpec], jobs: int = 1, progress: bool = True, sto
     def keep(i: int, metrics: dict[str, Any]) -> None:
         results[i] = metrics
         if folder is not None:
-            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": _spec_record(specs[i]), "defaults": run_defaults(),
+            write_text_atomic(_stored_path(folder, specs[i]), json.dumps({"spec": _spec_record(specs[i]), "defaults": run_defaults(specs[i].controller),
                                                                        "metrics": metrics}, indent=1))
         bar.update(1)
 

@@ -27,6 +27,7 @@ from models.zoo import SNAKE_DYNAMICS, head_filter_model
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from pgm_snake.controllers.bayesian import (
     CLEARANCES,
+    CONTROLLER_PARAMS,
     DEFAULT_PARAMS,
     GAINS,
     INTERACTION_DEFAULTS,
@@ -153,14 +154,15 @@ class HeadFilterController(GaitController):
             self.user_params = check_density_params(params)
         except ValueError as err:
             raise ControllerError(f"{name}: {err}") from None
-        self.params = {**DEFAULT_PARAMS, **self.user_params}
+        self.params = {**DEFAULT_PARAMS, **CONTROLLER_PARAMS.get(name, {}), **self.user_params}
 
     def reset(self, robot: Robot, observation: Observation) -> None:
         super().reset(robot, observation)
         self.geometry = geometry_for(robot, self.gait, self.horizon, self.anchor, self.gains, self.sweep)
         self.clearance = link_clearance(robot, self.clearance_mode)  # how much the obstacles the filter sees are grown (m)
         self.lag = abs(self.geometry.phase_lag) / self.gait.omega  # follow-the-leader: joint l takes the head's shape l lags on
-        self.params = {**scaled_params(self.geometry), **self.user_params, **({"follow_lag": self.lag} if self.follow else {})}
+        self.params = {**scaled_params(self.geometry), **CONTROLLER_PARAMS.get(self.name, {}), **self.user_params,
+                       **({"follow_lag": self.lag} if self.follow else {})}
         model = head_filter_model(self.avoid, gait_dynamics(self.dynamics_sigma, self.gait, self.reflect))
         self.filter = compile_filter(model, particles=self.particles, rounds=3, seed=self.seed, geometry=self.geometry,
                                      params=self.params, near=self.near)

@@ -43,7 +43,7 @@ from pgm_snake.gait_calibration import MEASURED_GAINS
 from robots.protocol import Observation, Robot
 
 __all__ = ["LENGTH_PARAMS", "scaled_params", "geometry_for", "robot_preset_name", "GAINS", "gait_box",
-           "DEFAULT_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
+           "DEFAULT_PARAMS", "CONTROLLER_PARAMS", "BayesianSettings", "BayesianController", "surroundings_from",
            "BAYESIAN", "gait_dynamics", "INTERACTION_DEFAULTS", "CONTROLLER_DEFAULTS", "interaction_defaults",
            "PLAIN_SETTINGS", "MNSF_SETTINGS", "BAYESIAN_ONLY_SETTINGS",
            "CLEARANCES", "link_clearance"]
@@ -164,6 +164,14 @@ INTERACTION_DEFAULTS: dict[str, Any] = {"near": "predicted", "reflect": True, "a
 #: and ratio, kept the corridor and 11.2x real time; peg-array 0.47, random 0.49;
 #: docs/results/decbc-nearest-swept-step7.md, decbc-nearest-swept-reporting.md)
 CONTROLLER_DEFAULTS: dict[str, dict[str, Any]] = {"cenbc": {"sweep": 4}, "decbc": {"stimulus_link": "nearest", "sweep": 4}}
+
+
+#: a controller's own density parameters, over DEFAULT_PARAMS (a parameter the user gives wins): PFC's
+#: head repulsion brought level with its target term, the attraction 0.5 m wide and the repulsion
+#: tempered by 10 (bench/pfc_balance.py: on both training scenes it lowered PFC's collisions and ratio,
+#: kept the corridor, and on the reporting scenes PFC collides 2.2 times per run on peg-array
+#: against 4.7 and 0.3 on random against 1.0; docs/results/pfc-balance.md)
+CONTROLLER_PARAMS: dict[str, dict[str, float]] = {"pfc": {"sigma_a": 0.5, "weight_r": 10.0}}
 
 
 def interaction_defaults(name: str) -> dict[str, Any]:
@@ -408,9 +416,10 @@ class BayesianController(GaitController):
     def density_params(self, geometry: SnakeGeometry | None = None) -> dict[str, float]:
         """The density parameters this controller compiles with: the defaults, their lengths
         scaled to ``geometry``'s robot (:func:`scaled_params`), then the user's."""
+        own = CONTROLLER_PARAMS.get(self.name, {})
         if geometry is None:
-            return getattr(self, "_params", None) or {**DEFAULT_PARAMS, **self.settings.params}
-        return {**scaled_params(geometry), **self.settings.params}
+            return getattr(self, "_params", None) or {**DEFAULT_PARAMS, **own, **self.settings.params}
+        return {**scaled_params(geometry), **own, **self.settings.params}
 
     def geometry_for(self, robot: Robot) -> SnakeGeometry:
         if self._geometry is not None:

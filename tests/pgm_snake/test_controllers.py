@@ -193,3 +193,19 @@ def test_cenbc_and_decbc_score_their_obstacles_along_the_horizon_by_default_and_
     assert (fused.sweep, fused.stimulus_link) == (1, "first")
     assert make_controller("cenbc", particles=20, sweep=2).settings.sweep == 2
     assert make_controller("cenbc", particles=20, fused=True).settings.sweep == 1
+
+
+def test_pfc_takes_its_own_density_parameters_and_only_its_stored_runs_change():
+    """CONTROLLER_PARAMS: PFC's attraction 0.5 m wide and its head repulsion tempered by 10
+    (bench/pfc_balance.py); a parameter the user gives wins; BF keeps the shared defaults; the
+    run store's digest changes for PFC's runs and for no other controller's."""
+    from pgm_snake.controllers.bayesian import CONTROLLER_PARAMS, DEFAULT_PARAMS
+    from pgm_snake.experiments import run_defaults
+
+    assert CONTROLLER_PARAMS["pfc"] == {"sigma_a": 0.5, "weight_r": 10.0}
+    pfc, mine, bf = make_controller("pfc"), make_controller("pfc", params={"weight_r": 2.0}), make_controller("bf")
+    assert (pfc.params["sigma_a"], pfc.params["weight_r"]) == (0.5, 10.0)
+    assert (mine.params["sigma_a"], mine.params["weight_r"]) == (0.5, 2.0)
+    assert (bf.params["sigma_a"], bf.params["weight_r"]) == (DEFAULT_PARAMS["sigma_a"], DEFAULT_PARAMS["weight_r"])
+    assert all(run_defaults(c) == run_defaults() for c in ("bf", "cenbc", "decbc", "disbc", "policy"))
+    assert run_defaults("pfc") == {**run_defaults(), "controller_params": {"sigma_a": 0.5, "weight_r": 10.0}}
