@@ -22,6 +22,13 @@ The protocol, fixed before its runs (2026-12-21, session 25):
    and on both reporting scenes it collides no more seeing than the defaults and succeeds no less
    often.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-width.md``): it passes the training
+scenes (``train-pegs`` 4.9 collisions against 8.6, ratio 0.49 against 0.92; ``train-array`` 3.4
+against 3.8, 0.30 against 0.80) and meets the issue's ratio on peg-array on both sets of seeds
+(2.5 collisions against 5.7, ratio 0.34 (0.18-0.54); held-out 0.40 (0.23-0.71) against 1.74), but
+it is not adopted: on random it arrives in 90 % of the runs against 100 %, and in the corridor in
+72-90 % against 98-100 %, with 4.9-10.5 collisions against 1.6-2.8, the walls sensed or not.
+
     python bench/disbc_width.py [--jobs 2] [--work runs/disbc-width] [--out docs/results]
 """
 
