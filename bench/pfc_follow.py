@@ -47,34 +47,24 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from interaction_params import protocol_parser, setting_header, setting_line, summary, write_report  # noqa: E402
-from setting_protocol import Table, helps, reporting, row, slug  # noqa: E402
-
-from pgm_snake.experiments import RunSpec, run_many  # noqa: E402
+from interaction_params import protocol_parser, setting_header, setting_line, write_report  # noqa: E402
+from setting_protocol import Table, corridor, corridor_lines, helps, reporting, row  # noqa: E402
 
 CONTROLLER = "pfc"
 CANDIDATES = ("follow", "follow, sweep=4")
-SETTINGS: Table = {"defaults": ({}, {}, "defaults"), "follow": ({}, {"follow": True}, "follow"),
-                   "follow, sweep=4": ({}, {"follow": True, "sweep": 4}, "follow")}
+#: PFC's parameters when this ran, the shared ones, stated since PFC took its own (CONTROLLER_PARAMS),
+#: so that a re-run reproduces the report
+SHARED = {"sigma_a": 0.2, "weight_r": 1.0}
+SETTINGS: Table = {"defaults": (SHARED, {}, "defaults"), "follow": (SHARED, {"follow": True}, "follow"),
+                   "follow, sweep=4": (SHARED, {"follow": True, "sweep": 4}, "follow")}
 TRAINING = ("train-pegs", "train-array")
 SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
 HEADER = setting_header("setting")
 
 
-def corridor_pair(candidate: str, seeds: int, work: Path, jobs: int) -> dict:
-    """PFC in the corridor at the defaults and at ``candidate`` (success and collisions)."""
-    out = {}
-    for name in ("defaults", candidate):
-        params, settings, _ = SETTINGS[name]
-        got = run_many([RunSpec(CONTROLLER, "corridor", "acm-r5", seed=s, params=dict(params), settings=dict(settings))
-                        for s in range(seeds)], jobs=jobs, progress=False, store=work / f"pfc-corridor-{slug(name)}")
-        out[name] = summary(got)
-    out["keeps"] = out[candidate]["success"] >= out["defaults"]["success"] - 0.1
-    return out
-
-
 def main() -> int:
     ap = protocol_parser("runs/pfc-follow", jobs=2, training_seeds=True)
+    ap.add_argument("--fig-8-2", default="docs/results/fig-8.2.json", help="Fig. 8.2's figures (it has no PFC rows: the defaults run beside)")
     a = ap.parse_args()
     work, seeds = Path(a.work), range(40)
     lines = ["# PFC's prediction as its followers move (issue 12)", "",
@@ -95,10 +85,8 @@ def main() -> int:
                                             for c in CANDIDATES) + (f"; so `{pick}` goes on." if pick else "; so neither passes."), ""]
     if pick:
         lines += reporting([(CONTROLLER, pick)], SCENES, SETTINGS, a.seeds, work, a.jobs, HEADER, report)
-        report["corridor"] = got = corridor_pair(pick, a.seeds, work, a.jobs)
-        lines += [f"## The corridor (ACM-R5, seeds 0-{a.seeds - 1})", "", "| setting | success | collisions |", "|---|---|---|",
-                  *(f"| {n} | {got[n]['success']:.0%} | {got[n]['collisions']:.1f} |" for n in ("defaults", pick)), "",
-                  f"Success within 10 points of the defaults': {'yes' if got['keeps'] else 'no'}.", ""]
+        report["corridor"] = got = corridor(CONTROLLER, SETTINGS, pick, a.seeds, Path(a.fig_8_2), work, a.jobs, beside=True)
+        lines += corridor_lines(CONTROLLER, got, pick)
     write_report(Path(a.out), "pfc-follow", report, lines)
     return 0
 

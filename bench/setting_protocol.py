@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from interaction_params import seen_and_hidden, setting_line, summary
+from interaction_params import seen_and_hidden, setting_header, setting_line, summary
 
 from pgm_snake.experiments import RunSpec, run_many
 
@@ -71,14 +71,24 @@ def scene_rows(controller: str, scene: str, robot: str, seeds: range, table: Tab
     return [base, mine]
 
 
-def corridor(controller: str, table: Table, candidate: str, seeds: int, fig_8_2: Path, work: Path, jobs: int) -> dict:
+def corridor(controller: str, table: Table, candidate: str, seeds: int, fig_8_2: Path, work: Path, jobs: int,
+             beside: bool = False) -> dict:
     """Fig. 8.2's corridor with the candidate at every sample size, against ``fig-8.2.json``'s
     defaults; ``keeps``: every size's success within 10 points of the defaults' (None, with a
-    ``note``, for a controller that Fig. 8.2 does not run)."""
+    ``note``, for a controller that Fig. 8.2 does not run; with ``beside``, that controller's
+    defaults run beside the candidate at its default sample size instead)."""
     params, settings, _ = table[candidate]
     defaults = {r["setting"]: r for r in json.loads(fig_8_2.read_text())["summary"]}
     if not any(k.startswith(f"{controller}-") for k in defaults):
-        return {"sizes": [], "keeps": None, "note": f"Fig. 8.2 has no {controller} rows"}
+        if not beside:
+            return {"sizes": [], "keeps": None, "note": f"Fig. 8.2 has no {controller} rows"}
+        pair = [summary(run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, params=dict(table[name][0]),
+                                          settings=dict(table[name][1])) for s in range(seeds)], jobs=jobs, progress=False,
+                                 store=work / f"{controller}-corridor-{slug(name)}"))
+                for name in ("defaults", candidate)]
+        size = {"particles": "default", "success": pair[1]["success"], "collisions": pair[1]["collisions"],
+                "success_defaults": pair[0]["success"], "collisions_defaults": pair[0]["collisions"]}
+        return {"sizes": [size], "keeps": size["success"] >= size["success_defaults"] - 0.1}
     sizes = []
     for n in FIG_8_2_SIZES:
         got = run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, particles=n, params=dict(params), settings=dict(settings))
@@ -128,3 +138,38 @@ def reporting(candidates: list[tuple[str, str]], scenes: tuple[tuple[str, str], 
             lines += [f"### `{scene}`, held-out seeds {held.start}-{held.stop - 1}", "", *header,
                       *(setting_line(r, KEY) for r in rows), "", f"Confirmed: {verdicts(rows)}.", ""]
     return lines
+
+
+#: the training scenes every candidate must help on, and the scenes the tables report
+TRAINING = ("train-pegs", "train-array")
+REPORTING = (("peg-array", "acm-r5"), ("random", "jaw-i"))
+
+
+def one_candidate(controller: str, candidate: str, table: Table, seeds: range, reporting_seeds: int, work: Path, jobs: int,
+                  fig_8_2: Path, tag: str = "") -> tuple[dict, list[str]]:
+    """The one-candidate protocol of the later benches (``bench/pfc_balance.py``, ...): the defaults
+    and ``candidate`` on both training scenes (ACM-R5, ``seeds``, ``tag`` in the run store's names),
+    the rule :func:`helps` on both; if it passes, the reporting scenes (:func:`reporting`), the
+    corridor (:func:`corridor`, the defaults beside where Fig. 8.2 has no rows), and the adoption
+    rule: the corridor keeps its success, and on both reporting scenes the candidate collides no
+    more seeing than the defaults and succeeds no less often. Returns the report and its Markdown."""
+    header = setting_header(KEY)
+    report: dict = {"train": {}, "helps": {}, "scenes": {}, "confirm": {}, "corridor": None}
+    lines = [f"## Training scenes (ACM-R5, seeds {seeds.start}-{seeds.stop - 1})", ""]
+    for scene in TRAINING:
+        base, mine = (row(controller, scene, "acm-r5", seeds, name, table, work, jobs, tag) for name in ("defaults", candidate))
+        report["train"][scene], report["helps"][scene] = [base, mine], helps(mine, base)
+        lines += [f"### `{scene}`", "", *header, setting_line(base, KEY), setting_line(mine, KEY), ""]
+    report["passes"] = passes = all(report["helps"].values())
+    lines += ["Helps (step 2): " + ", ".join(f"{s} {'yes' if ok else 'no'}" for s, ok in report["helps"].items())
+              + f"; so it {'passes' if passes else 'does not pass'}.", ""]
+    if passes:
+        lines += reporting([(controller, candidate)], REPORTING, table, reporting_seeds, work, jobs, header, report)
+        report["corridor"] = got = corridor(controller, table, candidate, reporting_seeds, fig_8_2, work, jobs, beside=True)
+        lines += corridor_lines(controller, got, candidate)
+        report["adopted"] = ok = bool(got["keeps"]) and all(
+            mine["collisions"] <= base["collisions"] and mine["success"] >= base["success"]
+            for base, mine in (report["scenes"][scene] for scene, _ in REPORTING))
+        lines += [f"Step 3's rule (the corridor kept, no more collisions and no less success on both reporting scenes): "
+                  f"{'adopted' if ok else 'not adopted'}.", ""]
+    return report, lines
