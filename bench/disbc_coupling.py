@@ -24,6 +24,12 @@ The protocol, fixed before its runs (2026-12-21, session 26), the one-candidate 
    and on both reporting scenes it collides no more seeing than the defaults and succeeds no less
    often.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-coupling.md``): it does not pass.
+On ``train-pegs`` it collides 9.3 times against 8.6 (ratio 0.97 against 0.92), on ``train-array``
+5.3 against 3.8 (1.03 against 0.80); success 100 % either way. The wider coupling lets each link's
+hypotheses spread as its own terms say (the message spread 0.6 nats per update against 3.0-3.2 here), and DisBC's
+obstacle term, on each link's own straight prediction, then acts less, not more.
+
     python bench/disbc_coupling.py [--jobs 2] [--work runs/disbc-coupling] [--out docs/results]
 """
 

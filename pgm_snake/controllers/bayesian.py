@@ -56,8 +56,9 @@ BAYESIAN = {"cenbc": "sis", "decbc": "decoupled", "disbc": "distributed"}
 #: target attraction sigma_a (m), Gaussian observation sigma_o (rad), obstacle repulsion
 #: sigma_r (m) and alpha_r, the radius (m) within which an obstacle counts as near a link,
 #: and the couplings sigma_c (rad) of the MNSF (4.15) and of DisBC's inter-link likelihood (5.9).
-#: Chosen by a small sweep on peg-array (3 seeds each), the same for every controller; the
-#: lengths are for the ACM-R5 (0.201 m links) and scale with another robot's link length
+#: Shared by every controller (a controller's own are CONTROLLER_PARAMS); first set by a 3-seed
+#: sweep on peg-array, then re-examined on the training scenes (docs/design.md, "How the shared
+#: parameters were chosen"); the lengths are for the ACM-R5 (0.201 m links) and scale with another robot's link length
 #: (:func:`scaled_params`). The values are the densities' defaults (:mod:`models.densities`,
 #: their one home), read from there.
 DEFAULT_PARAMS: dict[str, float] = {k: v for k, v in default_density_params().items() if k != "reach"}
