@@ -180,7 +180,7 @@ def one_candidate_bench(controller: str, candidate: str, table: Table, stem: str
     """The command line of a one-candidate bench (``bench/<stem>.py``; ``--jobs``, ``--seeds``,
     ``--work runs/<stem>``, ``--out``, ``--fig-8-2``): :func:`one_candidate` on training ``seeds``,
     and the report ``<stem>.md`` / ``.json`` headed by ``title`` and ``about`` (what the setting is)."""
-    ap = protocol_parser(f"runs/{stem}", jobs=2, training_seeds=True)
+    ap = protocol_parser(f"runs/{stem}", jobs=2, training_seeds=False)  # the training seeds are the protocol's
     ap.add_argument("--fig-8-2", default="docs/results/fig-8.2.json",
                     help="Fig. 8.2's figures at the defaults (a controller it has no rows for runs its defaults beside)")
     a = ap.parse_args()
