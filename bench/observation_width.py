@@ -28,7 +28,7 @@ CenBC's 0.15 on ``train-pegs`` (4.4 collisions against 8.8) but not ``train-arra
 5.5); CenBC's 0.6 on ``train-pegs`` (7.1, ratio 0.81 against 1.02) but on ``train-array`` its ratio
 is 0.51 against 0.50; DecBC's 0.6 likewise (``train-array`` ratio 0.52 against 0.47, the hidden
 runs colliding less at that width). PFC's and DisBC's rows change by less than their intervals or
-for the worse (PFC's 0.15 on ``train-array``: 92 % success, 8.2 collisions against 6.2).
+for the worse (DisBC's 0.15 helps on ``train-pegs`` by 0.3 collisions; PFC's 0.15 on ``train-array``: 92 % success, 8.2 collisions against 6.2).
 
     python bench/observation_width.py [--jobs 2] [--work runs/observation-width] [--out docs/results]
 """
