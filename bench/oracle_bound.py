@@ -36,6 +36,10 @@ The protocol, fixed before any result was seen:
 
     python bench/oracle_bound.py [--jobs 2] [--seeds 40] [--work runs/oracle-bound] [--out docs/results] [--stored-only]
 
+Re-run from scratch on 2026-12-21 (session 26) at that day's defaults: the planner's rows came out
+the same to the digit; the controllers' rows are those of CenBC's and DecBC's own interaction
+defaults and PFC's own parameters (peg-array 0.47-0.51, DisBC 1.25; random 0.25-0.49).
+
 ``--stored-only`` writes the report from the planner runs already stored (a row with fewer seeds
 says how many): the blind planner with free amplitudes on ``random`` takes minutes a run.
 """
