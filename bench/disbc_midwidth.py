@@ -24,6 +24,13 @@ The protocol, fixed before its runs (2026-12-21, session 26), the one-candidate 
    and on both reporting scenes it collides no more seeing than the defaults and succeeds no less
    often.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-midwidth.md``): it does not pass.
+On ``train-pegs`` it helps a little (8.0 collisions against 8.6, ratio 0.91 against 0.92); on
+``train-array`` it collides more (6.0 against 3.8) and arrives in 95 % of the runs against 100 %
+(80 % with the obstacles hidden, where 0.5 m had also lost runs). The target term's spread is 5.0-5.6
+nats per update, between the defaults' 9.7-9.8 and 0.5 m's 2.6-2.9, as planned, but the collisions
+are not between: on ``train-array`` 0.32 m collides more than either (0.5 m: 3.4).
+
     python bench/disbc_midwidth.py [--jobs 2] [--work runs/disbc-midwidth] [--out docs/results]
 """
 
