@@ -9,7 +9,12 @@ ratio of the medians is the speed-up. The runs' metrics must agree, which the sc
 Measured (2026-12-21, session 25): DecBC's nearest-link stimulus with the sweep's four instants
 scored in one batch, against one call per instant: 8.2x against 8.3x real time (ratio 0.99; 3
 seeds x 10 s x 3 rounds, on a slow stretch of the machine), the runs identical. The batch bought
-nothing, so it was taken out again.
+nothing, so it was taken out again. Session 26: the kinematic model's prediction at the four
+instants in one batch (for the scored particles and for the near set's), exact to the bit against
+one call per instant: DecBC 7.4x against 5.4x, then 6.5x against 6.2x (ratios 1.37 and 1.04 in two
+runs 3 minutes apart, the machine at a third of its speed of the morning), CenBC 8.3x against
+8.6x (0.97); the runs identical. Not a speed-up that holds, so not kept. A torch profile of
+DecBC's loop puts only about 40 % of the wall time in tensor operations; the rest is Python.
 
     git worktree add /tmp/before <commit>
     python bench/checkout_speed.py --other /tmp/before [--controller decbc] [--scene peg-array] [--seeds 3] [--rounds 2]
