@@ -12,7 +12,7 @@ seeds x 10 s x 3 rounds, on a slow stretch of the machine), the runs identical. 
 nothing, so it was taken out again. Session 26: the kinematic model's prediction at the four
 instants in one batch (for the scored particles and for the near set's), exact to the bit against
 one call per instant: DecBC 7.4x against 5.4x, then 6.5x against 6.2x (ratios 1.37 and 1.04 in two
-runs 3 minutes apart, the machine at a third of its speed of the morning), CenBC 8.3x against
+runs 3 minutes apart, on a slow stretch of the machine: DecBC at 5-7x where it ran 10-13x at other hours), CenBC 8.3x against
 8.6x (0.97); the runs identical. Not a speed-up that holds, so not kept. A torch profile of
 DecBC's loop puts only about 40 % of the wall time in tensor operations; the rest is Python.
 
