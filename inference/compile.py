@@ -429,6 +429,7 @@ def compile_filter(
     object_combine: str | None = None,
     propagation_ratio: str | None = None,
     obstacle_prediction: str = "local",
+    target_prediction: str = "body",
     action_shape: tuple[int, ...] | None = None,
 ) -> CompiledFilter:
     """Build a filter for ``model`` (a DBN with densities attached, or a thesis model key such as ``"cenbc"``).
@@ -462,7 +463,10 @@ def compile_filter(
     ``"conditional-share"``) where a link's obstacles are scored: its own straight local prediction,
     its place in the body predicted from its state, or the whole body predicted with the other
     joints at their estimates (whole, or a 1/J share per link)
-    (:class:`~inference.distributed.DistributedFilter`).
+    (:class:`~inference.distributed.DistributedFilter`). ``target_prediction`` (``distributed``:
+    ``"body"``, ``"anchored"`` or ``"local"``, :data:`~inference.distributed.PREDICTORS`) which head
+    a link's target term attracts: the head-anchored body's, the body's as the geometry's anchor
+    places it, or the link's own local prediction.
 
     A model with an *action* (a variable with role ``"action"`` and an edge ``a[t] -> x[t+1]``,
     the coach models of chapters 6-7) compiles to a filter whose step takes it:
@@ -572,8 +576,10 @@ def compile_filter(
     parameters = {f.family: f.params for f in fs.all()}
     if backend == "distributed":
         f, described = _distributed(model, roles, fs, layout, particles, resampler, ess_threshold, seed, device, dtype,
-                                    workers, messages, message_samples, obstacle_prediction)
+                                    workers, messages, message_samples, obstacle_prediction, target_prediction)
     else:
+        if target_prediction != "body":
+            raise CompileError(f"target_prediction={target_prediction!r} is the distributed backend's; {backend} predicts the whole body")
         f, described = _joint(model, roles, fs, layout, obs_shape, backend, particles, rounds, resampler, ess_threshold,
                               seed, device, dtype, densities, fused, action_shape)
     user_obs = layout.user_shape if fs.observation is not None and (backend == "distributed" or fs.observation.form == "toolkit") \
@@ -699,12 +705,14 @@ def _joint(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout,
 
 def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateLayout, particles: int, resampler: str,
                  ess_threshold: float, seed: int, device: str | torch.device, dtype: torch.dtype, workers: str,
-                 messages: str, message_samples: int, obstacle_prediction: str = "local"):
+                 messages: str, message_samples: int, obstacle_prediction: str = "local", target_prediction: str = "body"):
     """DisBC's per-link filters: the per-link forms of the toolkit densities the model carries."""
-    from inference.distributed import OBSTACLE_PREDICTIONS
+    from inference.distributed import OBSTACLE_PREDICTIONS, PREDICTORS
 
     if obstacle_prediction not in OBSTACLE_PREDICTIONS:
         raise CompileError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, got {obstacle_prediction!r}")
+    if target_prediction not in PREDICTORS:
+        raise CompileError(f"target_prediction must be one of {', '.join(PREDICTORS)}, got {target_prediction!r}")
     def need(f: Factor | None, cls: type, what: str) -> Any:
         if f is None:
             return None
@@ -752,7 +760,7 @@ def _distributed(model: DBN, roles: ModelRoles, fs: SliceFactors, layout: StateL
                   sigma_a=snake.sigma_a, reach_a=snake.reach_a, sigma_r=snake.sigma_r, alpha_r=snake.alpha_r, weight_r=snake.weight_r, radius=snake.radius,
                   near=snake.near,
                   resampler=resampler, ess_threshold=ess_threshold, dtype=dtype, state_dim=layout.dim, takes_action=act is not None,
-                  obstacle_prediction=obstacle_prediction)
+                  obstacle_prediction=obstacle_prediction, predictor=target_prediction)
     if workers == "processes":
         from inference.workers import ProcessDistributedFilter
 

@@ -166,6 +166,12 @@ def gaussian_message(x_recv: torch.Tensor, x_send: torch.Tensor, send_log_w: tor
 #: (with "conditional-share" each of the J links takes a 1/J share of that body's factor; with
 #: "conditional-amplitude" only the link's amplitude varies, its offset held at its estimate)
 OBSTACLE_PREDICTIONS = ("local", "body", "conditional", "conditional-share", "conditional-amplitude")
+#: which head the distributed backend's target term (3.13) attracts (DistributedFilter.predictor):
+#: "body", the head if every joint took the link's state, head-anchored (predict_head, O(1) per
+#: particle); "anchored", that body's head as the geometry's anchor places it (predicted_pose; with
+#: the centroid anchor the head swings with the wave, as CenBC's does; O(joints) per particle);
+#: "local", the link's own straight local prediction
+PREDICTORS = ("body", "anchored", "local")
 
 
 def check_link_action(action: object, takes_action: bool, links: int, dim: int, dtype: torch.dtype = torch.float32,
@@ -231,8 +237,8 @@ class DistributedFilter:
         positive_int("state_dim", state_dim)
         self.message_scheme = message_scheme_for(messages, n_particles, len(neighbours))
         self.message_samples = positive_int("message_samples", message_samples)
-        if predictor not in ("body", "local"):
-            raise ValueError(f"predictor must be 'body' or 'local', got {predictor!r}")
+        if predictor not in PREDICTORS:
+            raise ValueError(f"predictor must be one of {', '.join(PREDICTORS)}, got {predictor!r}")
         self.predictor = predictor
         if obstacle_prediction not in OBSTACLE_PREDICTIONS:
             raise ValueError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, got {obstacle_prediction!r}")
@@ -371,6 +377,14 @@ class DistributedFilter:
         return [predict_links(every, objects.link_xy[0], heading, objects.time, g, offset=offset)[rows, cols].reshape(self.L, self.n, 2)
                 for g in swept(self.geometry)]
 
+    def _anchored_heads(self, x_new: torch.Tensor, objects: Surroundings, heading: float) -> torch.Tensor:
+        """``[L, N, 2]``: the head of the body predicted if every joint took the link's state, placed
+        by the geometry's anchor (:func:`models.kinematics.predicted_pose`, the horizon's end)."""
+        every = x_new[..., :2].reshape(self.L * self.n, 1, 2).expand(-1, self.geometry.n_joints, 2)  # [L N, joints, 2]
+        offset = centroid_offset(objects.link_xy) if self.geometry.anchor == "centroid" else None
+        hx, hy, _ = predicted_pose(every, objects.link_xy[0], heading, objects.time, self.geometry, offset=offset)
+        return torch.stack([hx, hy], dim=-1).reshape(self.L, self.n, 2)
+
     def _conditional_obstacles(self, x_new: torch.Tensor, objects: Surroundings, heading: float,
                                others: torch.Tensor | None) -> torch.Tensor:
         """``[L, N]``: each link's obstacle factor with ``obstacle_prediction="conditional"``: CenBC's
@@ -432,7 +446,9 @@ class DistributedFilter:
         With ``predictor="body"`` (the default) the target attracts the head that the body model
         predicts if every joint took the link's own state (:func:`predict_head`, (3.13)): only
         the link's own particles and the current poses (which every link receives with the
-        observation) enter, so the update stays per link and O(N) per link. ``predictor="local"``
+        observation) enter, so the update stays per link and O(N) per link. ``predictor="anchored"``
+        attracts that body's head as the geometry's anchor places it (with the centroid anchor the
+        head swings with the wave, as CenBC's does), O(N L) per link. ``predictor="local"``
         lets the target attract the link's own local prediction instead: a link then cannot see
         that an offset turns the whole body, and in peg-array DisBC reached the target in about
         half the seeds. With
@@ -451,6 +467,8 @@ class DistributedFilter:
         if self.predictor == "body":
             # link i's hypothesis for the whole body: where would the head go if every joint took its state?
             aim = predict_head(x_new, objects.link_xy[0], heading, self.geometry)  # [L, N, 2]
+        elif self.predictor == "anchored":
+            aim = self._anchored_heads(x_new, objects, heading)
         else:
             aim = xy
         terms = []

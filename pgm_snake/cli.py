@@ -158,6 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "its lag later (default: every joint at once, the thesis's; docs/results/pfc-follow.md)")
     p.add_argument("--attraction-point", choices=["head", "centroid"], default=None,
                    help="CenBC, DecBC: the target attraction (3.13) on the predicted head (default) or the body's centroid")
+    p.add_argument("--target-prediction", choices=["body", "anchored", "local"], default=None,
+                   help="DisBC: the head a link's target term attracts: the body's if every joint took the link's state, "
+                        "head-anchored (default), that body's as the kinematic model's anchor places it (anchored), or the "
+                        "link's own local prediction")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="filters: score the obstacles on the body predicted at S instants over the horizon "
                         "(docs/results/sweep-closed-loop.md; 1 with --fused)")
@@ -246,6 +250,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--attraction-point", choices=["head", "centroid"], default=None,
                    help="CenBC, DecBC: the target attraction (3.13) on the predicted head (default) or the body's centroid "
                         "(BF, PFC and DisBC run without it)")
+    p.add_argument("--target-prediction", choices=["body", "anchored", "local"], default=None,
+                   help="DisBC: the head a link's target term attracts: the body's if every joint took the link's state, "
+                        "head-anchored (default), that body's as the kinematic model's anchor places it (anchored), or the "
+                        "link's own local prediction")
     p.add_argument("--sweep", type=int, default=None, metavar="S",
                    help="the filters score the obstacles on the body predicted at S instants over the horizon "
                         "(default: 4 for CenBC and DecBC, 1 for the others and with --fused; docs/results/sweep-closed-loop.md)")
@@ -607,7 +615,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     settings.update({k: v for k, v in (("near", args.near), ("reflect", args.reflect), ("anchor", args.anchor),
                                        ("gains", args.gains), ("sweep", args.sweep), ("clearance", args.clearance),
                                        ("shared_amplitude", args.shared_amplitude), ("follow", args.follow),
-                                       ("attraction_point", args.attraction_point)) if v is not None})
+                                       ("attraction_point", args.attraction_point),
+                                       ("target_prediction", args.target_prediction)) if v is not None})
     if args.densities is not None:
         settings["densities"] = args.densities
     if args.policy is not None or args.controller == "policy":
@@ -747,6 +756,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
                                     **({"shared_amplitude": True} if args.shared_amplitude else {}),
                                     **({"follow": True} if args.follow else {}),
                                     **({"attraction_point": args.attraction_point} if args.attraction_point else {}),
+                                    **({"target_prediction": args.target_prediction} if args.target_prediction else {}),
                                     **({"sweep": args.sweep} if args.sweep is not None else {}),
                                     **({"clearance": args.clearance} if args.clearance else {})} or None,
                           policy=args.policy, densities=args.densities, params=dict(args.param), sense_walls=args.sense_walls is not False)

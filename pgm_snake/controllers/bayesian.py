@@ -22,7 +22,7 @@ import torch
 
 from inference import compile_filter
 from inference.base import Prior, Surroundings, positive_int
-from inference.distributed import OBSTACLE_PREDICTIONS
+from inference.distributed import OBSTACLE_PREDICTIONS, PREDICTORS
 from models.densities import (
     ATTRACTION_POINTS,
     NEAR_MODES,
@@ -97,6 +97,7 @@ class BayesianSettings:
     object_combine: str | None = None  # DecBC: the MNSF sums over a group's objects (4.13) or multiplies their factors (OBJECT_COMBINES)
     propagation_ratio: str | None = None  # DecBC: the MNSF's propagation ratio (4.15), "density" (normalised Gaussians) or "kernel"
     obstacle_prediction: str | None = None  # DisBC: a link's obstacles on its own "local" prediction or its place in the "body"
+    target_prediction: str = "body"  # DisBC: the head its target term attracts, head-anchored or placed by the anchor (PREDICTORS)
     anchor: str | None = None  # the kinematic model moves the head or the body's centroid (models.kinematics.SnakeGeometry)
     sweep: int | None = None  # instants over the horizon at which the obstacle factors score the body (models.kinematics.swept)
     gains: str = "nominal"  # the kinematic model's speed and turn gains: "nominal" or "measured" (GAINS)
@@ -141,6 +142,8 @@ class BayesianSettings:
         if self.obstacle_prediction is not None and self.obstacle_prediction not in OBSTACLE_PREDICTIONS:
             raise ControllerError(f"obstacle_prediction must be one of {', '.join(OBSTACLE_PREDICTIONS)}, "
                                   f"got {self.obstacle_prediction!r}")
+        if self.target_prediction not in PREDICTORS:
+            raise ControllerError(f"target_prediction must be one of {', '.join(PREDICTORS)}, got {self.target_prediction!r}")
         if self.propagation_ratio is not None and self.propagation_ratio not in PROPAGATION_RATIOS:
             raise ControllerError(f"propagation_ratio must be one of {', '.join(PROPAGATION_RATIOS)}, got {self.propagation_ratio!r}")
         if self.clearance is not None and self.clearance not in CLEARANCES:
@@ -192,7 +195,7 @@ PLAIN_SETTINGS: dict[str, Any] = {"near": "current", "reflect": False, "anchor":
 #: the settings of DecBC's MNSF alone (the other controllers have none)
 MNSF_SETTINGS = ("stimulus_link", "propagation_ratio", "object_combine")
 #: the settings the per-joint Bayesian controllers take and the head filters (BF, PFC) do not
-BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "shared_amplitude", "attraction_point")
+BAYESIAN_ONLY_SETTINGS = (*MNSF_SETTINGS, "obstacle_prediction", "target_prediction", "shared_amplitude", "attraction_point")
 #: the settings of the joint-state steps (CenBC, DecBC) that DisBC, filtering each link apart, has no form for
 JOINT_STATE_SETTINGS = ("shared_amplitude", "attraction_point")
 
@@ -464,7 +467,8 @@ class BayesianController(GaitController):
                               **({"object_combine": s.object_combine} if s.object_combine not in (None, "sum") else {}),
                               **({"attraction_point": s.attraction_point} if s.attraction_point != "head" else {}),
                               propagation_ratio=s.propagation_ratio,
-                              **({"obstacle_prediction": s.obstacle_prediction} if self.backend == "distributed" else {}))
+                              **({"obstacle_prediction": s.obstacle_prediction} if self.backend == "distributed" else {}),
+                              **({"target_prediction": s.target_prediction} if self.backend == "distributed" else {}))
 
     def _filter_step(self, q: torch.Tensor | None, objects: Any):
         """One filter update (a subclass adds what else the step takes, e.g. the coach's action)."""

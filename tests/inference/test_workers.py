@@ -68,15 +68,16 @@ def test_workers_hosting_groups_of_links_give_the_batched_numbers_and_lose_a_gro
         assert torch.isfinite(est.state).all()
 
 
-@pytest.mark.parametrize("prediction, sweep", [("body", 1), ("conditional", 2)])
-def test_worker_processes_score_the_body_prediction_of_their_links_as_the_batched_backend(prediction, sweep):
+@pytest.mark.parametrize("prediction, sweep, predictor", [("body", 1, "body"), ("conditional", 2, "body"), ("local", 1, "anchored")])
+def test_worker_processes_score_the_body_prediction_of_their_links_as_the_batched_backend(prediction, sweep, predictor):
     """``obstacle_prediction="body"`` in groups of links: each worker predicts the whole body from
     its links' states (its links' global indices), giving the batched numbers; ``"conditional"``:
     each worker holds the other joints at the last estimates the main process sends it, as the
-    batched filter holds them at its own."""
+    batched filter holds them at its own; ``predictor="anchored"``: each worker places its links'
+    hypotheses of the head by the centroid anchor, as the batched filter does."""
     chain = {i: tuple(j for j in (i - 1, i + 1) if 0 <= j < 4) for i in range(4)}
     kw = dict(sigma_c=0.1, geometry=SnakeGeometry(n_joints=4, anchor="centroid", sweep=sweep), obstacle_prediction=prediction,
-              near="predicted")
+              near="predicted", predictor=predictor)
     prior = Prior(torch.full((4, 2), 0.3), torch.full((4, 2), 0.1))
     xy = torch.stack([torch.tensor([-0.2 * i, 0.0]) for i in range(5)])
     s = Surroundings(xy, torch.zeros(5), 0.3, torch.tensor([2.0, 0.0]), torch.tensor([[0.1, 0.15], [-0.5, -0.12]]),

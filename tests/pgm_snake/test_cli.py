@@ -116,6 +116,19 @@ def test_run_and_compare_take_the_follow_prediction_for_the_head_filters(tmp_pat
     assert {s["controller"]: s["settings"].get("follow") for s in specs} == {"pfc": True, "cenbc": None}
 
 
+def test_run_and_compare_take_disbc_s_target_prediction(tmp_path):
+    """--target-prediction reaches DisBC's settings in run's config.json and compare's specs."""
+    out = tmp_path / "run"
+    assert main(["run", "--controller", "disbc", "--scene", "open", "--particles", "20", "--seconds", "1",
+                 "--target-prediction", "anchored", "--out", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["settings"]["target_prediction"] == "anchored"
+    cmp = tmp_path / "cmp"
+    assert main(["compare", "--controllers", "disbc,cenbc", "--scene", "open", "--seeds", "1", "--seconds", "1",
+                 "--particles", "20", "--target-prediction", "anchored", "--out", str(cmp), "--no-progress"]) == 0
+    specs = [r["spec"] for r in (json.loads(p.read_text()) for p in sorted((cmp / "runs").glob("*.json")))]
+    assert {s["settings"].get("target_prediction") for s in specs} == {"anchored"}
+
+
 @pytest.mark.parametrize("argv, message", [
     (["run", "--param", "reach_a=-1"], "reach_a"),
     (["run", "--controller", "decbx"], "did you mean 'decbc'"),
