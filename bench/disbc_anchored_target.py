@@ -24,6 +24,14 @@ The protocol, fixed before its runs (2026-12-21, session 26), the one-candidate 
    DisBC's default only if the corridor keeps its success (within 10 points at every size) and on
    both reporting scenes it collides no more seeing than the defaults and succeeds no less often.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-anchored-target.md``): it does not
+pass. Every run arrives, seeing or hidden, but it collides more on both training scenes
+(``train-pegs`` 8.9 against 8.6, ratio 0.96 against 0.92; ``train-array`` 7.5 against 3.8, 0.95
+against 0.80), hidden too (9.3 and 7.9 against 9.4 and 4.8). The anchored head swings with the wave,
+so the target term tells the particles apart by 32-33 nats per update against 9.7-9.8, and the
+obstacle term (3.9-4.5 nats) no longer moves the weights against it: the same imbalance PFC had at
+the shared parameters. It stays an option (``--target-prediction anchored``).
+
     python bench/disbc_anchored_target.py [--jobs 2] [--work runs/disbc-anchored-target] [--out docs/results]
 """
 
