@@ -24,6 +24,13 @@ The protocol, fixed before its runs (2026-12-21, session 26), the one-candidate 
    DisBC's default only if the corridor keeps its success (within 10 points at every size) and on
    both reporting scenes it collides no more seeing than the defaults and succeeds no less often.
 
+After the run (2026-12-21, MuJoCo 4.2.0, ``docs/results/disbc-anchored-balance.md``): it does not
+pass. On ``train-pegs`` it helps (6.1 collisions against 8.6, ratio 0.72 against 0.92); on
+``train-array`` it collides more (5.4 against 3.8, ratio 0.95 against 0.80). Every run arrives,
+seeing or hidden. The target term's spread came to 10.2-10.6 nats per update, not the 5 the
+``1 / sigma_a^2`` arithmetic gave (the anchored head's spread does not scale so): level with the
+defaults', still twice the obstacle term's 4.9-5.6.
+
     python bench/disbc_anchored_balance.py [--jobs 2] [--work runs/disbc-anchored-balance] [--out docs/results]
 """
 
