@@ -365,13 +365,17 @@ class DistributedFilter:
         return torch.cat([torch.rand(1, generator=self.message_generators[r], device=self.device, dtype=self.dtype)
                           for r in receivers])
 
+    def _uniform_bodies(self, x_new: torch.Tensor, objects: Surroundings) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Each link's hypothesis of the whole body, every joint at the link's state ``[L N, joints, 2]``,
+        and the centroid offset the geometry's anchor needs (None for the head anchor)."""
+        every = x_new[..., :2].reshape(self.L * self.n, 1, 2).expand(-1, self.geometry.n_joints, 2)
+        return every, (centroid_offset(objects.link_xy) if self.geometry.anchor == "centroid" else None)
+
     def _body_paths(self, x_new: torch.Tensor, objects: Surroundings, heading: float) -> list[torch.Tensor]:
         """Each link's centre ``[L, N, 2]`` in the body predicted if every joint took that link's
         state, at each of the sweep's instants (:func:`models.kinematics.swept`)."""
         joints = self.link_index.to(x_new.device)
-        n_all = self.geometry.n_joints
-        every = x_new[..., :2].reshape(self.L * self.n, 1, 2).expand(-1, n_all, 2)  # [L N, joints, 2]
-        offset = centroid_offset(objects.link_xy) if self.geometry.anchor == "centroid" else None
+        every, offset = self._uniform_bodies(x_new, objects)
         rows = torch.arange(self.L * self.n, device=x_new.device)
         cols = (joints + 1).repeat_interleave(self.n)  # link i+1 is joint i's
         return [predict_links(every, objects.link_xy[0], heading, objects.time, g, offset=offset)[rows, cols].reshape(self.L, self.n, 2)
@@ -380,8 +384,7 @@ class DistributedFilter:
     def _anchored_heads(self, x_new: torch.Tensor, objects: Surroundings, heading: float) -> torch.Tensor:
         """``[L, N, 2]``: the head of the body predicted if every joint took the link's state, placed
         by the geometry's anchor (:func:`models.kinematics.predicted_pose`, the horizon's end)."""
-        every = x_new[..., :2].reshape(self.L * self.n, 1, 2).expand(-1, self.geometry.n_joints, 2)  # [L N, joints, 2]
-        offset = centroid_offset(objects.link_xy) if self.geometry.anchor == "centroid" else None
+        every, offset = self._uniform_bodies(x_new, objects)
         hx, hy, _ = predicted_pose(every, objects.link_xy[0], heading, objects.time, self.geometry, offset=offset)
         return torch.stack([hx, hy], dim=-1).reshape(self.L, self.n, 2)
 
