@@ -35,11 +35,13 @@ import json, sys, time, torch
 torch.set_num_threads(1)
 sys.path.insert(0, {root!r})
 from pgm_snake.experiments import RunSpec, run_in_simulation
+import pgm_snake.simulate, robots.sim.metrics  # imported before the clock starts: the loop is what is timed
 spec = RunSpec({controller!r}, {scene!r}, {robot!r}, seed={seed}, seconds={seconds})
 t = time.perf_counter()
 m = run_in_simulation(spec)
 wall = time.perf_counter() - t
-print(json.dumps({{"wall": wall, "seconds": {seconds}, "collisions": m["unexpected_collisions"], "path": m["path_length"]}}))
+print(json.dumps({{"wall": wall, "seconds": {seconds}, "loop": m["realtime_factor"], "collisions": m["unexpected_collisions"],
+                  "path": m["path_length"]}}))
 """
 
 
@@ -69,8 +71,12 @@ def main() -> int:
                 got[name].append({"seed": seed, **one(root, python, a, seed)})
     same = all(x["collisions"] == y["collisions"] and x["path"] == y["path"] for x, y in zip(got["this"], got["other"], strict=True))
     rt = {k: statistics.median(r["seconds"] / r["wall"] for r in v) for k, v in got.items()}
+    loop = {k: statistics.median(r["loop"] for r in v) for k, v in got.items()}
     print(f"{a.controller} on {a.scene}, {a.seeds} seeds x {a.seconds:g} s x {a.rounds} rounds, one core, alternating")
-    print(f"  this checkout: {rt['this']:.1f}x real time; the other ({other}): {rt['other']:.1f}x; ratio {rt['this'] / rt['other']:.2f}")
+    print(f"  the run (set-up, loop, metrics): this checkout {rt['this']:.1f}x real time; the other ({other}) {rt['other']:.1f}x; "
+          f"ratio {rt['this'] / rt['other']:.2f}")
+    print(f"  the closed loop alone (the run's realtime_factor): this {loop['this']:.1f}x; the other {loop['other']:.1f}x; "
+          f"ratio {loop['this'] / loop['other']:.2f}")
     print(f"  the same runs in both: {'yes' if same else 'NO'}")
     return 0 if same else 1
 

@@ -112,8 +112,9 @@ class MNSF:
         groups = group_interactions(near_state)
         objs = [k for g in groups for k in g.objects]
         first, pair_obj, pair_a, pair_b = [], [], [], []
+        near_np = near_state.cpu().numpy()  # the mask once on the host: each object's links by plain indexing
         for col, k in enumerate(objs):
-            ls = near_state[:, k].nonzero().flatten().tolist()
+            ls = np.flatnonzero(near_np[:, k]).tolist()
             first.append(ls[0])
             for a, b in zip(ls[:-1], ls[1:], strict=True):
                 pair_obj.append(col)
@@ -148,15 +149,20 @@ class MNSF:
         """The object-link stimulus (4.15) of each interacting object ``[N, K']`` on one predicted
         body: the (3.14) kernel or the learned one, on the group's first link or each particle's
         nearest (``touching``: the links that touch some object and their ``[links', K']`` mask,
-        the same at every instant of the sweep)."""
+        the same at every instant of the sweep). The (3.14) kernel on the nearest link also takes
+        the sweep's instants in one batch (``link_xy_pred`` ``[S, N, links, 2]``: ``[S, N, K']``)."""
+        if self.stimulus_link == "nearest" and self.stimulus is None:
+            # per particle, the link of L(k) nearest the object k: (3.14) falls with the gap, so the
+            # nearest link's factor is the one at the least gap
+            rows, touch = touching
+            link_xy_pred = link_xy_pred[..., rows, :]
+            gap = torch.linalg.vector_norm(centres - link_xy_pred[..., None, :], dim=-1) - radii  # [(S,) N, links', K']
+            gap = gap.masked_fill_(~touch, float("inf")).amin(-2)
+            return repulsion_log_factor(gap, self.sigma_r, self.alpha_r, self.weight_r)
         xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
-        if self.stimulus_link == "nearest":  # per particle, the link of L(k) nearest the object k
+        if self.stimulus_link == "nearest":  # the learned stimulus on the nearest link
             rows, touch = touching
             link_xy_pred = link_xy_pred[:, rows]
-            if self.stimulus is None:  # (3.14) falls with the gap, so the nearest link's factor is the one at the least gap
-                gap = torch.linalg.vector_norm(centres - link_xy_pred[:, :, None, :], dim=-1) - radii  # [N, links', K']
-                gap = gap.masked_fill_(~touch[None], float("inf")).amin(1)
-                return repulsion_log_factor(gap, self.sigma_r, self.alpha_r, self.weight_r)
             gap, bearing = relative_posture(link_xy_pred[:, :, None, :], link_heading[:, rows, None], centres, radii)  # [N, links', K']
             gap = torch.where(touch[None], gap, torch.full_like(gap, float("inf")))
             nearest = gap.argmin(1, keepdim=True)  # [N, 1, K']
@@ -175,7 +181,19 @@ class MNSF:
         predicted links' headings ``[N, links]`` (a learned stimulus needs them). ``earlier``: the
         links and headings predicted at the sweep's earlier instants
         (:func:`models.kinematics.swept`); the object-link stimulus is scored at each and they
-        multiply, the propagation ratio stays on the horizon's end."""
+        multiply, the propagation ratio stays on the horizon's end. The sweep may instead come as
+        one batch: ``link_xy_pred`` ``[S, N, links, 2]`` and ``link_heading`` ``[S, N, links]``,
+        the last instant the horizon's end (the same numbers as the others passed as ``earlier``)."""
+        batch = None  # the sweep's instants in one batch, where the stimulus has a batched form
+        if link_xy_pred.dim() == 4:
+            if earlier:
+                raise ValueError("the MNSF takes the sweep's instants either in one batch or as earlier=, not both")
+            S = link_xy_pred.shape[0]
+            if self.stimulus_link == "nearest" and self.stimulus is None:
+                batch = link_xy_pred
+            else:
+                earlier = [(link_xy_pred[k], None if link_heading is None else link_heading[k]) for k in range(S - 1)]
+            link_xy_pred, link_heading = link_xy_pred[-1], None if link_heading is None else link_heading[-1]
         n, L = x_new.shape[0], x_new.shape[1]
         xy = link_xy_pred[:, 1:, :] if near.shape[0] == L + 1 else link_xy_pred
         if self.stimulus is not None and link_heading is None:
@@ -193,7 +211,13 @@ class MNSF:
             touch = near[:, objs]  # [links, K']
             rows = touch.any(1).nonzero().flatten()  # the links that touch some object: the others never are nearest
             touching = (rows, touch[rows])
-        term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii, touching)
+        if batch is not None:
+            per = self._stimulus(batch, None, near, L, objs, first, centres, radii, touching)  # [S, N, K']
+            term = per[-1]
+            for k in range(per.shape[0] - 1):  # in the order of one call per instant: the horizon's end, then the others
+                term = term + per[k]
+        else:
+            term = self._stimulus(link_xy_pred, link_heading, near, L, objs, first, centres, radii, touching)
         for xy_k, heading_k in earlier:
             term = term + self._stimulus(xy_k, heading_k, near, L, objs, first, centres, radii, touching)
         if pair_obj.numel():

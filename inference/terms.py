@@ -23,7 +23,7 @@ from models.densities import (
     stimulus_log_factor,
 )
 from models.image_density import ImageObservation
-from models.kinematics import SnakeGeometry, centroid_offset, layout_centroid, link_centres, predicted_pose, swept, travel_heading
+from models.kinematics import SnakeGeometry, centroid_offset, layout_centroid, link_centres, predicted_pose, swept_horizons, travel_heading
 from models.learned import LearnedObservation
 
 __all__ = ["InputInfluence", "Measurement", "distinct_particles", "body_obstacle_log_factor"]
@@ -46,14 +46,31 @@ def distinct_particles(x: torch.Tensor) -> torch.Tensor:
     return x if first.size == n else x[torch.as_tensor(np.sort(first), device=x.device)]
 
 
-def body_obstacle_log_factor(poses: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]], geo: SnakeGeometry, s: Surroundings,
-                             pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float, alpha_r: float, weight_r: float = 1.0,
-                             stimulus=None) -> torch.Tensor:
+def body_obstacle_log_factor(poses: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] | tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+                             geo: SnakeGeometry, s: Surroundings, pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float,
+                             alpha_r: float, weight_r: float = 1.0, stimulus=None) -> torch.Tensor:
     """``[N]``: the obstacle factor (3.14) of predicted bodies, summed over the near (link, obstacle)
     ``pairs`` and over ``poses``, the bodies' (head x ``[N]``, head y ``[N]``, link headings ``[N, L+1]``)
-    at the sweep's instants (:func:`models.kinematics.predicted_pose`); the factors multiply. With
-    ``stimulus`` (a learned object-link stimulus) each pair's kernel is ``log P(no contact)`` at the
-    link's posture (Fig. 4.5). CenBC's repulsion and DisBC's conditional prediction both call it."""
+    at the sweep's instants (:func:`models.kinematics.predicted_pose`), or those instants in one
+    batch (a tuple of ``[S, N]``, ``[S, N]``, ``[S, N, L+1]``, as ``predicted_pose(...,
+    horizons=)`` makes them); the factors multiply. With ``stimulus`` (a learned object-link
+    stimulus) each pair's kernel is ``log P(no contact)`` at the link's posture (Fig. 4.5).
+    CenBC's repulsion and DisBC's conditional prediction both call it."""
+    if isinstance(poses, tuple):  # one batch of S instants
+        if stimulus is not None:
+            poses = [(px, py, ph) for px, py, ph in zip(*poses, strict=True)]
+        else:
+            px, py, ph = poses
+            S, n = px.shape
+            if not pairs[0].numel():
+                return torch.zeros(n, dtype=px.dtype, device=px.device)
+            cx, cy = link_centres(px, py, ph, geo, stacked=False)  # [S, N, L+1] each
+            per = obstacle_repulsion_xy(cx.reshape(S * n, -1), cy.reshape(S * n, -1), s.obstacles, s.radii, pairs, sigma_r, alpha_r,
+                                        weight_r).view(S, n)
+            rep = per[0]
+            for k in range(1, S):  # the instants' factors multiply, in the sweep's order
+                rep = rep + per[k]
+            return rep
     if not pairs[0].numel():
         return torch.zeros(poses[0][0].shape[0], dtype=poses[0][0].dtype, device=poses[0][0].device)
     li, ki = pairs
@@ -115,12 +132,11 @@ class InputInfluence:
             raise ValueError("the predicted near set needs the previous particles")
         if self._mask_for is not s or (self.near == "predicted" and self._mask_x is not x_old):
             if self.near == "predicted":  # around the links predicted at any of the sweep's instants
-                self._mask = None
                 distinct = distinct_particles(x_old)  # the union over the particles: a resampled particle's copies count once
-                for g in swept(self.geometry):
-                    xy = link_centres(*predicted_pose(distinct, s.link_xy[0], self.heading(s), s.time, g, offset=self.offset(s)), g)
-                    m = near_predicted_obstacles(xy, s.obstacles, s.radii, self.radius + self.near_margin)
-                    self._mask = m if self._mask is None else self._mask | m
+                geo = self.geometry
+                xy = link_centres(*predicted_pose(distinct, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s),
+                                                  horizons=swept_horizons(geo)), geo)  # [S, N', L+1, 2]: every instant at once
+                self._mask = near_predicted_obstacles(xy.reshape(-1, *xy.shape[2:]), s.obstacles, s.radii, self.radius + self.near_margin)
             else:
                 self._mask = near_obstacles(s.link_xy, s.obstacles, s.radii, self.radius)
             self._pairs = self._mask.nonzero(as_tuple=True)
@@ -139,9 +155,12 @@ class InputInfluence:
             raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has {xn.shape[1]} joints "
                              f"({xn.shape[1] + 1} links)")
         geo = self.geometry
-        hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s))
-        earlier = [predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, g, offset=self.offset(s)) for g in swept(geo)[:-1]] \
-            if geo.sweep > 1 and s.obstacles.numel() else []  # the sweep's instants before the horizon's end
+        instants = None  # the sweep's instants, the last the horizon's end, in one batch ([S, N], [S, N], [S, N, L+1])
+        if geo.sweep > 1 and s.obstacles.numel():
+            instants = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s), horizons=swept_horizons(geo))
+            hx, hy, heading = (v[-1] for v in instants)
+        else:
+            hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s))
         if s.target is None:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
@@ -156,11 +175,11 @@ class InputInfluence:
             mask = self.mask(s, xo)
             rep = None
             if self.mnsf is not None:
-                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo), s, mask, heading,
-                                         earlier=[(link_centres(*p, geo), p[2]) for p in earlier])
+                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo) if instants is None else link_centres(*instants, geo),
+                                         s, mask, heading if instants is None else instants[2])
             elif self._pairs[0].numel():
-                rep = body_obstacle_log_factor([*earlier, (hx, hy, heading)], geo, s, self._pairs, self.sigma_r, self.alpha_r,
-                                               self.weight_r, self.stimulus)
+                rep = body_obstacle_log_factor([(hx, hy, heading)] if instants is None else instants, geo, s, self._pairs, self.sigma_r,
+                                               self.alpha_r, self.weight_r, self.stimulus)
             if rep is not None:
                 out = out + rep
                 self.last_parts["obstacles"] = rep

@@ -38,13 +38,14 @@ A in [0.2, 0.6] (0.61-0.68 m/s); the controllers take either (their ``gains`` se
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import torch
 
 __all__ = ["SnakeGeometry", "predict_links", "predicted_pose", "link_centres", "layout_matrix", "predict_head", "predict_link_local",
-           "travel_heading", "forward_speed", "swept", "ANCHORS", "centroid_offset", "layout_centroid"]
+           "travel_heading", "forward_speed", "swept", "swept_horizons", "ANCHORS", "centroid_offset", "layout_centroid"]
 
 #: which point of the body the kinematic model moves along the direction of travel
 ANCHORS = ("head", "centroid")
@@ -116,38 +117,49 @@ def centroid_offset(link_xy: torch.Tensor) -> torch.Tensor:
 
 
 def layout_centroid(link_heading: torch.Tensor, geo: SnakeGeometry) -> tuple[torch.Tensor, torch.Tensor]:
-    """The centroid of :func:`link_centres`'s layout relative to its head, x and y ``[N]``:
-    ``-(l/2) mean_i (2 S_i - d_i - d_0)``."""
+    """The centroid of :func:`link_centres`'s layout relative to its head, x and y ``[...]``
+    (``link_heading`` ``[..., L+1]``): ``-(l/2) mean_i (2 S_i - d_i - d_0)``."""
     half = 0.5 * geo.link_length
     out = []
     for trig in (torch.cos, torch.sin):
         d = trig(link_heading)
-        out.append(-half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]).mean(-1))
+        out.append(-half * (2.0 * torch.cumsum(d, dim=-1) - d - d[..., :1]).mean(-1))
     return out[0], out[1]
 
 
 def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: float | torch.Tensor, t: float | torch.Tensor,
-                   geo: SnakeGeometry, phases: torch.Tensor | None = None,
-                   offset: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                   geo: SnakeGeometry, phases: torch.Tensor | None = None, offset: torch.Tensor | None = None,
+                   horizons: Sequence[float] | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The body ``geo.horizon`` seconds ahead for shape particles ``x`` ``[N, L, 2]``: the predicted
     head centre (x ``[N]``, y ``[N]``) and the link headings ``[N, L+1]``. The head moves
     ``forward_speed(mean(A)) * h`` along the mean of the current and the new heading, which turns by
     ``turn_gain * h * mean(gamma)``; the joint angles are the serpenoid's at ``t + h``. ``phases``
     (``l * beta``) may be given ready-made (the fused step does). With ``geo.anchor ==
     "centroid"`` the body's centroid moves so instead (``offset``: the current centroid minus the
-    head, :func:`centroid_offset`) and the head is placed where the predicted layout puts it."""
+    head, :func:`centroid_offset`) and the head is placed where the predicted layout puts it.
+
+    ``horizons`` (seconds, e.g. those of :func:`swept`) predicts the body at each of ``S`` horizons
+    in one batch, ``[S, N]``, ``[S, N]`` and ``[S, N, L+1]``: row ``k`` is, to the bit, the
+    prediction with ``geo.horizon = horizons[k]`` (the per-horizon constants are formed in Python,
+    as the one-horizon call forms them, then cast once)."""
     amp, off = x[..., 0], x[..., 1]
-    h = geo.horizon
     means = x.mean(dim=1)  # [N, 2]: one reduction for both parameters
-    new_heading = heading - (geo.turn_gain * h) * means[:, 1]  # [N]
-    mid = 0.5 * (heading + new_heading)
-    step = forward_speed(means[:, 0], geo) * h
     if phases is None:
         phases = _phases(geo.n_joints, geo.phase_lag, x.dtype, x.device)
-    wave = torch.sin(phases + geo.omega * (t + h))  # [L]
-    theta = torch.addcmul(off, amp, wave)  # amp * wave + off, [N, L]
-    relative = torch.nn.functional.pad(torch.cumsum(theta, dim=-1), (1, 0))  # [N, L+1], link 0 at 0
-    link_heading = (new_heading[:, None] - relative.mean(dim=-1, keepdim=True)) + relative
+    if horizons is None:
+        h = geo.horizon
+        new_heading = heading - (geo.turn_gain * h) * means[:, 1]  # [N]
+        step = forward_speed(means[:, 0], geo) * h
+        wave = torch.sin(phases + geo.omega * (t + h))  # [L]
+    else:  # [S, 1] columns of the same constants, each formed in Python as above
+        column = lambda v: torch.tensor(v, dtype=x.dtype, device=x.device)[:, None]  # noqa: E731
+        new_heading = heading - column([geo.turn_gain * h for h in horizons]) * means[:, 1]  # [S, N]
+        step = forward_speed(means[:, 0], geo) * column(list(horizons))
+        wave = torch.sin(phases + column([geo.omega * (t + h) for h in horizons]))[:, None, :]  # [S, 1, L]
+    mid = 0.5 * (heading + new_heading)
+    theta = torch.addcmul(off, amp, wave)  # amp * wave + off, [N, L] (or [S, N, L])
+    relative = torch.nn.functional.pad(torch.cumsum(theta, dim=-1), (1, 0))  # [..., L+1], link 0 at 0
+    link_heading = (new_heading[..., None] - relative.mean(dim=-1, keepdim=True)) + relative
     hx, hy = head_xy[0] + step * torch.cos(mid), head_xy[1] + step * torch.sin(mid)
     if geo.anchor == "centroid":
         if offset is None:
@@ -155,6 +167,15 @@ def predicted_pose(x: torch.Tensor, head_xy: tuple | torch.Tensor, heading: floa
         cx, cy = layout_centroid(link_heading, geo)
         hx, hy = hx + (offset[0] - cx), hy + (offset[1] - cy)
     return hx, hy, link_heading
+
+
+def swept_horizons(geo: SnakeGeometry) -> list[float]:
+    """The horizons (s) of :func:`swept`'s instants, for :func:`predicted_pose`'s ``horizons``.
+
+    >>> swept_horizons(SnakeGeometry(3, horizon=1.0, sweep=4))
+    [0.25, 0.5, 0.75, 1.0]
+    """
+    return [g.horizon for g in swept(geo)]
 
 
 def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch.Tensor, geo: SnakeGeometry,
@@ -169,9 +190,9 @@ def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch
     for trig, head in ((torch.cos, head_x), (torch.sin, head_y)):
         d = trig(link_heading)
         if columns is None and not d.requires_grad:  # no concatenation, one cumsum per axis, the rest in place
-            out.append(torch.cumsum(d, dim=-1).mul_(2.0).sub_(d).sub_(d[:, :1]).mul_(half).neg_().add_(head[:, None]))
+            out.append(torch.cumsum(d, dim=-1).mul_(2.0).sub_(d).sub_(d[..., :1]).mul_(half).neg_().add_(head[..., None]))
         elif columns is None:
-            out.append(head[:, None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[:, :1]))
+            out.append(head[..., None] - half * (2.0 * torch.cumsum(d, dim=-1) - d - d[..., :1]))
         else:
             out.append(head[:, None] - half * torch.mm(d, columns))
     return torch.stack(out, dim=-1) if stacked else out

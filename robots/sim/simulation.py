@@ -429,8 +429,9 @@ class SnakeSim(ClosedOnExit):
 
     def _sensed_walls(self, centres: np.ndarray, radius: float) -> list[DetectedObject]:
         """Each wall as obstacles: for every link whose centre is within ``radius`` of the wall's
-        surface, the point of its centre line nearest to that link, of half its thickness. All
-        walls at once (the sim loop calls it every control step); their geometry is built once."""
+        surface, the point of its centre line nearest to that link, of half its thickness. The
+        walls near the links' box at once (the sim loop calls it every control step); their geometry
+        is built once."""
         walls = self.scene.walls
         if not walls:
             return []
@@ -440,13 +441,22 @@ class SnakeSim(ClosedOnExit):
             ab = np.array([w.end for w in walls], dtype=float) - a
             length2 = np.maximum((ab * ab).sum(axis=1), 1e-12)
             half = np.array([0.5 * w.thickness for w in walls])
-            geometry = self._wall_geometry = (a, ab, length2, half)
-        a, ab, length2, half = geometry
-        rel = centres[None, :, :] - a[:, None, :]  # [W, links, 2]
+            box = (np.minimum(a, a + ab), np.maximum(a, a + ab))  # each wall's centre line's bounding box
+            geometry = self._wall_geometry = (a, ab, length2, half, box)
+        a, ab, length2, half, (box_lo, box_hi) = geometry
+        # only the walls whose box, grown by the reach, meets the links' box: a link within reach
+        # of a wall's centre line lies in that line's box grown by the reach (the others cannot be sensed)
+        reach = (radius + half)[:, None]
+        candidate = np.flatnonzero(((box_lo - reach <= centres.max(axis=0)) & (box_hi + reach >= centres.min(axis=0))).all(axis=1))
+        if candidate.size == 0:
+            return []
+        if candidate.size < len(walls):
+            a, ab, length2, half = a[candidate], ab[candidate], length2[candidate], half[candidate]
+        rel = centres[None, :, :] - a[:, None, :]  # [W', links, 2]
         t = np.clip((rel[..., 0] * ab[:, None, 0] + rel[..., 1] * ab[:, None, 1]) / length2[:, None], 0.0, 1.0)
         points = a[:, None, :] + t[..., None] * ab[:, None, :]  # [W, links, 2]
         gap = np.linalg.norm(centres[None, :, :] - points, axis=2) - half[:, None]
-        return [DetectedObject("obstacle", points[k, i].copy(), float(half[k]), f"wall:{walls[k].name}@{i}", (int(i),))
+        return [DetectedObject("obstacle", points[k, i].copy(), float(half[k]), f"wall:{walls[candidate[k]].name}@{i}", (int(i),))
                 for k, i in zip(*np.nonzero(gap <= radius), strict=True)]
 
     def __repr__(self) -> str:

@@ -211,9 +211,10 @@ def test_walls_are_sensed_as_their_nearest_points_only_when_asked():
 
 
 def test_sensed_walls_are_each_walls_nearest_point_to_each_near_link_at_drawn_geometry():
-    """The walls sensed at once (one array over walls and links) against the point-to-segment
-    distance worked out wall by wall, link by link, at drawn walls (oblique ones and points), link
-    centres and radii."""
+    """The walls sensed at once (one array over the walls within reach of the links' box) against
+    the point-to-segment distance worked out wall by wall, link by link, at drawn walls (oblique
+    ones and points), link centres (spread out, or bunched where most walls are out of reach) and
+    radii."""
     from types import SimpleNamespace
 
     from robots.sim.scenes import Wall
@@ -227,8 +228,12 @@ def test_sensed_walls_are_each_walls_nearest_point_to_each_near_link_at_drawn_ge
             b = a if k == 0 and trial % 5 == 0 else rng.uniform(-2, 2, 2)  # now and then a wall of zero length
             walls.append(Wall(f"w{k}", tuple(a), tuple(b), thickness=float(rng.uniform(0.01, 0.2))))
         holder = SimpleNamespace(scene=SimpleNamespace(walls=tuple(walls)))
-        centres = rng.uniform(-2.5, 2.5, (int(rng.integers(1, 12)), 2))
-        radius = float(rng.uniform(0.1, 1.5))
+        n_links = int(rng.integers(1, 12))
+        if trial % 2:  # links spread over the walls' span, or a body bunched up somewhere (most walls then out of reach)
+            centres = rng.uniform(-2.5, 2.5, (n_links, 2))
+        else:
+            centres = rng.uniform(-4, 4, 2) + rng.uniform(-0.5, 0.5, (n_links, 2))
+        radius = float(rng.uniform(0.1, 1.5)) if trial % 4 else float(rng.uniform(0.01, 0.2))
         got = SnakeSim._sensed_walls(holder, centres, radius)
         want = []
         for w in walls:
