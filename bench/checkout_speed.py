@@ -15,9 +15,18 @@ one call per instant: DecBC 7.4x against 5.4x, then 6.5x against 6.2x (ratios 1.
 runs 3 minutes apart, on a slow stretch of the machine: DecBC at 5-7x where it ran 10-13x at other hours), CenBC 8.3x against
 8.6x (0.97); the runs identical. Not a speed-up that holds, so not kept. A torch profile of
 DecBC's loop puts only about 40 % of the wall time in tensor operations; the rest is Python.
+Session 27: all three together, each exact to the bit (the scored particles' prediction at the
+four instants, the near set's prediction and its distances in one call over the instants, and
+DecBC's nearest-link stimulus over them), with the sensed walls filtered by their boxes: DecBC
+11.7x against 9.8x (ratio 1.19) and CenBC 11.4x against 8.7x (1.31) in the closed loop alone,
+the open-loop gait 1.03 (3 seeds x 10 s x 4 rounds each, the runs identical; an earlier 5-round
+DecBC run on a slow stretch: 1.10). Kept. Each run now reports the loop's own real-time factor
+too (the run's ``realtime_factor``), with the imports made before the clock starts: timing the
+whole run diluted the ratio with the imports and the set-up.
 
     git worktree add /tmp/before <commit>
     python bench/checkout_speed.py --other /tmp/before [--controller decbc] [--scene peg-array] [--seeds 3] [--rounds 2]
+        [--settings JSON]
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ torch.set_num_threads(1)
 sys.path.insert(0, {root!r})
 from pgm_snake.experiments import RunSpec, run_in_simulation
 import pgm_snake.simulate, robots.sim.metrics  # imported before the clock starts: the loop is what is timed
-spec = RunSpec({controller!r}, {scene!r}, {robot!r}, seed={seed}, seconds={seconds})
+spec = RunSpec({controller!r}, {scene!r}, {robot!r}, seed={seed}, seconds={seconds}, settings={settings!r})
 t = time.perf_counter()
 m = run_in_simulation(spec)
 wall = time.perf_counter() - t
@@ -46,7 +55,8 @@ print(json.dumps({{"wall": wall, "seconds": {seconds}, "loop": m["realtime_facto
 
 
 def one(root: Path, python: str, a: argparse.Namespace, seed: int) -> dict:
-    code = ONE_RUN.format(root=str(root), controller=a.controller, scene=a.scene, robot=a.robot, seed=seed, seconds=a.seconds)
+    code = ONE_RUN.format(root=str(root), controller=a.controller, scene=a.scene, robot=a.robot, seed=seed, seconds=a.seconds,
+                          settings=json.loads(a.settings))
     out = subprocess.run([python, "-c", code], cwd=root, capture_output=True, text=True, check=True,
                          env={**os.environ, "OMP_NUM_THREADS": "1"})
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -61,6 +71,7 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--settings", default="{}", help="the controller's settings as JSON, e.g. '{\"sweep\": 1}'")
     a = ap.parse_args()
     here, other = Path(__file__).resolve().parents[1], Path(a.other).resolve()
     python = sys.executable
