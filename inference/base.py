@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import torch
 
 __all__ = ["Prior", "Surroundings", "Estimate", "guard_log_weights", "checked_objects", "checked_prior", "positive_int",
-           "factor_spread"]
+           "factor_spread", "factor_spreads", "named_spreads"]
 
 
 @dataclass(frozen=True)
@@ -166,9 +166,34 @@ def factor_spread(log_factor: torch.Tensor) -> float:
     >>> factor_spread(torch.tensor([[0.0, -0.1], [1.0, 3.0]]))
     2.0
     """
-    finite = torch.isfinite(log_factor)
-    big = torch.finfo(log_factor.dtype).max
-    hi = torch.where(finite, log_factor, -big).amax(-1)
-    lo = torch.where(finite, log_factor, big).amin(-1)
+    return factor_spreads(log_factor[None])[0]
+
+
+def factor_spreads(log_factors: torch.Tensor) -> list[float]:
+    """:func:`factor_spread` of each of several factors of one shape at once, stacked on the first
+    axis (``[P, ..., N]``): the same numbers, in a few tensor operations for all.
+
+    >>> factor_spreads(torch.tensor([[0.0, -0.5, -2.0], [1.0, 1.0, 1.0]]))
+    [2.0, 0.0]
+    """
+    finite = torch.isfinite(log_factors)
+    big = torch.finfo(log_factors.dtype).max
+    hi = torch.where(finite, log_factors, -big).amax(-1)
+    lo = torch.where(finite, log_factors, big).amin(-1)
     spread = torch.where(finite.sum(-1) > 1, hi - lo, torch.zeros_like(hi))
-    return float(spread.max())
+    return spread.reshape(spread.shape[0], -1).amax(-1).tolist()
+
+
+def named_spreads(log_factors: dict[str, torch.Tensor]) -> dict[str, float]:
+    """``{name: factor_spread(value)}``, the values of one shape taken in one batch
+    (:func:`factor_spreads`), any others one by one.
+
+    >>> named_spreads({"target": torch.tensor([0.0, -1.0]), "obstacles": torch.tensor([0.0, -0.25])})
+    {'target': 1.0, 'obstacles': 0.25}
+    """
+    values = list(log_factors.values())
+    if not values:
+        return {}
+    if all(v.shape == values[0].shape for v in values):
+        return dict(zip(log_factors, factor_spreads(torch.stack(values)), strict=True))
+    return {k: factor_spread(v) for k, v in log_factors.items()}

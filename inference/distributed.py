@@ -37,7 +37,7 @@ from collections.abc import Iterable
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, factor_spread, guard_log_weights, positive_int
+from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, named_spreads, positive_int
 from inference.resampling import effective_sample_size, get_resampler, normalise_log_weights
 from inference.terms import body_obstacle_log_factor
 from models.densities import (
@@ -602,8 +602,8 @@ class DistributedFilter:
         self.particles, self.log_weights = x_new, log_w
         info = estimate.info
         if self.record_factors:  # per factor, the largest link's spread over its particles (nats)
-            spreads = {"observation": factor_spread(obs_lp), "messages": factor_spread(messages), "input": factor_spread(inputs)}
-            spreads.update({f"input_{part}": factor_spread(v) for part, v in getattr(self, "last_input_parts", {}).items()})
+            spreads = named_spreads({"observation": obs_lp, "messages": messages, "input": inputs,
+                                     **{f"input_{part}": v for part, v in getattr(self, "last_input_parts", {}).items()}})
             info = {**info, "factor_spread": spreads}
         return Estimate(estimate.state, estimate.ess, estimate.particles, estimate.log_weights, bool(low),
                         estimate.recovered, info)

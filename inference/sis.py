@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, factor_spread, guard_log_weights, positive_int
+from inference.base import Estimate, Prior, Surroundings, checked_objects, checked_prior, guard_log_weights, named_spreads, positive_int
 from inference.resampling import get_resampler, normalise_log_weights
 from models.densities import RandomWalk
 
@@ -222,16 +222,17 @@ class JointStateFilter:
         # The factors depend on the particles only, and resampling only re-indexes them, so they
         # are evaluated once and re-indexed in later rounds (the same numbers Table 3.1 recomputes).
         incr = None
-        spreads: dict[str, float] = {}
+        recorded: dict[str, torch.Tensor] = {}
         for term in repeated:
             value = term.fn(x_new, x_old, observation, objects)
             value = value if term.sign == 1.0 else term.sign * value
             incr = value if incr is None else incr + value
             if self.record_factors:
                 kind = term.name.split(" ", 1)[0]
-                spreads[kind] = factor_spread(value)
+                recorded[kind] = value
                 for part, v in getattr(term.fn, "last_parts", {}).items():  # e.g. the input's target and obstacles
-                    spreads[f"{kind}_{part}"] = factor_spread(v)
+                    recorded[f"{kind}_{part}"] = v
+        spreads = named_spreads(recorded)
         if incr is None:
             incr = torch.zeros_like(log_w)
         # the degeneracy rule (inference.base.guard_log_weights), with NaN and +inf turned to -inf once

@@ -8,7 +8,7 @@ import torch
 
 import inference
 from inference import Prior
-from inference.base import factor_spread
+from inference.base import factor_spread, factor_spreads, named_spreads
 from models.kinematics import SnakeGeometry
 from models.zoo import controller_model
 from pgm_snake.experiments import RunSpec, run_in_simulation, spread_metrics
@@ -18,6 +18,27 @@ def test_spread_is_max_minus_min_over_the_finite_log_values():
     assert factor_spread(torch.tensor([1.0, 1.0, 1.0])) == 0.0
     assert factor_spread(torch.tensor([0.0, -3.0, float("nan")])) == 3.0
     assert factor_spread(torch.tensor([[0.0, -1.0], [0.0, -4.0]])) == 4.0  # per link: the largest
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_spreads_taken_together_are_each_ones_alone(seed):
+    """The batched form the filters record with (:func:`named_spreads`) against
+    :func:`factor_spread` one factor at a time, at drawn shapes (per particle, per link) with
+    infinite and NaN entries, a constant factor and a factor of another shape among them."""
+    g = torch.Generator().manual_seed(seed)
+    shape = [(50,), (4, 30)][seed % 2]
+    values = {f"f{k}": 3.0 * torch.randn(shape, generator=g) for k in range(4)}
+    values["f0"][..., :3] = float("-inf")
+    values["f1"][..., 5] = float("nan")
+    values["f2"] = torch.full(shape, -1.5)  # a factor that moves nothing
+    values["f3"][..., 1:] = float("-inf")  # one finite value per row: no spread
+    want = {k: factor_spread(v) for k, v in values.items()}
+    assert named_spreads(values) == want
+    assert factor_spreads(torch.stack(list(values.values()))) == list(want.values())
+    assert want["f2"] == 0.0 and want["f3"] == 0.0 and want["f0"] > 0
+    odd = {**values, "other": torch.randn(7, generator=g)}  # not of one shape: taken one by one
+    assert named_spreads(odd) == {**want, "other": factor_spread(odd["other"])}
+    assert named_spreads({}) == {}
 
 
 @pytest.mark.parametrize("backend", ["sis", "decoupled", "distributed"])
