@@ -60,9 +60,8 @@ from models.kinematics import (
     link_centres,
     predict_head,
     predict_link_local,
-    predict_links,
     predicted_pose,
-    swept,
+    swept_horizons,
     travel_heading,
 )
 from models.learned import LearnedCoupling, LearnedObservation, LearnedStimulus
@@ -378,8 +377,10 @@ class DistributedFilter:
         every, offset = self._uniform_bodies(x_new, objects)
         rows = torch.arange(self.L * self.n, device=x_new.device)
         cols = (joints + 1).repeat_interleave(self.n)  # link i+1 is joint i's
-        return [predict_links(every, objects.link_xy[0], heading, objects.time, g, offset=offset)[rows, cols].reshape(self.L, self.n, 2)
-                for g in swept(self.geometry)]
+        geo = self.geometry
+        centres = link_centres(*predicted_pose(every, objects.link_xy[0], heading, objects.time, geo, offset=offset,
+                                               horizons=swept_horizons(geo)), geo)  # [S, L N, J+1, 2]: the sweep in one batch
+        return list(centres[:, rows, cols].reshape(geo.sweep, self.L, self.n, 2))
 
     def _anchored_heads(self, x_new: torch.Tensor, objects: Surroundings, heading: float) -> torch.Tensor:
         """``[L, N, 2]``: the head of the body predicted if every joint took the link's state, placed
@@ -421,11 +422,11 @@ class DistributedFilter:
             x_new[..., mine]
         body = body.reshape(L * n, n_all, 2)
         offset = centroid_offset(objects.link_xy) if geo.anchor == "centroid" else None
-        instants = swept(geo)
-        poses = [predicted_pose(body, objects.link_xy[0], heading, objects.time, g, offset=offset) for g in instants]
+        poses = predicted_pose(body, objects.link_xy[0], heading, objects.time, geo, offset=offset,
+                               horizons=swept_horizons(geo))  # the sweep's instants in one batch: [S, L N], [S, L N], [S, L N, J+1]
         if self.near == "predicted":  # around the bodies the particles predict, at any of the sweep's instants
-            mask = functools.reduce(torch.logical_or, [near_predicted_obstacles(link_centres(*p, g), objects.obstacles, objects.radii,
-                                                                                self.radius) for p, g in zip(poses, instants, strict=True)])
+            centres = link_centres(*poses, geo)
+            mask = near_predicted_obstacles(centres.reshape(-1, *centres.shape[2:]), objects.obstacles, objects.radii, self.radius)
         else:
             mask = near_obstacles(objects.link_xy, objects.obstacles, objects.radii, self.radius)
         rep = body_obstacle_log_factor(poses, geo, objects, mask.nonzero(as_tuple=True), self.sigma_r, self.alpha_r, self.weight_r,
