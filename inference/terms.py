@@ -50,39 +50,31 @@ def body_obstacle_log_factor(poses: list[tuple[torch.Tensor, torch.Tensor, torch
                              geo: SnakeGeometry, s: Surroundings, pairs: tuple[torch.Tensor, torch.Tensor], sigma_r: float,
                              alpha_r: float, weight_r: float = 1.0, stimulus=None) -> torch.Tensor:
     """``[N]``: the obstacle factor (3.14) of predicted bodies, summed over the near (link, obstacle)
-    ``pairs`` and over ``poses``, the bodies' (head x ``[N]``, head y ``[N]``, link headings ``[N, L+1]``)
-    at the sweep's instants (:func:`models.kinematics.predicted_pose`), or those instants in one
-    batch (a tuple of ``[S, N]``, ``[S, N]``, ``[S, N, L+1]``, as ``predicted_pose(...,
-    horizons=)`` makes them); the factors multiply. With ``stimulus`` (a learned object-link
-    stimulus) each pair's kernel is ``log P(no contact)`` at the link's posture (Fig. 4.5).
-    CenBC's repulsion and DisBC's conditional prediction both call it."""
-    if isinstance(poses, tuple):  # one batch of S instants
-        if stimulus is not None:
-            poses = [(px, py, ph) for px, py, ph in zip(*poses, strict=True)]
-        else:
-            px, py, ph = poses
-            S, n = px.shape
-            if not pairs[0].numel():
-                return torch.zeros(n, dtype=px.dtype, device=px.device)
-            cx, cy = link_centres(px, py, ph, geo, stacked=False)  # [S, N, L+1] each
-            per = obstacle_repulsion_xy(cx.reshape(S * n, -1), cy.reshape(S * n, -1), s.obstacles, s.radii, pairs, sigma_r, alpha_r,
-                                        weight_r).view(S, n)
-            rep = per[0]
-            for k in range(1, S):  # the instants' factors multiply, in the sweep's order
-                rep = rep + per[k]
-            return rep
+    ``pairs`` and over the sweep's instants; the factors multiply. ``poses``: the instants in one
+    batch (head x ``[S, N]``, head y ``[S, N]``, link headings ``[S, N, L+1]``, as
+    ``predicted_pose(..., horizons=)`` makes them), or a list of one such triple per instant
+    (``[N]``, ``[N]``, ``[N, L+1]``). With ``stimulus`` (a learned object-link stimulus) each
+    pair's kernel is ``log P(no contact)`` at the link's posture (Fig. 4.5). CenBC's repulsion and
+    DisBC's conditional prediction both call it."""
+    if isinstance(poses, list):  # one triple per instant, stacked (a single instant as views, no copy)
+        poses = tuple(v[None] for v in poses[0]) if len(poses) == 1 else tuple(torch.stack(v) for v in zip(*poses, strict=True))
+    px, py, ph = poses
+    S, n = px.shape
     if not pairs[0].numel():
-        return torch.zeros(poses[0][0].shape[0], dtype=poses[0][0].dtype, device=poses[0][0].device)
-    li, ki = pairs
-    rep = None
-    for px, py, ph in poses:
-        if stimulus is not None:
-            gap, bearing = relative_posture(link_centres(px, py, ph, geo)[:, li], ph[:, li], s.obstacles[ki], s.radii[ki])
-            term = stimulus_log_factor(gap, bearing, sigma_r, alpha_r, stimulus, weight_r).sum(-1)
-        else:
-            cx, cy = link_centres(px, py, ph, geo, stacked=False)  # x and y apart: contiguous gathers
-            term = obstacle_repulsion_xy(cx, cy, s.obstacles, s.radii, pairs, sigma_r, alpha_r, weight_r)
-        rep = term if rep is None else rep + term
+        return torch.zeros(n, dtype=px.dtype, device=px.device)
+    if stimulus is not None:
+        li, ki = pairs
+        per = []
+        for k in range(S):
+            gap, bearing = relative_posture(link_centres(px[k], py[k], ph[k], geo)[:, li], ph[k][:, li], s.obstacles[ki], s.radii[ki])
+            per.append(stimulus_log_factor(gap, bearing, sigma_r, alpha_r, stimulus, weight_r).sum(-1))
+    else:  # x and y apart (contiguous gathers), every instant at once
+        cx, cy = link_centres(px, py, ph, geo, stacked=False)  # [S, N, L+1] each
+        per = obstacle_repulsion_xy(cx.reshape(S * n, -1), cy.reshape(S * n, -1), s.obstacles, s.radii, pairs, sigma_r, alpha_r,
+                                    weight_r).view(S, n)
+    rep = per[0]
+    for k in range(1, S):  # the instants' factors multiply, added in the sweep's order
+        rep = rep + per[k]
     return rep
 
 

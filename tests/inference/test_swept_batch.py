@@ -74,6 +74,11 @@ def test_the_batched_repulsion_is_the_one_of_each_instant_multiplied(seed):
     one_by_one = [predicted_pose(x, s.link_xy[0], heading, s.time, g, offset=offset) for g in swept(geo)]
     pairs = torch.ones(geo.n_joints + 1, s.obstacles.shape[0], dtype=torch.bool).nonzero(as_tuple=True)  # every pair
     got = body_obstacle_log_factor(batch, geo, s, pairs, sigma_r, alpha_r, weight_r)
+    want = None
+    for pose in one_by_one:  # each instant on its own, added in the sweep's order
+        term = body_obstacle_log_factor([pose], geo, s, pairs, sigma_r, alpha_r, weight_r)
+        want = term if want is None else want + term
+    assert torch.equal(got, want)
     assert torch.equal(got, body_obstacle_log_factor(one_by_one, geo, s, pairs, sigma_r, alpha_r, weight_r))
     assert float(got.max() - got.min()) > 0.0  # the drawn obstacles move the weights
 
