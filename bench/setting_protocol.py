@@ -24,6 +24,17 @@ KEY = "setting"
 FIG_8_2_SIZES = (200, 300, 400, 500, 600)
 
 
+def spec_args(settings: dict) -> tuple[int | None, dict]:
+    """A table's controller settings as a run's ``(particles, settings)``: a ``"particles"`` entry
+    is the run's sample size (``RunSpec.particles``), not a controller setting.
+
+    >>> spec_args({"particles": 300, "sweep": 4})
+    (300, {'sweep': 4})
+    """
+    rest = dict(settings)
+    return rest.pop("particles", None), rest
+
+
 def slug(name: str) -> str:
     """A setting's name as part of a run store's folder name."""
     return name.replace(", ", "-").replace("=", "")
@@ -36,7 +47,8 @@ def row(controller: str, scene: str, robot: str, seeds: range, name: str, table:
 
     def specs(hide: bool) -> list[RunSpec]:
         p, s = (table[hidden][0], table[hidden][1]) if hide else (params, settings)
-        return [RunSpec(controller, scene, robot, seed=i, params=dict(p), settings=dict(s), hide_obstacles=hide) for i in seeds]
+        n, s = spec_args(s)
+        return [RunSpec(controller, scene, robot, seed=i, particles=n, params=dict(p), settings=s, hide_obstacles=hide) for i in seeds]
 
     stem = f"{controller}-{scene}{tag}"
     r = seen_and_hidden(controller, KEY, name, specs, (work / f"{stem}-{slug(name)}-seen", work / f"{stem}-{slug(hidden)}-hidden"),
@@ -82,14 +94,15 @@ def corridor(controller: str, table: Table, candidate: str, seeds: int, fig_8_2:
     if not any(k.startswith(f"{controller}-") for k in defaults):
         if not beside:
             return {"sizes": [], "keeps": None, "note": f"Fig. 8.2 has no {controller} rows"}
-        pair = [summary(run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, params=dict(table[name][0]),
-                                          settings=dict(table[name][1])) for s in range(seeds)], jobs=jobs, progress=False,
-                                 store=work / f"{controller}-corridor-{slug(name)}"))
+        pair = [summary(run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, particles=spec_args(table[name][1])[0],
+                                          params=dict(table[name][0]), settings=spec_args(table[name][1])[1]) for s in range(seeds)],
+                                 jobs=jobs, progress=False, store=work / f"{controller}-corridor-{slug(name)}"))
                 for name in ("defaults", candidate)]
         size = {"particles": "default", "success": pair[1]["success"], "collisions": pair[1]["collisions"],
                 "success_defaults": pair[0]["success"], "collisions_defaults": pair[0]["collisions"]}
         return {"sizes": [size], "keeps": size["success"] >= size["success_defaults"] - 0.1}
     sizes = []
+    settings = spec_args(settings)[1]  # Fig. 8.2 sets the sample size itself
     for n in FIG_8_2_SIZES:
         got = run_many([RunSpec(controller, "corridor", "acm-r5", seed=s, particles=n, params=dict(params), settings=dict(settings))
                         for s in range(seeds)], jobs=jobs, progress=False, store=work / f"{controller}-corridor-{n}-{slug(candidate)}")
