@@ -21,6 +21,13 @@ The protocol, fixed before its runs (2026-12-22, session 27), the one-candidate 
    only if on both reporting scenes it collides no more seeing than the defaults and succeeds no
    less often.
 
+After the run (2026-12-22, MuJoCo 4.2.0, ``docs/results/disbc-particles.md``): it does not pass.
+It collides more on both training scenes: ``train-pegs`` 9.7 against 8.6 (ratio 0.97 against
+0.92, 95 % success against 100 %), ``train-array`` 4.1 against 3.8 (0.92 against 0.80). Its
+obstacle term spreads a little more (4.9-5.3 nats per update against 4.3-4.4), and so does its
+target term (10.8-10.9 against 9.7-9.8): more hypotheses per link sharpen both, and the balance
+between them stays where it was.
+
     python bench/disbc_particles.py [--jobs 2] [--work runs/disbc-particles] [--out docs/results]
 """
 
