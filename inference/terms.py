@@ -147,12 +147,11 @@ class InputInfluence:
             raise ValueError(f"the surroundings have {s.link_xy.shape[0]} links; the filter's state has {xn.shape[1]} joints "
                              f"({xn.shape[1] + 1} links)")
         geo = self.geometry
-        instants = None  # the sweep's instants, the last the horizon's end, in one batch ([S, N], [S, N], [S, N, L+1])
-        if geo.sweep > 1 and s.obstacles.numel():
-            instants = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s), horizons=swept_horizons(geo))
-            hx, hy, heading = (v[-1] for v in instants)
-        else:
-            hx, hy, heading = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s))
+        # the sweep's instants (only the horizon's end without obstacles), the last the horizon's end,
+        # in one batch ([S, N], [S, N], [S, N, L+1])
+        horizons = swept_horizons(geo) if s.obstacles.numel() else [geo.horizon]
+        instants = predicted_pose(xn, s.link_xy[0], self.heading(s), s.time, geo, offset=self.offset(s), horizons=horizons)
+        hx, hy, heading = (v[-1] for v in instants)
         if s.target is None:
             out = torch.zeros(xn.shape[0], dtype=xn.dtype, device=xn.device)
         else:  # (3.13) on the predicted head: the first link's centre of predict_links, exactly
@@ -167,11 +166,9 @@ class InputInfluence:
             mask = self.mask(s, xo)
             rep = None
             if self.mnsf is not None:
-                rep = self.mnsf.evaluate(xn, xo, link_centres(hx, hy, heading, geo) if instants is None else link_centres(*instants, geo),
-                                         s, mask, heading if instants is None else instants[2])
+                rep = self.mnsf.evaluate(xn, xo, link_centres(*instants, geo), s, mask, instants[2])
             elif self._pairs[0].numel():
-                rep = body_obstacle_log_factor([(hx, hy, heading)] if instants is None else instants, geo, s, self._pairs, self.sigma_r,
-                                               self.alpha_r, self.weight_r, self.stimulus)
+                rep = body_obstacle_log_factor(instants, geo, s, self._pairs, self.sigma_r, self.alpha_r, self.weight_r, self.stimulus)
             if rep is not None:
                 out = out + rep
                 self.last_parts["obstacles"] = rep
