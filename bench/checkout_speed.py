@@ -20,7 +20,8 @@ four instants, the near set's prediction and its distances in one call over the 
 DecBC's nearest-link stimulus over them), with the sensed walls filtered by their boxes: DecBC
 11.7x against 9.8x (ratio 1.19) and CenBC 11.4x against 8.7x (1.31) in the closed loop alone,
 the open-loop gait 1.03 (3 seeds x 10 s x 4 rounds each, the runs identical; an earlier 5-round
-DecBC run on a slow stretch: 1.10). Kept. Each run now reports the loop's own real-time factor
+DecBC run on a slow stretch: 1.10). Kept. At the session's end, with the factor spreads batched
+too: DecBC 12.9x against 9.8x (1.32, 5 rounds), CenBC 20.7x against 12.8x (1.62, 3 rounds). Each run now reports the loop's own real-time factor
 too (the run's ``realtime_factor``), with the imports made before the clock starts: timing the
 whole run diluted the ratio with the imports and the set-up.
 
