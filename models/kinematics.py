@@ -85,8 +85,7 @@ def swept(geo: SnakeGeometry) -> list[SnakeGeometry]:
     >>> [g.horizon for g in swept(SnakeGeometry(3, horizon=1.0, sweep=4))]
     [0.25, 0.5, 0.75, 1.0]
     """
-    S = geo.sweep
-    return [replace(geo, horizon=geo.horizon * k / S) for k in range(1, S)] + [geo]
+    return [replace(geo, horizon=h) for h in swept_horizons(geo)[:-1]] + [geo]
 
 
 def forward_speed(amplitude: torch.Tensor, geo: SnakeGeometry) -> torch.Tensor:
@@ -175,7 +174,8 @@ def swept_horizons(geo: SnakeGeometry) -> list[float]:
     >>> swept_horizons(SnakeGeometry(3, horizon=1.0, sweep=4))
     [0.25, 0.5, 0.75, 1.0]
     """
-    return [g.horizon for g in swept(geo)]
+    S = geo.sweep
+    return [geo.horizon * k / S for k in range(1, S)] + [geo.horizon]  # no geometry built: the filters call it every step
 
 
 def link_centres(head_x: torch.Tensor, head_y: torch.Tensor, link_heading: torch.Tensor, geo: SnakeGeometry,
