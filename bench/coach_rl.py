@@ -3,7 +3,8 @@ MFRL on ``train-coach``; the protocol and the output are :mod:`pgm_snake.rl.expe
 (``pgm-snake reproduce table-6.1`` runs the same).
 
     python bench/coach_rl.py [--seeds 10] [--jobs 2] [--modulation 1] [--methods mfrl,ccrl] [--observe-coach] [--update stable]
-        [--imitation W [--imitate all] [--imitation-batch N] [--label-deadband D]] [--reward progress] [--joints N | --sizes 5,11] [--out docs/results]
+        [--imitation W [--imitate all] [--imitation-batch N] [--label-deadband D]] [--reward progress] [--joints N | --sizes 5,11]
+        [--state-frame body] [--out docs/results]
 
 ``--update stable`` trains every method with the lower-variance A2C update of
 :data:`pgm_snake.rl.experiment.UPDATES` (16 steps per update, GAE lambda 0.95, normalised
@@ -435,6 +436,29 @@ routed on peg-array for evaluation seeds 0-3. The question: do its policies' col
 their coach's down from the ``defaults`` coach's (7.4 per run, 1.45x MFRL's; that coach alone
 5.8), and do they reach 0.5x MFRL's? Reading, fixed first: if the coach alone collides more than
 half as often as MFRL's policies, the goal is not expected, as before.
+
+``--state-frame body`` measures the whole-body agents' state (6.1) and its obstacle reward from the
+whole body (``TrainConfig.state_frame``; ``robots.sim.env.agent_state``: the obstacle nearest any
+link centre, bearings from the body's centroid and mean heading), written to ``...-bodyframe.md``.
+Protocol, written before it ran (2026-12-22, session 28). The reason: the thesis's Section 7.1.2
+says CCRL's state measures the relative pose to the objects from the whole body (Fig. 7.5's dashed
+rectangle), where ours measured it from the head; CCRL's policies made 1.2 head and 3.9 body
+collisions per run (``head-collisions-policies.md``), and a state seen from the head cannot see a
+body collision coming. The run: CCRL in the best setting so far (the direction labels with the
+aggregate and the coach at its controller's defaults, stopped at convergence: ``--methods mfrl,ccrl
+--imitation 1 --imitate all --imitation-batch 64 --label-deadband 0.0025 --coach-settings controller
+--state-frame body --routing --runs runs/coach-rl-bodyframe``) and MFRL, both in the body frame, 10
+training seeds each, k = 1, Table 6.1's criterion and budget, routed on peg-array for evaluation
+seeds 0-3 (40 runs per method). In the same session the head-frame policies of that setting
+(``table-6.2-imitation1-dagger-aggregate64-direction0.0025-coachcontroller.md``: CCRL 5.1 collisions,
+MFRL 5.1) are routed again beside them, read back from their run folders. The questions: (1) is the
+convergence goal still met (CCRL at most half MFRL's median episodes, at least 9 of 10 converged)?
+(2) Table 6.2's goals within the body frame: CCRL's routing time at most 0.6x and its collisions at
+most 0.5x MFRL's? (3) do CCRL's collisions fall below the head frame's, toward its coach alone's
+3.4? Reading, fixed first: the coach alone collides 0.66 times as often as the head-frame MFRL; if
+the body-frame MFRL collides about as often as the head-frame one, the goal asks CCRL's policies to
+collide less than their coach, which is not expected. The defaults stay the head frame this session
+whatever the result (every table of docs/results was measured in it); the result is reported.
 """
 
 from __future__ import annotations
@@ -477,6 +501,8 @@ def main() -> int:
     ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
     ap.add_argument("--imitation-until", choices=IMITATION_UNTIL, default="end",
                     help="with --imitation and --keep-going: the imitation term stops at convergence")
+    ap.add_argument("--state-frame", choices=["head", "body"], default="head",
+                    help="CCRL, MFRL: the agent's state (6.1) and obstacle reward measured from the head (the protocol's) or the whole body")
     ap.add_argument("--routing", action="store_true",
                     help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2; Table 7.2 with dcrl or dldc)")
     a = ap.parse_args()
@@ -490,7 +516,7 @@ def main() -> int:
     settings = dict(observe_coach=a.observe_coach, update=a.update, imitation=a.imitation, imitate=a.imitate,
                     imitation_batch=a.imitation_batch, label_deadband=a.label_deadband, reward=a.reward, joints=a.joints,
                     training_scene=a.scene, coach_settings=a.coach_settings, keep_going=a.keep_going,
-                    imitation_until=a.imitation_until)
+                    imitation_until=a.imitation_until, state_frame=a.state_frame)
     methods = tuple(m for m in a.methods.split(",") if m)
     paths = convergence_experiment(methods, a.seeds, a.modulation, a.jobs, a.runs, a.out, **settings)
     print(paths[0].read_text())

@@ -308,6 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", choices=["route", "progress"], default="route",
                    help="DCRL, DLDC: the per-link reward, (7.14) with its route planning (default) or DLDC's own forward "
                         "progression (Sartoretti et al., 2019)")
+    p.add_argument("--state-frame", choices=["head", "body"], default="head",
+                   help="CCRL, MFRL: measure the agent's state (6.1) and its obstacle reward from the head link (default) or "
+                        "from the whole body (the obstacle nearest any link; Section 7.1.2's reading of CCRL's state)")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
     p.add_argument("--update", choices=["sb3", "stable"], default="sb3",
                    help="the A2C update: SB3's defaults (5 steps, no GAE; default) or 'stable' (16 steps, GAE lambda 0.95, "
@@ -856,7 +859,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                          modulation=args.modulation, schedule=args.schedule, credit=args.credit, observe_coach=args.observe_coach,
                          particles=args.particles, imitation=args.imitation, imitate=args.imitate, reward=args.reward,
                          imitation_batch=args.imitation_batch, label_deadband=args.label_deadband, hidden=args.hidden,
-                         joints=args.joints, coach_settings=args.coach_settings,
+                         joints=args.joints, coach_settings=args.coach_settings, state_frame=args.state_frame,
                          max_steps=args.max_steps, stop_at_convergence=not args.keep_going,
                          imitation_until=args.imitation_until, **UPDATES[args.update])
     out = args.out or str(Path("runs") / safe_name("train", args.method, scene_label(args.scene), f"seed{args.seed}",

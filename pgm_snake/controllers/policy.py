@@ -19,7 +19,7 @@ import numpy as np
 
 from pgm_snake.controllers.base import ControllerError, GaitController, GaitSettings
 from robots.protocol import Observation, Robot
-from robots.sim.env import CONTROL_PERIOD, DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, shape_observation
+from robots.sim.env import CONTROL_PERIOD, DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, STATE_FRAMES, shape_observation
 from robots.sim.links_env import link_state
 
 __all__ = ["PolicyController"]
@@ -72,6 +72,11 @@ class PolicyController(GaitController):
         config_path = path / "config.json" if rllib else zip_path.parent / "config.json"
         config = json.loads(config_path.read_text()) if config_path.is_file() else {}
         self.increment = float(config.get("increment", 0.05))
+        #: what the agent's state (6.1) is measured from, as in training (robots.sim.env.agent_state)
+        self.state_frame = str(config.get("state_frame", "head"))
+        if self.state_frame not in STATE_FRAMES:
+            raise ControllerError(f"{str(config_path)!r} names an unknown state frame {self.state_frame!r}; "
+                                  f"they are {', '.join(STATE_FRAMES)}")
         self.source = str(zip_path)
         if rllib:
             self.model = RllibLinkPolicy(zip_path)
@@ -85,6 +90,8 @@ class PolicyController(GaitController):
         space = self.model.action_space
         shape = self.model.observation_space.shape
         self.per_link = shape in ((8,), (9,))
+        if self.per_link and self.state_frame != "head":
+            raise ControllerError(f"{str(zip_path)!r} is a per-link policy; its state (7.1) has no {self.state_frame!r} frame")
         # a policy trained with observe_coach=True takes one more state component, 0 here (uncoached)
         self.coach_flag = shape in ((7,), (9,))
         if tuple(getattr(space, "nvec", ())) != (3, 3) or shape not in ((6,), (7,), (8,), (9,)):
@@ -115,7 +122,7 @@ class PolicyController(GaitController):
             self.decisions += 1
             return
         amp, off = float(self.shape[:, 0].mean()), float(self.shape[:, 1].mean())
-        state = shape_observation(observation, (amp, off), MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET)
+        state = shape_observation(observation, (amp, off), MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET, self.state_frame)
         if self.coach_flag:
             state = np.append(state, np.float32(0.0)).astype(np.float32)
         action, _ = self.model.predict(state, deterministic=True)

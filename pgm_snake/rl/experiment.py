@@ -44,7 +44,7 @@ THESIS = {"ccrl": "120-354 episodes (Tables 6.1, 7.1)", "mfrl": "1.2k-2.4k episo
 PROTOCOL: dict[str, Any] = {"schedule": None, "credit": "agent", "observe_coach": False, "update": "sb3", "imitation": 0.0,
                             "imitate": "coached", "imitation_batch": None, "label_deadband": None, "reward": "route", "joints": None,
                             "training_scene": SCENE, "coach_settings": "plain", "keep_going": False,
-                            "imitation_until": "end"}
+                            "imitation_until": "end", "state_frame": "head"}
 
 
 def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
@@ -65,7 +65,7 @@ def applicable(method: str, settings: dict[str, Any]) -> dict[str, Any]:
     mine = {"schedule": coached, "credit": method == "ccrl", "observe_coach": coached, "update": True, "imitation": coached,
             "imitate": coached, "imitation_batch": coached, "label_deadband": coached, "reward": method in PER_LINK, "joints": True, "training_scene": True,
             "coach_settings": coached, "keep_going": True,
-            "imitation_until": coached}
+            "imitation_until": coached, "state_frame": method not in PER_LINK}
     return {k: (o[k] if mine[k] else PROTOCOL[k]) for k in PROTOCOL}
 
 
@@ -92,7 +92,8 @@ def _tags(settings: dict[str, Any]) -> str:
                                      None if o["training_scene"] == SCENE else o["training_scene"],
                                      None if o["coach_settings"] == "plain" else f"coach{o['coach_settings']}",
                                      "wholebudget" if o["keep_going"] else None,
-                                     None if o["imitation_until"] == "end" else f"imitateuntil{o['imitation_until']}") if t)
+                                     None if o["imitation_until"] == "end" else f"imitateuntil{o['imitation_until']}",
+                                     None if o["state_frame"] == "head" else f"{o['state_frame']}frame") if t)
 
 
 def _describe(settings: dict[str, Any]) -> str:
@@ -117,7 +118,9 @@ def _describe(settings: dict[str, Any]) -> str:
                + (", and the coach's controller's own: CenBC's obstacle factors scored along the horizon)"
                   if o["coach_settings"] == "controller" else ")"))
             + (f", every run trained the whole budget of {BUDGET} episodes (not stopped at convergence)" if o["keep_going"] else "")
-            + ("" if o["imitation_until"] == "end" else ", the imitation term stopped once a run converged (A2C alone afterwards)"))
+            + ("" if o["imitation_until"] == "end" else ", the imitation term stopped once a run converged (A2C alone afterwards)")
+            + ("" if o["state_frame"] == "head" else
+               ", the whole-body agents' state (6.1) and obstacle reward measured from the whole body (the obstacle nearest any link)"))
 
 
 def _arguments(settings: dict[str, Any]) -> str:
@@ -136,7 +139,7 @@ def _one(job: tuple) -> dict[str, Any]:
                          credit=o["credit"], observe_coach=o["observe_coach"], imitation=o["imitation"], imitate=o["imitate"],
                          imitation_batch=o["imitation_batch"], label_deadband=o["label_deadband"],
                          reward=o["reward"], joints=o["joints"], stop_at_convergence=not o["keep_going"],
-                         imitation_until=o["imitation_until"], **UPDATES[o["update"]])
+                         imitation_until=o["imitation_until"], state_frame=o["state_frame"], **UPDATES[o["update"]])
     folder = Path(runs) / f"{method}-k{k:g}{_tags(o)}-seed{seed}"
     if _complete(folder, config):  # a finished run of this protocol: read it back
         m = json.loads((folder / "metrics.json").read_text())

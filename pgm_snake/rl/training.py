@@ -150,6 +150,10 @@ class TrainConfig:
     reward: str = "route"
     #: CCRL, DCRL: the coach's interaction settings (COACH_SETTINGS; :func:`coach_settings`)
     coach_settings: str = "plain"
+    #: CCRL, MFRL: what the agent's state (6.1) and its obstacle reward are measured from
+    #: (robots.sim.env.STATE_FRAMES): "head", the head link; "body", the whole body (the obstacle
+    #: nearest any link; Section 7.1.2's reading of CCRL's state). The per-link methods' (7.1) is per link.
+    state_frame: str = "head"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -217,6 +221,12 @@ class TrainConfig:
             raise ValueError(f"coach_settings must be one of {', '.join(COACH_SETTINGS)}, got {self.coach_settings!r}")
         if self.coach_settings != "plain" and self.coach_schedule == "never":
             raise ValueError(f"coach_settings are the coach's; {self.method.upper()} has no coach")
+        from robots.sim.env import STATE_FRAMES
+
+        if self.state_frame not in STATE_FRAMES:
+            raise ValueError(f"state_frame must be one of {', '.join(STATE_FRAMES)}, got {self.state_frame!r}")
+        if self.state_frame != "head" and self.method in PER_LINK:
+            raise ValueError(f"state_frame is the whole-body agent's (CCRL, MFRL); {self.method.upper()}'s state (7.1) is each link's")
         from robots.sim.links_env import REWARDS
 
         if self.reward not in REWARDS:
@@ -282,7 +292,7 @@ def _agent(config: TrainConfig, env):
 def _eval_env(config: TrainConfig):
     if config.method in PER_LINK:
         return config.links_env()
-    env = make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment)
+    env = make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment, state_frame=config.state_frame)
     return CoachWrapper(env, schedule="never", observe_coach=True) if config.observe_coach else env
 
 
@@ -479,7 +489,8 @@ def train(config: TrainConfig, out: str | Path, progress: bool = False, resume: 
         env.episodes = state["episodes"]
         env.seed(config.seed)
     else:
-        env = CoachWrapper(make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment),
+        env = CoachWrapper(make_nav_env(config.robot_spec, config.scene, config.max_steps, increment=config.increment,
+                                        state_frame=config.state_frame),
                            schedule=config.coach_schedule, modulation=config.modulation, settings=settings,
                            observe_coach=config.observe_coach, shadow=config.shadow, label_deadband=config.label_deadband)
         env.episodes = state["episodes"]  # the schedule goes on where it stopped

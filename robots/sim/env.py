@@ -7,7 +7,11 @@ the next decision period, scaled: ``A = (a + 1) / 2 * max_amplitude`` and
 
 *Observation* (``Box``, float32): the 4-tuple (6.1) ``(d1, phi1, d2, phi2)`` — distance (m)
 and bearing (rad, from the head's heading) to the target and to the nearest obstacle surface
-(``d2 = max_range`` when none is within it) — then the joint angles over their limit.
+(``d2 = max_range`` when none is within it) — then the joint angles over their limit. With
+``state_frame="body"`` the 4-tuple is measured from the whole body instead (:func:`agent_state`:
+the obstacle nearest any link, bearings from the body's centroid and mean heading), as the thesis
+describes CCRL's state beside DCRL's (7.1) in Section 7.1.2; the reward's ``d2`` is then the
+body's gap, and the target is still reached by the head.
 
 *Shape actions* (``action_mode="shape"``, CCRL's action space, Section 6.1.2): ``MultiDiscrete([3,
 3])``, the increments ``<d_alpha, d_gamma>`` each in ``{-increment, 0, +increment}`` (index 0, 1,
@@ -49,7 +53,7 @@ from robots.gaits import serpenoid
 from robots.protocol import Observation
 from robots.sim.simulation import SensorConfig, SnakeSim
 
-__all__ = ["SnakeNavEnv", "ENV_ID", "agent_state", "check_controller", "relative_state", "shape_observation", "drive"]
+__all__ = ["SnakeNavEnv", "ENV_ID", "STATE_FRAMES", "agent_state", "body_pose", "check_controller", "relative_state", "shape_observation", "drive"]
 
 ENV_ID = "PgmSnake/SnakeNav-v0"
 
@@ -57,16 +61,20 @@ ENV_ID = "PgmSnake/SnakeNav-v0"
 DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE = 10, 0.8, 0.4, 3.0, 0.2, 0.6
 #: the simulation's control period (s): a decision lasts DECISION_STEPS of them
 CONTROL_PERIOD = 0.01
+#: what the agent's state (6.1) is measured from (:func:`agent_state`)
+STATE_FRAMES = ("head", "body")
 
 
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-def relative_state(obs: Observation, pose: Any, max_range: float) -> tuple[float, float, float, float]:
+def relative_state(obs: Observation, pose: Any, max_range: float,
+                   points: np.ndarray | None = None) -> tuple[float, float, float, float]:
     """``(d1, phi1, d2, phi2)`` seen from ``pose`` (x, y, yaw): the distance (m) and bearing (rad,
     from the pose's heading) to the first target and to the nearest obstacle surface
-    (``d2 = max_range``, ``phi2 = 0`` when none is within it)."""
+    (``d2 = max_range``, ``phi2 = 0`` when none is within it). ``points`` (``[k, 2]``, default the
+    pose's position) are what the obstacle's gap is measured to: the nearest of them."""
     x, y, yaw = (float(v) for v in pose)
     if not obs.targets:
         raise ValueError("the agent's state needs a target in the observation")
@@ -76,15 +84,38 @@ def relative_state(obs: Observation, pose: Any, max_range: float) -> tuple[float
     d2, phi2 = max_range, 0.0
     for o in obs.obstacles:
         ox, oy = o.position - (x, y)
-        gap = max(math.hypot(ox, oy) - o.radius, 0.0)
+        near = math.hypot(ox, oy) if points is None else float(np.min(np.hypot(*(np.asarray(o.position) - points).T)))
+        gap = max(near - o.radius, 0.0)
         if gap < d2:
             d2, phi2 = gap, _wrap(math.atan2(oy, ox) - yaw)
     return d1, phi1, d2, phi2
 
 
-def agent_state(obs: Observation, max_range: float) -> tuple[float, float, float, float]:
-    """The agent's state (6.1) ``(d1, phi1, d2, phi2)``: :func:`relative_state` from the head."""
-    return relative_state(obs, obs.head_pose, max_range)
+def body_pose(obs: Observation) -> np.ndarray:
+    """The whole body's frame ``(x, y, yaw)``: the centroid of the link centres and the circular
+    mean of the links' headings (the body's "dashed rectangle" of the thesis's Fig. 7.5).
+
+    >>> from robots.protocol import Observation
+    >>> poses = np.array([[1.0, 0.0, 0.3], [0.0, 0.0, -0.3]])
+    >>> body_pose(Observation(0.0, np.zeros(1), np.zeros(1), poses)).round(6).tolist()
+    [0.5, 0.0, 0.0]
+    """
+    poses = np.asarray(obs.link_poses, dtype=float)
+    yaw = math.atan2(float(np.sin(poses[:, 2]).sum()), float(np.cos(poses[:, 2]).sum()))
+    return np.array([poses[:, 0].mean(), poses[:, 1].mean(), yaw])
+
+
+def agent_state(obs: Observation, max_range: float, frame: str = "head") -> tuple[float, float, float, float]:
+    """The agent's state (6.1) ``(d1, phi1, d2, phi2)`` (:func:`relative_state`), measured from
+    ``frame`` (:data:`STATE_FRAMES`): ``"head"``, the head link's pose; ``"body"``, the whole
+    body, as the thesis's Section 7.1.2 describes CCRL's state: the target's distance and bearing
+    from :func:`body_pose`, the obstacle whose surface comes nearest any link centre, its gap to
+    that link and its bearing from :func:`body_pose`."""
+    if frame == "head":
+        return relative_state(obs, obs.head_pose, max_range)
+    if frame == "body":
+        return relative_state(obs, body_pose(obs), max_range, points=np.asarray(obs.link_poses, dtype=float)[:, :2])
+    raise ValueError(f"the agent's state frame must be one of {', '.join(STATE_FRAMES)}, got {frame!r}")
 
 
 def check_controller(controller: Any, role: str) -> None:
@@ -123,10 +154,11 @@ def drive(sim: SnakeSim, driver: Any, obs: Observation, last_command: np.ndarray
 
 
 def shape_observation(obs: Observation, shape: tuple[float, float], max_range: float, max_amplitude: float,
-                      max_offset: float) -> np.ndarray:
-    """What a shape-action agent sees: (6.1), then the executed whole-body ``(A, gamma)`` scaled
-    by their maxima (float32, as ``SnakeNavEnv(action_mode="shape")`` returns it)."""
-    d1, phi1, d2, phi2 = agent_state(obs, max_range)
+                      max_offset: float, frame: str = "head") -> np.ndarray:
+    """What a shape-action agent sees: (6.1) from ``frame`` (:func:`agent_state`), then the
+    executed whole-body ``(A, gamma)`` scaled by their maxima (float32, as
+    ``SnakeNavEnv(action_mode="shape")`` returns it)."""
+    d1, phi1, d2, phi2 = agent_state(obs, max_range, frame)
     amp, off = shape
     return np.array([min(d1, 50.0), phi1, d2, phi2, np.clip(amp / max_amplitude, 0, 1), np.clip(off / max_offset, -1, 1)],
                     dtype=np.float32)
@@ -139,7 +171,8 @@ class SnakeNavEnv(gym.Env):
                  max_amplitude: float = MAX_AMPLITUDE, max_offset: float = MAX_OFFSET, max_range: float = MAX_RANGE,
                  k1: float = 0.01, k2: float = 0.1, k3: float = 20.0, th2: float = 0.5,
                  render_mode: str | None = None, action_mode: str = "joints", increment: float = 0.05,
-                 start_amplitude: float = START_AMPLITUDE, min_amplitude: float = MIN_AMPLITUDE) -> None:
+                 start_amplitude: float = START_AMPLITUDE, min_amplitude: float = MIN_AMPLITUDE,
+                 state_frame: str = "head") -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if decision_steps < 1:
@@ -148,7 +181,9 @@ class SnakeNavEnv(gym.Env):
             raise ValueError(f"action_mode must be 'joints' or 'shape', got {action_mode!r}")
         if not (math.isfinite(increment) and increment > 0):
             raise ValueError(f"increment must be a positive number of radians, got {increment!r}")
-        self.action_mode, self.increment = action_mode, float(increment)
+        if state_frame not in STATE_FRAMES:
+            raise ValueError(f"state_frame must be one of {', '.join(STATE_FRAMES)}, got {state_frame!r}")
+        self.action_mode, self.increment, self.state_frame = action_mode, float(increment), state_frame
         self.driver = None
         self._next_driver = None
         self.observer = None
@@ -195,14 +230,18 @@ class SnakeNavEnv(gym.Env):
         return ((int(a[0]) - 1) * self.increment, (int(a[1]) - 1) * self.increment)
 
     def _features(self) -> tuple[np.ndarray, float, float]:
+        """The agent's state, the head's distance to the target (the reward's and the termination's
+        ``d1``) and the state's ``d2``."""
         obs = self._obs  # the latest reading (one per control step with a driver, one per decision without)
+        to_target = float(math.hypot(*(obs.targets[0].position - obs.head_pose[:2])))
         if self.action_mode == "shape":
-            vec = shape_observation(obs, self._executed_shape(), self.max_range, self.max_amplitude, self.max_offset)
-            return vec, float(math.hypot(*(obs.targets[0].position - obs.head_pose[:2]))), float(vec[2])
-        d1, phi1, d2, phi2 = agent_state(obs, self.max_range)
+            vec = shape_observation(obs, self._executed_shape(), self.max_range, self.max_amplitude, self.max_offset,
+                                    self.state_frame)
+            return vec, to_target, float(vec[2])
+        d1, phi1, d2, phi2 = agent_state(obs, self.max_range, self.state_frame)
         tail = np.clip(obs.joint_angles / self.sim.robot.joint_limit, -1, 1)
         vec = np.concatenate([[min(d1, 50.0), phi1, d2, phi2], tail]).astype(np.float32)
-        return vec, d1, d2
+        return vec, to_target, d2
 
     def _executed_shape(self) -> tuple[float, float]:
         """The whole body's ``(A, gamma)`` being executed: the driver's shape averaged over the joints, or the environment's."""

@@ -775,3 +775,47 @@ def test_the_imitation_term_stops_at_convergence_when_asked(tmp_path, monkeypatc
                        ({"imitation_until": "convergence", "stop_at_convergence": True}, "stop_at_convergence=False")):
         with pytest.raises(ValueError, match=match):
             small(**{**kw, **bad})
+
+
+def test_the_whole_body_state_frame_trains_runs_as_a_controller_and_names_its_runs(tmp_path, capsys):
+    """``--state-frame body``: the training environment, the saved config and the policy run as a
+    controller all measure the state (6.1) from the whole body; the per-link methods refuse it."""
+    from pgm_snake.cli import main
+    from pgm_snake.controllers import make_controller
+    from pgm_snake.rl import experiment as rx
+    from robots.sim.env import MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, shape_observation
+
+    folder = tmp_path / "body"
+    assert main(["train", "--method", "mfrl", "--robot", "jaw-i", "--scene", "train-2", "--episodes", "1", "--max-steps", "5",
+                 "--state-frame", "body", "--out", str(folder), "--no-progress"]) == 0
+    assert json.loads((folder / "config.json").read_text())["state_frame"] == "body"
+    c = make_controller("policy", policy=str(folder))
+    seen = []
+
+    class Recorder:  # the trained model's interface, recording what the controller hands it
+        observation_space, action_space = c.model.observation_space, c.model.action_space
+
+        def predict(self, state, deterministic=True):
+            seen.append(np.array(state))
+            return np.array([1, 1]), None
+
+    sim = SnakeSim("jaw-i", "train-2", seed=0)
+    obs = sim.reset(seed=0)
+    c.reset(sim, obs)
+    c.model = Recorder()
+    c.update(obs)
+    shape = (float(c.shape[:, 0].mean()), float(c.shape[:, 1].mean()))
+    body = shape_observation(obs, shape, MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET, "body")
+    np.testing.assert_array_equal(seen[0], body)
+    assert not np.array_equal(body, shape_observation(obs, shape, MAX_RANGE, MAX_AMPLITUDE, MAX_OFFSET, "head"))
+    with pytest.raises(ValueError, match="state_frame must be one of"):
+        TrainConfig(state_frame="tail")
+    with pytest.raises(ValueError, match="DCRL's state \\(7.1\\) is each link's"):
+        TrainConfig(method="dcrl", state_frame="body")
+    assert rx.applicable("ccrl", {"state_frame": "body"})["state_frame"] == "body"
+    assert rx.applicable("mfrl", {"state_frame": "body"})["state_frame"] == "body"
+    assert rx.applicable("dcrl", {"state_frame": "body"})["state_frame"] == "head"
+    assert rx._tags({"state_frame": "body"}) == "-bodyframe"
+    capsys.readouterr()
+    assert main(["train", "--method", "dldc", "--state-frame", "body", "--out", str(tmp_path / "x")]) == 2
+    assert "DLDC's state (7.1) is each link's" in capsys.readouterr().err
