@@ -459,6 +459,22 @@ most 0.5x MFRL's? (3) do CCRL's collisions fall below the head frame's, toward i
 the body-frame MFRL collides about as often as the head-frame one, the goal asks CCRL's policies to
 collide less than their coach, which is not expected. The defaults stay the head frame this session
 whatever the result (every table of docs/results was measured in it); the result is reported.
+After the run (2026-12-22, MuJoCo 4.2.0; ``coach-rl-convergence-...-coachcontroller-bodyframe.md``,
+``table-6.2-...-coachcontroller-bodyframe.md``): the body frame makes both methods worse. CCRL
+converged in 10 of 10 runs, median 30 [20, 30] episodes (head frame: 10 [10, 10]); MFRL in 7 of 10,
+median 110 [80, 115] (head frame: 10 of 10, 45). On peg-array CCRL succeeds in 88 % of the runs, in
+7.8 s, with 9.7 collisions per run (5.4 in its successful runs); MFRL in 50 %, 18.5 s, 13.0 (7.9).
+(1) yes (30 against 110); (2) within the frame, routing 0.42x and collisions 0.75x: the time goal
+met, the collision goal not; (3) no: CCRL collides more than in the head frame (5.1).
+
+Follow-up, written after that result was seen and before it ran (2026-12-22, session 28): the body
+frame changed two things at once, the obstacle (nearest any link, not the head) and the frame the
+target's bearing is measured in (the body's centroid and mean heading, not the head). The second is
+what steers to the target; the first is what the diagnosis is about. ``--state-frame
+body-obstacle`` changes only the first: the head's pose, the obstacle nearest any link (its gap to
+that link, its bearing from the head), the obstacle reward on that gap. The same run otherwise
+(``--state-frame body-obstacle --runs runs/coach-rl-bodyframe``, 10 seeds per method, routed on
+peg-array seeds 0-3), with the same questions and reading; not made a default this session.
 """
 
 from __future__ import annotations
@@ -501,7 +517,7 @@ def main() -> int:
     ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
     ap.add_argument("--imitation-until", choices=IMITATION_UNTIL, default="end",
                     help="with --imitation and --keep-going: the imitation term stops at convergence")
-    ap.add_argument("--state-frame", choices=["head", "body"], default="head",
+    ap.add_argument("--state-frame", choices=["head", "body", "body-obstacle"], default="head",
                     help="CCRL, MFRL: the agent's state (6.1) and obstacle reward measured from the head (the protocol's) or the whole body")
     ap.add_argument("--routing", action="store_true",
                     help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2; Table 7.2 with dcrl or dldc)")

@@ -308,9 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", choices=["route", "progress"], default="route",
                    help="DCRL, DLDC: the per-link reward, (7.14) with its route planning (default) or DLDC's own forward "
                         "progression (Sartoretti et al., 2019)")
-    p.add_argument("--state-frame", choices=["head", "body"], default="head",
+    p.add_argument("--state-frame", choices=["head", "body", "body-obstacle"], default="head",
                    help="CCRL, MFRL: measure the agent's state (6.1) and its obstacle reward from the head link (default) or "
-                        "from the whole body (the obstacle nearest any link; Section 7.1.2's reading of CCRL's state)")
+                        "from the whole body (the obstacle nearest any link; Section 7.1.2's reading of CCRL's state), or from the head "
+                        "with the obstacle nearest any link (body-obstacle)")
     p.add_argument("--hidden", type=_positive(int), default=64, help="units per hidden layer of actor and critic (default 64)")
     p.add_argument("--update", choices=["sb3", "stable"], default="sb3",
                    help="the A2C update: SB3's defaults (5 steps, no GAE; default) or 'stable' (16 steps, GAE lambda 0.95, "

@@ -120,7 +120,10 @@ def _describe(settings: dict[str, Any]) -> str:
             + (f", every run trained the whole budget of {BUDGET} episodes (not stopped at convergence)" if o["keep_going"] else "")
             + ("" if o["imitation_until"] == "end" else ", the imitation term stopped once a run converged (A2C alone afterwards)")
             + ("" if o["state_frame"] == "head" else
-               ", the whole-body agents' state (6.1) and obstacle reward measured from the whole body (the obstacle nearest any link)"))
+               ", the whole-body agents' state (6.1) and obstacle reward measured from the whole body (the obstacle nearest any link)"
+               if o["state_frame"] == "body" else
+               ", the whole-body agents' state (6.1) from the head with the obstacle nearest any link (its gap to that link, "
+               "its bearing from the head), and the obstacle reward on that gap"))
 
 
 def _arguments(settings: dict[str, Any]) -> str:

@@ -152,7 +152,8 @@ class TrainConfig:
     coach_settings: str = "plain"
     #: CCRL, MFRL: what the agent's state (6.1) and its obstacle reward are measured from
     #: (robots.sim.env.STATE_FRAMES): "head", the head link; "body", the whole body (the obstacle
-    #: nearest any link; Section 7.1.2's reading of CCRL's state). The per-link methods' (7.1) is per link.
+    #: nearest any link; Section 7.1.2's reading of CCRL's state); "body-obstacle", the head with the
+    #: obstacle nearest any link. The per-link methods' (7.1) is per link.
     state_frame: str = "head"
 
     def __post_init__(self) -> None:

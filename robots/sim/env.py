@@ -11,7 +11,8 @@ and bearing (rad, from the head's heading) to the target and to the nearest obst
 ``state_frame="body"`` the 4-tuple is measured from the whole body instead (:func:`agent_state`:
 the obstacle nearest any link, bearings from the body's centroid and mean heading), as the thesis
 describes CCRL's state beside DCRL's (7.1) in Section 7.1.2; the reward's ``d2`` is then the
-body's gap, and the target is still reached by the head.
+body's gap, and the target is still reached by the head. ``state_frame="body-obstacle"`` keeps the
+head's pose and takes the obstacle nearest any link (its gap to that link).
 
 *Shape actions* (``action_mode="shape"``, CCRL's action space, Section 6.1.2): ``MultiDiscrete([3,
 3])``, the increments ``<d_alpha, d_gamma>`` each in ``{-increment, 0, +increment}`` (index 0, 1,
@@ -62,7 +63,7 @@ DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLI
 #: the simulation's control period (s): a decision lasts DECISION_STEPS of them
 CONTROL_PERIOD = 0.01
 #: what the agent's state (6.1) is measured from (:func:`agent_state`)
-STATE_FRAMES = ("head", "body")
+STATE_FRAMES = ("head", "body", "body-obstacle")
 
 
 def _wrap(angle: float) -> float:
@@ -110,11 +111,14 @@ def agent_state(obs: Observation, max_range: float, frame: str = "head") -> tupl
     ``frame`` (:data:`STATE_FRAMES`): ``"head"``, the head link's pose; ``"body"``, the whole
     body, as the thesis's Section 7.1.2 describes CCRL's state: the target's distance and bearing
     from :func:`body_pose`, the obstacle whose surface comes nearest any link centre, its gap to
-    that link and its bearing from :func:`body_pose`."""
+    that link and its bearing from :func:`body_pose`; ``"body-obstacle"``, the head's pose with
+    the obstacle whose surface comes nearest any link centre (its gap to that link, its bearing
+    from the head)."""
     if frame == "head":
         return relative_state(obs, obs.head_pose, max_range)
-    if frame == "body":
-        return relative_state(obs, body_pose(obs), max_range, points=np.asarray(obs.link_poses, dtype=float)[:, :2])
+    if frame in ("body", "body-obstacle"):
+        pose = body_pose(obs) if frame == "body" else obs.head_pose
+        return relative_state(obs, pose, max_range, points=np.asarray(obs.link_poses, dtype=float)[:, :2])
     raise ValueError(f"the agent's state frame must be one of {', '.join(STATE_FRAMES)}, got {frame!r}")
 
 

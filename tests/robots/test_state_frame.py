@@ -29,6 +29,8 @@ def test_an_obstacle_beside_the_tail_is_near_the_body_and_far_from_the_head():
     assert bphi2 == pytest.approx(math.atan2(0.15, -0.2))  # seen from the centroid (-0.2, 0)
     assert b1 == pytest.approx(3.2) and bphi1 == pytest.approx(0.0)
     assert (d1, phi1) == (pytest.approx(3.0), pytest.approx(0.0))
+    h1, hphi1, h2, hphi2 = agent_state(obs, 3.0, "body-obstacle")  # the head's pose, the body's nearest obstacle
+    assert (h1, hphi1) == (d1, phi1) and h2 == pytest.approx(0.10) and hphi2 == pytest.approx(phi2)
 
 
 def test_the_body_frame_is_the_centroid_and_the_circular_mean_heading():
@@ -57,17 +59,19 @@ def test_the_body_gap_is_the_nearest_link_centre_to_any_obstacle_surface(poses, 
     """Against brute force over every link and obstacle; never farther than the head's gap (the head is a link)."""
     obs = _obs([list(p) for p in poses], obstacles)
     _, _, d2, phi2 = agent_state(obs, max_range, "body")
-    _, _, head_d2, _ = agent_state(obs, max_range, "head")
+    head_d1, head_phi1, head_d2, _ = agent_state(obs, max_range, "head")
+    mixed = agent_state(obs, max_range, "body-obstacle")
+    assert mixed[:3] == (head_d1, head_phi1, d2)  # the head's target, the body's gap
     gaps = [max(math.hypot(ox - px, oy - py) - r, 0.0) for (ox, oy), r in obstacles for px, py, _ in poses]
     assert d2 == pytest.approx(min([max_range, *gaps]), abs=1e-9)
     assert d2 <= head_d2 + 1e-12
-    if d2 < max_range:  # phi2 is the bearing, from the body's frame, of an obstacle at that gap
-        x, y, yaw = body_pose(obs)
-        at_gap = [math.atan2(oy - y, ox - x) - yaw for (ox, oy), r in obstacles
-                  if abs(max(min(math.hypot(ox - px, oy - py) for px, py, _ in poses) - r, 0.0) - d2) < 1e-9]
-        assert any(abs(math.remainder(phi2 - b, 2 * math.pi)) < 1e-9 for b in at_gap)
-    else:
-        assert phi2 == 0.0
+    for (x, y, yaw), bearing in ((body_pose(obs), phi2), (obs.head_pose, mixed[3])):
+        if d2 < max_range:  # the bearing, from the frame's pose, of an obstacle at that gap
+            at_gap = [math.atan2(oy - y, ox - x) - yaw for (ox, oy), r in obstacles
+                      if abs(max(min(math.hypot(ox - px, oy - py) for px, py, _ in poses) - r, 0.0) - d2) < 1e-9]
+            assert any(abs(math.remainder(bearing - b, 2 * math.pi)) < 1e-9 for b in at_gap)
+        else:
+            assert bearing == 0.0
     assert agent_state(obs, max_range, "head") == relative_state(obs, obs.head_pose, max_range)
 
 
