@@ -475,6 +475,12 @@ body-obstacle`` changes only the first: the head's pose, the obstacle nearest an
 that link, its bearing from the head), the obstacle reward on that gap. The same run otherwise
 (``--state-frame body-obstacle --runs runs/coach-rl-bodyframe``, 10 seeds per method, routed on
 peg-array seeds 0-3), with the same questions and reading; not made a default this session.
+After the run (``...-coachcontroller-body-obstacleframe.md``): CCRL 10/10, median 10 [10, 10]; MFRL
+10/10, 45 [30, 68]. On peg-array CCRL 100 %, 8.6 s, 6.7 collisions; MFRL 50 %, 13.7 s, 19.0. (1) yes;
+(2) routing 0.63x, collisions 0.35x: the collision ratio is below 0.5 only because MFRL collides
+almost four times as often as in the head frame, and the time misses 0.6; (3) no, 6.7 against 5.1:
+``bench/head_collisions.py --policies --frame body-obstacle`` counts 1.3 head and 5.4 body collisions
+per run (head frame: 1.2 and 3.9), so the body's obstacle in view does not lower the body's collisions.
 """
 
 from __future__ import annotations

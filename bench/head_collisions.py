@@ -33,7 +33,8 @@ With ``--policies --frame F`` (issue 13; written before its runs, 2026-12-22, se
 count for the policies trained with ``state_frame = F`` (``bench/coach_rl.py --state-frame F``,
 ``runs/coach-rl-bodyframe``), written to ``head-collisions-policies-Fframe.md``. The question for
 ``body-obstacle``: when the agent's state holds the obstacle nearest any link, do CCRL's body
-collisions fall below the head frame's 3.9 per run?
+collisions fall below the head frame's 3.9 per run? After the run: no. CCRL 1.3 head and 5.4 body
+collisions per run (100 % success); MFRL 15.2 and 3.8 (50 %).
 
     python bench/head_collisions.py [--jobs 2] [--seeds 40] [--controllers pfc,cenbc,decbc,disbc] [--name head-collisions]
     python bench/head_collisions.py --policies [--runs runs/coach-rl-session12] [--frame body-obstacle --runs runs/coach-rl-bodyframe]
