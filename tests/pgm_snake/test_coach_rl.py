@@ -816,6 +816,12 @@ def test_the_whole_body_state_frame_trains_runs_as_a_controller_and_names_its_ru
     assert rx.applicable("mfrl", {"state_frame": "body"})["state_frame"] == "body"
     assert rx.applicable("dcrl", {"state_frame": "body"})["state_frame"] == "head"
     assert rx._tags({"state_frame": "body"}) == "-bodyframe"
+    from pgm_snake.controllers import ControllerError
+
+    config = json.loads((folder / "config.json").read_text())
+    (folder / "config.json").write_text(json.dumps({**config, "state_frame": "tail"}))
+    with pytest.raises(ControllerError, match="unknown state frame 'tail'"):
+        make_controller("policy", policy=str(folder))
     capsys.readouterr()
     assert main(["train", "--method", "dldc", "--state-frame", "body", "--out", str(tmp_path / "x")]) == 2
     assert "DLDC's state (7.1) is each link's" in capsys.readouterr().err
