@@ -493,6 +493,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pgm_snake.rl.experiment import UPDATES, _tags, convergence_experiment, link_episodes_experiment, routing_experiment  # noqa: E402
 from pgm_snake.rl.training import COACH_SETTINGS, IMITATE, IMITATION_UNTIL, PER_LINK  # noqa: E402
+from robots.sim.env import STATE_FRAMES  # noqa: E402
 
 
 def main() -> int:
@@ -523,7 +524,7 @@ def main() -> int:
     ap.add_argument("--keep-going", action="store_true", help="every run trains the whole budget, not only until convergence")
     ap.add_argument("--imitation-until", choices=IMITATION_UNTIL, default="end",
                     help="with --imitation and --keep-going: the imitation term stops at convergence")
-    ap.add_argument("--state-frame", choices=["head", "body", "body-obstacle"], default="head",
+    ap.add_argument("--state-frame", choices=STATE_FRAMES, default="head",
                     help="CCRL, MFRL: the agent's state (6.1) and obstacle reward measured from the head (the protocol's) or the whole body")
     ap.add_argument("--routing", action="store_true",
                     help="then each method's final policies uncoached on peg-array, evaluation seeds 0-3 (Table 6.2; Table 7.2 with dcrl or dldc)")

@@ -53,6 +53,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pgm_snake.files import write_text_atomic  # noqa: E402
+from robots.sim.env import STATE_FRAMES  # noqa: E402
 
 CONTROLLERS = ("pfc", "cenbc", "decbc", "disbc")
 SCENES = (("peg-array", "acm-r5"), ("random", "jaw-i"))
@@ -159,7 +160,7 @@ def main() -> int:
     ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated, at their defaults")
     ap.add_argument("--name", default="head-collisions", help="the report's file name (NAME.md, NAME.json)")
     ap.add_argument("--runs", default="runs/coach-rl-session12", help="with --policies: the folder of the trained runs")
-    ap.add_argument("--frame", choices=["head", "body", "body-obstacle"], default="head",
+    ap.add_argument("--frame", choices=STATE_FRAMES, default="head",
                     help="with --policies: the policies trained with this state frame (bench/coach_rl.py --state-frame)")
     a = ap.parse_args()
     if a.policies:

@@ -112,6 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("models", help="list the thesis's models")
 
     from robots.sim import PRESETS, scene_names
+    from robots.sim.env import STATE_FRAMES
 
     p = sub.add_parser("simulate", help="run the open-loop serpenoid gait in the MuJoCo simulation")
     p.add_argument("--robot", choices=sorted(PRESETS), default="acm-r5")
@@ -308,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", choices=["route", "progress"], default="route",
                    help="DCRL, DLDC: the per-link reward, (7.14) with its route planning (default) or DLDC's own forward "
                         "progression (Sartoretti et al., 2019)")
-    p.add_argument("--state-frame", choices=["head", "body", "body-obstacle"], default="head",
+    p.add_argument("--state-frame", choices=STATE_FRAMES, default="head",
                    help="CCRL, MFRL: measure the agent's state (6.1) and its obstacle reward from the head link (default) or "
                         "from the whole body (the obstacle nearest any link; Section 7.1.2's reading of CCRL's state), or from the head "
                         "with the obstacle nearest any link (body-obstacle)")

@@ -96,6 +96,13 @@ def _tags(settings: dict[str, Any]) -> str:
                                      None if o["state_frame"] == "head" else f"{o['state_frame']}frame") if t)
 
 
+#: each state frame (robots.sim.env.STATE_FRAMES) in a report's heading; the protocol's "head" says nothing
+STATE_FRAME_WORDS = {"head": "", "body": ", the whole-body agents' state (6.1) and obstacle reward measured from the whole body "
+                                         "(the obstacle nearest any link)",
+                     "body-obstacle": ", the whole-body agents' state (6.1) from the head with the obstacle nearest any link "
+                                      "(its gap to that link, its bearing from the head), and the obstacle reward on that gap"}
+
+
 def _describe(settings: dict[str, Any]) -> str:
     """The settings other than the protocol's, in words (for a report's heading)."""
     o = {**PROTOCOL, **settings}
@@ -119,11 +126,7 @@ def _describe(settings: dict[str, Any]) -> str:
                   if o["coach_settings"] == "controller" else ")"))
             + (f", every run trained the whole budget of {BUDGET} episodes (not stopped at convergence)" if o["keep_going"] else "")
             + ("" if o["imitation_until"] == "end" else ", the imitation term stopped once a run converged (A2C alone afterwards)")
-            + ("" if o["state_frame"] == "head" else
-               ", the whole-body agents' state (6.1) and obstacle reward measured from the whole body (the obstacle nearest any link)"
-               if o["state_frame"] == "body" else
-               ", the whole-body agents' state (6.1) from the head with the obstacle nearest any link (its gap to that link, "
-               "its bearing from the head), and the obstacle reward on that gap"))
+            + STATE_FRAME_WORDS[o["state_frame"]])
 
 
 def _arguments(settings: dict[str, Any]) -> str:

@@ -54,7 +54,8 @@ from robots.gaits import serpenoid
 from robots.protocol import Observation
 from robots.sim.simulation import SensorConfig, SnakeSim
 
-__all__ = ["SnakeNavEnv", "ENV_ID", "STATE_FRAMES", "agent_state", "body_pose", "check_controller", "relative_state", "shape_observation", "drive"]
+__all__ = ["SnakeNavEnv", "ENV_ID", "STATE_FRAMES", "agent_state", "body_pose", "check_controller", "link_centroid", "relative_state",
+           "shape_observation", "drive"]
 
 ENV_ID = "PgmSnake/SnakeNav-v0"
 
@@ -92,6 +93,11 @@ def relative_state(obs: Observation, pose: Any, max_range: float,
     return d1, phi1, d2, phi2
 
 
+def link_centroid(obs: Observation) -> np.ndarray:
+    """The centroid ``(x, y)`` of the link centres (the body's frame, DLDC's progress reward)."""
+    return np.asarray(obs.link_poses, dtype=float)[:, :2].mean(axis=0)
+
+
 def body_pose(obs: Observation) -> np.ndarray:
     """The whole body's frame ``(x, y, yaw)``: the centroid of the link centres and the circular
     mean of the links' headings (the body's "dashed rectangle" of the thesis's Fig. 7.5).
@@ -103,7 +109,7 @@ def body_pose(obs: Observation) -> np.ndarray:
     """
     poses = np.asarray(obs.link_poses, dtype=float)
     yaw = math.atan2(float(np.sin(poses[:, 2]).sum()), float(np.cos(poses[:, 2]).sum()))
-    return np.array([poses[:, 0].mean(), poses[:, 1].mean(), yaw])
+    return np.array([*link_centroid(obs), yaw])
 
 
 def agent_state(obs: Observation, max_range: float, frame: str = "head") -> tuple[float, float, float, float]:

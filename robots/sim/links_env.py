@@ -36,7 +36,19 @@ from pettingzoo import ParallelEnv
 
 from robots.gaits import serpenoid
 from robots.protocol import Observation
-from robots.sim.env import DECISION_STEPS, MAX_AMPLITUDE, MAX_OFFSET, MAX_RANGE, MIN_AMPLITUDE, START_AMPLITUDE, _wrap, check_controller, drive, relative_state
+from robots.sim.env import (
+    DECISION_STEPS,
+    MAX_AMPLITUDE,
+    MAX_OFFSET,
+    MAX_RANGE,
+    MIN_AMPLITUDE,
+    START_AMPLITUDE,
+    _wrap,
+    check_controller,
+    drive,
+    link_centroid,
+    relative_state,
+)
 from robots.sim.simulation import SensorConfig, SnakeSim
 
 __all__ = ["REWARDS", "SnakeLinksEnv", "link_state"]
@@ -145,7 +157,7 @@ class SnakeLinksEnv(ParallelEnv):
         return self._observations(), {a: {} for a in self.agents}
 
     def _links_centroid(self) -> np.ndarray:
-        return np.asarray(self._obs.link_poses, dtype=float)[:, :2].mean(axis=0)
+        return link_centroid(self._obs)
 
     def _terms(self, d2: float, reached: bool, progress: float) -> dict[str, float]:
         """One link's reward terms (the module docstring); they sum to its reward."""
